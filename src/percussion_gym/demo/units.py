@@ -1,0 +1,34 @@
+"""Unit conversion at the readers: everything inside is metres and radians."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from percussion_gym.errors import DemonstrationError
+
+LENGTH_TO_M = {"m": 1.0, "cm": 0.01, "mm": 0.001, "um": 1e-6, "µm": 1e-6, "in": 0.0254}
+ANGLE_TO_RAD = {"rad": 1.0, "deg": np.pi / 180.0, "°": np.pi / 180.0}
+
+
+def length_factor(unit: str, where: str) -> float:
+    """Metres per ``unit`` (``mm`` -> 0.001); ``where`` names the file/column for errors."""
+    key = unit.strip().lower()
+    if key not in LENGTH_TO_M:
+        raise DemonstrationError(
+            f"{where}: unknown length unit {unit!r}; expected one of {sorted(LENGTH_TO_M)}"
+        )
+    return LENGTH_TO_M[key]
+
+
+def angle_factor(unit: str, where: str) -> float:
+    """Radians per ``unit`` (``deg`` -> pi/180)."""
+    key = unit.strip().lower()
+    if key in ("degree", "degrees"):
+        key = "deg"
+    if key in ("radian", "radians"):
+        key = "rad"
+    if key not in ANGLE_TO_RAD:
+        raise DemonstrationError(
+            f"{where}: unknown angle unit {unit!r}; expected one of {sorted(ANGLE_TO_RAD)}"
+        )
+    return float(ANGLE_TO_RAD[key])
