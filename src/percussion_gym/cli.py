@@ -1,2 +1,153 @@
-def main(argv=None):
-    raise SystemExit(0)
+"""The ``percussion-gym`` command.
+
+    percussion-gym demo [--out DIR]           the main job on the built-in demo
+    percussion-gym inspect DEMO [--plot PNG] [--json]
+    percussion-gym inspect --list             the built-in performances
+
+DEMO is a recording (NPZ, CSV, Vicon CSV, C3D, ROS bag) or ``builtin:NAME[/SEED]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any, Sequence
+
+from percussion_gym.errors import PercussionGymError
+
+DEFAULT_DEMO = "builtin:samba"
+
+
+def _option_value(text: str) -> Any:
+    """``-o key=value``: JSON values (numbers, lists, true) or plain strings."""
+    try:
+        return json.loads(text)
+    except ValueError:
+        return text
+
+
+def _reader_options(pairs: Sequence[str]) -> dict[str, Any]:
+    options = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep or not key:
+            raise PercussionGymError(f"reader option {pair!r}: expected KEY=VALUE, e.g. subject=Caxixi")
+        options[key.strip()] = _option_value(value)
+    return options
+
+
+def _add_demo_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--format", help="force the file format (npz, csv, vicon-nexus, vicon-object, c3d, rosbag)")
+    parser.add_argument("-o", "--option", action="append", default=[], metavar="KEY=VALUE",
+                        help="reader option, e.g. -o subject=Caxixi -o reference_subject=Shoulder")
+    parser.add_argument("--max-gap-s", type=float, default=0.05, help="fill gaps up to this long (s, default 0.05)")
+    parser.add_argument("--truth", action="store_true", help="built-ins: the noise-free ground truth")
+
+
+def _load(args: argparse.Namespace, source: str):
+    from percussion_gym.demo.loading import load_demonstration, load_segments
+
+    options = _reader_options(args.option)
+    if getattr(args, "long_gaps", "keep") == "split":
+        return load_segments(source, format=args.format, max_fill_s=args.max_gap_s, truth=args.truth, **options)
+    return [load_demonstration(source, format=args.format, max_fill_s=args.max_gap_s, truth=args.truth, **options)]
+
+
+def _format_summary(summary: dict[str, Any]) -> str:
+    ranges = ", ".join(f"{axis} [{lo:+.3f}, {hi:+.3f}]" for axis, (lo, hi) in zip("xyz", summary["position_range_m"]))
+    gaps = summary["gaps"]
+    lines = [
+        f"{summary['name']}",
+        f"  duration      {summary['duration_s']:.3f} s, {summary['n_samples']} samples at {summary['rate_hz']:.2f} Hz",
+        f"  missing       {summary['n_missing']} samples in {len(gaps)} gap(s)"
+        + ("".join(f"\n                [{a:.3f}, {b:.3f}] s" for a, b in gaps)),
+        f"  filled gaps   {len(summary.get('gaps_filled', []))} (<= max gap)",
+        f"  position (m)  {ranges}; farthest {summary['max_distance_from_origin_m']:.3f} m from the origin",
+        f"  peaks         speed {summary['peak_speed_m_s']:.2f} m/s, acceleration "
+        f"{summary['peak_acceleration_m_s2']:.1f} m/s^2, angular speed {summary['peak_angular_speed_rad_s']:.2f} rad/s",
+        f"  streams       {', '.join(summary['streams']) or '-'}; audio {'yes' if summary['has_audio'] else 'no'}",
+    ]
+    return "\n".join(lines)
+
+
+def cmd_inspect(args: argparse.Namespace) -> int:
+    if args.list:
+        from percussion_gym.demo.synthetic import BUILTIN_STYLES
+
+        for name, style in BUILTIN_STYLES.items():
+            print(f"builtin:{name:10s} {style.description}")
+        return 0
+    if not args.demo:
+        raise PercussionGymError("inspect: give a DEMO (a path or builtin:NAME) or --list")
+    from percussion_gym.demo.plot import plot_demonstration
+
+    segments = _load(args, args.demo)
+    summaries = [segment.summary() for segment in segments]
+    if args.plot:
+        for k, segment in enumerate(segments):
+            path = Path(args.plot)
+            if len(segments) > 1:
+                path = path.with_name(f"{path.stem}_{k}{path.suffix}")
+            plot_demonstration(segment, path)
+            if not args.json:
+                print(f"plot written to {path}")
+    if args.json:
+        print(json.dumps(summaries[0] if len(summaries) == 1 else summaries, indent=2))
+    else:
+        print("\n".join(_format_summary(s) for s in summaries))
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """The main job on the built-in demo. For now: load, summarise, plot."""
+    from percussion_gym.demo.plot import plot_demonstration
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"[1/2] loading {args.demo}", flush=True)
+    (demo,) = _load(args, args.demo)
+    summary = demo.summary()
+    print(_format_summary(summary))
+    print("[2/2] writing the plot and report", flush=True)
+    plot_demonstration(demo, out / "demonstration.png")
+    (out / "report.json").write_text(json.dumps({"demonstration": summary}, indent=2))
+    print(f"wrote {out / 'demonstration.png'} and {out / 'report.json'}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="percussion-gym", description="Teach a robot arm to play a shaker by ear.")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    inspect = sub.add_parser("inspect", help="summarise a demonstration and plot it")
+    inspect.add_argument("demo", nargs="?", help="a recording path or builtin:NAME[/SEED]")
+    inspect.add_argument("--list", action="store_true", help="list the built-in performances")
+    inspect.add_argument("--plot", metavar="PNG", help="write a PNG (3-D path + six pose components)")
+    inspect.add_argument("--json", action="store_true", help="print a JSON object instead of text")
+    inspect.add_argument("--long-gaps", choices=("keep", "split", "error"), default="keep",
+                         help="gaps longer than --max-gap-s: keep as missing, split into segments, or fail")
+    _add_demo_arguments(inspect)
+    inspect.set_defaults(func=cmd_inspect)
+
+    demo = sub.add_parser("demo", help="run the main job on a built-in demonstration")
+    demo.add_argument("--demo", default=DEFAULT_DEMO, help=f"demonstration to use (default {DEFAULT_DEMO})")
+    demo.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
+    _add_demo_arguments(demo)
+    demo.set_defaults(func=cmd_demo)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except PercussionGymError as exc:
+        print(f"percussion-gym: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,63 @@
+"""PNG of a demonstration: the 3-D path and the six pose components over time."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from percussion_gym.fileio import atomic_output
+
+if TYPE_CHECKING:
+    from percussion_gym.demo.demonstration import Demonstration
+
+
+def relative_rotation_vectors(demo: "Demonstration") -> np.ndarray:
+    """Rotation vectors (rad) relative to the first valid sample; NaN where missing."""
+    rotation = demo.rotation
+    first = int(np.flatnonzero(demo.valid)[0])
+    rotvec = (rotation[first].inv() * rotation).as_rotvec()
+    rotvec[demo.missing] = np.nan
+    return rotvec
+
+
+def plot_demonstration(demo: "Demonstration", path: str | os.PathLike) -> Path:
+    """Write a PNG summarising ``demo`` (missing samples leave visible breaks)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    position_cm = demo.position * 100.0
+    rotvec_deg = np.degrees(relative_rotation_vectors(demo))
+    figure = plt.figure(figsize=(13, 7), constrained_layout=True)
+    grid = figure.add_gridspec(3, 3, width_ratios=[1.3, 1, 1])
+    ax3d = figure.add_subplot(grid[:, 0], projection="3d")
+    ax3d.plot(*position_cm.T, lw=0.6)
+    ax3d.scatter(0, 0, 0, c="k", s=20)
+    ax3d.text(0, 0, 0, " shoulder", fontsize=8)
+    ax3d.set_xlabel("x (cm, forward)")
+    ax3d.set_ylabel("y (cm, left)")
+    ax3d.set_zlabel("z (cm, up)")
+    ax3d.set_title(f"{demo.name}: instrument path")
+    labels = [("x", "cm"), ("y", "cm"), ("z", "cm"), ("rot x", "deg"), ("rot y", "deg"), ("rot z", "deg")]
+    series = np.hstack([position_cm, rotvec_deg])
+    for k, (label, unit) in enumerate(labels):
+        ax = figure.add_subplot(grid[k % 3, 1 + k // 3])
+        ax.plot(demo.t, series[:, k], lw=0.6)
+        for gap in demo.gaps():
+            ax.axvspan(gap.start_s, gap.end_s, color="tab:red", alpha=0.3, lw=0)
+        ax.set_ylabel(f"{label} ({unit})")
+        if k % 3 == 2:
+            ax.set_xlabel("time (s)")
+    figure.suptitle(
+        f"{demo.n_samples} samples at {demo.rate_hz:.0f} Hz, {demo.duration_s:.1f} s; "
+        "rotation relative to the first sample; red: missing"
+    )
+    path = Path(path)
+    with atomic_output(path) as handle:
+        figure.savefig(handle, format="png", dpi=110)
+    plt.close(figure)
+    return path

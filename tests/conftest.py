@@ -1,0 +1,33 @@
+"""Shared fixtures: small analytic demonstrations built in code (no downloads)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from percussion_gym.demo.demonstration import Demonstration
+
+
+def analytic_pose(t: np.ndarray) -> tuple[np.ndarray, Rotation]:
+    """A smooth shake: 3 cm at 3 Hz forward, slower vertical and wrist motion."""
+    position = np.stack(
+        [0.35 + 0.03 * np.sin(2 * np.pi * 3 * t), -0.15 + 0.01 * np.cos(2 * np.pi * 0.5 * t), -0.2 + 0.02 * np.sin(2 * np.pi * 1.5 * t)],
+        axis=1,
+    )
+    rotvec = np.stack([0.2 * np.sin(2 * np.pi * 3 * t), 0.1 * np.cos(2 * np.pi * 0.7 * t), 0.05 * t], axis=1)
+    return position, Rotation.from_rotvec(rotvec)
+
+
+def make_demo(duration_s: float = 2.0, rate_hz: float = 300.0, missing_ranges=(), **kwargs) -> Demonstration:
+    t = np.arange(int(round(duration_s * rate_hz)) + 1) / rate_hz
+    position, rotation = analytic_pose(t)
+    missing = np.zeros(t.size, dtype=bool)
+    for a, b in missing_ranges:
+        missing[(t >= a) & (t <= b)] = True
+    return Demonstration(t, position, rotation, missing=missing, **kwargs)
+
+
+@pytest.fixture
+def demo() -> Demonstration:
+    return make_demo()

@@ -1,0 +1,55 @@
+"""The wheel ships the MJCF assets and the package finds them from a plain
+(non-editable) install, not only from this checkout."""
+
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory):
+    pytest.importorskip("hatchling")
+    out = tmp_path_factory.mktemp("wheel")
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(out), str(ROOT)],
+        check=True,
+        capture_output=True,
+    )
+    (path,) = out.glob("percussion_gym-*.whl")
+    return path
+
+
+def test_wheel_contains_assets_and_entry_point(wheel):
+    names = zipfile.ZipFile(wheel).namelist()
+    assert "percussion_gym/assets/ur3_mjcf/README.md" in names
+    assert "percussion_gym/demo/demonstration.py" in names
+    entry_points = next(n for n in names if n.endswith("entry_points.txt"))
+    assert "percussion-gym = percussion_gym.cli:main" in zipfile.ZipFile(wheel).read(entry_points).decode()
+
+
+def test_installed_wheel_finds_its_own_assets(wheel, tmp_path):
+    site = tmp_path / "site"
+    zipfile.ZipFile(wheel).extractall(site)
+    code = (
+        "import sys; sys.path.insert(0, sys.argv[1]);"
+        "from percussion_gym.assets import asset_path; print(asset_path('ur3_mjcf', 'README.md'))"
+    )
+    found = subprocess.run([sys.executable, "-c", code, str(site)], check=True, capture_output=True, text=True, cwd=tmp_path)
+    assert Path(found.stdout.strip()).resolve().is_relative_to(site.resolve())
+
+
+def test_checkout_finds_assets():
+    from percussion_gym.assets import asset_path
+
+    assert asset_path("ur3_mjcf", "README.md").is_file()
+
+
+def test_import_is_light():
+    code = "import sys, percussion_gym; print(sorted(m for m in ('scipy', 'matplotlib', 'torch', 'mujoco') if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True)
+    assert out.stdout.strip() == "[]"
