@@ -2,13 +2,14 @@
 
 Conventions: time in seconds starting at 0, positions in metres in the shoulder
 frame, rotations as scipy ``Rotation`` (quaternions scalar-last, x y z w). Samples
-can be marked *missing* (occluded); their stored values are meaningless (position
-NaN, rotation identity) and every consumer must skip them.
+can be marked *missing* (occluded); they are stored as NaN (position and quaternion)
+and every consumer must skip them (the ``rotation`` property shows them as identity,
+because scipy's ``Rotation`` cannot hold NaN).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Mapping
 
 import numpy as np
@@ -68,7 +69,11 @@ class PoseStream:
 
     position: np.ndarray  # (N, 3) m, NaN where missing
     quat_xyzw: np.ndarray  # (N, 4), NaN where missing
-    missing: np.ndarray = field(default=None)  # (N,) bool
+    missing: np.ndarray | None = None  # (N,) bool; None: nothing missing
+
+    def __post_init__(self) -> None:
+        if self.missing is None:
+            object.__setattr__(self, "missing", np.zeros(len(self.position), dtype=bool))
 
     @property
     def rotation(self) -> Rotation:
@@ -223,7 +228,7 @@ class Demonstration:
     @property
     def rate_hz(self) -> float:
         """Sample rate estimated from the median time step (robust to gaps)."""
-        return float(1.0 / np.median(np.diff(self.t)))
+        return float(np.round(1.0 / np.median(np.diff(self.t)), 6))
 
     @property
     def valid(self) -> np.ndarray:

@@ -10,7 +10,8 @@ if TYPE_CHECKING:
     from percussion_gym.demo.demonstration import Demonstration
 
 
-DERIVATIVE_WINDOW_S = 0.025  # Savitzky-Golay window: short against a 2-5 Hz shake, long against 1 mm noise
+DERIVATIVE_WINDOW_S = 0.05  # Savitzky-Golay window (s): measured on the built-ins, 25 ms let 1 mm noise
+# double the acceleration peak; 50 ms keeps the peaks of the smoothed motion within ~20 %
 
 
 def valid_runs(valid: np.ndarray) -> list[tuple[int, int]]:

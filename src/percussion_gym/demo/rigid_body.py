@@ -41,9 +41,10 @@ def kabsch(template: np.ndarray, observed: np.ndarray, weights: np.ndarray) -> t
 def frame_from_template(template: np.ndarray, where: str) -> np.ndarray:
     """Express a (K, 3) marker layout in its body frame (see module docstring)."""
     centroid = template.mean(axis=0)
+    scale = np.abs(template - centroid).max()
     x = template[0] - centroid
     z = np.cross(template[1] - template[0], template[2] - template[0])
-    if np.linalg.norm(x) < 1e-9 or np.linalg.norm(z) < 1e-12:
+    if scale == 0 or np.linalg.norm(x) < 1e-9 * scale or np.linalg.norm(z) < 1e-6 * scale**2:
         raise DemonstrationError(f"{where}: the first three markers are collinear or coincide; cannot define a body frame")
     x /= np.linalg.norm(x)
     z -= x * (z @ x)
@@ -58,12 +59,26 @@ def default_template(markers: np.ndarray, visible: np.ndarray, where: str) -> np
     if full.size == 0:
         raise DemonstrationError(
             f"{where}: no frame shows all {markers.shape[1]} markers at once; "
-            "give a marker template explicitly"
+            "choose markers that are visible together, or pass template="
         )
     reference = markers[full[0]]
     rotation, translation = kabsch(reference, markers[full], np.ones((full.size, markers.shape[1])))
     aligned = np.einsum("fji,fkj->fki", rotation, markers[full] - translation[:, None])
     return aligned.mean(axis=0)
+
+
+def _three_collinear(template: np.ndarray, visible: np.ndarray) -> np.ndarray:
+    """Frames whose only three visible markers lie (nearly) on a line in the
+    template: their rotation about that line is undetermined."""
+    out = np.zeros(visible.shape[0], dtype=bool)
+    three = np.flatnonzero(visible.sum(axis=1) == 3)
+    if three.size == 0:
+        return out
+    scale = np.abs(template).max()
+    picked = template[np.argwhere(visible[three])[:, 1].reshape(-1, 3)]  # (F3, 3, 3)
+    area = np.linalg.norm(np.cross(picked[:, 1] - picked[:, 0], picked[:, 2] - picked[:, 0]), axis=1)
+    out[three] = area < 1e-6 * scale**2
+    return out
 
 
 def fit_rigid_body(
@@ -91,7 +106,7 @@ def fit_rigid_body(
     if tpl.shape != markers.shape[1:]:
         raise DemonstrationError(f"{where}: template must have shape {markers.shape[1:]}, got {tpl.shape}")
     tpl = frame_from_template(tpl, where)
-    missing = visible.sum(axis=1) < MIN_MARKERS
+    missing = (visible.sum(axis=1) < MIN_MARKERS) | _three_collinear(tpl, visible)
     position = np.full((markers.shape[0], 3), np.nan)
     rotation = np.tile(np.eye(3), (markers.shape[0], 1, 1))
     ok = ~missing

@@ -21,7 +21,6 @@ from __future__ import annotations
 import io
 import json
 import os
-import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -206,8 +205,8 @@ def read_npz(path: str | os.PathLike, *, name: str | None = None) -> Demonstrati
         archive = np.load(path, allow_pickle=False)
     except FileNotFoundError:
         raise DemonstrationError(f"{path}: file not found") from None
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
-        raise DemonstrationError(f"{path}: not a readable NPZ file ({exc})") from None
+    except Exception as exc:  # a damaged archive surfaces as many zipfile/zlib/numpy errors
+        raise DemonstrationError(f"{path}: not a readable NPZ file ({type(exc).__name__}: {exc})") from None
     if not isinstance(archive, np.lib.npyio.NpzFile):
         raise DemonstrationError(f"{path}: holds a single array, expected a percussion_gym NPZ archive")
     with archive:
