@@ -1,6 +1,5 @@
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
 
 from conftest import analytic_pose, make_demo
 from percussion_gym.demo.demonstration import AudioClip, Demonstration

@@ -32,16 +32,20 @@ def plot_demonstration(demo: "Demonstration", path: str | os.PathLike) -> Path:
 
     position_cm = demo.position * 100.0
     rotvec_deg = np.degrees(relative_rotation_vectors(demo))
-    figure = plt.figure(figsize=(13, 7), constrained_layout=True)
-    grid = figure.add_gridspec(3, 3, width_ratios=[1.3, 1, 1])
+    figure = plt.figure(figsize=(15, 7.5), constrained_layout=True)
+    grid = figure.add_gridspec(3, 3, width_ratios=[1.4, 1, 1])
     ax3d = figure.add_subplot(grid[:, 0], projection="3d")
-    ax3d.plot(*position_cm.T, lw=0.6)
-    ax3d.scatter(0, 0, 0, c="k", s=20)
-    ax3d.text(0, 0, 0, " shoulder", fontsize=8)
-    ax3d.set_xlabel("x (cm, forward)")
-    ax3d.set_ylabel("y (cm, left)")
-    ax3d.set_zlabel("z (cm, up)")
-    ax3d.set_title(f"{demo.name}: instrument path")
+    ok = demo.valid
+    ax3d.scatter(*position_cm[ok].T, c=demo.t[ok], cmap="viridis", s=1.5, lw=0)
+    ax3d.set_box_aspect(np.ptp(position_cm[ok], axis=0) + 1e-6)  # true proportions
+    ax3d.set_xlabel("x (cm, forward)", labelpad=8)
+    ax3d.set_ylabel("y (cm, left)", labelpad=8)
+    ax3d.set_zlabel("z (cm, up)", labelpad=8)
+    distance = np.linalg.norm(demo.position[ok], axis=1)
+    ax3d.set_title(
+        f"{demo.name}: instrument path (colour: time)\n"
+        f"{distance.min():.2f}-{distance.max():.2f} m from the shoulder"
+    )
     labels = [("x", "cm"), ("y", "cm"), ("z", "cm"), ("rot x", "deg"), ("rot y", "deg"), ("rot z", "deg")]
     series = np.hstack([position_cm, rotvec_deg])
     for k, (label, unit) in enumerate(labels):

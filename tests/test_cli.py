@@ -1,0 +1,74 @@
+import json
+import subprocess
+import sys
+
+import pytest
+
+from percussion_gym.cli import main
+from percussion_gym.demo.synthetic import BUILTIN_STYLES
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def test_list_names_every_builtin(capsys):
+    assert main(["inspect", "--list"]) == 0
+    out = capsys.readouterr().out
+    assert len(BUILTIN_STYLES) >= 3
+    for name in BUILTIN_STYLES:
+        assert f"builtin:{name}" in out
+
+
+@pytest.mark.parametrize("name", sorted(BUILTIN_STYLES))
+def test_inspect_json_has_the_documented_keys(capsys, name):
+    assert main(["inspect", f"builtin:{name}", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["duration_s"] == pytest.approx(20.0)
+    assert summary["rate_hz"] == pytest.approx(300.0)
+    assert summary["n_samples"] == 6001
+    assert all(len(gap) == 2 and gap[0] <= gap[1] for gap in summary["gaps"])
+    assert len(summary["position_range_m"]) == 3
+    assert all(lo < hi for lo, hi in summary["position_range_m"])
+    assert summary["max_distance_from_origin_m"] < 0.6  # within a human arm's reach
+
+
+def test_inspect_plot_and_split(tmp_path, capsys):
+    png = tmp_path / "tilt.png"
+    assert main(["inspect", "builtin:tilt/2", "--plot", str(png)]) == 0
+    assert png.read_bytes()[:8] == PNG_MAGIC
+    capsys.readouterr()  # drop the plot's text output
+    assert main(["inspect", "builtin:samba", "--long-gaps", "split", "--json"]) == 0
+    segments = json.loads(capsys.readouterr().out)
+    assert isinstance(segments, list) and len(segments) == 2  # samba/0 has one gap > 50 ms
+    assert all(segment["gaps"] == [] for segment in segments)
+    assert main(["inspect", "builtin:samba", "--truth"]) == 0
+    assert "samba/0 (truth)" in capsys.readouterr().out
+
+
+def test_reader_options_pass_through(tmp_path, capsys):
+    from conftest import make_demo
+    from percussion_gym.demo.readers.native import write_csv
+
+    path = write_csv(make_demo(), tmp_path / "d.csv")
+    assert main(["inspect", str(path), "-o", "name=renamed", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["name"] == "renamed"
+
+
+def test_bad_input_gives_a_clear_message_and_exit_code_2(tmp_path, capsys):
+    assert main(["inspect", "builtin:polka"]) == 2
+    assert "polka" in capsys.readouterr().err
+    (tmp_path / "bad.csv").write_text("t_s,x_m\n")
+    assert main(["inspect", str(tmp_path / "bad.csv")]) == 2
+    err = capsys.readouterr().err
+    assert "bad.csv" in err and "missing column" in err and "Traceback" not in err
+    assert main(["inspect", "builtin:samba", "-o", "novalue"]) == 2
+
+
+def test_demo_writes_plot_and_report(tmp_path):
+    out = tmp_path / "demo"
+    result = subprocess.run(
+        [sys.executable, "-m", "percussion_gym.cli", "demo", "--out", str(out)], capture_output=True, text=True, check=True
+    )
+    assert "[2/2]" in result.stdout
+    assert (out / "demonstration.png").read_bytes()[:8] == PNG_MAGIC
+    report = json.loads((out / "report.json").read_text())
+    assert report["demonstration"]["n_samples"] == 6001
