@@ -3,6 +3,7 @@
     percussion-gym demo [--out DIR]           the main job on the built-in demo
     percussion-gym inspect DEMO [--plot PNG] [--json]
     percussion-gym inspect --list             the built-in performances
+    percussion-gym fit DEMO [DEMO ...] [--plot PNG] [--json]   GP vs GMM (Table 1)
 
 DEMO is a recording (NPZ, CSV, Vicon CSV, C3D, ROS bag) or ``builtin:NAME[/SEED]``.
 """
@@ -100,6 +101,79 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     return 0
 
 
+def _truth_of(demo):
+    """The ground truth of a built-in (synthetic) demonstration, else None."""
+    from percussion_gym.demo.loading import load_demonstration
+
+    spec = demo.metadata.get("spec")
+    if demo.metadata.get("source") != "synthetic" or not spec or demo.metadata.get("truth"):
+        return None
+    return load_demonstration(spec, truth=True)
+
+
+def _format_fit(report: dict) -> str:
+    rows = [
+        ("GP", report["gp"]),
+        (f"GMM K=M, {report['gmm']['init']}", report["gmm"]),
+        (f"GMM equal params, {report['gmm_equal_params']['init']}", report["gmm_equal_params"]),
+        (f"GMM K=M, {report['gmm_other_init']['init']}", report["gmm_other_init"]),
+    ]
+    has_truth = "position_rmse_m_vs_truth" in report["gp"]
+    head = f"  {'model':30s} {'params':>7s} {'pos RMSE (m)':>13s} {'rot RMSE (rad)':>15s}"
+    if has_truth:
+        head += f" {'pos vs truth':>13s} {'rot vs truth':>13s}"
+    lines = [
+        f"{report['name']}: {report['n_raw_poses']} raw poses, GP of {report['gp']['n_inducing']} inducing points "
+        f"(lengthscale {report['gp']['lengthscale_s']:.2f} s, {report['gp']['kernel']}), "
+        f"compression {100 * report['compression']:.2f} %",
+        head,
+    ]
+    for label, row in rows:
+        line = f"  {label:30s} {row['n_params']:7d} {row['position_rmse_m']:13.4f} {row['orientation_rmse_rad']:15.4f}"
+        if has_truth:
+            line += f" {row['position_rmse_m_vs_truth']:13.4f} {row['orientation_rmse_rad_vs_truth']:13.4f}"
+        lines.append(line)
+    lines.append(
+        f"  GMM (K=M, {report['gmm']['init']}) / GP: {report['gmm_over_gp_position']:.1f}x in position, "
+        f"{report['gmm_over_gp_orientation']:.1f}x in orientation"
+    )
+    return "\n".join(lines)
+
+
+def fit_demos(args: argparse.Namespace):
+    """Load the DEMOs, align the others to the first, compare GP and GMM."""
+    from percussion_gym.trajectory.compare import compare_models
+    from percussion_gym.trajectory.gp import GPTrajectory
+
+    demos = [_load(args, source)[0] for source in args.demos]
+    if len(demos) > 1:
+        from percussion_gym.trajectory.align import align_to_reference
+
+        demos = [demos[0], *align_to_reference(demos[1:], demos[0])]
+    gp = GPTrajectory(args.inducing_dt_s, args.lengthscale_s, kernel=args.kernel)
+    comparison = compare_models(demos, truth=_truth_of(demos[0]), gp=gp, gmm_init=args.gmm_init)
+    comparison.report["name"] = demos[0].name if len(demos) == 1 else f"{demos[0].name} + {len(demos) - 1} aligned"
+    return demos, comparison
+
+
+def cmd_fit(args: argparse.Namespace) -> int:
+    from percussion_gym.trajectory.plot import plot_fit
+
+    demos, comparison = fit_demos(args)
+    if args.plot:
+        gmm = comparison.gmms["gmm"]
+        plot_fit(demos[0], {"GP": comparison.gp, f"GMM (K = M, {gmm.init})": gmm}, args.plot)
+    if args.save_gp:
+        comparison.gp.save(args.save_gp)
+    if args.json:
+        print(json.dumps(comparison.report, indent=2))
+    else:
+        print(_format_fit(comparison.report))
+        if args.plot:
+            print(f"plot written to {args.plot}")
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     """The main job on the built-in demo. For now: load, summarise, plot."""
     from percussion_gym.demo.plot import plot_demonstration
@@ -130,6 +204,19 @@ def build_parser() -> argparse.ArgumentParser:
                          help="gaps longer than --max-gap-s: keep as missing, split into segments, or fail")
     _add_demo_arguments(inspect)
     inspect.set_defaults(func=cmd_inspect)
+
+    fit = sub.add_parser("fit", help="fit the GP and the GMM baseline, Table-1 comparison")
+    fit.add_argument("demos", nargs="+", metavar="DEMO", help="one demonstration, or several of one piece (aligned to the first)")
+    fit.add_argument("--inducing-dt-s", type=float, default=0.1, help="GP inducing spacing (s, default 0.1)")
+    fit.add_argument("--lengthscale-s", type=float, default=None, help="GP lengthscale (s; default: chosen by held-out error)")
+    fit.add_argument("--kernel", choices=("se", "matern52"), default="se", help="GP kernel (default se)")
+    fit.add_argument("--gmm-init", choices=("kmeans", "time_bins"), default="kmeans",
+                     help="GMM initialisation of the paper-style row (default kmeans); the other is reported too")
+    fit.add_argument("--plot", metavar="PNG", help="write a Figure-5-style PNG (measured vs GP vs GMM)")
+    fit.add_argument("--save-gp", metavar="NPZ", help="save the fitted GP")
+    fit.add_argument("--json", action="store_true", help="print a JSON object instead of the table")
+    _add_demo_arguments(fit)
+    fit.set_defaults(func=cmd_fit)
 
     demo = sub.add_parser("demo", help="run the main job on a built-in demonstration")
     demo.add_argument("--demo", default=DEFAULT_DEMO, help=f"demonstration to use (default {DEFAULT_DEMO})")
