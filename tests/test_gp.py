@@ -40,12 +40,15 @@ def test_recovers_known_inducing_values_from_noiseless_model_data(kernel):
 
 def test_prediction_is_a_cached_matrix_product(fitted):
     t = np.linspace(0.0, 3.0, 500)
-    a = fitted._basis.regression(t)
-    assert fitted._basis.regression(t) is a  # second call hits the cache
+    a = fitted._basis.regression_matrix(t)
+    k = fitted._basis.kernel_at(t)
+    assert fitted._basis.kernel_at(t) is k  # second call hits the cache
     gamma = fitted.inducing_values_ + 0.01
     moved = fitted.with_values(gamma)
     assert moved._basis is fitted._basis
-    np.testing.assert_array_equal(moved.predict_values(t), a @ gamma)
+    np.testing.assert_allclose(moved.predict_values(t), a @ gamma, rtol=0, atol=1e-12)
+    for order in (1, 2):
+        np.testing.assert_allclose(moved.predict_values(t, order), fitted._basis.regression_matrix(t, order) @ gamma, atol=1e-9)
     assert np.abs(moved.predict_values(t)[:, :3] - fitted.predict_values(t)[:, :3]).max() > 1e-3
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import tempfile
 from pathlib import Path
 from typing import BinaryIO, Iterator
@@ -24,3 +25,17 @@ def atomic_output(path: str | os.PathLike) -> Iterator[BinaryIO]:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+@contextlib.contextmanager
+def temporary_beside(path: str | os.PathLike, filename: str | None = None) -> Iterator[Path]:
+    """A path (named ``filename`` or like ``path``) in a fresh temporary folder next
+    to ``path``, for libraries that write to a path themselves; rename it onto
+    ``path`` inside the block. The folder and whatever is left in it are removed."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    folder = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
+    try:
+        yield folder / (filename or path.name)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)

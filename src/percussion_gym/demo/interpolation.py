@@ -14,6 +14,7 @@ from percussion_gym.errors import DemonstrationError
 
 VECTOR_METHODS = ("linear", "cubic")
 ROTATION_METHODS = ("slerp", "spline")
+ON_SAMPLE_TOLERANCE_S = 1e-6  # stamps this close count as the same instant (epoch-scale stamps jitter ~100 ns)
 
 
 def check_inside(t_known: np.ndarray, t_query: np.ndarray, what: str) -> None:
@@ -60,7 +61,7 @@ def bridged(t_known: np.ndarray, t_query: np.ndarray, max_step_s: float) -> np.n
     right = np.searchsorted(t_known, t_query, side="left")
     right = np.clip(right, 0, t_known.size - 1)
     left = np.clip(right - 1, 0, t_known.size - 1)
-    on_sample = np.isclose(t_known[right], t_query, rtol=0, atol=1e-9)
+    on_sample = np.isclose(t_known[right], t_query, rtol=0, atol=ON_SAMPLE_TOLERANCE_S)
     inside = (t_query >= t_known[0] - 1e-12) & (t_query <= t_known[-1] + 1e-12)
     step = t_known[right] - t_known[left]
     return inside & (on_sample | (step <= max_step_s + 1e-12))

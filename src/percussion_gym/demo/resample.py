@@ -33,6 +33,8 @@ def interpolate_pose_on(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Pose at ``t_query`` from the valid samples; a query bridging more than
     ``max_step_s`` between valid samples is returned missing."""
+    if not valid.any():
+        return np.full((t_query.size, 3), np.nan), np.full((t_query.size, 4), np.nan), np.ones(t_query.size, bool)
     t_valid = t[valid]
     inside = (t_query >= t_valid[0]) & (t_query <= t_valid[-1])
     ok = bridged(t_valid, t_query, max_step_s) & inside

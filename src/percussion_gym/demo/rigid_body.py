@@ -3,7 +3,8 @@
 The body frame is defined from a marker template: origin at the markers' centroid,
 x towards the first marker, z normal to the plane of the first three markers
 (right-handed), y = z × x. The default template is the mean marker layout over the
-frames where every marker is visible.
+frames where every marker is visible (a marker never seen in the recording is left
+out of the fit).
 """
 
 from __future__ import annotations
@@ -102,6 +103,10 @@ def fit_rigid_body(
         raise DemonstrationError(
             f"{where}: a rigid-body pose needs at least {MIN_MARKERS} markers, got {markers.shape[1]}"
         )
+    if template is None:
+        seen = visible.any(axis=0)
+        if MIN_MARKERS <= seen.sum() < seen.size:  # a marker never seen cannot shape the template: leave it out
+            markers, visible = markers[:, seen], visible[:, seen]
     tpl = default_template(markers, visible, where) if template is None else np.asarray(template, float)
     if tpl.shape != markers.shape[1:]:
         raise DemonstrationError(f"{where}: template must have shape {markers.shape[1:]}, got {tpl.shape}")

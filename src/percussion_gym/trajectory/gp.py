@@ -18,8 +18,9 @@ Fitting γ to the measurements is linear least squares with one design matrix
     min ‖Ã γ − y‖² + λ' (γ − γ̄)ᵀ [K + σ² I]⁻¹ (γ − γ̄),
 
 so that inducing intervals without samples stay defined. For fixed query times Ã(t)
-is cached: predicting after a perturbation of γ (the refinement agent's action) is
-one matrix product.
+is cached (as the banded kernel matrix k(t, Z), exact to 1e-16): predicting after a
+perturbation of γ (the refinement agent's action) is one tiny M × M product and one
+banded product, O(N · band) instead of O(N · M).
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
+from scipy import sparse
 from scipy.linalg import cho_factor, cho_solve
 from scipy.spatial.transform import Rotation
 
@@ -38,12 +40,12 @@ from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.errors import TrajectoryError
 from percussion_gym.fileio import atomic_output
 from percussion_gym.trajectory.features import N_OUTPUTS, PoseSamples, pose_from_values, pose_samples
-from percussion_gym.trajectory.kernels import KERNELS, kernel_matrix
+from percussion_gym.trajectory.kernels import KERNELS, banded_kernel_matrix, kernel_matrix
 
 FORMAT_TAG = "percussion_gym GPTrajectory v1"
 LENGTHSCALE_FACTORS = (1.0, 1.5, 2.0, 2.5, 3.0)  # × inducing_dt_s, candidates for the automatic choice
 HOLDOUT_EVERY = 5  # automatic lengthscale: every 5th sample is held out
-CACHE_SIZE = 8  # regression matrices kept per model family (query grids × derivative orders)
+CACHE_SIZE = 8  # kernel matrices kept per model family (query grids × derivative orders)
 
 
 def inducing_times(t_min_s: float, t_max_s: float, inducing_dt_s: float) -> np.ndarray:
@@ -55,7 +57,7 @@ def inducing_times(t_min_s: float, t_max_s: float, inducing_dt_s: float) -> np.n
 
 class _Basis:
     """What a fitted GP shares with its perturbed copies: inducing times, kernel,
-    W = [K(Z, Z) + σ² I]⁻¹ and the cache of regression matrices A(t)."""
+    W = [K(Z, Z) + σ² I]⁻¹ and the cache of banded kernel matrices k(t, Z)."""
 
     def __init__(self, z_s: np.ndarray, lengthscale_s: float, kernel: str, noise_var: float) -> None:
         self.z_s = z_s
@@ -65,22 +67,33 @@ class _Basis:
         self.kzz = kernel_matrix(z_s, z_s, lengthscale_s, kernel) + noise_var * np.eye(z_s.size)
         self.w = cho_solve(cho_factor(self.kzz, lower=True), np.eye(z_s.size))
         self.w = 0.5 * (self.w + self.w.T)
-        self._cache: OrderedDict[tuple, np.ndarray] = OrderedDict()
+        self._cache: OrderedDict[tuple, sparse.csr_matrix] = OrderedDict()
 
-    def regression(self, t_s: np.ndarray, order: int = 0, cache: bool = True) -> np.ndarray:
-        """Ã⁽ᵒ⁾(t) (read-only), so that p⁽ᵒ⁾(t) = Ã⁽ᵒ⁾ γ: with A = ∂ᵒk(t, Z)/∂tᵒ · W,
-        Ã = A + (δ₀ − A 1) 1ᵀ / M (the constant prior mean γ̄ has no derivative)."""
-        key = (t_s.size, float(t_s[0]) if t_s.size else 0.0, hash(t_s.tobytes()), order)
+    def kernel_at(self, t_s: np.ndarray, order: int = 0, cache: bool = True) -> sparse.csr_matrix:
+        """∂ᵒk(t, Z)/∂tᵒ, banded (exact to 1e-16), cached per query grid."""
+        key = (t_s.size, hash(t_s.tobytes()), order)
         if cache and key in self._cache:
             self._cache.move_to_end(key)
             return self._cache[key]
-        a = kernel_matrix(t_s, self.z_s, self.lengthscale_s, self.kernel, order) @ self.w
-        a += ((1.0 if order == 0 else 0.0) - a.sum(axis=1, keepdims=True)) / self.z_s.size
+        k = banded_kernel_matrix(t_s, self.z_s, self.lengthscale_s, self.kernel, order)
         if cache:
-            a.setflags(write=False)
-            self._cache[key] = a
+            self._cache[key] = k
             while len(self._cache) > CACHE_SIZE:
                 self._cache.popitem(last=False)
+        return k
+
+    def predict(self, t_s: np.ndarray, gamma: np.ndarray, order: int = 0, cache: bool = True) -> np.ndarray:
+        """p⁽ᵒ⁾(t) = ∂ᵒk(t, Z) · W (γ − γ̄) (+ γ̄ for order 0): the M × M product is
+        tiny, the banded one costs O(N · band)."""
+        mean = gamma.mean(axis=0)
+        values = self.kernel_at(t_s, order, cache) @ (self.w @ (gamma - mean))
+        return values + mean if order == 0 else values
+
+    def regression_matrix(self, t_s: np.ndarray, order: int = 0) -> np.ndarray:
+        """The dense Ã⁽ᵒ⁾(t) with p⁽ᵒ⁾(t) = Ã⁽ᵒ⁾ γ: A = ∂ᵒk(t, Z) W, then
+        Ã = A (I − 11ᵀ/M) + δ₀ 11ᵀ/M (the constant prior mean γ̄ has no derivative)."""
+        a = kernel_matrix(t_s, self.z_s, self.lengthscale_s, self.kernel, order) @ self.w
+        a += ((1.0 if order == 0 else 0.0) - a.sum(axis=1, keepdims=True)) / self.z_s.size
         return a
 
 
@@ -93,12 +106,12 @@ def _fit_values(basis: _Basis, samples: PoseSamples, prior_weight: float, rows=s
     λ' = λ · trace(KₜᵀKₜ) / M, so ``prior_weight`` does not depend on the sample count.
     """
     y = samples.y[rows]
-    kt = kernel_matrix(samples.t_s[rows], basis.z_s, basis.lengthscale_s, basis.kernel)
+    kt = banded_kernel_matrix(samples.t_s[rows], basis.z_s, basis.lengthscale_s, basis.kernel)
     kzz, m = basis.kzz, basis.z_s.size
     u = 1.0 - kt @ basis.w.sum(axis=1)
     v = kzz.sum(axis=1) / m
     ktu = kt.T @ u
-    normal = kt.T @ kt + np.outer(ktu, v) + np.outer(v, ktu) + (u @ u) * np.outer(v, v)
+    normal = (kt.T @ kt).toarray() + np.outer(ktu, v) + np.outer(v, ktu) + (u @ u) * np.outer(v, v)
     rhs = kt.T @ y + np.outer(v, u @ y)
     scale = np.trace(normal) / m
     if prior_weight > 0:
@@ -108,7 +121,7 @@ def _fit_values(basis: _Basis, samples: PoseSamples, prior_weight: float, rows=s
     try:
         alpha = cho_solve(cho_factor(normal, lower=True), rhs)
     except np.linalg.LinAlgError:
-        alpha = np.linalg.lstsq(kt + np.outer(u, v), y, rcond=None)[0]
+        alpha = np.linalg.lstsq(kt.toarray() + np.outer(u, v), y, rcond=None)[0]
     return kzz @ alpha
 
 
@@ -192,8 +205,7 @@ class GPTrajectory:
             ell = factor * self.inducing_dt_s
             basis = _Basis(z, ell, self.kernel, self.noise_var)
             gamma = _fit_values(basis, samples, self.prior_weight, rows=~held)
-            a = basis.regression(samples.t_s[held], cache=False)
-            residual = (a @ gamma - samples.y[held]) / scale
+            residual = (basis.predict(samples.t_s[held], gamma, cache=False) - samples.y[held]) / scale
             errors[ell] = float(np.sqrt(np.mean(residual**2)))
         return min(errors, key=errors.get), errors
 
@@ -233,7 +245,7 @@ class GPTrajectory:
         """The six values (N, 6) or their ``order``-th time derivative (1: m/s and
         rad/s of the rotation vector; 2: m/s² and rad/s²), analytic."""
         basis = self._fitted()
-        return basis.regression(self._query(t_s, extrapolate), order) @ self.inducing_values_
+        return basis.predict(self._query(t_s, extrapolate), self.inducing_values_, order)
 
     def predict(self, t_s, *, extrapolate: bool = False) -> tuple[np.ndarray, Rotation]:
         """Position (N, 3) in m and orientation (scipy Rotation) at ``t_s``."""

@@ -8,6 +8,7 @@ the inducing values are fitted by least squares.
 from __future__ import annotations
 
 import numpy as np
+from scipy import sparse
 
 from percussion_gym.errors import TrajectoryError
 
@@ -36,3 +37,29 @@ def kernel_matrix(t_s: np.ndarray, z_s: np.ndarray, lengthscale_s: float, kernel
     if order == 1:
         return -(5.0 / 3.0) * d / ell2 * (1.0 + s) * e
     return -(5.0 / 3.0) / ell2 * (1.0 + s - s * s) * e
+
+
+def support_radius(lengthscale_s: float, kernel: str = "se") -> float:
+    """|t − z| (s) beyond which k and its first two derivatives are below 1e-16 of
+    their peak: 9 ℓ for the squared exponential, 21 ℓ for Matérn 5/2."""
+    return (9.0 if kernel == "se" else 21.0) * lengthscale_s
+
+
+def banded_kernel_matrix(
+    t_s: np.ndarray, z_s: np.ndarray, lengthscale_s: float, kernel: str = "se", order: int = 0
+) -> sparse.csr_matrix:
+    """:func:`kernel_matrix` as a sparse matrix that keeps, per row, the band of
+    inducing times within :func:`support_radius` (``z_s`` increasing). Exact to 1e-16;
+    a product with it costs O(N · band) instead of O(N · M)."""
+    t = np.asarray(t_s, dtype=np.float64)
+    z = np.asarray(z_s, dtype=np.float64)
+    radius = support_radius(lengthscale_s, kernel)
+    first = np.searchsorted(z, t - radius, side="left")
+    last = np.searchsorted(z, t + radius, side="right")
+    band = int(min(max((last - first).max(initial=1), 1), z.size))
+    start = np.clip(first, 0, z.size - band)
+    columns = start[:, None] + np.arange(band)
+    d = t[:, None] - z[columns]
+    values = kernel_matrix(d.ravel(), np.zeros(1), lengthscale_s, kernel, order).reshape(d.shape)
+    indptr = np.arange(0, t.size * band + 1, band)
+    return sparse.csr_matrix((values.ravel(), columns.ravel(), indptr), shape=(t.size, z.size))

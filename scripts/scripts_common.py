@@ -1,0 +1,19 @@
+"""Helpers shared by the benchmark and reproduction scripts."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def replace_section(path: Path, heading: str, text: str) -> None:
+    """Replace the markdown section that starts with ``heading`` (up to the next
+    ``## `` heading) by ``text``, or append it; other sections stay as they are."""
+    old = path.read_text() if path.exists() else "# Benchmarks\n\nLatest figures; each section names the command that produced it.\n\n"
+    lines = old.splitlines()
+    start = next((i for i, line in enumerate(lines) if line.startswith(heading)), None)
+    if start is None:
+        new = old.rstrip("\n") + "\n\n" + text.rstrip("\n") + "\n"
+    else:
+        stop = next((i for i in range(start + 1, len(lines)) if lines[i].startswith("## ")), len(lines))
+        new = "\n".join(lines[:start] + text.rstrip("\n").splitlines() + [""] + lines[stop:]).rstrip("\n") + "\n"
+    path.write_text(new)
