@@ -12,8 +12,11 @@ Figures are medians of repeated runs; ratios are measured side by side.
 
 from __future__ import annotations
 
-import argparse
 import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # one core, as the figures state; set before numpy loads
+
+import argparse
 import platform
 import statistics
 import time
@@ -91,7 +94,7 @@ def main() -> None:
         "",
         f"Command: `.venv/bin/python scripts/bench_trajectory.py --out docs/benchmarks.md` "
         f"({platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-        f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}); medians.",
+        f"BLAS threads: {os.environ['OPENBLAS_NUM_THREADS']}); medians.",
         "",
         f"Predict {N_QUERY} poses × 6 DoF from {gp.inducing_times_.size} inducing points (samba, SE kernel):",
         "",

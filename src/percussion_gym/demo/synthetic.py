@@ -467,6 +467,42 @@ def _gap_mask(style: Style, seed: int, t: np.ndarray, rate_hz: float) -> np.ndar
 
 
 # ---------------------------------------------------------------------------- perform
+def mocap_noise(position: np.ndarray, rotation: Rotation, rng: np.random.Generator) -> tuple[np.ndarray, Rotation]:
+    """Poses as a motion-capture system measures them: white Gaussian noise of
+    ``POSITION_NOISE_RMS_M`` (3-D RMS) and ``ORIENTATION_NOISE_RMS_RAD`` (RMS angle, as
+    a body-frame rotation vector), i.i.d. per axis and sample."""
+    sigma_p = POSITION_NOISE_RMS_M / np.sqrt(3.0)
+    sigma_r = ORIENTATION_NOISE_RMS_RAD / np.sqrt(3.0)
+    noisy_position = position + rng.normal(0.0, sigma_p, position.shape)
+    return noisy_position, rotation * Rotation.from_rotvec(rng.normal(0.0, sigma_r, position.shape))
+
+
+def retake(truth: Demonstration, seed: int, *, noise: bool = True, max_warp_s: float = 0.15, max_tempo_change: float = 0.02) -> Demonstration:
+    """Another take of the same performance on its own clock: ``truth`` played with
+    a smooth random time warp (tempo change up to ±``max_tempo_change`` plus a slow
+    sinusoidal drift of up to ``max_warp_s``), measured with mocap noise. For
+    multi-demonstration learning, where takes differ in timing, not in notes.
+    The take's sample k at k / rate shows the truth at w(k / rate); samples whose
+    w falls outside the truth's span are dropped."""
+    from percussion_gym.demo.interpolation import interpolate_rotations, interpolate_vectors
+
+    rng = np.random.default_rng([zlib.crc32(b"retake"), int(seed)])
+    t = truth.t
+    amplitude_s = rng.uniform(max_warp_s / 3, max_warp_s)
+    period_s = rng.uniform(8.0, 15.0)
+    tempo = rng.uniform(-max_tempo_change, max_tempo_change)
+    warped = t * (1.0 + tempo) + amplitude_s * np.sin(2 * np.pi * t / period_s)
+    keep = (warped >= 0.0) & (warped <= t[-1])
+    ok = truth.valid
+    position = interpolate_vectors(t[ok], truth.position[ok], warped[keep], "cubic")
+    rotation = interpolate_rotations(t[ok], truth.rotation[ok], warped[keep], "spline")
+    if noise:
+        position, rotation = mocap_noise(position, rotation, rng)
+    metadata = {**truth.metadata, "retake": {"seed": int(seed), "tempo_change": tempo, "warp_amplitude_s": amplitude_s,
+                                             "warp_period_s": period_s, "noise": noise}}
+    return Demonstration(t[keep], position, rotation, name=f"{truth.name} retake {seed}", metadata=metadata)
+
+
 def perform(
     name: str | Style, seed: int = 0, *, duration_s: float = 20.0, rate_hz: float = 300.0
 ) -> SyntheticPerformance:
@@ -495,14 +531,8 @@ def perform(
     offset = np.asarray(HANDLE_OFFSET_M)
     hand_position = position + rotation.apply(offset)
 
-    noise = _rng(style, seed, _RNG_NOISE)
-    sigma_p = POSITION_NOISE_RMS_M / np.sqrt(3.0)
-    sigma_r = ORIENTATION_NOISE_RMS_RAD / np.sqrt(3.0)
-    measured_position = position + noise.normal(0.0, sigma_p, position.shape)
-    measured_rotation = rotation * Rotation.from_rotvec(noise.normal(0.0, sigma_r, position.shape))
-    hand_noise = _rng(style, seed, _RNG_HAND_NOISE)
-    measured_hand = hand_position + hand_noise.normal(0.0, sigma_p, position.shape)
-    measured_hand_rotation = rotation * Rotation.from_rotvec(hand_noise.normal(0.0, sigma_r, position.shape))
+    measured_position, measured_rotation = mocap_noise(position, rotation, _rng(style, seed, _RNG_NOISE))
+    measured_hand, measured_hand_rotation = mocap_noise(hand_position, rotation, _rng(style, seed, _RNG_HAND_NOISE))
     missing = _gap_mask(style, seed, t, float(rate_hz))
 
     base = {"builtin": style.name, "seed": seed, "style": style.as_dict(), "source": "synthetic",
@@ -552,5 +582,5 @@ def perform(
 
 __all__ = [
     "BUILTIN_STYLES", "HANDLE_OFFSET_M", "ORIENTATION_NOISE_RMS_RAD", "POSITION_NOISE_RMS_M",
-    "Style", "SyntheticPerformance", "load_builtin", "parse_builtin", "perform",
+    "Style", "SyntheticPerformance", "load_builtin", "mocap_noise", "parse_builtin", "perform", "retake",
 ]
