@@ -4,6 +4,7 @@
     percussion-gym inspect DEMO [--plot PNG] [--json]
     percussion-gym inspect --list             the built-in performances
     percussion-gym fit DEMO [DEMO ...] [--plot PNG] [--json]   GP vs GMM (Table 1)
+    percussion-gym reproduce DEMO --out DIR [--limits qp|paper|timescale] [--json]
 
 DEMO is a recording (NPZ, CSV, Vicon CSV, C3D, ROS bag) or ``builtin:NAME[/SEED]``.
 """
@@ -174,6 +175,74 @@ def cmd_fit(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    """fit → retarget → IK → filter → limits → tracking check → export."""
+    from percussion_gym.pipeline import ReproductionConfig, reproduce, track_reproduction
+    from percussion_gym.robot import ur3
+    from percussion_gym.robot.export import write_joint_csv, write_urscript
+    from percussion_gym.robot.retarget import Placement
+
+    (demo,) = _load(args, args.demo)
+    placement = Placement(scale=args.scale) if args.shoulder is None else Placement(tuple(args.shoulder), scale=args.scale)
+    config = ReproductionConfig(
+        limits=args.limits,
+        placement=placement,
+        auto_place=args.auto_place,
+        allow_partial=args.partial,
+        accel_limit_rad_s2=args.accel_limit,
+    )
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    if not args.json:
+        print(f"[1/3] reproducing {demo.name} (limits: {args.limits})", flush=True)
+    result = reproduce(demo, config)
+    if not args.no_track:
+        if not args.json:
+            print("[2/3] tracking check in MuJoCo", flush=True)
+        track_reproduction(result)
+    if not args.json:
+        print("[3/3] exporting", flush=True)
+    csv_path, sidecar = write_joint_csv(
+        out / "trajectory.csv",
+        result.t_ref_s,
+        result.q_ref,
+        sidecar={
+            "demo": demo.name,
+            "limits": {
+                "method": args.limits,
+                "max_speed_rad_s": ur3.MAX_JOINT_SPEED_RAD_S.tolist(),
+                "max_accel_rad_s2": config.accel_limits.tolist(),
+            },
+            "base_transform": result.placement.as_dict(),
+        },
+    )
+    script = write_urscript(out / "trajectory.script", result.t_ref_s, result.q_ref, controller=args.controller)
+    report = {**result.report, "files": {"csv": str(csv_path), "sidecar": str(sidecar), "urscript": str(script)}}
+    (out / "reproduction.json").write_text(json.dumps(report, indent=2))
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        print(_format_reproduction(report))
+    return 0
+
+
+def _format_reproduction(r: dict) -> str:
+    lines = [
+        f"{r['demo']}: limits {r['limits']}, reachable {100 * r['reachable_fraction']:.1f} %",
+        f"  max |q̇|/limit {r['max_velocity_ratio']:.3f}, max |q̈|/limit {r['max_acceleration_ratio']:.3f}",
+        f"  deviation from the IK solution: joints {r['joint_rms_deviation_rad']:.4f} rad RMS, instrument "
+        f"{1e3 * r['instrument_rms_deviation_m']:.1f} mm / {r['instrument_rms_deviation_rad']:.4f} rad RMS",
+        f"  beats moved by {1e3 * r['timing_shift_mean_s']:.1f} ms on average (max {1e3 * r['timing_shift_max_s']:.1f} ms)",
+    ]
+    if "tracking_rms_rad" in r:
+        lines.append(
+            f"  MuJoCo tracking: {1e3 * r['tracking_rms_rad']:.2f} mrad RMS (max {1e3 * r['tracking_max_rad']:.2f}), "
+            f"flange {1e3 * r['pose_rms_m']:.2f} mm / {1e3 * r['pose_rms_rad']:.2f} mrad RMS"
+        )
+    lines.append("  files: " + ", ".join(r["files"].values()))
+    return "\n".join(lines)
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     """The main job on the built-in demo. For now: load, summarise, plot."""
     from percussion_gym.demo.plot import plot_demonstration
@@ -217,6 +286,22 @@ def build_parser() -> argparse.ArgumentParser:
     fit.add_argument("--json", action="store_true", help="print a JSON object instead of the table")
     _add_demo_arguments(fit)
     fit.set_defaults(func=cmd_fit)
+
+    rep = sub.add_parser("reproduce", help="reproduce a demonstration on the UR3 and export it")
+    rep.add_argument("demo", metavar="DEMO", help="a recording path or builtin:NAME[/SEED]")
+    rep.add_argument("--out", required=True, help="output folder")
+    rep.add_argument("--limits", choices=("qp", "paper", "timescale"), default="qp", help="limit handling (default qp)")
+    rep.add_argument("--auto-place", action="store_true", help="choose the shoulder placement with the most reach margin")
+    rep.add_argument("--shoulder", type=float, nargs=3, metavar=("X", "Y", "Z"), help="shoulder position in the robot base frame (m)")
+    rep.add_argument("--scale", type=float, default=1.0, help="uniform scaling of the motion (default 1)")
+    rep.add_argument("--accel-limit", type=float, default=None, metavar="RAD_S2",
+                     help="joint acceleration limit (default: the measured playing limits; drivers use 5)")
+    rep.add_argument("--partial", action="store_true", help="drop unreachable samples instead of failing")
+    rep.add_argument("--controller", choices=("cb3", "e-series"), default="cb3", help="URScript servo rate: 125 or 500 Hz")
+    rep.add_argument("--no-track", action="store_true", help="skip the MuJoCo tracking check")
+    rep.add_argument("--json", action="store_true", help="print the report as JSON")
+    _add_demo_arguments(rep)
+    rep.set_defaults(func=cmd_reproduce)
 
     demo = sub.add_parser("demo", help="run the main job on a built-in demonstration")
     demo.add_argument("--demo", default=DEFAULT_DEMO, help=f"demonstration to use (default {DEFAULT_DEMO})")

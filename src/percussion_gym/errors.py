@@ -27,3 +27,7 @@ class TrajectoryError(PercussionGymError, ValueError):
 
 class UnreachablePoseError(PercussionGymError, ValueError):
     """The robot cannot reach some poses of the trajectory."""
+
+
+class KinematicsError(PercussionGymError, ValueError):
+    """Bad input to the kinematics (shape, NaN, not a rigid transform, bad limits)."""

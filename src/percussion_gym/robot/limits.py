@@ -1,0 +1,1019 @@
+"""Reproduction stages that act on a timed joint trajectory, and their metrics.
+
+Every function takes plain arrays: times ``t_s`` (N,) in seconds, strictly increasing,
+and joint angles ``q`` (N, J) in radians (J = 6 for the UR3; any J works). Limits
+``v_max`` (rad/s) and ``a_max`` (rad/s²) are a scalar or one value per joint; the
+defaults are the UR3's (:mod:`percussion_gym.robot.ur3`). Everything is float64.
+
+The percussion paper's reproduction, in order:
+
+* :func:`moving_average` — the paper's filter: a centred moving average per joint.
+* :func:`remove_velocity_violations` — the paper's last step: drop waypoints that
+  violate the joint speed limit. It keeps the kept waypoints' original times, so the
+  timing between them changes, and it guarantees neither the velocity limit of the
+  motion the robot actually executes between waypoints nor any acceleration limit.
+
+Two alternatives (ours):
+
+* :func:`enforce_limits_qp` — keeps the timing (same ``t``) and guarantees
+  ``|Δq_k| ≤ v_max·dt`` and ``|Δ²q_k| ≤ a_max·dt²`` per joint while staying as close as
+  possible (least squares) to the reference: one banded QP per joint, solved by an
+  interior-point method finished by an exact active-set solve.
+* :func:`time_scale` — uniform time stretching by the smallest factor that meets both
+  limits: the path is kept, the rhythm is slowed.
+
+Metrics for comparing them: :func:`limit_ratios`, :func:`joint_rms_deviation`,
+:func:`timing_distortion` (how far the stroke reversals, where the seeds hit, move),
+and :func:`resample_trajectory` to put a trajectory on another clock.
+
+Finite differences, as used throughout (``h_k = t_{k+1} − t_k``):
+
+* segment speed ``|q_{k+1} − q_k| / h_k`` (what the QP and the waypoint removal bound);
+* central velocity ``q̇_k`` — ``(q_{k+1} − q_{k−1}) / 2dt`` on a uniform grid,
+  :func:`numpy.gradient` (second order) on a non-uniform one; one-sided at the two
+  ends. Either is a convex combination of the two adjacent segment speeds, so it
+  never exceeds the larger of them;
+* acceleration ``q̈_k = 2·[(q_{k+1} − q_k)/h_k − (q_k − q_{k−1})/h_{k−1}] / (h_k + h_{k−1})``
+  at interior samples, which is ``Δ²q_k / dt²`` on a uniform grid.
+
+A grid counts as uniform when its steps agree to ``UNIFORM_DT_RTOL`` (1e-6); the mean
+step is then used, so the rounding of large times (``t = k/300`` near 20 s carries
+~1e-12 relative error per step) does not leak into the differences.
+
+Errors are :class:`~percussion_gym.errors.PercussionGymError` with a message naming
+the argument, the sample or joint index and what was expected.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.linalg import LinAlgError
+from scipy.linalg.lapack import dpbtrf, dpbtrs
+
+from percussion_gym.errors import PercussionGymError
+from percussion_gym.robot.ur3 import (
+    DEFAULT_MAX_JOINT_ACCEL_RAD_S2,
+    MAX_JOINT_SPEED_RAD_S,
+)
+
+UNIFORM_DT_RTOL = 1e-6  # enforce_limits_qp: largest relative spread of the time steps accepted as uniform
+QP_MAX_ITERATIONS = 200  # interior-point iterations before giving up on the exact finish
+QP_FEASIBILITY_RTOL = 1e-12  # largest violation of a constraint accepted, relative to its limit
+_CROSSOVER_MU_RTOL = 1e-9  # try the exact finish once complementarity fell by this factor
+_IPM_MU_RTOL = 1e-15  # the interior point alone stops at this complementarity (relative)
+_STEP_FRACTION = 0.995  # fraction of the step to the boundary taken
+_PRIMAL_GUESS_TOLERANCES = (1e-6, 1e-4)  # last resort: active set = rows within this of their limit
+
+__all__ = [
+    "QPInfo",
+    "TimingDistortion",
+    "enforce_limits_qp",
+    "joint_rms_deviation",
+    "limit_ratios",
+    "moving_average",
+    "remove_velocity_violations",
+    "resample_trajectory",
+    "time_scale",
+    "timing_distortion",
+]
+
+
+# --------------------------------------------------------------------------- validation
+
+
+def _float_array(value, name: str) -> np.ndarray:
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise PercussionGymError(f"{name} must be an array of real numbers: {exc}") from None
+
+
+def _as_times(t_s, name: str = "t_s", min_samples: int = 2) -> np.ndarray:
+    t = _float_array(t_s, name)
+    if t.ndim != 1:
+        raise PercussionGymError(f"{name} must be a 1-D array of times in seconds, got shape {t.shape}")
+    if t.size < min_samples:
+        raise PercussionGymError(f"{name} needs at least {min_samples} samples, got {t.size}")
+    bad = np.flatnonzero(~np.isfinite(t))
+    if bad.size:
+        raise PercussionGymError(f"{name}[{bad[0]}] is {t[bad[0]]}: times must be finite")
+    steps = np.diff(t)
+    bad = np.flatnonzero(steps <= 0)
+    if bad.size:
+        i = bad[0]
+        raise PercussionGymError(
+            f"{name} must be strictly increasing: {name}[{i + 1}] = {t[i + 1]!r} s follows {name}[{i}] = {t[i]!r} s"
+        )
+    return t
+
+
+def _as_joints(q, n_samples: int | None, name: str = "q", min_samples: int = 1) -> np.ndarray:
+    x = _float_array(q, name)
+    if x.ndim != 2:
+        raise PercussionGymError(f"{name} must be a 2-D array (samples, joints) in radians, got shape {x.shape}")
+    if n_samples is not None and x.shape[0] != n_samples:
+        raise PercussionGymError(f"{name} has {x.shape[0]} samples but the times have {n_samples}")
+    if x.shape[0] < min_samples or x.shape[1] < 1:
+        raise PercussionGymError(f"{name} needs at least {min_samples} samples and one joint, got shape {x.shape}")
+    bad = np.argwhere(~np.isfinite(x))
+    if bad.size:
+        k, j = bad[0]
+        raise PercussionGymError(f"{name}[{k}, {j}] (sample {k}, joint {j}) is {x[k, j]}: joint angles must be finite")
+    return x
+
+
+def _as_limit(value, n_joints: int, name: str, unit: str) -> np.ndarray:
+    limit = _float_array(value, name)
+    if limit.ndim > 1 or (limit.ndim == 1 and limit.size not in (1, n_joints)):
+        raise PercussionGymError(f"{name} must be a scalar or one value per joint ({n_joints}), got shape {limit.shape} ({unit})")
+    limit = np.broadcast_to(limit.reshape(-1), (n_joints,)).copy()
+    bad = np.flatnonzero(~(np.isfinite(limit) & (limit > 0)))
+    if bad.size:
+        j = bad[0]
+        raise PercussionGymError(
+            f"{name} for joint {j} is {limit[j]} {unit}: limits must be finite and > 0 (no motion is possible otherwise)"
+        )
+    return limit
+
+
+def _uniform_dt(t: np.ndarray) -> float:
+    """The mean step of a grid uniform to ``UNIFORM_DT_RTOL``, else a PercussionGymError."""
+    steps = np.diff(t)
+    dt = (t[-1] - t[0]) / (t.size - 1)
+    spread = np.abs(steps - dt).max() / dt
+    if spread > UNIFORM_DT_RTOL:
+        k = int(np.argmax(np.abs(steps - dt)))
+        raise PercussionGymError(
+            f"t_s must be uniformly spaced for enforce_limits_qp: step {k} is {steps[k]!r} s, mean step {dt!r} s "
+            f"(relative spread {spread:.2g} > {UNIFORM_DT_RTOL:g}); resample first, e.g. with resample_trajectory"
+        )
+    return float(dt)
+
+
+# --------------------------------------------------------------------------- finite differences
+
+
+def _segment_speeds(t: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """|q_{k+1} − q_k| / h_k, shape (N−1, J) (h_k = the mean step on a uniform grid)."""
+    if _is_uniform(t):
+        return np.abs(np.diff(q, axis=0)) / ((t[-1] - t[0]) / (t.size - 1))
+    return np.abs(np.diff(q, axis=0)) / np.diff(t)[:, None]
+
+
+def _is_uniform(t: np.ndarray) -> bool:
+    steps = np.diff(t)
+    dt = (t[-1] - t[0]) / (t.size - 1)
+    return bool(np.abs(steps - dt).max() <= UNIFORM_DT_RTOL * dt)
+
+
+def _central_velocity(t: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Central differences (one-sided at the ends). On a uniform grid with the mean step
+    (so rounding of large times does not enter), else :func:`numpy.gradient`."""
+    if _is_uniform(t):
+        dt = (t[-1] - t[0]) / (t.size - 1)
+        v = np.empty_like(q)
+        v[1:-1] = (q[2:] - q[:-2]) / (2.0 * dt)
+        v[0] = (q[1] - q[0]) / dt
+        v[-1] = (q[-1] - q[-2]) / dt
+        return v
+    return np.gradient(q, t, axis=0, edge_order=1)
+
+
+def _acceleration(t: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Three-point second derivative at the interior samples, shape (N−2, J): Δ²q/dt² on
+    a uniform grid (mean step), the non-uniform three-point formula otherwise."""
+    if _is_uniform(t):
+        dt = (t[-1] - t[0]) / (t.size - 1)
+        return np.diff(q, n=2, axis=0) / (dt * dt)
+    h = np.diff(t)
+    slope = np.diff(q, axis=0) / h[:, None]
+    return 2.0 * np.diff(slope, axis=0) / (h[1:] + h[:-1])[:, None]
+
+
+# --------------------------------------------------------------------------- the paper's filter
+
+
+def moving_average(q, window: int) -> np.ndarray:
+    """The paper's moving-average filter: per joint, the mean of ``window`` samples
+    centred on each sample (``window`` odd, in samples).
+
+    Ends: *shrinking symmetric windows*. Sample ``k`` averages ``q[k−h_k : k+h_k+1]``
+    with ``h_k = min((window − 1)/2, k, N−1−k)``, so the output has the input's length,
+    is not shifted in time, keeps both end samples, and reproduces constants and
+    straight lines exactly everywhere (a symmetric mean of a line is the line). In the
+    interior the filter is the boxcar, whose frequency response is real (zero phase)::
+
+        H(f) = sin(π f W / f_s) / (W sin(π f / f_s)),   W = window, f_s = sample rate
+
+    (first zero at f_s / W; at a 3 Hz shake sampled at 300 Hz, W = 31 passes 85 %).
+    Vectorised with one cumulative sum (taken about the first sample to limit rounding).
+    """
+    x = _as_joints(q, None)
+    if isinstance(window, bool) or not isinstance(window, (int, np.integer)):
+        raise PercussionGymError(f"window must be an odd number of samples (int), got {window!r}")
+    window = int(window)
+    if window < 1 or window % 2 == 0:
+        raise PercussionGymError(f"window must be an odd number of samples ≥ 1, got {window}")
+    n = x.shape[0]
+    if window > n:
+        raise PercussionGymError(f"window of {window} samples is longer than the trajectory ({n} samples)")
+    if window == 1:
+        return x.copy()
+    k = np.arange(n)
+    half = np.minimum((window - 1) // 2, np.minimum(k, n - 1 - k))
+    centred = x - x[0]
+    csum = np.concatenate([np.zeros((1, x.shape[1])), np.cumsum(centred, axis=0)])
+    out = x[0] + (csum[k + half + 1] - csum[k - half]) / (2 * half + 1)[:, None]
+    out[[0, -1]] = x[[0, -1]]  # one-sample windows: exactly the samples (no cumsum rounding)
+    return out
+
+
+# --------------------------------------------------------------------------- the paper's waypoint removal
+
+
+def remove_velocity_violations(t_s, q, v_max=MAX_JOINT_SPEED_RAD_S) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The paper's last step: remove waypoints that violate the joint speed limit.
+
+    Rule (greedy, forward, in one pass): the first waypoint is kept; each following
+    waypoint ``i`` is compared with the *last kept* waypoint ``p`` and removed if, for
+    any joint, ``|q_i − q_p| > v_max · (t_i − t_p)``, i.e. its finite-difference speed
+    to the previous kept waypoint exceeds the limit; otherwise it is kept and becomes
+    ``p``. Later waypoints are thus tested against the same ``p`` until one is reachable.
+
+    Guarantee: every pair of consecutive *kept* waypoints satisfies the speed limit
+    (by construction; ties at the limit are kept). Nothing more: the kept waypoints keep
+    their original times, so the robot, interpolating between them, covers a chord of
+    the original curve in the time of the removed stretch — slower than the original
+    there, with the shape between them lost (amplitude cut at the fastest parts);
+    interpolating splines may overshoot the segment speeds, and accelerations are not
+    bounded at all (the chords meet at kinks). If no waypoint after some ``p`` is
+    reachable, all of them are removed and the trajectory ends early at ``t_s[p]``.
+
+    Returns ``(t_kept_s, q_kept, removed)``: the kept times and configurations and the
+    (sorted) indices of the removed waypoints. Vectorised per run of kept waypoints:
+    the Python loop runs once per removal event, not per sample.
+    """
+    t = _as_times(t_s, min_samples=1)
+    x = _as_joints(q, t.size)
+    v = _as_limit(v_max, x.shape[1], "v_max", "rad/s")
+    n = t.size
+    step_ok = np.all(np.abs(np.diff(x, axis=0)) <= v * np.diff(t)[:, None], axis=1)  # pair (i, i+1) within limits
+    bad_steps = np.flatnonzero(~step_ok)
+    keep = np.zeros(n, dtype=bool)
+    last = 0
+    chunk = 64
+    while True:
+        # run of consecutive acceptable steps from `last`: all kept
+        j = np.searchsorted(bad_steps, last)
+        run_end = int(bad_steps[j]) if j < bad_steps.size else n - 1
+        keep[last : run_end + 1] = True
+        last = run_end
+        if last >= n - 1:
+            break
+        # step (last, last+1) violates: find the first later waypoint reachable from `last`
+        start = last + 1
+        nxt = -1
+        while start < n:
+            stop = min(n, start + chunk)
+            cand = np.arange(start, stop)
+            ok = np.all(np.abs(x[cand] - x[last]) <= v * (t[cand] - t[last])[:, None], axis=1)
+            if ok.any():
+                nxt = int(cand[np.argmax(ok)])
+                break
+            start = stop
+        if nxt < 0:
+            break
+        keep[nxt] = True
+        last = nxt
+        if last >= n - 1:
+            break
+    return t[keep].copy(), x[keep].copy(), np.flatnonzero(~keep)
+
+
+# --------------------------------------------------------------------------- the QP (ours)
+
+
+@dataclass
+class QPInfo:
+    """How :func:`enforce_limits_qp` solved each joint (arrays are per joint).
+
+    ``exact[j]``: the returned joint trajectory is the QP optimum, verified by the KKT
+    conditions on its active set (to rounding); otherwise it is the interior-point
+    iterate, within ``error_bound_rad[j]`` of the optimum in the 2-norm over samples
+    (certified: for this 1-strongly convex problem and a feasible q,
+    ‖q − q*‖² ≤ 2·(primal − dual objective) = ‖r_d‖² + 2 λᵀs). ``n_active``: rows at a
+    limit; ``max_violation_rel``: the largest ratio − 1 over all rows of the returned
+    trajectory (≤ 0: every limit met); ``iterations``: interior-point iterations.
+    """
+
+    iterations: int
+    exact: np.ndarray
+    n_active: np.ndarray
+    error_bound_rad: np.ndarray
+    max_violation_rel: np.ndarray
+    dt_s: float
+    notes: list[str] = field(default_factory=list)
+
+
+def _g_rows(p: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """Scaled constraint rows of padded trajectories p (…, P), interleaved by position:
+    row 2i = (p_{i+1} − p_i)/c1, row 2i+1 = (p_i − 2p_{i+1} + p_{i+2})/c2."""
+    out = np.empty(p.shape[:-1] + (2 * p.shape[-1] - 3,))
+    out[..., 0::2] = np.diff(p, axis=-1)
+    out[..., 1::2] = np.diff(p, n=2, axis=-1)
+    return out / scale
+
+
+def _gt_rows(lam: np.ndarray, scale: np.ndarray, k: int) -> np.ndarray:
+    """Transpose of :func:`_g_rows` applied to row values, restricted to the variables."""
+    v = lam / scale
+    v1, v2 = v[..., 0::2], v[..., 1::2]
+    out = np.zeros(v.shape[:-1] + (v1.shape[-1] + 1,))
+    out[..., 1:] += v1
+    out[..., :-1] -= v1
+    out[..., 2:] += v2
+    out[..., 1:-1] -= 2.0 * v2
+    out[..., :-2] += v2
+    return out[..., k:]
+
+
+_BAND = 4  # bandwidth of G0 G0ᵀ with the rows interleaved by position
+
+
+def _row_noise(big: float, scale: np.ndarray) -> np.ndarray:
+    """Rounding level of computed rows (relative to their limits) for values up to
+    ``big`` in magnitude: each value carries up to an ulp, and a row sums its stencil
+    (|coefficients| 2 for a first, 4 for a second difference), doubled for safety."""
+    stencil = np.empty(scale.shape[-1])
+    stencil[0::2], stencil[1::2] = 4.0, 8.0
+    return 1e-14 + stencil * np.finfo(float).eps * max(big, 1e-300) / scale
+
+
+def _shrink_into_limits(p: np.ndarray, scale: np.ndarray, centre: float) -> np.ndarray:
+    """Exact feasibility repair of one padded joint trajectory ``p``: when the largest
+    limit ratio ρ = max|G0 p| exceeds 1, shrink the motion about the constant
+    ``centre`` (the start pose when one is fixed, so the prefix stays put): the constant
+    meets every row with zero and the rows are linear, so the shrunk motion has every
+    ratio (old ratio)/ρ ≤ 1; the move is (1 − 1/ρ)·|p − centre|, rounding-sized when
+    the violations are. An extra shrink of the rounding level absorbs the rounding of
+    the shrink itself (doubled if that was not enough)."""
+    noise = _row_noise(float(np.abs(p).max()), scale)
+    boost = 1.0
+    for _ in range(60):
+        ratios = np.abs(_g_rows(p, scale))
+        ratio = ratios.max()
+        if ratio <= 1.0:
+            return p
+        # only rows that can end within their own rounding of the limit need a margin
+        margin = float(noise[ratios / ratio + noise >= 1.0].max()) * boost
+        p = centre + (p - centre) * ((1.0 / ratio) * (1.0 - margin))
+        boost *= 2.0
+    return np.full_like(p, centre)  # pragma: no cover - the constant meets every limit
+
+
+def _band_cholesky(ab_lower: np.ndarray) -> np.ndarray:
+    """LAPACK dpbtrf on lower band storage (ab[d, i] = A[i + d, i])."""
+    factor, status = dpbtrf(ab_lower, lower=1)
+    if status != 0:
+        raise LinAlgError(f"banded matrix not positive definite (dpbtrf info {status})")
+    return factor
+
+
+def _band_solve(factor: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    x, status = dpbtrs(factor, rhs, lower=1)
+    if status != 0:  # pragma: no cover - only for malformed arguments
+        raise LinAlgError(f"dpbtrs info {status}")
+    return x
+
+
+class _BandedQP:
+    """min ½‖y − r‖² s.t. −1 ≤ G0 p ≤ 1 per joint, p = [prefix, y].
+
+    ``G0`` stacks the first differences (÷ v·dt) and second differences (÷ a·dt²) of the
+    padded vector ``p`` (length P = k + n), interleaved by position so that ``G0 G0ᵀ``
+    is banded (bandwidth 4). All joints are solved together: arrays are (J, ·) and the
+    Newton systems of all joints form one block-diagonal banded matrix.
+    """
+
+    def __init__(self, r: np.ndarray, prefix: np.ndarray, c1: np.ndarray, c2: np.ndarray):
+        self.r = r  # (J, n)
+        self.prefix = prefix  # (J, k)
+        self.J, self.n = r.shape
+        self.k = prefix.shape[1]
+        self.P = self.n + self.k
+        self.mm = 2 * self.P - 3
+        self.scale = np.empty((self.J, self.mm))
+        self.scale[:, 0::2] = c1[:, None]
+        self.scale[:, 1::2] = c2[:, None]
+        self.ggt = self._ggt_band()
+
+    def full(self, y: np.ndarray) -> np.ndarray:
+        return np.concatenate([self.prefix, y], axis=1) if self.k else y
+
+    def g(self, p: np.ndarray) -> np.ndarray:
+        return _g_rows(p, self.scale)
+
+    def g_dir(self, dy: np.ndarray) -> np.ndarray:
+        """G0 applied to a direction (zero on the fixed prefix)."""
+        if self.k:
+            dy = np.concatenate([np.zeros((self.J, self.k)), dy], axis=1)
+        return self.g(dy)
+
+    def gt(self, lam: np.ndarray) -> np.ndarray:
+        return _gt_rows(lam, self.scale, self.k)
+
+    def g_joint(self, j: int, y: np.ndarray) -> np.ndarray:
+        p = np.concatenate([self.prefix[j], y]) if self.k else y
+        return _g_rows(p, self.scale[j])
+
+    def _ggt_band(self) -> np.ndarray:
+        """Lower band storage (5, J·mm) of the block-diagonal G0 G0ᵀ (variables only):
+        ``ab[d, i] = M[i + d, i]``, zero across joint blocks."""
+        i = np.arange(self.P - 2)
+        ab = np.zeros((_BAND + 1, self.J * self.mm))
+        for j in range(self.J):
+            rows = np.concatenate([2 * np.arange(self.P - 1)] * 2 + [2 * i + 1] * 3)
+            pidx = np.concatenate([np.arange(self.P - 1), np.arange(1, self.P), i, i + 1, i + 2])
+            vals = np.concatenate(
+                [np.full(self.P - 1, -1.0), np.full(self.P - 1, 1.0), np.ones(i.size), np.full(i.size, -2.0), np.ones(i.size)]
+            ) / self.scale[j, rows]
+            use = pidx >= self.k
+            G = sp.csr_matrix((vals[use], (rows[use], pidx[use] - self.k)), shape=(self.mm, self.n))
+            M = (G @ G.T).todia()
+            block = ab[:, j * self.mm : (j + 1) * self.mm]
+            for off, diag in zip(M.offsets, M.data):
+                if 0 <= off <= _BAND:
+                    # dia storage: data[., col] = M[col − off, col]; lower band: ab[off, i] = M[i + off, i]
+                    block[off, : self.mm - off] = diag[off:]
+                elif off > _BAND and np.any(diag):  # pragma: no cover - structural invariant
+                    raise AssertionError("G0 G0ᵀ wider than its band")
+        return ab
+
+    def strictly_feasible_start(self) -> np.ndarray:
+        """The reference shrunk about its first sample (or the start pose) until every
+        scaled constraint is at most 0.9 in magnitude: strictly inside the limits."""
+        if self.k:
+            p_ref = np.concatenate([self.r[:, :1], self.r[:, :1], self.r], axis=1)  # at rest before sample 1
+            base = self.prefix[:, :1]
+        else:
+            p_ref = self.r
+            base = self.r[:, :1]
+        worst = np.abs(self.g(p_ref)).max(axis=1, keepdims=True)
+        theta = np.minimum(0.99, 0.9 / np.maximum(worst, 1e-300))
+        p0 = base + theta * (p_ref - p_ref[:, :1])
+        return p0[:, self.k :] if self.k else p0
+
+    # ------------------------------------------------------------------ exact finish
+    def equality_solve(self, j: int, sign: np.ndarray):
+        """Minimise ½‖y − r‖² with the rows where ``sign`` ≠ 0 held at their limit
+        (``sign_i · (G0 p)_i = 1``): ``y = r − G_Aᵀν`` with ``(G_A G_Aᵀ) ν = G_A r − b``,
+        a banded Cholesky (the active rows' principal submatrix of the banded G0 G0ᵀ),
+        plus two steps of iterative refinement. Returns ``(y, rows, ν)`` or None if
+        ``G_A G_Aᵀ`` is numerically singular (linearly dependent active rows)."""
+        ii = np.flatnonzero(sign)
+        if ii.size == 0:
+            return self.r[j].copy(), ii, np.zeros(0)
+        sg = sign[ii]
+        band = self.ggt[:, j * self.mm : (j + 1) * self.mm]
+        na = ii.size
+        ab = np.zeros((_BAND + 1, na))
+        ab[0] = band[0, ii]
+        for d in range(1, min(_BAND, na - 1) + 1):
+            gap = ii[d:] - ii[:-d]
+            near = gap <= _BAND
+            vals = np.zeros(na - d)
+            vals[near] = band[gap[near], ii[:-d][near]] * sg[d:][near] * sg[:-d][near]
+            ab[d, : na - d] = vals
+        steps = 3  # solve, then refine twice on the constraint residual
+        try:
+            factor = _band_cholesky(ab)
+        except LinAlgError:
+            # dependent active rows (degenerate vertex, more active rows than the motion
+            # has freedom): the system is singular but consistent. Iterated Tikhonov — the
+            # ridged factor with refinement on the residual — converges to a solution.
+            ab[0] += 1e-12 * ab[0].max()
+            steps = 12
+            try:
+                factor = _band_cholesky(ab)
+            except LinAlgError:  # pragma: no cover - ridged matrix is positive definite
+                return None
+        lam = np.zeros(self.mm)
+        y = self.r[j]
+        nu = np.zeros(na)
+        noise = self.row_noise(j, self.r[j])[ii]
+        for step in range(steps):
+            residual = sg * self.g_joint(j, y)[ii] - 1.0
+            if step > 0 and np.all(np.abs(residual) <= noise):
+                break
+            nu = nu + _band_solve(factor, residual)
+            lam[ii] = sg * nu
+            y = self.r[j] - _gt_rows(lam, self.scale[j], self.k)
+        if not (np.all(np.isfinite(y)) and np.all(np.isfinite(nu))):
+            return None
+        return y, ii, nu
+
+    def row_noise(self, j: int, y: np.ndarray) -> np.ndarray:
+        big = max(np.abs(y).max(), np.abs(self.prefix[j]).max() if self.k else 0.0)
+        return _row_noise(big, self.scale[j])
+
+    def active_set_finish(self, j: int, sign: np.ndarray, max_iter: int = 25):
+        """Primal–dual active-set (block pivoting) iterations from a guessed active set:
+        solve the equality problem, then keep the rows with ν ≥ 0 and add the violated
+        rows, until the set repeats. It stops only when the KKT conditions hold — every
+        ν ≥ −1e-12·max ν and every row within its limit to rounding (:meth:`row_noise`)
+        — which for this strictly convex QP identifies the unique optimum.
+        Returns (y or None, n_active)."""
+        n_act = int(np.count_nonzero(sign))
+        changes = []  # rows changed per iteration: a guess that is not close diverges
+        for _ in range(max_iter):
+            solved = self.equality_solve(j, sign)
+            if solved is None:
+                return None, n_act
+            y, ii, nu = solved
+            n_act = int(ii.size)
+            g = self.g_joint(j, y)
+            tol = self.row_noise(j, y)
+            tol_nu = 1e-12 * (np.abs(nu).max() if nu.size else 0.0)
+            new = np.zeros_like(sign)
+            keep = nu >= -tol_nu
+            new[ii[keep]] = sign[ii[keep]]
+            new[g > 1.0 + tol] = 1.0
+            new[g < -1.0 - tol] = -1.0
+            if np.array_equal(new, sign):
+                return y, n_act
+            changes.append(int(np.count_nonzero(new != sign)))
+            if len(changes) >= 3 and changes[-1] >= changes[-2] >= changes[-3]:
+                return None, n_act
+            sign = new
+        return None, n_act
+
+    def repair(self, j: int, y: np.ndarray) -> np.ndarray:
+        """:func:`_shrink_into_limits` on this joint (about the start pose or the mean)."""
+        if self.k:
+            p = _shrink_into_limits(np.concatenate([self.prefix[j], y]), self.scale[j], float(self.prefix[j, 0]))
+            return p[self.k :]
+        return _shrink_into_limits(y, self.scale[j], float(np.mean(y)))
+
+    # ------------------------------------------------------------------ interior point
+    def newton_factor(self, w_inv: np.ndarray):
+        """Banded Cholesky of G0 G0ᵀ + diag(W⁻¹) (the constraint-space normal matrix).
+        Unlike I + G0ᵀ W G0 it stays well conditioned as W → ∞ on active rows (W⁻¹ → 0
+        there; huge W⁻¹ on inactive rows only decouples them, and Cholesky is
+        insensitive to diagonal scaling)."""
+        ab = self.ggt.copy()
+        ab[0] += w_inv.ravel()
+        return _band_cholesky(ab)
+
+    def direction(self, factor, r_d, w_p, w_m, w_inv, r_pp, rho, e):
+        """Newton step of the primal–dual system with independent slacks.
+
+        With W = W⁺ + W⁻ (W± = λ±/s±), e = r_c⁺/s⁺ − r_c⁻/s⁻, the primal residual
+        r_p⁺ = G0 p + s⁺ − 1 and ρ = s⁺ + s⁻ − 2 (= r_p⁺ + r_p⁻):
+        (G0 G0ᵀ + W⁻¹) δ = −G0 r_d − W⁻¹ e + (W⁺/W) r_p⁺ − (W⁻/W) r_p⁻,  dy = −r_d − G0ᵀ δ,
+        then the slack and multiplier steps in forms without cancellation of the large
+        weights (each term is bounded by the step sizes)."""
+        r_pm = rho - r_pp
+        rhs = -self.g_dir(r_d) - w_inv * e + (w_p * w_inv) * r_pp - (w_m * w_inv) * r_pm
+        delta = _band_solve(factor, rhs.ravel()).reshape(self.J, self.mm)
+        dy = -r_d - self.gt(delta)
+        base = delta + e
+        ds_p = -w_inv * (base + w_m * rho)
+        ds_m = w_inv * (base - w_p * rho)
+        return dy, ds_p, ds_m
+
+    def solve(self) -> tuple[np.ndarray, QPInfo]:
+        J = self.J
+        r = self.r
+        done = np.zeros(J, dtype=bool)  # exact optimum found (KKT verified)
+        result = self.strictly_feasible_start()
+        n_active = np.zeros(J, dtype=np.int64)
+        notes: list[str] = []
+        # a reference already within its limits is its own optimum
+        inside = np.abs(self.g(self.full(r))).max(axis=1) <= 1.0
+        result[inside] = r[inside]
+        done |= inside
+        y = result.copy()
+        g = self.g(self.full(y))
+        s_p, s_m = 1.0 - g, 1.0 + g
+        lam0 = (np.abs(r - y).max(axis=1, keepdims=True) + 1e-3 * self.scale[:, 1:2]) * self.scale
+        lam_p = lam0 / s_p * np.mean(s_p, axis=1, keepdims=True)
+        lam_m = lam0 / s_m * np.mean(s_m, axis=1, keepdims=True)
+        m = 2 * self.mm
+        mu0 = (np.sum(s_p * lam_p, axis=1) + np.sum(s_m * lam_m, axis=1)) / m
+        stopped = np.zeros(J, dtype=bool)  # interior point converged (or stalled) without a verified finish
+        last_try = np.full(J, np.inf)
+        mu_hist = np.full((J, 3), np.inf)  # μ of the last three iterations
+        it = 0
+
+        def try_finish(joints, max_iter=8, primal_guesses=()):
+            for j in joints:
+                guesses = [(s_p[j] < lam_p[j]).astype(np.float64) - (s_m[j] < lam_m[j])]
+                gj = self.g_joint(j, y[j])
+                guesses += [np.where(np.abs(gj) > 1.0 - tau, np.sign(gj), 0.0) for tau in primal_guesses]
+                for sign in guesses:
+                    y_exact, n_active[j] = self.active_set_finish(j, sign, max_iter)
+                    if y_exact is not None:
+                        result[j] = y_exact
+                        done[j] = True
+                        break
+
+        for it in range(1, QP_MAX_ITERATIONS + 1):
+            active = ~(done | stopped)
+            if not active.any():
+                break
+            mu = (np.sum(s_p * lam_p, axis=1) + np.sum(s_m * lam_m, axis=1)) / m
+            want = active & (mu <= _CROSSOVER_MU_RTOL * mu0) & (mu < 1e-3 * last_try)
+            if want.any():
+                idx = np.flatnonzero(want)
+                last_try[idx] = mu[idx]
+                try_finish(idx)
+                active &= ~done
+            stall = (mu <= _CROSSOVER_MU_RTOL * mu0) & (mu > 0.5 * mu_hist[:, 0])
+            mu_hist = np.concatenate([mu_hist[:, 1:], mu[:, None]], axis=1)
+            conv = active & ((mu <= _IPM_MU_RTOL * mu0) | stall)
+            stopped |= conv
+            active &= ~conv
+            if not active.any():
+                break
+            g = self.g(self.full(y))
+            r_d = (y - r) + self.gt(lam_p - lam_m)
+            r_pp = g + s_p - 1.0
+            rho = s_p + s_m - 2.0
+            w_p, w_m = lam_p / s_p, lam_m / s_m
+            w_inv = 1.0 / (w_p + w_m)
+            try:
+                factor = self.newton_factor(w_inv)
+            except LinAlgError:  # pragma: no cover - positive definite by construction
+                notes.append(f"iteration {it}: Newton matrix not positive definite; stopped")
+                break
+            # predictor (affine scaling): r_c = s·λ
+            dy, ds_p, ds_m = self.direction(factor, r_d, w_p, w_m, w_inv, r_pp, rho, lam_p - lam_m)
+            dl_p, dl_m = -lam_p - w_p * ds_p, -lam_m - w_m * ds_m
+            a = np.minimum(1.0, np.minimum(self._max_step(s_p, ds_p, s_m, ds_m), self._max_step(lam_p, dl_p, lam_m, dl_m)))[:, None]
+            mu_aff = (np.sum((s_p + a * ds_p) * (lam_p + a * dl_p), axis=1) + np.sum((s_m + a * ds_m) * (lam_m + a * dl_m), axis=1)) / m
+            sigma = np.minimum(1.0, mu_aff / np.maximum(mu, 1e-300)) ** 3
+            # corrector (Mehrotra)
+            rc_p = s_p * lam_p + ds_p * dl_p - (sigma * mu)[:, None]
+            rc_m = s_m * lam_m + ds_m * dl_m - (sigma * mu)[:, None]
+            e_p, e_m = rc_p / s_p, rc_m / s_m
+            dy, ds_p, ds_m = self.direction(factor, r_d, w_p, w_m, w_inv, r_pp, rho, e_p - e_m)
+            dl_p, dl_m = -e_p - w_p * ds_p, -e_m - w_m * ds_m
+            alpha = np.minimum(1.0, _STEP_FRACTION * np.minimum(self._max_step(s_p, ds_p, s_m, ds_m), self._max_step(lam_p, dl_p, lam_m, dl_m)))
+            alpha[~active] = 0.0
+            a = alpha[:, None]
+            y = y + a * dy
+            s_p, s_m = s_p + a * ds_p, s_m + a * ds_m
+            lam_p, lam_m = lam_p + a * dl_p, lam_m + a * dl_m
+        else:
+            notes.append(f"interior point stopped after {QP_MAX_ITERATIONS} iterations")
+        left = np.flatnonzero(~done)
+        result[left] = y[left]
+        try_finish(left, 15, _PRIMAL_GUESS_TOLERANCES)
+        for j in np.flatnonzero(~done):
+            notes.append(f"joint {j}: active-set finish not verified; interior-point iterate returned")
+        for j in range(J):
+            result[j] = self.repair(j, result[j])
+        # certificate for the joints left with the interior iterate (now feasible after the
+        # repair): ‖y − y*‖² ≤ 2 (f(y) − dual(λ)) = ‖r_d‖² + 2 λᵀs, with r_d and s of y itself
+        g = self.g(self.full(result))
+        r_d = (result - r) + self.gt(lam_p - lam_m)
+        gap = np.sum(r_d**2, axis=1) + 2.0 * (np.sum((1.0 - g) * lam_p, axis=1) + np.sum((1.0 + g) * lam_m, axis=1))
+        info = QPInfo(
+            iterations=it,
+            exact=done.copy(),
+            n_active=n_active,
+            error_bound_rad=np.where(done, 0.0, np.sqrt(np.maximum(gap, 0.0))),
+            max_violation_rel=np.zeros(J),
+            dt_s=float("nan"),
+            notes=notes,
+        )
+        return result, info
+
+    @staticmethod
+    def _max_step(a_p, da_p, a_m, da_m) -> np.ndarray:
+        """Largest α ≤ ∞ keeping a + α·da ≥ 0 (both halves), per joint."""
+        out = np.full(a_p.shape[0], np.inf)
+        for a, da in ((a_p, da_p), (a_m, da_m)):
+            ratio = np.full(a.shape, np.inf)
+            with np.errstate(over="ignore"):
+                np.divide(a, -da, out=ratio, where=da < 0)
+            out = np.minimum(out, ratio.min(axis=1))
+        return out
+
+
+def enforce_limits_qp(
+    t_s,
+    q_ref,
+    v_max=MAX_JOINT_SPEED_RAD_S,
+    a_max=DEFAULT_MAX_JOINT_ACCEL_RAD_S2,
+    *,
+    q_start=None,
+    return_info: bool = False,
+):
+    """Joint trajectory closest to ``q_ref`` (least squares) that meets the velocity and
+    acceleration limits *at the original times* (ours; the paper removes waypoints).
+
+    Per joint ``j``, with ``dt`` the (uniform) time step::
+
+        minimise   Σ_k (x_k − r_k)²
+        subject to |x_{k+1} − x_k| ≤ v_max_j·dt           (k = 0 … N−2)
+                   |x_{k+1} − 2x_k + x_{k−1}| ≤ a_max_j·dt²  (k = 1 … N−2)
+
+    ``q_start`` (J,) optionally fixes the start: ``x_0 = q_start`` with the robot at rest
+    there before ``t_s[0]`` (a virtual ``x_{−1} = q_start``, so also
+    ``|x_1 − q_start| ≤ a_max·dt²``). Every such start is reachable (staying at rest is
+    feasible), so only a malformed ``q_start`` is an error.
+
+    Time grid: ``t_s`` must be uniform to ``UNIFORM_DT_RTOL`` (1e-6 relative; arange or
+    linspace rounding passes); otherwise a :class:`PercussionGymError` asks to resample
+    (:func:`resample_trajectory`) — resampling here would silently change the output grid.
+
+    Method (exact, O(N) per iteration, all joints at once):
+
+    1. *Interior point.* Mehrotra predictor–corrector primal–dual method with the rows
+       scaled to ``−1 ≤ G0 p ≤ 1`` and interleaved by position. Its Newton systems are
+       solved in constraint space, ``(G0 G0ᵀ + W⁻¹) δ = …`` (W = λ/s): ``G0 G0ᵀ`` is
+       banded (bandwidth 4) and constant, so each iteration is one LAPACK banded
+       Cholesky (``dpbtrf``) of the block-diagonal band of all joints. Unlike the primal
+       form ``I + G0ᵀ W G0``, this matrix stays well conditioned as the active rows'
+       weights W → ∞ (W⁻¹ → 0 there; a huge W⁻¹ on an inactive row only decouples it).
+       Typically 15–25 iterations, from a strictly feasible start (the reference shrunk
+       towards its first sample); a reference already within its limits is returned
+       as is (it is its own optimum).
+    2. *Exact finish.* Once complementarity is small the active set is read off
+       (``s < λ``) and the equality-constrained least-squares problem on it is solved
+       directly: ``x = r − Aᵀν``, ``(A Aᵀ) ν = A r − b``, a banded Cholesky of the active
+       rows' submatrix of ``G0 G0ᵀ`` with iterative refinement. Primal–dual active-set
+       (block-pivoting) iterations then drop rows with ν < 0 and add violated rows until
+       the set repeats; the result is accepted only when the KKT conditions of this
+       strictly convex QP hold — every ν ≥ 0 (to 1e-12 of the largest) and every row
+       within its limit to rounding — so it *is* the optimum, to floating-point rounding.
+       Degenerate optima (dependent active rows, e.g. white noise hundreds of times over
+       the limits on a short trajectory) may fail the check; the joint then keeps the
+       interior-point iterate (``QPInfo.exact`` False, with a certified distance bound).
+    3. *Feasibility repair* (proof): if any computed row still exceeds its limit by
+       rounding, the joint's motion is shrunk about a constant trajectory (the start
+       pose, else the mean) by the largest ratio ρ: the constant meets every row with
+       zero and the rows are linear in q, so every ratio becomes (old ratio)/ρ ≤ 1; the
+       move is (1 − 1/ρ)·|q − constant|, rounding-sized. It runs on the returned numbers
+       themselves, so the guarantee holds for the caller's ``np.diff``: every
+       ``|Δq|/(v·dt)`` and ``|Δ²q|/(a·dt²)`` is ≤ 1 (checked before returning; at worst
+       1 + ``QP_FEASIBILITY_RTOL``, else an internal error is raised).
+
+    Measured (one core): 6000 samples × 6 joints of a 3 Hz shake over the limits in
+    ≈ 0.4–0.6 s; see ``scripts/bench_limits.py``.
+
+    Returns ``q`` (N, J) on the same times, or ``(q, info)`` with ``return_info``.
+    """
+    t = _as_times(t_s, min_samples=3)
+    x = _as_joints(q_ref, t.size, "q_ref")
+    n_j = x.shape[1]
+    v = _as_limit(v_max, n_j, "v_max", "rad/s")
+    a = _as_limit(a_max, n_j, "a_max", "rad/s²")
+    dt = _uniform_dt(t)
+    if q_start is not None:
+        qs = _float_array(q_start, "q_start")
+        if qs.shape != (n_j,):
+            raise PercussionGymError(f"q_start must have one angle per joint, shape ({n_j},), got {qs.shape}")
+        bad = np.flatnonzero(~np.isfinite(qs))
+        if bad.size:
+            raise PercussionGymError(f"q_start[{bad[0]}] is {qs[bad[0]]}: joint angles must be finite")
+        prefix = np.stack([qs, qs], axis=1)
+        r = x[1:].T.copy()
+    else:
+        prefix = np.zeros((n_j, 0))
+        r = x.T.copy()
+    c1, c2 = v * dt, a * dt * dt
+    if not (np.all(c2 > 0) and np.all(np.isfinite(c2))):
+        raise PercussionGymError(f"a_max·dt² underflows or overflows for dt = {dt!r} s: rescale the time axis")
+    # offsets about the first reference sample keep the numbers small (the QP is shift-invariant)
+    offset = x[0][:, None]
+    qp = _BandedQP(r - offset, prefix - offset, c1, c2)
+    y, info = qp.solve()
+    out = np.empty_like(x)
+    if q_start is not None:
+        out[0] = q_start
+        out[1:] = (y + offset).T
+    else:
+        out[:] = (y + offset).T
+    # the offset's rounding can tip a row at its limit over by an ulp: repair again in the
+    # caller's units, and count the move in the certificate
+    scale = qp.scale
+    viol = np.empty(n_j)
+    for j in range(n_j):
+        p = np.concatenate([[qs[j], qs[j]], out[1:, j]]) if q_start is not None else out[:, j].copy()
+        centre = float(qs[j]) if q_start is not None else float(np.mean(p))
+        fixed = _shrink_into_limits(p, scale[j], centre)
+        moved = float(np.abs(fixed - p).max())
+        if moved > 0.0:
+            out[:, j] = np.concatenate([[qs[j]], fixed[2:]]) if q_start is not None else fixed
+            info.error_bound_rad[j] += moved * np.sqrt(p.size)
+        viol[j] = np.abs(_g_rows(fixed, scale[j])).max() - 1.0
+    info.max_violation_rel = viol
+    info.dt_s = dt
+    if viol.max() > QP_FEASIBILITY_RTOL:  # pragma: no cover - would be a bug
+        j = int(np.argmax(viol))
+        raise PercussionGymError(f"internal error: joint {j} misses its limits by {viol[j]:.3g} (relative) after the QP")
+    return (out, info) if return_info else out
+
+
+# --------------------------------------------------------------------------- time scaling
+
+
+def time_scale(t_s, q, v_max=MAX_JOINT_SPEED_RAD_S, a_max=DEFAULT_MAX_JOINT_ACCEL_RAD_S2) -> tuple[np.ndarray, np.ndarray]:
+    """Uniform time scaling: ``t' = t_0 + s·(t − t_0)`` with the smallest ``s ≥ 1`` that
+    meets both limits; ``q`` is unchanged (the path is kept, the rhythm slowed by s).
+
+    Exact from the scaling law on the finite differences themselves: every time step is
+    multiplied by ``s``, so every segment speed ``|Δq|/h`` is divided by ``s`` and every
+    three-point acceleration by ``s²``, exactly, on any (also non-uniform) grid. Hence
+    ``s = max(1, max segment speed / v_max, sqrt(max |q̈| / a_max))`` per joint, maximum
+    over joints; segment speeds bound the central velocities of :func:`limit_ratios` too.
+    Returns ``(t_new_s, q)`` (``q`` a copy).
+    """
+    t = _as_times(t_s, min_samples=3)
+    x = _as_joints(q, t.size)
+    v = _as_limit(v_max, x.shape[1], "v_max", "rad/s")
+    a = _as_limit(a_max, x.shape[1], "a_max", "rad/s²")
+    rv = float((_segment_speeds(t, x) / v).max())
+    ra = float((np.abs(_acceleration(t, x)) / a).max())
+    s = max(1.0, rv, float(np.sqrt(ra)))
+    if s > 1.0:
+        s *= 1.0 + 4 * np.finfo(float).eps  # rounding of s·h never tips a ratio over 1
+    return t[0] + s * (t - t[0]), x.copy()
+
+
+# --------------------------------------------------------------------------- metrics
+
+
+def limit_ratios(
+    t_s, q, v_max=MAX_JOINT_SPEED_RAD_S, a_max=DEFAULT_MAX_JOINT_ACCEL_RAD_S2, *, per_joint: bool = False
+):
+    """``(max |q̇| / v_max, max |q̈| / a_max)`` over samples (and joints unless
+    ``per_joint``, which returns two (J,) arrays). ``q̇``: central differences
+    (:func:`numpy.gradient`, non-uniform spacing allowed, one-sided at the ends); ``q̈``:
+    three-point second differences at the interior samples (``Δ²q/dt²`` on a uniform
+    grid). A ratio ≤ 1 means the limit holds. Sampled at f_s, a sine ``A sin(ωt)`` gives
+    ``A ω · sin(ωh)/(ωh) / v_max`` (h = 1/f_s) when a sample falls on a zero crossing.
+    """
+    t = _as_times(t_s, min_samples=3)
+    x = _as_joints(q, t.size)
+    v = _as_limit(v_max, x.shape[1], "v_max", "rad/s")
+    a = _as_limit(a_max, x.shape[1], "a_max", "rad/s²")
+    rv = np.abs(_central_velocity(t, x)).max(axis=0) / v
+    ra = np.abs(_acceleration(t, x)).max(axis=0) / a
+    if per_joint:
+        return rv, ra
+    return float(rv.max()), float(ra.max())
+
+
+def joint_rms_deviation(q, q_ref, *, per_joint: bool = False):
+    """Root-mean-square joint deviation ``sqrt(mean (q − q_ref)²)`` in rad, over all
+    samples and joints (or per joint). Both arrays on the same time grid (see
+    :func:`resample_trajectory` for one that is not)."""
+    x = _as_joints(q, None)
+    ref = _as_joints(q_ref, None, "q_ref")
+    if x.shape != ref.shape:
+        raise PercussionGymError(f"q has shape {x.shape} but q_ref has {ref.shape}: resample onto one time grid first")
+    sq = (x - ref) ** 2
+    if per_joint:
+        return np.sqrt(sq.mean(axis=0))
+    return float(np.sqrt(sq.mean()))
+
+
+def resample_trajectory(t_s, q, t_query_s) -> np.ndarray:
+    """``q`` linearly interpolated at ``t_query_s`` (piecewise-linear motion between
+    waypoints; held at the first/last waypoint outside ``t_s``: the robot waits)."""
+    t = _as_times(t_s, min_samples=1)
+    x = _as_joints(q, t.size)
+    tq = _float_array(t_query_s, "t_query_s")
+    if tq.ndim != 1 or not np.all(np.isfinite(tq)):
+        raise PercussionGymError(f"t_query_s must be a 1-D array of finite times, got shape {tq.shape}")
+    return np.stack([np.interp(tq, t, x[:, j]) for j in range(x.shape[1])], axis=1)
+
+
+@dataclass
+class TimingDistortion:
+    """How far the stroke reversals moved (see :func:`timing_distortion`)."""
+
+    shifts_s: np.ndarray  # (B,) new − reference reversal time per beat, NaN where not found
+    reference_times_s: np.ndarray  # (B,) the reference reversal each beat was attached to
+    mean_abs_s: float  # mean |shift| over the beats found
+    max_abs_s: float  # max |shift| over the beats found
+    n_missing: int  # beats with no matching reversal within max_shift_s
+    joint: int  # the joint whose reversals were used
+
+
+DEFAULT_REVERSAL_THRESHOLD = 0.25  # timing_distortion: hysteresis, × the joint's 95th-percentile speed
+
+
+def _reversals(t: np.ndarray, x: np.ndarray, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+    """Stroke reversals of one joint: sign changes of its central velocity, with
+    hysteresis. The velocity must swing from above ``+θ`` to below ``−θ`` (or back),
+    θ = ``threshold`` × the trajectory's own 95th-percentile |q̇| — so noise and slow
+    drift create no reversal, and a motion of reduced speed (limits!) keeps its own.
+    The reversal time is the velocity zero crossing between the two swings (linear
+    interpolation between samples; with several crossings there, from noise, the
+    midpoint of the first and last). Returns (times, kind: +1 a maximum of the angle,
+    −1 a minimum), sorted."""
+    v = _central_velocity(t, x[:, None])[:, 0]
+    theta = threshold * float(np.percentile(np.abs(v), 95))
+    if theta <= 0.0:
+        return np.zeros(0), np.zeros(0, dtype=int)
+    strong = np.flatnonzero(np.abs(v) > theta)
+    if strong.size < 2:
+        return np.zeros(0), np.zeros(0, dtype=int)
+    sign = np.sign(v[strong])
+    flip = np.flatnonzero(sign[1:] != sign[:-1])  # strong[flip] old swing ends, strong[flip + 1] new one starts
+    start, stop = strong[flip], strong[flip + 1]
+    # zero crossings of v: between samples i and i + 1
+    a, b = v[:-1], v[1:]
+    cross = np.flatnonzero((a > 0) & (b <= 0) | (a < 0) & (b >= 0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        frac = np.where(a[cross] != b[cross], a[cross] / (a[cross] - b[cross]), 0.0)
+    t_cross = t[cross] + frac * (t[cross + 1] - t[cross])
+    first = np.searchsorted(cross, start)  # crossings with index in [start, stop)
+    last = np.searchsorted(cross, stop) - 1
+    times = 0.5 * (t_cross[first] + t_cross[last])
+    kinds = np.where(sign[flip] > 0, 1, -1)
+    return times, kinds
+
+
+def timing_distortion(
+    t_ref,
+    q_ref,
+    t_new,
+    q_new,
+    beat_times=None,
+    *,
+    joint: int | None = None,
+    max_shift_s: float | None = None,
+    threshold: float = DEFAULT_REVERSAL_THRESHOLD,
+) -> TimingDistortion:
+    """How far the beats move between a reference and a new joint trajectory.
+
+    Definition: the seeds hit at the stroke reversals, where the shaking joint turns.
+    ``joint`` (default: the *dominant* joint, the largest standard deviation of the
+    reference's central velocity) is used on both trajectories. A reversal is a sign
+    change of that joint's central velocity with hysteresis: the velocity swings from
+    above +θ to below −θ (or back), θ = ``threshold`` (default 0.25) × the trajectory's
+    own 95th-percentile speed — each trajectory its own, so a motion slowed by the limits
+    keeps its reversals, while noise and slow drift create none. Its time is the
+    velocity zero crossing between the swings (linear interpolation; central
+    differences on each trajectory's own grid, which may be non-uniform: e.g. the kept
+    waypoints of :func:`remove_velocity_violations`). Each beat time (default: every
+    reversal of the reference) is attached to the reference reversal nearest to it; its
+    match in the new trajectory is the reversal *of the same kind* (maximum ↔ maximum)
+    nearest to that reference reversal within ``max_shift_s`` (default: the median
+    interval between reference reversals, half a stroke period, so a beat cannot match
+    the next stroke). Shift = ``t_new − t_ref`` of the matched reversals (positive:
+    late); unmatched beats count in ``n_missing`` and are NaN in ``shifts_s``;
+    ``mean_abs_s``/``max_abs_s`` are over the matched beats.
+    """
+    tr = _as_times(t_ref, "t_ref", min_samples=3)
+    xr = _as_joints(q_ref, tr.size, "q_ref")
+    tn = _as_times(t_new, "t_new", min_samples=3)
+    xn = _as_joints(q_new, tn.size, "q_new")
+    if xr.shape[1] != xn.shape[1]:
+        raise PercussionGymError(f"q_ref has {xr.shape[1]} joints but q_new has {xn.shape[1]}")
+    if not (np.isfinite(threshold) and 0.0 < threshold < 1.0):
+        raise PercussionGymError(f"threshold must be in (0, 1), got {threshold}")
+    if joint is None:
+        joint = int(np.argmax(_central_velocity(tr, xr).std(axis=0)))
+    elif not 0 <= joint < xr.shape[1]:
+        raise PercussionGymError(f"joint {joint} out of range for {xr.shape[1]} joints")
+    ref_t, ref_d = _reversals(tr, xr[:, joint], threshold)
+    if ref_t.size == 0:
+        raise PercussionGymError(f"the reference has no reversal on joint {joint}: nothing to time")
+    new_t, new_d = _reversals(tn, xn[:, joint], threshold)
+    if max_shift_s is None:
+        max_shift_s = float(np.median(np.diff(ref_t))) if ref_t.size > 1 else float(tr[-1] - tr[0])
+    elif not (np.isfinite(max_shift_s) and max_shift_s > 0):
+        raise PercussionGymError(f"max_shift_s must be finite and > 0, got {max_shift_s}")
+    if beat_times is None:
+        idx = np.arange(ref_t.size)
+    else:
+        beats = _float_array(beat_times, "beat_times").reshape(-1)
+        if not np.all(np.isfinite(beats)):
+            raise PercussionGymError("beat_times must be finite times in seconds")
+        idx = np.abs(beats[:, None] - ref_t[None, :]).argmin(axis=1)
+    anchor_t, anchor_d = ref_t[idx], ref_d[idx]
+    shifts = np.full(idx.size, np.nan)
+    for d in (1, -1):
+        cand = new_t[new_d == d]
+        sel = np.flatnonzero(anchor_d == d)
+        if cand.size == 0 or sel.size == 0:
+            continue
+        pos = np.clip(np.searchsorted(cand, anchor_t[sel]), 1, max(cand.size - 1, 1))
+        left = cand[np.maximum(pos - 1, 0)]
+        right = cand[np.minimum(pos, cand.size - 1)]
+        dl, dr = left - anchor_t[sel], right - anchor_t[sel]
+        best = np.where(np.abs(dl) <= np.abs(dr), dl, dr)
+        shifts[sel] = np.where(np.abs(best) <= max_shift_s, best, np.nan)
+    found = np.isfinite(shifts)
+    mean_abs = float(np.abs(shifts[found]).mean()) if found.any() else float("nan")
+    max_abs = float(np.abs(shifts[found]).max()) if found.any() else float("nan")
+    return TimingDistortion(shifts, anchor_t, mean_abs, max_abs, int((~found).sum()), joint)
