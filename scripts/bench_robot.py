@@ -34,10 +34,9 @@ import contextlib
 import io
 import math
 import platform
-import statistics
-import time
 
 import numpy as np
+from scripts_common import median_time, write_section
 
 from percussion_gym.robot.kinematics import (
     _carry_branches,
@@ -48,17 +47,6 @@ from percussion_gym.robot.kinematics import (
 )
 
 N_POSES = 6000
-
-
-def median_time(fn, repeat: int) -> float:
-    """Median wall time of ``fn()`` in seconds (one warm-up call first)."""
-    fn()
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
 
 
 def smooth_joint_path(n: int, seed: int = 0) -> np.ndarray:
@@ -121,14 +109,7 @@ def main() -> None:
     buffer = io.StringIO()
     with contextlib.redirect_stdout(buffer):
         report(args)
-    text = buffer.getvalue()
-    print(text)
-    if args.out:
-        from pathlib import Path
-
-        from scripts_common import replace_section
-
-        replace_section(Path(args.out), "## UR3 IK", text)
+    write_section(args.out, "## UR3 IK", buffer.getvalue())
 
 
 def limits_rows(repeat: int) -> dict[str, float]:

@@ -18,10 +18,9 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # one core, as the figures s
 
 import argparse
 import platform
-import statistics
-import time
 
 import numpy as np
+from scripts_common import median_time, write_section
 from scipy.linalg import cho_factor, cho_solve
 
 from percussion_gym.demo.loading import load_demonstration
@@ -29,17 +28,6 @@ from percussion_gym.trajectory.gp import GPTrajectory
 from percussion_gym.trajectory.kernels import kernel_matrix
 
 N_QUERY = 6000
-
-
-def median_time(fn, repeat: int) -> float:
-    """Median wall time of ``fn()`` in seconds (one warm-up call first)."""
-    fn()
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
 
 
 def direct_prediction(gp: GPTrajectory, t: np.ndarray) -> np.ndarray:
@@ -110,14 +98,7 @@ def main() -> None:
         f"{fit_auto * 1e3:.0f} ms choosing it by held-out error (5 candidates + final fit).",
         "",
     ]
-    text = "\n".join(lines)
-    print(text)
-    if args.out:
-        from pathlib import Path
-
-        from scripts_common import replace_section
-
-        replace_section(Path(args.out), "## GP trajectory", text)
+    write_section(args.out, "## GP trajectory", "\n".join(lines))
 
 
 if __name__ == "__main__":

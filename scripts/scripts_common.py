@@ -2,7 +2,28 @@
 
 from __future__ import annotations
 
+import statistics
+import time
 from pathlib import Path
+from typing import Callable
+
+
+def median_time(fn: Callable[[], object], repeat: int) -> float:
+    """Median wall time of ``fn()`` in seconds over ``repeat`` calls (one warm-up first)."""
+    fn()
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def write_section(out: str | None, heading: str, text: str) -> None:
+    """Print ``text``; with ``out``, also replace its section in that markdown file."""
+    print(text)
+    if out:
+        replace_section(Path(out), heading, text)
 
 
 def replace_section(path: Path, heading: str, text: str) -> None:

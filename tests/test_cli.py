@@ -68,7 +68,12 @@ def test_demo_writes_plot_and_report(tmp_path):
     result = subprocess.run(
         [sys.executable, "-m", "percussion_gym.cli", "demo", "--out", str(out)], capture_output=True, text=True, check=True
     )
-    assert "[2/2]" in result.stdout
-    assert (out / "demonstration.png").read_bytes()[:8] == PNG_MAGIC
+    assert "[4/4]" in result.stdout
+    for png in ("demonstration.png", "fit.png"):
+        assert (out / png).read_bytes()[:8] == PNG_MAGIC
     report = json.loads((out / "report.json").read_text())
     assert report["demonstration"]["n_samples"] == 6001
+    assert report["fit"]["gp"]["position_rmse_m"] <= 0.006
+    assert report["reproduction"]["max_acceleration_ratio"] <= 1 + 1e-6
+    assert report["reproduction"]["tracking_rms_rad"] <= 0.010
+    assert (out / "trajectory.script").read_text().startswith("def ")

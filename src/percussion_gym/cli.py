@@ -244,19 +244,40 @@ def _format_reproduction(r: dict) -> str:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    """The main job on the built-in demo. For now: load, summarise, plot."""
+    """The main job on the built-in demo: inspect, fit (GP vs GMM), reproduce on the
+    UR3 with the MuJoCo tracking check and export. (Audio and the refinement
+    environment join in later issues.)"""
     from percussion_gym.demo.plot import plot_demonstration
+    from percussion_gym.pipeline import ReproductionConfig, reproduce, track_reproduction
+    from percussion_gym.robot.export import write_joint_csv, write_urscript
+    from percussion_gym.trajectory.compare import compare_models
+    from percussion_gym.trajectory.plot import plot_fit
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    print(f"[1/2] loading {args.demo}", flush=True)
+    print(f"[1/4] loading {args.demo}", flush=True)
     (demo,) = _load(args, args.demo)
     summary = demo.summary()
     print(_format_summary(summary))
-    print("[2/2] writing the plot and report", flush=True)
     plot_demonstration(demo, out / "demonstration.png")
-    (out / "report.json").write_text(json.dumps({"demonstration": summary}, indent=2))
-    print(f"wrote {out / 'demonstration.png'} and {out / 'report.json'}")
+    print("[2/4] fitting the GP (and the GMM baseline)", flush=True)
+    comparison = compare_models([demo], truth=_truth_of(demo))
+    comparison.report["name"] = demo.name
+    print(_format_fit(comparison.report))
+    plot_fit(demo, {"GP": comparison.gp, "GMM (K = M, k-means)": comparison.gmms["gmm"]}, out / "fit.png")
+    print("[3/4] reproducing on the UR3 (IK, QP limits, MuJoCo tracking check)", flush=True)
+    reproduction = reproduce(demo, ReproductionConfig(), gp=comparison.gp)
+    track_reproduction(reproduction)
+    print("[4/4] exporting", flush=True)
+    write_joint_csv(out / "trajectory.csv", reproduction.t_ref_s, reproduction.q_ref,
+                    sidecar={"demo": demo.name, "base_transform": reproduction.placement.as_dict()})
+    write_urscript(out / "trajectory.script", reproduction.t_ref_s, reproduction.q_ref)
+    files = {k: str(out / k) for k in ("demonstration.png", "fit.png", "trajectory.csv", "trajectory.json", "trajectory.script")}
+    reproduction.report["files"] = files
+    print(_format_reproduction(reproduction.report))
+    report = {"demonstration": summary, "fit": comparison.report, "reproduction": reproduction.report}
+    (out / "report.json").write_text(json.dumps(report, indent=2))
+    print(f"wrote {out / 'report.json'}")
     return 0
 
 

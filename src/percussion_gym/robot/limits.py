@@ -40,8 +40,9 @@ A grid counts as uniform when its steps agree to ``UNIFORM_DT_RTOL`` (1e-6); the
 step is then used, so the rounding of large times (``t = k/300`` near 20 s carries
 ~1e-12 relative error per step) does not leak into the differences.
 
-Errors are :class:`~percussion_gym.errors.PercussionGymError` with a message naming
-the argument, the sample or joint index and what was expected.
+Bad input raises :class:`~percussion_gym.errors.KinematicsError` (a
+``PercussionGymError`` and a ``ValueError``) with a message naming the argument, the
+sample or joint index and what was expected.
 """
 
 from __future__ import annotations
@@ -53,7 +54,7 @@ import scipy.sparse as sp
 from scipy.linalg import LinAlgError
 from scipy.linalg.lapack import dpbtrf, dpbtrs
 
-from percussion_gym.errors import PercussionGymError
+from percussion_gym.errors import KinematicsError, PercussionGymError
 from percussion_gym.robot.ur3 import (
     DEFAULT_MAX_JOINT_ACCEL_RAD_S2,
     MAX_JOINT_SPEED_RAD_S,
@@ -65,6 +66,7 @@ QP_FEASIBILITY_RTOL = 1e-12  # largest violation of a constraint accepted, relat
 _CROSSOVER_MU_RTOL = 1e-9  # try the exact finish once complementarity fell by this factor
 _IPM_MU_RTOL = 1e-15  # the interior point alone stops at this complementarity (relative)
 _STEP_FRACTION = 0.995  # fraction of the step to the boundary taken
+_MAX_WEIGHT = 1e250  # barrier weights λ/s are capped here (no overflow; far beyond any effect)
 _PRIMAL_GUESS_TOLERANCES = (1e-6, 1e-4)  # last resort: active set = rows within this of their limit
 
 __all__ = [
@@ -88,23 +90,23 @@ def _float_array(value, name: str) -> np.ndarray:
     try:
         return np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
-        raise PercussionGymError(f"{name} must be an array of real numbers: {exc}") from None
+        raise KinematicsError(f"{name} must be an array of real numbers: {exc}") from None
 
 
 def _as_times(t_s, name: str = "t_s", min_samples: int = 2) -> np.ndarray:
     t = _float_array(t_s, name)
     if t.ndim != 1:
-        raise PercussionGymError(f"{name} must be a 1-D array of times in seconds, got shape {t.shape}")
+        raise KinematicsError(f"{name} must be a 1-D array of times in seconds, got shape {t.shape}")
     if t.size < min_samples:
-        raise PercussionGymError(f"{name} needs at least {min_samples} samples, got {t.size}")
+        raise KinematicsError(f"{name} needs at least {min_samples} samples, got {t.size}")
     bad = np.flatnonzero(~np.isfinite(t))
     if bad.size:
-        raise PercussionGymError(f"{name}[{bad[0]}] is {t[bad[0]]}: times must be finite")
+        raise KinematicsError(f"{name}[{bad[0]}] is {t[bad[0]]}: times must be finite")
     steps = np.diff(t)
     bad = np.flatnonzero(steps <= 0)
     if bad.size:
         i = bad[0]
-        raise PercussionGymError(
+        raise KinematicsError(
             f"{name} must be strictly increasing: {name}[{i + 1}] = {t[i + 1]!r} s follows {name}[{i}] = {t[i]!r} s"
         )
     return t
@@ -113,40 +115,40 @@ def _as_times(t_s, name: str = "t_s", min_samples: int = 2) -> np.ndarray:
 def _as_joints(q, n_samples: int | None, name: str = "q", min_samples: int = 1) -> np.ndarray:
     x = _float_array(q, name)
     if x.ndim != 2:
-        raise PercussionGymError(f"{name} must be a 2-D array (samples, joints) in radians, got shape {x.shape}")
+        raise KinematicsError(f"{name} must be a 2-D array (samples, joints) in radians, got shape {x.shape}")
     if n_samples is not None and x.shape[0] != n_samples:
-        raise PercussionGymError(f"{name} has {x.shape[0]} samples but the times have {n_samples}")
+        raise KinematicsError(f"{name} has {x.shape[0]} samples but the times have {n_samples}")
     if x.shape[0] < min_samples or x.shape[1] < 1:
-        raise PercussionGymError(f"{name} needs at least {min_samples} samples and one joint, got shape {x.shape}")
+        raise KinematicsError(f"{name} needs at least {min_samples} samples and one joint, got shape {x.shape}")
     bad = np.argwhere(~np.isfinite(x))
     if bad.size:
         k, j = bad[0]
-        raise PercussionGymError(f"{name}[{k}, {j}] (sample {k}, joint {j}) is {x[k, j]}: joint angles must be finite")
+        raise KinematicsError(f"{name}[{k}, {j}] (sample {k}, joint {j}) is {x[k, j]}: joint angles must be finite")
     return x
 
 
 def _as_limit(value, n_joints: int, name: str, unit: str) -> np.ndarray:
     limit = _float_array(value, name)
     if limit.ndim > 1 or (limit.ndim == 1 and limit.size not in (1, n_joints)):
-        raise PercussionGymError(f"{name} must be a scalar or one value per joint ({n_joints}), got shape {limit.shape} ({unit})")
+        raise KinematicsError(f"{name} must be a scalar or one value per joint ({n_joints}), got shape {limit.shape} ({unit})")
     limit = np.broadcast_to(limit.reshape(-1), (n_joints,)).copy()
     bad = np.flatnonzero(~(np.isfinite(limit) & (limit > 0)))
     if bad.size:
         j = bad[0]
-        raise PercussionGymError(
+        raise KinematicsError(
             f"{name} for joint {j} is {limit[j]} {unit}: limits must be finite and > 0 (no motion is possible otherwise)"
         )
     return limit
 
 
 def _uniform_dt(t: np.ndarray) -> float:
-    """The mean step of a grid uniform to ``UNIFORM_DT_RTOL``, else a PercussionGymError."""
+    """The mean step of a grid uniform to ``UNIFORM_DT_RTOL``, else a KinematicsError."""
     steps = np.diff(t)
     dt = (t[-1] - t[0]) / (t.size - 1)
     spread = np.abs(steps - dt).max() / dt
     if spread > UNIFORM_DT_RTOL:
         k = int(np.argmax(np.abs(steps - dt)))
-        raise PercussionGymError(
+        raise KinematicsError(
             f"t_s must be uniformly spaced for enforce_limits_qp: step {k} is {steps[k]!r} s, mean step {dt!r} s "
             f"(relative spread {spread:.2g} > {UNIFORM_DT_RTOL:g}); resample first, e.g. with resample_trajectory"
         )
@@ -213,13 +215,13 @@ def moving_average(q, window: int) -> np.ndarray:
     """
     x = _as_joints(q, None)
     if isinstance(window, bool) or not isinstance(window, (int, np.integer)):
-        raise PercussionGymError(f"window must be an odd number of samples (int), got {window!r}")
+        raise KinematicsError(f"window must be an odd number of samples (int), got {window!r}")
     window = int(window)
     if window < 1 or window % 2 == 0:
-        raise PercussionGymError(f"window must be an odd number of samples ≥ 1, got {window}")
+        raise KinematicsError(f"window must be an odd number of samples ≥ 1, got {window}")
     n = x.shape[0]
     if window > n:
-        raise PercussionGymError(f"window of {window} samples is longer than the trajectory ({n} samples)")
+        raise KinematicsError(f"window of {window} samples is longer than the trajectory ({n} samples)")
     if window == 1:
         return x.copy()
     k = np.arange(n)
@@ -302,9 +304,10 @@ class QPInfo:
 
     ``exact[j]``: the returned joint trajectory is the QP optimum, verified by the KKT
     conditions on its active set (to rounding); otherwise it is the interior-point
-    iterate, within ``error_bound_rad[j]`` of the optimum in the 2-norm over samples
-    (certified: for this 1-strongly convex problem and a feasible q,
-    ‖q − q*‖² ≤ 2·(primal − dual objective) = ‖r_d‖² + 2 λᵀs). ``n_active``: rows at a
+    iterate (degenerate optima), within ``error_bound_rad[j]`` of the optimum in the
+    2-norm over samples (certified: for this 1-strongly convex problem and a feasible q,
+    ‖q − q*‖² ≤ 2·(primal − dual objective) = ‖r_d‖² + 2 λᵀs; the bound is loose — on
+    fuzzed degenerate cases the iterate was within 5e-8 rad of SLSQP's optimum). ``n_active``: rows at a
     limit; ``max_violation_rel``: the largest ratio − 1 over all rows of the returned
     trajectory (≤ 0: every limit met); ``iterations``: interior-point iterations.
     """
@@ -368,7 +371,10 @@ def _shrink_into_limits(p: np.ndarray, scale: np.ndarray, centre: float) -> np.n
         if ratio <= 1.0:
             return p
         # only rows that can end within their own rounding of the limit need a margin
-        margin = float(noise[ratios / ratio + noise >= 1.0].max()) * boost
+        if not np.isfinite(ratio):
+            break
+        near = ratios / ratio + noise >= 1.0
+        margin = float(noise[near].max() if near.any() else noise.max()) * boost
         p = centre + (p - centre) * ((1.0 / ratio) * (1.0 - margin))
         boost *= 2.0
     return np.full_like(p, centre)  # pragma: no cover - the constant meets every limit
@@ -565,7 +571,23 @@ class _BandedQP:
         insensitive to diagonal scaling)."""
         ab = self.ggt.copy()
         ab[0] += w_inv.ravel()
-        return _band_cholesky(ab)
+        try:
+            return _band_cholesky(ab)
+        except LinAlgError:
+            pass
+        # Degenerate optimum (dependent active rows: G_A G_Aᵀ singular while W⁻¹ → 0 on
+        # them): a small dual regularisation W⁻¹ + δ, per joint block, keeps the step
+        # defined; it only damps the multiplier change along the dependent directions.
+        diag = ab[0].reshape(self.J, self.mm)
+        ridge = 1e-13 * diag.max(axis=1, keepdims=True)
+        for _ in range(6):
+            trial = ab.copy()
+            trial[0] = (diag + ridge).ravel()
+            try:
+                return _band_cholesky(trial)
+            except LinAlgError:
+                ridge *= 100.0
+        return _band_cholesky(trial)  # raises: handled by the caller
 
     def direction(self, factor, r_d, w_p, w_m, w_inv, r_pp, rho, e):
         """Newton step of the primal–dual system with independent slacks.
@@ -605,7 +627,8 @@ class _BandedQP:
         mu0 = (np.sum(s_p * lam_p, axis=1) + np.sum(s_m * lam_m, axis=1)) / m
         stopped = np.zeros(J, dtype=bool)  # interior point converged (or stalled) without a verified finish
         last_try = np.full(J, np.inf)
-        mu_hist = np.full((J, 3), np.inf)  # μ of the last three iterations
+        mu_hist = np.full((J, 10), np.inf)  # progress measure of the last ten iterations
+        r_scale = 1.0 + np.abs(r).max(axis=1)
         it = 0
 
         def try_finish(joints, max_iter=8, primal_guesses=()):
@@ -631,18 +654,25 @@ class _BandedQP:
                 last_try[idx] = mu[idx]
                 try_finish(idx)
                 active &= ~done
-            stall = (mu <= _CROSSOVER_MU_RTOL * mu0) & (mu > 0.5 * mu_hist[:, 0])
-            mu_hist = np.concatenate([mu_hist[:, 1:], mu[:, None]], axis=1)
-            conv = active & ((mu <= _IPM_MU_RTOL * mu0) | stall)
-            stopped |= conv
-            active &= ~conv
-            if not active.any():
-                break
             g = self.g(self.full(y))
             r_d = (y - r) + self.gt(lam_p - lam_m)
             r_pp = g + s_p - 1.0
             rho = s_p + s_m - 2.0
-            w_p, w_m = lam_p / s_p, lam_m / s_m
+            # progress measure: complementarity and both residuals, relative
+            phi = mu / mu0 + np.abs(r_d).max(axis=1) / r_scale + np.abs(r_pp).max(axis=1) + np.abs(rho).max(axis=1)
+            # stalled: no halving in three iterations once small, or (late) no tenfold drop in ten
+            stall = (phi <= _CROSSOVER_MU_RTOL) & (phi > 0.5 * mu_hist[:, -3])
+            if it > 40:
+                stall |= phi > 0.1 * mu_hist[:, 0]
+            mu_hist = np.concatenate([mu_hist[:, 1:], phi[:, None]], axis=1)
+            conv = active & ((phi <= _IPM_MU_RTOL) | stall)
+            stopped |= conv
+            active &= ~conv
+            if not active.any():
+                break
+            with np.errstate(over="ignore"):
+                w_p, w_m = lam_p / s_p, lam_m / s_m
+            w_p, w_m = np.minimum(w_p, _MAX_WEIGHT), np.minimum(w_m, _MAX_WEIGHT)
             w_inv = 1.0 / (w_p + w_m)
             try:
                 factor = self.newton_factor(w_inv)
@@ -664,9 +694,16 @@ class _BandedQP:
             alpha = np.minimum(1.0, _STEP_FRACTION * np.minimum(self._max_step(s_p, ds_p, s_m, ds_m), self._max_step(lam_p, dl_p, lam_m, dl_m)))
             alpha[~active] = 0.0
             a = alpha[:, None]
-            y = y + a * dy
-            s_p, s_m = s_p + a * ds_p, s_m + a * ds_m
-            lam_p, lam_m = lam_p + a * dl_p, lam_m + a * dl_m
+            new = (y + a * dy, s_p + a * ds_p, s_m + a * ds_m, lam_p + a * dl_p, lam_m + a * dl_m)
+            # a joint whose step broke down numerically (degenerate limits, overflow) keeps
+            # its last iterate and stops
+            broken = ~np.all([np.all(np.isfinite(z), axis=1) for z in new], axis=0)
+            broken |= ~np.all([np.all(z > 0, axis=1) for z in new[1:]], axis=0)
+            if broken.any():
+                for z_new, z_old in zip(new, (y, s_p, s_m, lam_p, lam_m)):
+                    z_new[broken] = z_old[broken]
+                stopped |= broken & active
+            y, s_p, s_m, lam_p, lam_m = new
         else:
             notes.append(f"interior point stopped after {QP_MAX_ITERATIONS} iterations")
         left = np.flatnonzero(~done)
@@ -728,7 +765,7 @@ def enforce_limits_qp(
     feasible), so only a malformed ``q_start`` is an error.
 
     Time grid: ``t_s`` must be uniform to ``UNIFORM_DT_RTOL`` (1e-6 relative; arange or
-    linspace rounding passes); otherwise a :class:`PercussionGymError` asks to resample
+    linspace rounding passes); otherwise a :class:`KinematicsError` asks to resample
     (:func:`resample_trajectory`) — resampling here would silently change the output grid.
 
     Method (exact, O(N) per iteration, all joints at once):
@@ -777,10 +814,10 @@ def enforce_limits_qp(
     if q_start is not None:
         qs = _float_array(q_start, "q_start")
         if qs.shape != (n_j,):
-            raise PercussionGymError(f"q_start must have one angle per joint, shape ({n_j},), got {qs.shape}")
+            raise KinematicsError(f"q_start must have one angle per joint, shape ({n_j},), got {qs.shape}")
         bad = np.flatnonzero(~np.isfinite(qs))
         if bad.size:
-            raise PercussionGymError(f"q_start[{bad[0]}] is {qs[bad[0]]}: joint angles must be finite")
+            raise KinematicsError(f"q_start[{bad[0]}] is {qs[bad[0]]}: joint angles must be finite")
         prefix = np.stack([qs, qs], axis=1)
         r = x[1:].T.copy()
     else:
@@ -788,7 +825,7 @@ def enforce_limits_qp(
         r = x.T.copy()
     c1, c2 = v * dt, a * dt * dt
     if not (np.all(c2 > 0) and np.all(np.isfinite(c2))):
-        raise PercussionGymError(f"a_max·dt² underflows or overflows for dt = {dt!r} s: rescale the time axis")
+        raise KinematicsError(f"a_max·dt² underflows or overflows for dt = {dt!r} s: rescale the time axis")
     # offsets about the first reference sample keep the numbers small (the QP is shift-invariant)
     offset = x[0][:, None]
     qp = _BandedQP(r - offset, prefix - offset, c1, c2)
@@ -854,9 +891,11 @@ def limit_ratios(
 ):
     """``(max |q̇| / v_max, max |q̈| / a_max)`` over samples (and joints unless
     ``per_joint``, which returns two (J,) arrays). ``q̇``: central differences
-    (:func:`numpy.gradient`, non-uniform spacing allowed, one-sided at the ends); ``q̈``:
-    three-point second differences at the interior samples (``Δ²q/dt²`` on a uniform
-    grid). A ratio ≤ 1 means the limit holds. Sampled at f_s, a sine ``A sin(ωt)`` gives
+    (``(q_{k+1} − q_{k−1})/2dt`` on a uniform grid, :func:`numpy.gradient` otherwise;
+    one-sided at the ends); ``q̈``: three-point second differences at the interior
+    samples (``Δ²q/dt²`` on a uniform grid) — see the module notes. A ratio ≤ 1 means
+    the limit holds; for the QP's output both are ≤ 1 (central velocities average two
+    bounded steps). Sampled at f_s, a sine ``A sin(ωt)`` gives
     ``A ω · sin(ωh)/(ωh) / v_max`` (h = 1/f_s) when a sample falls on a zero crossing.
     """
     t = _as_times(t_s, min_samples=3)
@@ -877,7 +916,7 @@ def joint_rms_deviation(q, q_ref, *, per_joint: bool = False):
     x = _as_joints(q, None)
     ref = _as_joints(q_ref, None, "q_ref")
     if x.shape != ref.shape:
-        raise PercussionGymError(f"q has shape {x.shape} but q_ref has {ref.shape}: resample onto one time grid first")
+        raise KinematicsError(f"q has shape {x.shape} but q_ref has {ref.shape}: resample onto one time grid first")
     sq = (x - ref) ** 2
     if per_joint:
         return np.sqrt(sq.mean(axis=0))
@@ -891,7 +930,7 @@ def resample_trajectory(t_s, q, t_query_s) -> np.ndarray:
     x = _as_joints(q, t.size)
     tq = _float_array(t_query_s, "t_query_s")
     if tq.ndim != 1 or not np.all(np.isfinite(tq)):
-        raise PercussionGymError(f"t_query_s must be a 1-D array of finite times, got shape {tq.shape}")
+        raise KinematicsError(f"t_query_s must be a 1-D array of finite times, got shape {tq.shape}")
     return np.stack([np.interp(tq, t, x[:, j]) for j in range(x.shape[1])], axis=1)
 
 
@@ -978,27 +1017,27 @@ def timing_distortion(
     tn = _as_times(t_new, "t_new", min_samples=3)
     xn = _as_joints(q_new, tn.size, "q_new")
     if xr.shape[1] != xn.shape[1]:
-        raise PercussionGymError(f"q_ref has {xr.shape[1]} joints but q_new has {xn.shape[1]}")
+        raise KinematicsError(f"q_ref has {xr.shape[1]} joints but q_new has {xn.shape[1]}")
     if not (np.isfinite(threshold) and 0.0 < threshold < 1.0):
-        raise PercussionGymError(f"threshold must be in (0, 1), got {threshold}")
+        raise KinematicsError(f"threshold must be in (0, 1), got {threshold}")
     if joint is None:
         joint = int(np.argmax(_central_velocity(tr, xr).std(axis=0)))
     elif not 0 <= joint < xr.shape[1]:
-        raise PercussionGymError(f"joint {joint} out of range for {xr.shape[1]} joints")
+        raise KinematicsError(f"joint {joint} out of range for {xr.shape[1]} joints")
     ref_t, ref_d = _reversals(tr, xr[:, joint], threshold)
     if ref_t.size == 0:
-        raise PercussionGymError(f"the reference has no reversal on joint {joint}: nothing to time")
+        raise KinematicsError(f"the reference has no reversal on joint {joint}: nothing to time")
     new_t, new_d = _reversals(tn, xn[:, joint], threshold)
     if max_shift_s is None:
         max_shift_s = float(np.median(np.diff(ref_t))) if ref_t.size > 1 else float(tr[-1] - tr[0])
     elif not (np.isfinite(max_shift_s) and max_shift_s > 0):
-        raise PercussionGymError(f"max_shift_s must be finite and > 0, got {max_shift_s}")
+        raise KinematicsError(f"max_shift_s must be finite and > 0, got {max_shift_s}")
     if beat_times is None:
         idx = np.arange(ref_t.size)
     else:
         beats = _float_array(beat_times, "beat_times").reshape(-1)
         if not np.all(np.isfinite(beats)):
-            raise PercussionGymError("beat_times must be finite times in seconds")
+            raise KinematicsError("beat_times must be finite times in seconds")
         idx = np.abs(beats[:, None] - ref_t[None, :]).argmin(axis=1)
     anchor_t, anchor_d = ref_t[idx], ref_d[idx]
     shifts = np.full(idx.size, np.nan)
