@@ -48,7 +48,7 @@ def test_every_limit_method_gives_a_reference_within_limits(short_demo, method):
     result = reproduce(short_demo, ReproductionConfig(limits=method))
     v_ratio, a_ratio = limit_ratios(result.t_ref_s, result.q_ref, ur3.MAX_JOINT_SPEED_RAD_S, ur3.PLAYING_ACCEL_LIMIT_RAD_S2)
     report = result.report
-    assert report["reachable_fraction"] == 1.0
+    assert report["reachable_fraction"] == 1.0 and report["reach_margin"]["overall"] > 0
     assert v_ratio <= 1 + 1e-6 and report["max_velocity_ratio"] == pytest.approx(v_ratio)
     if method != "paper":  # the paper's removal bounds speed only
         assert a_ratio <= 1 + 1e-6

@@ -228,7 +228,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 def _format_reproduction(r: dict) -> str:
     lines = [
-        f"{r['demo']}: limits {r['limits']}, reachable {100 * r['reachable_fraction']:.1f} %",
+        f"{r['demo']}: limits {r['limits']}, reachable {100 * r['reachable_fraction']:.1f} %, reach margin "
+        f"{r['reach_margin']['overall']:.2f} (wrist |sin q5| {r['reach_margin']['wrist']:.2f}, elbow |sin q3| "
+        f"{r['reach_margin']['elbow']:.2f}, {100 * r['reach_margin']['reach_m']:.0f} cm from the reach limit)",
         f"  max |q̇|/limit {r['max_velocity_ratio']:.3f}, max |q̈|/limit {r['max_acceleration_ratio']:.3f}",
         f"  deviation from the IK solution: joints {r['joint_rms_deviation_rad']:.4f} rad RMS, instrument "
         f"{1e3 * r['instrument_rms_deviation_m']:.1f} mm / {r['instrument_rms_deviation_rad']:.4f} rad RMS",

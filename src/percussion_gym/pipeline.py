@@ -24,7 +24,7 @@ from scipy.spatial.transform import Rotation
 from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.errors import PercussionGymError, UnreachablePoseError
 from percussion_gym.robot import limits, ur3
-from percussion_gym.robot.kinematics import IKResult, fk, solve_trajectory
+from percussion_gym.robot.kinematics import IKResult, fk, reach_margin, solve_trajectory
 from percussion_gym.robot.retarget import Placement, auto_place, flange_targets
 from percussion_gym.trajectory.gp import GPTrajectory
 
@@ -122,9 +122,8 @@ def reproduce(demo: Demonstration, config: ReproductionConfig | None = None, *, 
     t = demo.t.copy()
     position, rotation = gp.predict(t)
     placement = config.placement or Placement()
-    margin_report = {}
     if config.auto_place:
-        placement, margin_report = auto_place(position, rotation, tool=placement.tool, scale=placement.scale)
+        placement, _ = auto_place(position, rotation, tool=placement.tool, scale=placement.scale)
     targets = flange_targets(position, rotation, placement)
     ik = solve_trajectory(targets)
     dropped = _unreachable_ranges(t, ik.reachable)
@@ -152,7 +151,7 @@ def reproduce(demo: Demonstration, config: ReproductionConfig | None = None, *, 
         "reachable_fraction": float(keep.mean()),
         "unreachable_ranges_s": dropped,
         "placement": placement.as_dict(),
-        "reach_margin": margin_report,
+        "reach_margin": reach_margin(ik.q[keep]),
         "branch_switches": int(np.size(ik.branch_switches)),
         "max_velocity_ratio": float(v_ratio),
         "max_acceleration_ratio": float(a_ratio),
