@@ -26,7 +26,8 @@ def wheel(tmp_path_factory):
 
 def test_wheel_contains_assets_and_entry_point(wheel):
     names = zipfile.ZipFile(wheel).namelist()
-    assert "percussion_gym/assets/ur3_mjcf/README.md" in names
+    for asset in ("README.md", "ur3.xml", "scene.xml"):
+        assert f"percussion_gym/assets/ur3_mjcf/{asset}" in names
     assert "percussion_gym/demo/demonstration.py" in names
     entry_points = next(n for n in names if n.endswith("entry_points.txt"))
     assert "percussion-gym = percussion_gym.cli:main" in zipfile.ZipFile(wheel).read(entry_points).decode()

@@ -1,0 +1,1 @@
+"""Shaker sound from simulated impacts, audio features and a normalised similarity."""
