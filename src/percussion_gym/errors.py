@@ -31,3 +31,7 @@ class UnreachablePoseError(PercussionGymError, ValueError):
 
 class KinematicsError(PercussionGymError, ValueError):
     """Bad input to the kinematics (shape, NaN, not a rigid transform, bad limits)."""
+
+
+class AudioError(PercussionGymError, ValueError):
+    """Invalid audio parameters or input."""
