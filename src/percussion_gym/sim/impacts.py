@@ -264,3 +264,41 @@ def extract_impacts(
 
     order = np.argsort(time, kind="stable")
     return ImpactEvents(time[order], impulse[order], normal_speed[order], surface[order], seed_e[order].astype(int))
+
+
+def basket_geometry(model) -> BasketGeometry:
+    """The :class:`BasketGeometry` of a composed scene (see ``sim.scene``)."""
+    from percussion_gym.sim.scene import scene_info
+
+    info = scene_info(model)
+    return BasketGeometry(
+        bottom_z_m=info.floor_z_m,
+        top_z_m=info.ceiling_z_m,
+        radius_bottom_m=info.inner_radius_bottom_m,
+        radius_top_m=info.inner_radius_top_m,
+        seed_radius_m=info.seed_radius_m,
+    )
+
+
+def impacts_of_window(model, record, **options) -> ImpactEvents:
+    """Impacts in one simulated window (a ``runner.WindowRecord``) of ``model``.
+    Seed masses and the basket geometry come from the model; the record's basket
+    velocities are world-frame sensor readings. ``options`` pass to
+    :func:`extract_impacts` (thresholds, merge window)."""
+    from percussion_gym.sim.scene import scene_info
+
+    info = scene_info(model)
+    return extract_impacts(
+        record.t_s,
+        record.seed_pos_m,
+        record.seed_vel_m_s,
+        record.basket_pos_m,
+        record.basket_quat_wxyz,
+        record.basket_linvel_m_s,
+        record.basket_angvel_rad_s,
+        dt_s=record.dt_s,
+        seed_mass_kg=model.body_mass[info.seed_body],
+        geometry=basket_geometry(model),
+        gravity_m_s2=tuple(model.opt.gravity),
+        **options,
+    )
