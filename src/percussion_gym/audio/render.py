@@ -1,0 +1,93 @@
+"""Sound of a motion: simulate the caxixi along it, extract the impacts, synthesise.
+
+* target: the human's motion carried by a free-flying caxixi (no robot). The motion
+  is the demonstration through a GP with inducing points every 1/30 s: it fills the
+  occlusion gaps and removes the mocap noise (whose 1 mm at 300 Hz would shake the
+  seeds with hundreds of m/s²) while staying within ~1 mm of the true motion
+  (docs/results/table1.md, inducing spacing).
+* robot: the UR3 holding the caxixi plays a joint reference (the reproduction).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from percussion_gym.audio.synthesis import ShakerSoundParams, synthesize
+from percussion_gym.demo.demonstration import Demonstration
+from percussion_gym.sim.events import ImpactEvents
+from percussion_gym.sim.impacts import impacts_of_window
+from percussion_gym.sim.runner import ShakerSim
+from percussion_gym.sim.scene import DEFAULT_N_SEEDS, robot_scene, target_scene
+
+TARGET_INDUCING_DT_S = 1.0 / 30.0
+
+
+@dataclass(frozen=True)
+class Render:
+    """One simulated performance: its impacts, its audio (float32, 44.1 kHz) and
+    the simulation's health."""
+
+    events: ImpactEvents
+    audio: np.ndarray
+    duration_s: float
+    realtime_factor: float
+    unstable: bool
+    n_escaped_seeds: int
+
+    @property
+    def events_per_s(self) -> float:
+        return len(self.events) / self.duration_s
+
+
+def target_poses(demo: Demonstration) -> tuple[np.ndarray, np.ndarray]:
+    """(t_s, poses (N, 7) as [x y z qw qx qy qz]) of the demonstration's instrument,
+    smoothed and gap-filled by a dense GP; the shoulder frame is the world frame."""
+    from percussion_gym.trajectory.gp import GPTrajectory
+
+    gp = GPTrajectory(TARGET_INDUCING_DT_S).fit(demo)
+    position, rotation = gp.predict(demo.t)
+    quat_xyzw = rotation.as_quat()
+    return demo.t.copy(), np.column_stack([position, quat_xyzw[:, 3], quat_xyzw[:, :3]])
+
+
+def _finish(model, record, duration_s: float, sound: ShakerSoundParams | None, rng: np.random.Generator) -> Render:
+    events = impacts_of_window(model, record)
+    audio = synthesize(events, duration_s, sound, rng)
+    return Render(events, audio, duration_s, record.realtime_factor, bool(record.unstable), int(record.n_escaped_seeds))
+
+
+def render_target(
+    demo: Demonstration,
+    rng: np.random.Generator,
+    *,
+    n_seeds: int = DEFAULT_N_SEEDS,
+    sound: ShakerSoundParams | None = None,
+    model=None,
+) -> Render:
+    """The target sound: the caxixi carried along the human's motion."""
+    t, poses = target_poses(demo)
+    model = model or target_scene(n_seeds=n_seeds)
+    sim = ShakerSim(model)
+    sim.reset(rng, start_pose=poses[0])
+    record = sim.run_window(t, poses=poses)
+    return _finish(model, record, float(t[-1]), sound, rng)
+
+
+def render_robot(
+    t_s: np.ndarray,
+    q_ref: np.ndarray,
+    rng: np.random.Generator,
+    *,
+    n_seeds: int = DEFAULT_N_SEEDS,
+    sound: ShakerSoundParams | None = None,
+    model=None,
+) -> Render:
+    """The robot's sound: the UR3 with the caxixi playing ``q_ref(t_s)``."""
+    t = np.asarray(t_s, dtype=np.float64) - float(t_s[0])
+    model = model or robot_scene(n_seeds=n_seeds)
+    sim = ShakerSim(model)
+    sim.reset(rng, start_q=q_ref[0])
+    record = sim.run_window(t, q_ref=q_ref)
+    return _finish(model, record, float(t[-1]), sound, rng)

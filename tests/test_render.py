@@ -1,0 +1,33 @@
+"""From motion to sound: the target render of a built-in, end to end."""
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+
+from percussion_gym.audio.features import compute_features  # noqa: E402
+from percussion_gym.audio.render import render_target  # noqa: E402
+from percussion_gym.audio.similarity import raw_terms  # noqa: E402
+from percussion_gym.demo.loading import load_demonstration  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def demo():
+    return load_demonstration("builtin:samba").slice_time(1.0, 4.0)
+
+
+def test_target_render_is_deterministic_and_stable(demo):
+    a = render_target(demo, np.random.default_rng(0))
+    b = render_target(demo, np.random.default_rng(0))
+    assert np.array_equal(a.audio, b.audio)
+    assert a.audio.dtype == np.float32 and a.audio.size == pytest.approx(44100 * demo.duration_s, abs=2)
+    assert not a.unstable and a.n_escaped_seeds == 0
+    assert a.events_per_s > 50 and np.abs(a.audio).max() > 0
+
+
+def test_two_seed_states_sound_alike(demo):
+    # the ceiling of the similarity: the same motion with other seed states
+    a = compute_features(render_target(demo, np.random.default_rng(0)).audio, 44100)
+    b = compute_features(render_target(demo, np.random.default_rng(1)).audio, 44100)
+    terms = raw_terms(a, b)
+    assert terms["rhythm"] > 0.6 and terms["tempo"] > 0.8 and terms["loudness"] > 0.8
