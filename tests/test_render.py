@@ -1,5 +1,7 @@
 """From motion to sound: the target render of a built-in, end to end."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -31,3 +33,16 @@ def test_two_seed_states_sound_alike(demo):
     b = compute_features(render_target(demo, np.random.default_rng(1)).audio, 44100)
     terms = raw_terms(a, b)
     assert terms["rhythm"] > 0.6 and terms["tempo"] > 0.8 and terms["loudness"] > 0.8
+
+
+def test_listen_command(tmp_path, capsys):
+    from percussion_gym.cli import main
+
+    assert main(["listen", "builtin:eighths", "--out", str(tmp_path), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert set(report["terms"]) == {"rhythm", "tempo", "timbre", "loudness"}
+    assert 0.0 <= report["similarity"] <= 1.0 and report["ceiling_similarity"] == pytest.approx(1.0)
+    assert report["events_per_s"]["target"] > 0 and report["events_per_s"]["robot"] > 0
+    assert report["realtime_factor"] > 1.0 and not report["sim_unstable"]
+    for name in ("target.wav", "robot.wav", "comparison.png"):
+        assert (tmp_path / name).stat().st_size > 1000

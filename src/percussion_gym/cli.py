@@ -5,6 +5,7 @@
     percussion-gym inspect --list             the built-in performances
     percussion-gym fit DEMO [DEMO ...] [--plot PNG] [--json]   GP vs GMM (Table 1)
     percussion-gym reproduce DEMO --out DIR [--limits qp|paper|timescale] [--json]
+    percussion-gym listen DEMO --out DIR [--json]   target vs robot sound, similarity
 
 DEMO is a recording (NPZ, CSV, Vicon CSV, C3D, ROS bag) or ``builtin:NAME[/SEED]``.
 """
@@ -245,6 +246,65 @@ def _format_reproduction(r: dict) -> str:
     return "\n".join(lines)
 
 
+def cmd_listen(args: argparse.Namespace) -> int:
+    """Render the target (human motion) and the robot's baseline, compare them."""
+    import time
+
+    import numpy as np
+
+    from percussion_gym.audio.compare_plot import plot_comparison
+    from percussion_gym.audio.features import compute_features
+    from percussion_gym.audio.render import render_robot, render_target
+    from percussion_gym.audio.similarity import fit_normaliser, raw_terms, similarity
+    from percussion_gym.audio.synthesis import RATE, write_wav
+    from percussion_gym.pipeline import reproduce
+
+    (demo,) = _load(args, args.demo)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    say = (lambda text: None) if args.json else (lambda text: print(text, flush=True))
+    say(f"[1/3] target: the caxixi along {demo.name} (two seed states for the ceiling)")
+    target = render_target(demo, np.random.default_rng(args.seed), n_seeds=args.n_seeds)
+    second = render_target(demo, np.random.default_rng(args.seed + 1), n_seeds=args.n_seeds)
+    say("[2/3] robot: the baseline reproduction on the UR3")
+    reproduction = reproduce(demo)
+    robot = render_robot(reproduction.t_ref_s, reproduction.q_ref, np.random.default_rng(args.seed), n_seeds=args.n_seeds)
+    say("[3/3] features and similarity")
+    features = {name: compute_features(r.audio, RATE) for name, r in (("target", target), ("second", second), ("robot", robot))}
+    silence = compute_features(np.zeros_like(target.audio), RATE)
+    normaliser = fit_normaliser(features["target"], features["second"], [silence])
+    total, terms = similarity(features["target"], features["robot"], normaliser)
+    ceiling, _ = similarity(features["target"], features["second"], normaliser)
+    write_wav(out / "target.wav", target.audio, RATE)
+    write_wav(out / "robot.wav", robot.audio, RATE)
+    plot_comparison({"target (human motion)": (target.audio, features["target"]), "robot": (robot.audio, features["robot"])},
+                    out / "comparison.png")
+    simulated_s = target.duration_s + second.duration_s + robot.duration_s
+    report = {
+        "demo": demo.name,
+        "similarity": total,
+        "terms": terms,
+        "raw_terms": raw_terms(features["target"], features["robot"]),
+        "ceiling_similarity": ceiling,
+        "events_per_s": {"target": target.events_per_s, "robot": robot.events_per_s},
+        "realtime_factor": simulated_s / (time.perf_counter() - start),
+        "sim_realtime_factor": {"target": target.realtime_factor, "robot": robot.realtime_factor},
+        "sim_unstable": target.unstable or second.unstable or robot.unstable,
+        "files": {name: str(out / name) for name in ("target.wav", "robot.wav", "comparison.png")},
+    }
+    (out / "listen.json").write_text(json.dumps(report, indent=2))
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        print(f"{demo.name}: similarity of the robot to the target {total:.3f} (target vs a second render: {ceiling:.3f})")
+        print("  terms: " + ", ".join(f"{k} {v:.3f}" for k, v in terms.items()))
+        print(f"  impacts per s: target {target.events_per_s:.0f}, robot {robot.events_per_s:.0f}; "
+              f"{report['realtime_factor']:.1f}x real time overall")
+        print("  files: " + ", ".join(report["files"].values()))
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     """The main job on the built-in demo: inspect, fit (GP vs GMM), reproduce on the
     UR3 with the MuJoCo tracking check and export. (Audio and the refinement
@@ -325,6 +385,15 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--json", action="store_true", help="print the report as JSON")
     _add_demo_arguments(rep)
     rep.set_defaults(func=cmd_reproduce)
+
+    listen = sub.add_parser("listen", help="render target and robot sound and compare them")
+    listen.add_argument("demo", metavar="DEMO", help="a recording path or builtin:NAME[/SEED]")
+    listen.add_argument("--out", required=True, help="output folder")
+    listen.add_argument("--n-seeds", type=int, default=10, help="simulated seeds (default 10)")
+    listen.add_argument("--seed", type=int, default=0, help="random seed of the seeds' initial state")
+    listen.add_argument("--json", action="store_true", help="print the report as JSON")
+    _add_demo_arguments(listen)
+    listen.set_defaults(func=cmd_listen)
 
     demo = sub.add_parser("demo", help="run the main job on a built-in demonstration")
     demo.add_argument("--demo", default=DEFAULT_DEMO, help=f"demonstration to use (default {DEFAULT_DEMO})")
