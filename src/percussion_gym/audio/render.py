@@ -22,6 +22,7 @@ from percussion_gym.sim.runner import ShakerSim
 from percussion_gym.sim.scene import DEFAULT_N_SEEDS, robot_scene, target_scene
 
 TARGET_INDUCING_DT_S = 1.0 / 30.0
+TARGET_POSE_RATE_HZ = 2000.0  # the physics rate (0.5 ms)
 
 
 @dataclass(frozen=True)
@@ -41,15 +42,18 @@ class Render:
         return len(self.events) / self.duration_s
 
 
-def target_poses(demo: Demonstration) -> tuple[np.ndarray, np.ndarray]:
+def target_poses(demo: Demonstration, rate_hz: float = TARGET_POSE_RATE_HZ) -> tuple[np.ndarray, np.ndarray]:
     """(t_s, poses (N, 7) as [x y z qw qx qy qz]) of the demonstration's instrument,
-    smoothed and gap-filled by a dense GP; the shoulder frame is the world frame."""
+    smoothed and gap-filled by a dense GP and sampled at ``rate_hz``; the shoulder
+    frame is the world frame. The weld follows the mocap's piecewise-linear path, so
+    a coarse grid (the recording's 300 Hz) would kick the basket at every corner."""
     from percussion_gym.trajectory.gp import GPTrajectory
 
     gp = GPTrajectory(TARGET_INDUCING_DT_S).fit(demo)
-    position, rotation = gp.predict(demo.t)
+    t = np.arange(int(np.floor(demo.duration_s * rate_hz)) + 1) / rate_hz
+    position, rotation = gp.predict(t)
     quat_xyzw = rotation.as_quat()
-    return demo.t.copy(), np.column_stack([position, quat_xyzw[:, 3], quat_xyzw[:, :3]])
+    return t, np.column_stack([position, quat_xyzw[:, 3], quat_xyzw[:, :3]])
 
 
 def _finish(model, record, duration_s: float, sound: ShakerSoundParams | None, rng: np.random.Generator) -> Render:
