@@ -41,6 +41,13 @@ def _reader_options(pairs: Sequence[str]) -> dict[str, Any]:
     return options
 
 
+def _add_job_arguments(parser: argparse.ArgumentParser) -> None:
+    """DEMO, --out and --json, shared by the commands that write a folder."""
+    parser.add_argument("demo", metavar="DEMO", help="a recording path or builtin:NAME[/SEED]")
+    parser.add_argument("--out", required=True, help="output folder")
+    parser.add_argument("--json", action="store_true", help="print the report as JSON")
+
+
 def _add_demo_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--format", help="force the file format (npz, csv, vicon-nexus, vicon-object, c3d, rosbag)")
     parser.add_argument("-o", "--option", action="append", default=[], metavar="KEY=VALUE",
@@ -178,9 +185,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """fit → retarget → IK → filter → limits → tracking check → export."""
-    from percussion_gym.pipeline import ReproductionConfig, reproduce, track_reproduction
-    from percussion_gym.robot import ur3
-    from percussion_gym.robot.export import write_joint_csv, write_urscript
+    from percussion_gym.pipeline import ReproductionConfig, export_reproduction, reproduce, track_reproduction
     from percussion_gym.robot.retarget import Placement
 
     (demo,) = _load(args, args.demo)
@@ -203,22 +208,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         track_reproduction(result)
     if not args.json:
         print("[3/3] exporting", flush=True)
-    csv_path, sidecar = write_joint_csv(
-        out / "trajectory.csv",
-        result.t_ref_s,
-        result.q_ref,
-        sidecar={
-            "demo": demo.name,
-            "limits": {
-                "method": args.limits,
-                "max_speed_rad_s": ur3.MAX_JOINT_SPEED_RAD_S.tolist(),
-                "max_accel_rad_s2": config.accel_limits.tolist(),
-            },
-            "base_transform": result.placement.as_dict(),
-        },
-    )
-    script = write_urscript(out / "trajectory.script", result.t_ref_s, result.q_ref, controller=args.controller)
-    report = {**result.report, "files": {"csv": str(csv_path), "sidecar": str(sidecar), "urscript": str(script)}}
+    report = {**result.report, "files": export_reproduction(result, out, controller=args.controller)}
     (out / "reproduction.json").write_text(json.dumps(report, indent=2))
     if args.json:
         print(json.dumps(report, indent=2))
@@ -310,8 +300,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     UR3 with the MuJoCo tracking check and export. (Audio and the refinement
     environment join in later issues.)"""
     from percussion_gym.demo.plot import plot_demonstration
-    from percussion_gym.pipeline import ReproductionConfig, reproduce, track_reproduction
-    from percussion_gym.robot.export import write_joint_csv, write_urscript
+    from percussion_gym.pipeline import ReproductionConfig, export_reproduction, reproduce, track_reproduction
     from percussion_gym.trajectory.compare import compare_models
     from percussion_gym.trajectory.plot import plot_fit
 
@@ -331,11 +320,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     reproduction = reproduce(demo, ReproductionConfig(), gp=comparison.gp)
     track_reproduction(reproduction)
     print("[4/4] exporting", flush=True)
-    write_joint_csv(out / "trajectory.csv", reproduction.t_ref_s, reproduction.q_ref,
-                    sidecar={"demo": demo.name, "base_transform": reproduction.placement.as_dict()})
-    write_urscript(out / "trajectory.script", reproduction.t_ref_s, reproduction.q_ref)
-    files = {k: str(out / k) for k in ("demonstration.png", "fit.png", "trajectory.csv", "trajectory.json", "trajectory.script")}
-    reproduction.report["files"] = files
+    files = {k: str(out / k) for k in ("demonstration.png", "fit.png")}
+    reproduction.report["files"] = {**files, **export_reproduction(reproduction, out)}
     print(_format_reproduction(reproduction.report))
     report = {"demonstration": summary, "fit": comparison.report, "reproduction": reproduction.report}
     (out / "report.json").write_text(json.dumps(report, indent=2))
@@ -371,8 +357,7 @@ def build_parser() -> argparse.ArgumentParser:
     fit.set_defaults(func=cmd_fit)
 
     rep = sub.add_parser("reproduce", help="reproduce a demonstration on the UR3 and export it")
-    rep.add_argument("demo", metavar="DEMO", help="a recording path or builtin:NAME[/SEED]")
-    rep.add_argument("--out", required=True, help="output folder")
+    _add_job_arguments(rep)
     rep.add_argument("--limits", choices=("qp", "paper", "timescale"), default="qp", help="limit handling (default qp)")
     rep.add_argument("--auto-place", action="store_true", help="choose the shoulder placement with the most reach margin")
     rep.add_argument("--shoulder", type=float, nargs=3, metavar=("X", "Y", "Z"), help="shoulder position in the robot base frame (m)")
@@ -382,16 +367,13 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--partial", action="store_true", help="drop unreachable samples instead of failing")
     rep.add_argument("--controller", choices=("cb3", "e-series"), default="cb3", help="URScript servo rate: 125 or 500 Hz")
     rep.add_argument("--no-track", action="store_true", help="skip the MuJoCo tracking check")
-    rep.add_argument("--json", action="store_true", help="print the report as JSON")
     _add_demo_arguments(rep)
     rep.set_defaults(func=cmd_reproduce)
 
     listen = sub.add_parser("listen", help="render target and robot sound and compare them")
-    listen.add_argument("demo", metavar="DEMO", help="a recording path or builtin:NAME[/SEED]")
-    listen.add_argument("--out", required=True, help="output folder")
+    _add_job_arguments(listen)
     listen.add_argument("--n-seeds", type=int, default=10, help="simulated seeds (default 10)")
     listen.add_argument("--seed", type=int, default=0, help="random seed of the seeds' initial state")
-    listen.add_argument("--json", action="store_true", help="print the report as JSON")
     _add_demo_arguments(listen)
     listen.set_defaults(func=cmd_listen)
 

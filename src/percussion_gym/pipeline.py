@@ -182,3 +182,30 @@ def track_reproduction(reproduction: Reproduction) -> dict[str, Any]:
     }
     reproduction.report.update(figures)
     return figures
+
+
+def export_reproduction(reproduction: Reproduction, out_dir, *, controller: str = "cb3") -> dict[str, str]:
+    """Write the robot reference for a real UR3 into ``out_dir``: ``trajectory.csv``
+    with its ``.json`` sidecar (limits, placement) and ``trajectory.script``."""
+    from pathlib import Path
+
+    from percussion_gym.robot.export import write_joint_csv, write_urscript
+
+    out = Path(out_dir)
+    report = reproduction.report
+    csv_path, sidecar = write_joint_csv(
+        out / "trajectory.csv",
+        reproduction.t_ref_s,
+        reproduction.q_ref,
+        sidecar={
+            "demo": report.get("demo"),
+            "limits": {
+                "method": report.get("limits"),
+                "max_speed_rad_s": ur3.MAX_JOINT_SPEED_RAD_S.tolist(),
+                "max_accel_rad_s2": report.get("accel_limits_rad_s2"),
+            },
+            "base_transform": reproduction.placement.as_dict(),
+        },
+    )
+    script = write_urscript(out / "trajectory.script", reproduction.t_ref_s, reproduction.q_ref, controller=controller)
+    return {"csv": str(csv_path), "sidecar": str(sidecar), "urscript": str(script)}
