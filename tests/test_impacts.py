@@ -207,11 +207,13 @@ def test_successive_hits_split_or_merged_by_merge_s():
     kicks = [(100, 4, (0, 0, 1.5)), (112, 4, (0, 0, 0.5))]
     pos, vel = trajectory(K, (0, 0, -1.0), kicks, anchor=(102, (0, 0.01, r)))
     pos[:, 2] = np.clip(pos[:, 2], r, None)  # stays at the bottom around the taps
-    ev = run(t, pos, vel, static_basket(K), merge_s=1e-3)
+    # the second tap pushes a seed already leaving the bottom (no approach speed): the
+    # approach-speed filter is off for this test of the grouping
+    ev = run(t, pos, vel, static_basket(K), merge_s=1e-3, min_normal_speed_m_s=0.0)
     assert len(ev) == 2
     np.testing.assert_allclose(ev.impulse_ns, [MASS * 1.5, MASS * 0.5], rtol=0.01)
     assert np.all(ev.surface == BOTTOM)
-    merged = run(t, pos, vel, static_basket(K), merge_s=5e-3)
+    merged = run(t, pos, vel, static_basket(K), merge_s=5e-3, min_normal_speed_m_s=0.0)
     assert len(merged) == 1
     np.testing.assert_allclose(merged.impulse_ns, MASS * 2.0, rtol=0.01)
 
@@ -312,3 +314,28 @@ def test_classify_corner_and_direction():
     p = np.array([[x, 0, r], [x, 0, r], [x, 0, 0.06], [0, 0, 0.06]])
     n = np.array([[0, 0, 1.0], [-1.0, 0, 0], [1.0, 0, 0], [0, 0, 1.0]])
     assert classify_surface(p, n, GEOM).tolist() == [BOTTOM, WALL, SEED, SEED]
+
+
+def test_slow_approach_is_contact_not_a_hit():
+    """A seed arriving at 0.1 m/s is a hit; at 0.03 m/s (sliding/settling) it is dropped
+    by the default approach-speed filter, and kept when the filter is off."""
+    K = 400
+    t = times(K)
+    for v_in, expected in ((0.1, 1), (0.03, 0)):
+        v0 = -v_in + 9.81 * 199 * DT  # falling at v_in when the contact starts (state 199)
+        pos, vel = trajectory(K, (0, 0, v0), [(200, 4, (0, 0, 1.5 * v_in))], anchor=(202, (0, 0, GEOM.seed_radius_m)))
+        events = run(t, pos, vel, static_basket(K))
+        assert len(events) == expected, v_in
+        assert len(run(t, pos, vel, static_basket(K), min_normal_speed_m_s=0.0)) == 1
+
+
+def test_resting_seed_at_a_1_ms_step_gives_no_events():
+    """g·dt = 9.8 mm/s at 1 ms: the default threshold scales with the step."""
+    dt = 1e-3
+    K = 1000
+    vel = np.zeros((K, 1, 3))
+    pos = np.tile([0.0, 0.0, GEOM.seed_radius_m], (K, 1, 1))
+    vel[:, 0, 2] = 1e-4 * np.sin(np.arange(K))  # solver jitter
+    events = extract_impacts(np.arange(K) * dt, pos, vel, *static_basket(K), dt_s=dt, geometry=GEOM, seed_mass_kg=MASS,
+                             min_normal_speed_m_s=0.0)
+    assert len(events) == 0

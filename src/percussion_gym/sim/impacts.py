@@ -5,8 +5,8 @@ is left over, ``Δv[k] = v[k+1] - v[k] - g·dt`` for the physics step ``k`` (fro
 to state ``k + 1``), was done by a contact. MuJoCo's soft contacts spread a collision over
 a few steps, so the extraction groups steps into impacts:
 
-1. **active steps**: ``|Δv[k]| > step_dv_m_s`` (default 0.01 m/s). At a 0.5 ms step a
-   seed resting on the bottom gets ``g·dt ≈ 4.9 mm/s`` per step and stays below it. The
+1. **active steps**: ``|Δv[k]| > step_dv_m_s`` (default max(0.01 m/s, 2·g·dt)). A seed
+   resting on the bottom gets ``g·dt`` (4.9 mm/s at 0.5 ms) per step and stays below it. The
    mask is widened by one step on each side so that the soft ramps of a contact (below
    the threshold) still count towards its impulse; free-flight steps add ~0.
 2. **grouping**, per seed: consecutive active steps form one impact; two runs of the
@@ -26,7 +26,11 @@ a few steps, so the extraction groups steps into impacts:
      of the basket's material point under the seed. For seed–seed impacts the partner's
      velocity is not known; this is still the speed relative to the basket along ``n``;
    * ``surface``: from the seed's position in the basket frame at the state nearest
-     ``time_s``, see :func:`classify_surface`.
+     ``time_s``, see :func:`classify_surface`;
+   * impacts approaching slower than ``min_normal_speed_m_s`` (default 0.05 m/s) are
+     dropped: resting and sliding contact, not hits. Measured on builtin:tilt (8 s):
+     they are 63 % of the groups and 50 % of the impulse; dropping them leaves the
+     rhythm between two renders at 0.90 and raises their timbre agreement 0.92 → 0.95.
 
 Conventions: positions and velocities in the world frame; the basket pose is its body
 frame (origin at the centre of the bottom, z along the axis) given as world position and
@@ -43,6 +47,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from percussion_gym.sim.events import BOTTOM, SEED, TOP, WALL, ImpactEvents
+
+STEP_DV_M_S = 0.01  # smallest per-step velocity change (beyond gravity) that starts an impact
+# ... and at least this many steps of gravity: a seed resting on a surface gets g·dt per
+# step from its contact, which must stay below the threshold at any timestep
+STEP_DV_GRAVITY_STEPS = 2.0
+# impacts approaching slower than this are resting or sliding contact, not hits: on tilt
+# they are 63 % of the groups and 50 % of the impulse, and leave the rhythm unchanged
+MIN_NORMAL_SPEED_M_S = 0.05
 
 
 @dataclass(frozen=True)
@@ -158,8 +170,9 @@ def extract_impacts(
     seed_mass_kg: float | np.ndarray,
     geometry: BasketGeometry,
     gravity_m_s2=(0.0, 0.0, -9.81),
-    step_dv_m_s: float = 0.01,
+    step_dv_m_s: float | None = None,
     min_impulse_ns: float | None = None,
+    min_normal_speed_m_s: float = MIN_NORMAL_SPEED_M_S,
     merge_s: float = 1e-3,
     tol_m: float | None = None,
     angular_velocity_frame: str = "world",
@@ -198,6 +211,8 @@ def extract_impacts(
         basket_ang_vel_rad_s = _check("basket_ang_vel_rad_s", basket_ang_vel_rad_s, (K, 3))
     if K < 2 or S == 0:
         return ImpactEvents.empty()
+    if step_dv_m_s is None:
+        step_dv_m_s = max(STEP_DV_M_S, STEP_DV_GRAVITY_STEPS * float(np.linalg.norm(gvec)) * dt_s)
     bquat = bquat / np.linalg.norm(bquat, axis=1, keepdims=True)
 
     # 1. velocity change beyond gravity per step and active-step mask, (K-1, S)
@@ -255,6 +270,8 @@ def extract_impacts(
     v_point = basket_vel_m_s[k0] + np.cross(omega[k0], p0 - bpos[k0])
     v_rel = vel[k0, seed_e] - v_point
     normal_speed = np.maximum(0.0, -np.einsum("ij,ij->i", v_rel, n))
+    fast = normal_speed >= min_normal_speed_m_s
+    seed_e, k0, n, impulse, time, k_mean, normal_speed = (a[fast] for a in (seed_e, k0, n, impulse, time, k_mean, normal_speed))
 
     # 3b. surface from the position in the basket frame at the state nearest the impact
     kc = np.clip(np.rint(k_mean).astype(int), 0, K - 1)

@@ -43,7 +43,7 @@ BASKET_BODY = "caxixi_basket"
 BASKET_SITE = "caxixi_instrument"
 TARGET_BODY = "caxixi_target"
 WELD_NAME = "caxixi_weld"
-DEFAULT_N_SEEDS = 10
+DEFAULT_N_SEEDS = 8
 DEFAULT_TIMESTEP_S = 0.0005
 # weld basket <- mocap: time constant and damping ratio (MuJoCo solref). It lags a
 # moving target by about 2 * timeconst * dampratio**2 * velocity; the runner leads the
@@ -146,6 +146,9 @@ def _options(spec, timestep_s: float) -> None:
     spec.option.noslip_iterations = 0
     spec.option.solver = mujoco.mjtSolver.mjSOL_NEWTON  # CG with few iterations let seeds through the wall
     spec.option.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL  # elliptic cones lost seeds with these soft contacts
+    # the seeds' contacts touch few dofs: sparse Jacobians made the robot scene with 10
+    # seeds 1.3x faster (6.3x -> 8.2x real time on samba's reproduction, same results)
+    spec.option.jacobian = mujoco.mjtJacobian.mjJAC_SPARSE
     # the basket's BVH has only ~23 geoms: its midphase costs more than it saves
     spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_MIDPHASE)
 
@@ -155,6 +158,7 @@ def _compose(parent, n_seeds: int, seed_collisions: bool, timestep_s: float, att
     if int(n_seeds) != n_seeds or n_seeds < 0 or n_seeds > 99:
         raise PercussionGymError(f"n_seeds must be an integer in 0..99, got {n_seeds!r}")
     caxixi = _caxixi_spec()
+    caxixi.option.timestep = float(timestep_s)  # no attach conflict with the parent's option
     template_geom = caxixi.geom("seed")
     _options(parent, timestep_s)
     basket = attach_frame.attach_body(caxixi.body("basket"), PREFIX, "")
