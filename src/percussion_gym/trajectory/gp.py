@@ -82,10 +82,10 @@ class _Basis:
                 self._cache.popitem(last=False)
         return k
 
-    def predict(self, t_s: np.ndarray, gamma: np.ndarray, order: int = 0, cache: bool = True) -> np.ndarray:
+    def predict(self, t_s: np.ndarray, gamma: np.ndarray, order: int = 0, cache: bool = True, mean: np.ndarray | None = None) -> np.ndarray:
         """p⁽ᵒ⁾(t) = ∂ᵒk(t, Z) · W (γ − γ̄) (+ γ̄ for order 0): the M × M product is
-        tiny, the banded one costs O(N · band)."""
-        mean = gamma.mean(axis=0)
+        tiny, the banded one costs O(N · band). γ̄: ``mean`` or the mean of γ."""
+        mean = gamma.mean(axis=0) if mean is None else mean
         values = self.kernel_at(t_s, order, cache) @ (self.w @ (gamma - mean))
         return values + mean if order == 0 else values
 
@@ -209,8 +209,9 @@ class GPTrajectory:
             errors[ell] = float(np.sqrt(np.mean(residual**2)))
         return min(errors, key=errors.get), errors
 
-    def _set_fitted(self, basis: _Basis, gamma: np.ndarray, reference: Rotation) -> None:
+    def _set_fitted(self, basis: _Basis, gamma: np.ndarray, reference: Rotation, prior_mean: np.ndarray | None = None) -> None:
         self._basis = basis
+        self.prior_mean_ = np.array(np.mean(gamma, axis=0) if prior_mean is None else prior_mean, dtype=np.float64)
         self.inducing_times_ = basis.z_s
         self.inducing_values_ = np.array(gamma, dtype=np.float64)
         self.inducing_values_.setflags(write=False)
@@ -245,7 +246,7 @@ class GPTrajectory:
         """The six values (N, 6) or their ``order``-th time derivative (1: m/s and
         rad/s of the rotation vector; 2: m/s² and rad/s²), analytic."""
         basis = self._fitted()
-        return basis.predict(self._query(t_s, extrapolate), self.inducing_values_, order)
+        return basis.predict(self._query(t_s, extrapolate), self.inducing_values_, order, mean=self.prior_mean_)
 
     def predict(self, t_s, *, extrapolate: bool = False) -> tuple[np.ndarray, Rotation]:
         """Position (N, 3) in m and orientation (scipy Rotation) at ``t_s``."""
@@ -259,9 +260,11 @@ class GPTrajectory:
         return rates[:, :3], angular_velocity(values[:, 3:], rates[:, 3:], self.reference_)
 
     # ------------------------------------------------------------ perturb
-    def with_values(self, gamma) -> "GPTrajectory":
+    def with_values(self, gamma, *, keep_prior_mean: bool = False) -> "GPTrajectory":
         """A trajectory with inducing values ``gamma`` (M × 6) and the same
-        hyperparameters, reference and cache: no refit."""
+        hyperparameters, reference and cache: no refit. ``keep_prior_mean``: keep this
+        model's constant prior mean γ̄ instead of the mean of ``gamma``, so that changing
+        a few inducing values changes the poses only near them (the refinement env)."""
         basis = self._fitted()
         gamma = np.asarray(gamma, dtype=np.float64)
         if gamma.shape != self.inducing_values_.shape:
@@ -272,7 +275,7 @@ class GPTrajectory:
         other = GPTrajectory(
             self.inducing_dt_s, self.lengthscale_s, kernel=self.kernel, noise_var=self.noise_var, prior_weight=self.prior_weight
         )
-        other._set_fitted(basis, gamma, self.reference_)
+        other._set_fitted(basis, gamma, self.reference_, self.prior_mean_ if keep_prior_mean else None)
         return other
 
     @property
@@ -299,6 +302,7 @@ class GPTrajectory:
                 hyperparameters_json=np.array(json.dumps(hyper)),
                 inducing_times_s=self.inducing_times_,
                 inducing_values=self.inducing_values_,
+                prior_mean=self.prior_mean_,
                 reference_quat_xyzw=self.reference_.as_quat(),
                 lengthscale_s=np.array(self.lengthscale_),
             )
@@ -313,13 +317,16 @@ class GPTrajectory:
                     raise TrajectoryError(f"{path}: not a {FORMAT_TAG} file")
                 hyper = json.loads(str(archive["hyperparameters_json"]))
                 arrays = {k: archive[k] for k in ("inducing_times_s", "inducing_values", "reference_quat_xyzw", "lengthscale_s")}
+                if "prior_mean" in archive:
+                    arrays["prior_mean"] = archive["prior_mean"]
         except TrajectoryError:
             raise
         except Exception as exc:
             raise TrajectoryError(f"{path}: cannot read a GPTrajectory ({type(exc).__name__}: {exc})") from None
         model = cls(**hyper)
         basis = _Basis(arrays["inducing_times_s"], float(arrays["lengthscale_s"]), model.kernel, model.noise_var)
-        model._set_fitted(basis, arrays["inducing_values"], Rotation.from_quat(arrays["reference_quat_xyzw"]))
+        prior_mean = arrays["prior_mean"] if "prior_mean" in arrays else None  # files before prior_mean: the values' mean
+        model._set_fitted(basis, arrays["inducing_values"], Rotation.from_quat(arrays["reference_quat_xyzw"]), prior_mean)
         return model
 
 
