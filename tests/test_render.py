@@ -41,7 +41,9 @@ def test_listen_command(tmp_path, capsys):
     assert main(["listen", "builtin:eighths", "--out", str(tmp_path), "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert set(report["terms"]) == {"rhythm", "tempo", "timbre", "loudness"}
-    assert 0.0 <= report["similarity"] <= 1.0 and report["ceiling_similarity"] == pytest.approx(1.0)
+    # the ceiling is a third target render (seed chaos keeps it below 1), above the robot's score
+    assert 0.0 <= report["similarity"] < report["ceiling_similarity"] <= 1.0
+    assert report["random_motion_similarity"] < report["ceiling_similarity"]
     assert report["events_per_s"]["target"] > 0 and report["events_per_s"]["robot"] > 0
     assert report["realtime_factor"] > 1.0 and not report["sim_unstable"]
     for name in ("target.wav", "robot.wav", "comparison.png"):

@@ -244,52 +244,52 @@ def cmd_listen(args: argparse.Namespace) -> int:
 
     from percussion_gym.audio.compare_plot import plot_comparison
     from percussion_gym.audio.features import compute_features
-    from percussion_gym.audio.render import render_robot, render_target
-    from percussion_gym.audio.similarity import fit_normaliser, raw_terms, similarity
+    from percussion_gym.audio.render import render_robot
+    from percussion_gym.audio.similarity import raw_terms
     from percussion_gym.audio.synthesis import RATE, write_wav
-    from percussion_gym.pipeline import reproduce
+    from percussion_gym.audio.target import TargetSound
+    from percussion_gym.pipeline import SOUND_BASELINE, reproduce
 
     (demo,) = _load(args, args.demo)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     say = (lambda text: None) if args.json else (lambda text: print(text, flush=True))
-    say(f"[1/3] target: the caxixi along {demo.name} (two seed states for the ceiling)")
-    target = render_target(demo, np.random.default_rng(args.seed), n_seeds=args.n_seeds)
-    second = render_target(demo, np.random.default_rng(args.seed + 1), n_seeds=args.n_seeds)
+    say(f"[1/3] target: the caxixi along {demo.name} (three seed states, and a random shake for the chance level)")
+    target = TargetSound.build(demo, np.random.default_rng(args.seed), n_seeds=args.n_seeds)
     say("[2/3] robot: the baseline reproduction on the UR3")
-    reproduction = reproduce(demo)
+    reproduction = reproduce(demo, SOUND_BASELINE)
     robot = render_robot(reproduction.t_ref_s, reproduction.q_ref, np.random.default_rng(args.seed), n_seeds=args.n_seeds)
     say("[3/3] features and similarity")
-    features = {name: compute_features(r.audio, RATE) for name, r in (("target", target), ("second", second), ("robot", robot))}
-    silence = compute_features(np.zeros_like(target.audio), RATE)
-    normaliser = fit_normaliser(features["target"], features["second"], [silence])
-    total, terms = similarity(features["target"], features["robot"], normaliser)
-    ceiling, _ = similarity(features["target"], features["second"], normaliser)
-    write_wav(out / "target.wav", target.audio, RATE)
+    total, terms = target.score(robot.audio)
+    robot_features = compute_features(robot.audio, RATE)
+    write_wav(out / "target.wav", target.target.audio, RATE)
     write_wav(out / "robot.wav", robot.audio, RATE)
-    plot_comparison({"target (human motion)": (target.audio, features["target"]), "robot": (robot.audio, features["robot"])},
+    plot_comparison({"target (human motion)": (target.target.audio, target.features), "robot": (robot.audio, robot_features)},
                     out / "comparison.png")
-    simulated_s = target.duration_s + second.duration_s + robot.duration_s
+    renders = (target.target, target.second, target.third, target.random, robot)
+    simulated_s = sum(r.duration_s for r in renders)
     report = {
         "demo": demo.name,
         "similarity": total,
         "terms": terms,
-        "raw_terms": raw_terms(features["target"], features["robot"]),
-        "ceiling_similarity": ceiling,
-        "events_per_s": {"target": target.events_per_s, "robot": robot.events_per_s},
+        "raw_terms": raw_terms(target.features, robot_features),
+        "ceiling_similarity": target.ceiling_similarity,
+        "random_motion_similarity": target.score(target.random.audio)[0],
+        "events_per_s": {"target": target.target.events_per_s, "robot": robot.events_per_s},
         "realtime_factor": simulated_s / (time.perf_counter() - start),
-        "sim_realtime_factor": {"target": target.realtime_factor, "robot": robot.realtime_factor},
-        "sim_unstable": target.unstable or second.unstable or robot.unstable,
+        "sim_realtime_factor": {"target": target.target.realtime_factor, "robot": robot.realtime_factor},
+        "sim_unstable": any(r.unstable for r in renders),
         "files": {name: str(out / name) for name in ("target.wav", "robot.wav", "comparison.png")},
     }
     (out / "listen.json").write_text(json.dumps(report, indent=2))
     if args.json:
         print(json.dumps(report, indent=2))
     else:
-        print(f"{demo.name}: similarity of the robot to the target {total:.3f} (target vs a second render: {ceiling:.3f})")
+        print(f"{demo.name}: similarity of the robot to the target {total:.3f} "
+              f"(a third target render: {target.ceiling_similarity:.3f}, a random shake: {report['random_motion_similarity']:.3f})")
         print("  terms: " + ", ".join(f"{k} {v:.3f}" for k, v in terms.items()))
-        print(f"  impacts per s: target {target.events_per_s:.0f}, robot {robot.events_per_s:.0f}; "
+        print(f"  impacts per s: target {target.target.events_per_s:.0f}, robot {robot.events_per_s:.0f}; "
               f"{report['realtime_factor']:.1f}x real time overall")
         print("  files: " + ", ".join(report["files"].values()))
     return 0

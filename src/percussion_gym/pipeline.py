@@ -45,6 +45,7 @@ class ReproductionConfig:
     accel_limit_rad_s2: float | tuple[float, ...] | None = None  # None: ur3.PLAYING_ACCEL_LIMIT_RAD_S2
     inducing_dt_s: float = 0.1
     lengthscale_s: float | None = None
+    kernel: str = "se"  # the paper's; SOUND_BASELINE uses "matern52"
     allow_partial: bool = False  # unreachable samples dropped (and reported) instead of an error
 
     def __post_init__(self) -> None:
@@ -57,6 +58,16 @@ class ReproductionConfig:
         if self.accel_limit_rad_s2 is None:
             return np.array(ur3.PLAYING_ACCEL_LIMIT_RAD_S2)
         return np.broadcast_to(np.asarray(self.accel_limit_rad_s2, dtype=np.float64), (6,)).copy()
+
+
+# The baseline whose sound is compared with the human's (listen, the refinement env):
+# the paper's 0.1 s inducing spacing with a Matérn 5/2 kernel instead of the SE.
+# Measured on the first 8 s of the built-ins (docs/results/sound.md): the SE baseline
+# scores 0.30 (samba) and 0.09 (eighths, nearly silent: its smooth reversals no longer
+# throw the seeds), below a random shake of the same size (0.31, 0.12); Matérn 5/2
+# keeps sharper reversals (0.37, 0.17) and is local (an inducing value weighs 2e-4 on
+# poses 1 s away, SE 0.1), so that an action on one window stays in that window.
+SOUND_BASELINE = ReproductionConfig(kernel="matern52")
 
 
 @dataclass
@@ -118,7 +129,7 @@ def apply_limits(t: np.ndarray, q: np.ndarray, config: ReproductionConfig) -> tu
 def reproduce(demo: Demonstration, config: ReproductionConfig | None = None, *, gp: GPTrajectory | None = None) -> Reproduction:
     """Run the reproduction chain on ``demo`` (no simulation; see :func:`track_reproduction`)."""
     config = config or ReproductionConfig()
-    gp = gp or GPTrajectory(config.inducing_dt_s, config.lengthscale_s).fit(demo)
+    gp = gp or GPTrajectory(config.inducing_dt_s, config.lengthscale_s, kernel=config.kernel).fit(demo)
     t = demo.t.copy()
     position, rotation = gp.predict(t)
     placement = config.placement or Placement()

@@ -19,10 +19,11 @@ from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.sim.events import ImpactEvents
 from percussion_gym.sim.impacts import impacts_of_window
 from percussion_gym.sim.runner import ShakerSim
-from percussion_gym.sim.scene import DEFAULT_N_SEEDS, robot_scene, target_scene
+from percussion_gym.sim.scene import DEFAULT_N_SEEDS, DEFAULT_TIMESTEP_S, robot_scene, target_scene
 
 TARGET_INDUCING_DT_S = 1.0 / 30.0
-TARGET_POSE_RATE_HZ = 2000.0  # the physics rate (0.5 ms)
+TARGET_POSE_RATE_HZ = 1.0 / DEFAULT_TIMESTEP_S  # the physics rate
+RANDOM_MOTION_BAND_HZ = (0.5, 6.0)  # a hand's range of shaking frequencies
 
 
 @dataclass(frozen=True)
@@ -56,6 +57,28 @@ def target_poses(demo: Demonstration, rate_hz: float = TARGET_POSE_RATE_HZ) -> t
     return t, np.column_stack([position, quat_xyzw[:, 3], quat_xyzw[:, :3]])
 
 
+def random_motion_poses(t_s: np.ndarray, poses: np.ndarray, rng: np.random.Generator,
+                        band_hz: tuple[float, float] = RANDOM_MOTION_BAND_HZ) -> np.ndarray:
+    """A random smooth motion of the same size as ``poses`` (N, 7) [x y z qw qx qy qz]
+    at times ``t_s``: per axis, band-passed Gaussian noise (zero-phase Butterworth)
+    scaled to the standard deviation of the reference's positions and of its rotation
+    vector about the mean rotation, around the same mean. The chance level of the
+    similarity: a caxixi shaken about as hard, with no rhythm in common."""
+    from scipy.signal import butter, sosfiltfilt
+    from scipy.spatial.transform import Rotation
+
+    t = np.asarray(t_s, dtype=float)
+    rate = 1.0 / float(np.median(np.diff(t)))
+    sos = butter(2, band_hz, btype="bandpass", fs=rate, output="sos")
+    rotation = Rotation.from_quat(np.column_stack([poses[:, 4:], poses[:, 3]]))
+    mean_rotation = rotation.mean()
+    reference = np.column_stack([poses[:, :3], (mean_rotation.inv() * rotation).as_rotvec()])
+    noise = sosfiltfilt(sos, rng.standard_normal(reference.shape), axis=0)
+    noise *= reference.std(axis=0) / np.maximum(noise.std(axis=0), 1e-12)
+    xyzw = (mean_rotation * Rotation.from_rotvec(noise[:, 3:])).as_quat()
+    return np.column_stack([reference[:, :3].mean(axis=0) + noise[:, :3], xyzw[:, 3], xyzw[:, :3]])
+
+
 def _finish(model, record, duration_s: float, sound: ShakerSoundParams | None, rng: np.random.Generator) -> Render:
     events = impacts_of_window(model, record)
     audio = synthesize(events, duration_s, sound, rng)
@@ -69,14 +92,23 @@ def render_target(
     n_seeds: int = DEFAULT_N_SEEDS,
     sound: ShakerSoundParams | None = None,
     model=None,
+    random_motion: bool = False,
 ) -> Render:
-    """The target sound: the caxixi carried along the human's motion."""
+    """The target sound: the caxixi carried along the human's motion (or, with
+    ``random_motion``, along a random motion as large: the chance level)."""
     t, poses = target_poses(demo)
+    if random_motion:
+        poses = random_motion_poses(t, poses, rng)
     model = model or target_scene(n_seeds=n_seeds)
     sim = ShakerSim(model)
     sim.reset(rng, start_pose=poses[0])
     record = sim.run_window(t, poses=poses)
     return _finish(model, record, float(t[-1]), sound, rng)
+
+
+def render_random_motion(demo: Demonstration, rng: np.random.Generator, **options) -> Render:
+    """The chance level: :func:`render_target` with ``random_motion=True``."""
+    return render_target(demo, rng, random_motion=True, **options)
 
 
 def render_robot(

@@ -1,0 +1,142 @@
+"""The human's sound for one demonstration, ready to score candidates against.
+
+A :class:`TargetSound` is built once per demonstration (and seed) and cached by its
+users (the ``listen`` command, the refinement environment). It holds:
+
+* ``target``: the caxixi carried along the human's motion, seed state A;
+* ``second``: the same motion from seed state B: the ceiling of the normaliser
+  ("as close as the target is to itself");
+* ``third``: seed state C, scored like any candidate: the honest ceiling
+  similarity (``ceiling_similarity``), below 1 by the seeds' chaos;
+* chance candidates: silence and ``random``, the caxixi along a random smooth motion
+  of the same size (:func:`percussion_gym.audio.render.random_motion_poses`);
+* features and normalisers for the whole clip and for every window.
+
+Windows are ``n = max(1, round(duration / window_s))`` equal slices of the clip (a 20 s
+demonstration with ``window_s=1`` gives twenty 1 s windows); window ``i`` covers
+``[edges[i], edges[i + 1])`` seconds.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from percussion_gym.audio.features import AudioFeatures, compute_features
+from percussion_gym.audio.render import Render, render_random_motion, render_target
+from percussion_gym.audio.similarity import Normaliser, fit_normaliser, similarity
+from percussion_gym.audio.synthesis import RATE, ShakerSoundParams
+from percussion_gym.demo.demonstration import Demonstration
+from percussion_gym.errors import AudioError
+from percussion_gym.sim.scene import DEFAULT_N_SEEDS, target_scene
+
+
+def window_edges(duration_s: float, window_s: float) -> np.ndarray:
+    """(n + 1,) window boundaries in s: ``n = max(1, round(duration_s / window_s))``
+    equal windows covering [0, duration_s]."""
+    if not (np.isfinite(window_s) and window_s > 0):
+        raise AudioError(f"window_s must be a positive number of seconds, got {window_s!r}")
+    if not (np.isfinite(duration_s) and duration_s > 0):
+        raise AudioError(f"duration_s must be positive, got {duration_s!r}")
+    n = max(1, int(round(duration_s / window_s)))
+    return np.linspace(0.0, float(duration_s), n + 1)
+
+
+def audio_slice(audio: np.ndarray, start_s: float, stop_s: float, rate: int = RATE) -> np.ndarray:
+    """Samples of ``audio`` in [start_s, stop_s) (zero-padded if the audio is shorter)."""
+    a, b = int(round(start_s * rate)), int(round(stop_s * rate))
+    out = np.zeros(b - a, dtype=np.float32)
+    part = np.asarray(audio[a:b], dtype=np.float32)
+    out[: part.size] = part
+    return out
+
+
+@dataclass(frozen=True)
+class WindowTarget:
+    """The target's features and normaliser over one window."""
+
+    start_s: float
+    stop_s: float
+    features: AudioFeatures
+    normaliser: Normaliser
+    ceiling_similarity: float  # the third render's similarity in this window
+
+
+def _normaliser(target: AudioFeatures, second: AudioFeatures, chance: list[AudioFeatures]) -> Normaliser:
+    # quiet windows (the lead-in) have terms whose ceiling is not above chance:
+    # expected there, and handled by Normaliser; no warning per window
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        return fit_normaliser(target, second, chance)
+
+
+@dataclass(frozen=True)
+class TargetSound:
+    """Target renders of one demonstration with features and normalisers (module doc)."""
+
+    demo_name: str
+    duration_s: float
+    window_s: float
+    edges_s: np.ndarray
+    target: Render
+    second: Render
+    third: Render
+    random: Render
+    features: AudioFeatures
+    normaliser: Normaliser
+    ceiling_similarity: float
+    windows: tuple[WindowTarget, ...]
+    weights: Mapping[str, float] | None = None
+
+    @classmethod
+    def build(
+        cls,
+        demo: Demonstration,
+        rng: np.random.Generator,
+        *,
+        window_s: float = 1.0,
+        n_seeds: int = DEFAULT_N_SEEDS,
+        sound: ShakerSoundParams | None = None,
+        weights: Mapping[str, float] | None = None,
+    ) -> TargetSound:
+        """Render and analyse the target of ``demo``; every render draws its seed state
+        (and texture noise) from ``rng``, in a fixed order."""
+        model = target_scene(n_seeds=n_seeds)
+        target, second, third = (render_target(demo, rng, sound=sound, model=model) for _ in range(3))
+        random = render_random_motion(demo, rng, sound=sound, model=model)
+        duration = target.duration_s
+        silence = np.zeros_like(target.audio)
+
+        def analyse(start: float, stop: float):
+            a, b, c, r, s = (compute_features(audio_slice(x, start, stop), RATE)
+                             for x in (target.audio, second.audio, third.audio, random.audio, silence))
+            normaliser = _normaliser(a, b, [s, r])
+            return a, normaliser, similarity(a, c, normaliser, weights)[0]
+
+        features, normaliser, ceiling = analyse(0.0, duration)
+        edges = window_edges(duration, window_s)
+        windows = tuple(WindowTarget(float(lo), float(hi), *analyse(lo, hi)) for lo, hi in zip(edges[:-1], edges[1:]))
+        return cls(demo.name, duration, float(window_s), edges, target, second, third, random, features,
+                   normaliser, float(ceiling), windows, None if weights is None else dict(weights))
+
+    @property
+    def n_windows(self) -> int:
+        return len(self.windows)
+
+    def score(self, audio: np.ndarray) -> tuple[float, dict[str, float]]:
+        """Similarity (total, terms) of a whole clip to the target (audio from t = 0)."""
+        candidate = compute_features(audio_slice(audio, 0.0, self.duration_s), RATE)
+        return similarity(self.features, candidate, self.normaliser, self.weights)
+
+    def score_window(self, index: int, audio: np.ndarray, offset_s: float | None = None) -> tuple[float, dict[str, float]]:
+        """Similarity of window ``index``. ``audio`` starts at ``offset_s`` (default:
+        the window's start, i.e. it is the window's audio)."""
+        if not 0 <= index < self.n_windows:
+            raise AudioError(f"window index {index} outside 0..{self.n_windows - 1}")
+        w = self.windows[index]
+        start = w.start_s if offset_s is None else float(offset_s)
+        clip = audio_slice(audio, w.start_s - start, w.stop_s - start)
+        return similarity(w.features, compute_features(clip, RATE), w.normaliser, self.weights)
