@@ -16,6 +16,10 @@ from percussion_gym.errors import (
 
 __version__ = "0.1.0"
 
+from percussion_gym.envs import register_envs  # noqa: E402  (cheap: string entry points)
+
+register_envs()
+
 __all__ = [
     "DemonstrationError",
     "PercussionGymError",

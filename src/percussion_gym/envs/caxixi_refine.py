@@ -1,0 +1,264 @@
+"""Gymnasium environment: refine the robot's shaker performance by ear."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import EzPickle
+
+from percussion_gym.demo.demonstration import Demonstration
+from percussion_gym.envs.refine_core import DOFS, Performance, baseline_windows, demo_context
+from percussion_gym.sim.scene import DEFAULT_N_SEEDS, robot_scene
+
+TERMS = ("rhythm", "tempo", "timbre", "loudness")
+N_ONSET_BINS = 20
+N_MEL_BINS = 10
+POSITION_SCALE_M = 0.05  # observation scale of inducing position deviations
+ROTATION_SCALE_RAD = 0.5  # ... and of rotation-vector deviations
+
+
+class CaxixiRefineEnv(gym.Env, EzPickle):
+    """
+    ## Description
+    A UR3 plays a caxixi (a basket shaker with seeds) along the Gaussian-process
+    trajectory fitted to a human's demonstration (inducing values every 0.1 s, Matérn 5/2
+    kernel). MuJoCo simulates the seeds; their impacts become audio. The agent perturbs
+    the inducing values so that the robot's sound comes closer to the human's (the same
+    caxixi carried along the human's motion). The paper's stages run inside the env:
+    prediction → IK → joint limits (QP) → simulation → impacts → synthesis → features.
+
+    ## Action Space
+    ``Box(-1, 1, (K·D,), float32)``. Window mode: K = inducing points per window
+    (``window_s`` / 0.1 s, 10 by default), D = 3 (``dofs="position"``, x y z), 3
+    (``"orientation"``, rotation vector) or 6 (``"all"``), ordered point-major
+    ([p0x p0y p0z p1x ...]). Full mode: K = every inducing point. A value a adds
+    ``a · action_scale`` (m for positions, rad for rotations) to the inducing value.
+    Out-of-range actions are clipped to [-1, 1]; NaN/inf raise ``ValueError``.
+
+    ## Observation Space
+    ``Box(-inf, inf, (109,), float32)``, for the upcoming window:
+
+    | slice | what |
+    |---|---|
+    | 0:20 | target onset envelope, 20 bins, / the clip's onset maximum |
+    | 20:30 | target long-term mel spectrum, 10 bands, dB minus its mean, / 20 |
+    | 30 | target RMS level, (dB + 60) / 60 |
+    | 31:91 | the window's current inducing values minus the prior mean, 10 points × 6 (x y z m / 0.05, rotation vector rad / 0.5) |
+    | 91:97 | robot joint angles at the window start, rad / π |
+    | 97:103 | robot joint velocities, rad/s / π |
+    | 103 | progress: windows played / windows |
+    | 104:108 | last window's similarity terms (rhythm, tempo, timbre, loudness; 0 at reset) |
+    | 108 | last window's similarity |
+
+    ## Rewards
+    ``reward = similarity − limit_penalty − unreachable_penalty − action_penalty``:
+    the window's (full mode: the clip's) normalised sound similarity in [0, 1]; minus
+    ``limit_weight`` × the RMS change the limit stage made (rad, capped at 1 rad);
+    ``unreachable_weight`` × the fraction of unreachable samples; ``action_weight`` ×
+    mean(a²). Every term is in ``info`` (``reward_similarity``, ``reward_limit``,
+    ``reward_unreachable``, ``reward_action``; they sum to the reward), with
+    ``similarity``, ``terms``, ``baseline_similarity`` (the zero action's score for the
+    same window and seed state, computed once) and ``ceiling_similarity`` (a third
+    target render's score: the best to expect).
+
+    ## Starting State
+    The baseline reproduction's first joints, at rest; the seeds at one of
+    ``n_seed_states`` settled states, chosen with ``np_random`` (a fixed pool keeps the
+    baseline per state cacheable).
+
+    ## Episode End
+    Terminated after the last window (full mode: after the one step). Truncated with
+    ``info["sim_unstable"] = True`` if the simulation goes unstable or seeds escape.
+
+    ## Arguments
+    ``demo`` ("builtin:NAME", a path, or a Demonstration; ``reset(options={"demo": ...})``
+    switches it), ``mode`` ("window" or "full"), ``window_s`` (1.0), ``dofs``
+    ("position"), ``action_scale`` ((0.01 m, 0.05 rad)), ``n_seeds`` (8),
+    ``n_seed_states`` (8), ``target_seed`` (0), ``limit_weight`` (0.1),
+    ``unreachable_weight`` (0.5), ``action_weight`` (0.01), ``render_mode``
+    (None or "rgb_array").
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
+
+    def __init__(
+        self,
+        demo: str | Demonstration = "builtin:samba",
+        mode: str = "window",
+        window_s: float = 1.0,
+        dofs: str = "position",
+        action_scale: tuple[float, float] = (0.01, 0.05),
+        n_seeds: int = DEFAULT_N_SEEDS,
+        n_seed_states: int = 8,
+        target_seed: int = 0,
+        limit_weight: float = 0.1,
+        unreachable_weight: float = 0.5,
+        action_weight: float = 0.01,
+        render_mode: str | None = None,
+    ):
+        EzPickle.__init__(self, demo, mode, window_s, dofs, action_scale, n_seeds, n_seed_states, target_seed,
+                          limit_weight, unreachable_weight, action_weight, render_mode)
+        if mode not in ("window", "full"):
+            raise ValueError(f"mode must be 'window' or 'full', got {mode!r}")
+        if dofs not in DOFS:
+            raise ValueError(f"dofs must be one of {sorted(DOFS)}, got {dofs!r}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if int(n_seed_states) < 1:
+            raise ValueError(f"n_seed_states must be >= 1, got {n_seed_states!r}")
+        scale = np.broadcast_to(np.asarray(action_scale, dtype=np.float64), (2,))
+        if not np.all(np.isfinite(scale)) or np.any(scale < 0):
+            raise ValueError(f"action_scale must be (m, rad) >= 0, got {action_scale!r}")
+        self.mode, self.window_s, self.dofs = mode, float(window_s), dofs
+        self.action_scale = np.concatenate([np.full(3, scale[0]), np.full(3, scale[1])])[DOFS[dofs]]
+        self.n_seeds, self.n_seed_states, self.target_seed = int(n_seeds), int(n_seed_states), int(target_seed)
+        self.weights = {"limit": float(limit_weight), "unreachable": float(unreachable_weight), "action": float(action_weight)}
+        self.render_mode = render_mode
+        self.model = robot_scene(n_seeds=self.n_seeds)
+        self._renderer = None
+        self.last_audio = np.zeros(0, dtype=np.float32)
+        self._load(demo)
+        self._performance: Performance | None = None
+
+    # ------------------------------------------------------------ setup
+    def _load(self, demo) -> None:
+        from percussion_gym.demo.loading import load_demonstration
+
+        self.demo = demo if isinstance(demo, Demonstration) else load_demonstration(demo)
+        self.context = demo_context(self.demo, window_s=self.window_s, n_seeds=self.n_seeds, target_seed=self.target_seed)
+        n_dofs = len(range(6)[DOFS[self.dofs]])
+        per_step = self.context.gp.inducing_times_.size if self.mode == "full" else self.context.per_window
+        shape = (per_step * n_dofs,)
+        if getattr(self, "action_space", None) is not None and self.action_space.shape != shape:
+            raise ValueError(f"demo {self.demo.name!r} needs actions of shape {shape}, this env has {self.action_space.shape}")
+        self.action_space = spaces.Box(-1.0, 1.0, shape, dtype=np.float32)
+        self.observation_space = spaces.Box(-np.inf, np.inf, (109,), dtype=np.float32)
+        onset_max = max(float(self.context.target.features.onset.max()), 1e-9)
+        self._target_obs = [self._target_features(w.features, onset_max) for w in self.context.target.windows]
+        self._whole_obs = self._target_features(self.context.target.features, onset_max)
+
+    @staticmethod
+    def _target_features(features, onset_max: float) -> np.ndarray:
+        onset = np.array([b.mean() if b.size else 0.0 for b in np.array_split(features.onset, N_ONSET_BINS)]) / onset_max
+        mel = np.array([b.mean() for b in np.array_split(features.mel_db, N_MEL_BINS)])
+        return np.concatenate([onset, (mel - mel.mean()) / 20.0, [(features.rms_db + 60.0) / 60.0]])
+
+    @property
+    def n_steps(self) -> int:
+        return 1 if self.mode == "full" else self.context.n_windows
+
+    # ------------------------------------------------------------ Gymnasium API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        if options and "demo" in options:
+            self._load(options["demo"])
+        self.state_index = int(self.np_random.integers(self.n_seed_states))
+        self._performance = Performance(self.context, self.model, self.state_index)
+        self._gamma = np.array(self.context.gp.inducing_values_, dtype=np.float64)
+        self._last_terms = np.zeros(5)
+        self.last_audio = np.zeros(0, dtype=np.float32)
+        self._baseline = baseline_windows(self.context, self.model, self.state_index)
+        return self._observation(), {"state_index": self.state_index, "n_windows": self.n_steps, "demo": self.demo.name}
+
+    def step(self, action):
+        if self._performance is None:
+            raise RuntimeError("call reset() before step()")
+        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"action must have shape {self.action_space.shape}, got {np.shape(action)}")
+        bad = np.flatnonzero(~np.isfinite(a))
+        if bad.size:
+            raise ValueError(f"action[{bad[0]}] is {a[bad[0]]}: actions must be finite")
+        a = np.clip(a, -1.0, 1.0)
+        perf = self._performance
+        window = perf.window
+        rows = np.arange(self._gamma.shape[0]) if self.mode == "full" else self.context.window_inducing[window]
+        delta = a.reshape(-1, self.action_scale.size)[: rows.size] * self.action_scale
+        self._gamma[rows, DOFS[self.dofs]] += delta
+        gp = self.context.gp.with_values(self._gamma, keep_prior_mean=True)
+        windows = range(self.n_steps_total()) if self.mode == "full" else [window]
+        results = []
+        for i in windows:
+            results.append(perf.play_window(i, gp))
+            if results[-1].unstable or results[-1].n_escaped_seeds:
+                break
+        self.last_audio = np.concatenate([r.audio for r in results])
+        unstable = any(r.unstable or r.n_escaped_seeds for r in results)
+        if self.mode == "full":
+            similarity, terms = (0.0, {t: 0.0 for t in TERMS}) if unstable else self.context.target.score(self.last_audio)
+            baseline = float(np.mean([b.similarity for b in self._baseline]))
+            ceiling = self.context.target.ceiling_similarity
+        else:
+            similarity, terms = results[0].similarity, results[0].terms
+            baseline = self._baseline[window].similarity
+            ceiling = self.context.target.windows[window].ceiling_similarity
+        deviation = float(np.mean([r.limit_deviation_rad for r in results]))
+        unreachable = float(np.mean([r.unreachable_fraction for r in results]))
+        reward_terms = {
+            "reward_similarity": float(similarity),
+            "reward_limit": -self.weights["limit"] * min(deviation, 1.0),
+            "reward_unreachable": -self.weights["unreachable"] * unreachable,
+            "reward_action": -self.weights["action"] * float(np.mean(a**2)),
+        }
+        reward = float(sum(reward_terms.values()))
+        self._last_terms = np.array([terms[t] for t in TERMS] + [similarity])
+        terminated = (not unstable) and perf.window >= self.context.n_windows
+        info = {
+            **reward_terms,
+            "similarity": float(similarity),
+            "terms": dict(terms),
+            "baseline_similarity": float(baseline),
+            "ceiling_similarity": float(ceiling),
+            "window": int(window),
+            "limit_deviation_rad": deviation,
+            "unreachable_fraction": unreachable,
+            "n_impacts": int(sum(r.n_events for r in results)),
+            "sim_unstable": bool(unstable),
+        }
+        observation = self._observation() if not terminated else self._observation(final=True)
+        return observation, reward, terminated, bool(unstable), info
+
+    def n_steps_total(self) -> int:
+        return self.context.n_windows
+
+    def _observation(self, final: bool = False) -> np.ndarray:
+        perf = self._performance
+        i = min(perf.window, self.context.n_windows - 1)
+        target = self._whole_obs if self.mode == "full" else self._target_obs[i]
+        rows = self.context.window_inducing[i]
+        values = np.zeros((self.context.per_window, 6))
+        values[: rows.size] = self._gamma[rows] - self.context.gp.prior_mean_
+        values[:, :3] /= POSITION_SCALE_M
+        values[:, 3:] /= ROTATION_SCALE_RAD
+        state = perf.sim.state()
+        qpos = state[1 : 1 + self.model.nq]
+        qvel = state[1 + self.model.nq : 1 + self.model.nq + self.model.nv]
+        joints = perf.sim._qadr
+        progress = perf.window / self.context.n_windows
+        obs = np.concatenate([target, values.reshape(-1), qpos[joints] / np.pi, qvel[joints] / np.pi, [progress], self._last_terms])
+        return obs.astype(np.float32)
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        import mujoco
+
+        if self._renderer is None:
+            self._renderer = mujoco.Renderer(self.model, 240, 320)
+        data = self._performance.sim.data if self._performance else mujoco.MjData(self.model)
+        if self._performance:
+            mujoco.mj_setState(self.model, data, self._performance.sim.state(), mujoco.mjtState.mjSTATE_FULLPHYSICS)
+            mujoco.mj_forward(self.model, data)
+        self._renderer.update_scene(data)
+        return self._renderer.render()
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

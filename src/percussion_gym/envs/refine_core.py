@@ -1,0 +1,219 @@
+"""What the refinement environment computes, without the Gymnasium wrapping.
+
+:class:`DemoContext` is everything fixed per demonstration (built once, cached by
+:func:`demo_context`): the GP fit (the paper's 0.1 s inducing spacing, Matérn 5/2, see
+``pipeline.SOUND_BASELINE``), the placement, the target sound with its per-window
+normalisers, the windows and their inducing indices.
+
+:class:`Performance` plays one performance window by window on the robot scene:
+``play_window(i, gamma)`` re-predicts the instrument poses from inducing values
+``gamma`` on the window plus ``context_s`` either side, solves IK (continuing from the
+joints already played), enforces the joint limits (our QP) on that stretch, joins the
+result onto what was already played (a C¹ Hermite blend over ``blend_s``: the past cannot
+change), simulates the window continuing the physical state, synthesises its audio and
+scores it against the target's same window.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import time
+from collections import OrderedDict, defaultdict
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from percussion_gym.audio.synthesis import synthesize
+from percussion_gym.audio.target import TargetSound
+from percussion_gym.demo.demonstration import Demonstration
+from percussion_gym.errors import PercussionGymError
+from percussion_gym.pipeline import SOUND_BASELINE, bridge_unreachable
+from percussion_gym.robot import limits, ur3
+from percussion_gym.robot.kinematics import solve_trajectory
+from percussion_gym.robot.retarget import Placement, flange_targets
+from percussion_gym.sim.impacts import impacts_of_window
+from percussion_gym.sim.runner import ShakerSim
+from percussion_gym.sim.scene import DEFAULT_N_SEEDS
+from percussion_gym.trajectory.gp import GPTrajectory
+
+DOFS = {"position": slice(0, 3), "orientation": slice(3, 6), "all": slice(0, 6)}
+CONTEXT_S = 0.5  # IK/limit stretch either side of the window
+BLEND_S = 0.1  # join onto the joints already played over this time
+CACHE_SIZE = 4  # demonstrations kept per process
+
+
+def demo_key(demo: Demonstration) -> str:
+    """A content hash of a demonstration (name, times, poses)."""
+    h = hashlib.sha1(demo.name.encode())
+    for array in (demo.t, demo.position, demo.quat_xyzw):
+        h.update(np.ascontiguousarray(np.nan_to_num(array)).tobytes())
+    return h.hexdigest()
+
+
+@dataclass
+class DemoContext:
+    """Everything fixed per demonstration (see the module docstring)."""
+
+    demo: Demonstration
+    gp: GPTrajectory
+    placement: Placement
+    target: TargetSound
+    n_seeds: int
+    window_inducing: list[np.ndarray]  # per window, the inducing indices it perturbs
+    baselines: dict = field(default_factory=dict)  # seed-state index -> per-window results
+
+    @property
+    def n_windows(self) -> int:
+        return self.target.n_windows
+
+    @property
+    def per_window(self) -> int:
+        return max(len(idx) for idx in self.window_inducing)
+
+
+_CACHE: OrderedDict = OrderedDict()
+
+
+def demo_context(demo: Demonstration, *, window_s: float, n_seeds: int = DEFAULT_N_SEEDS, target_seed: int = 0) -> DemoContext:
+    """The cached :class:`DemoContext` of ``demo`` (built on first use, a few seconds)."""
+    key = (demo_key(demo), float(window_s), int(n_seeds), int(target_seed))
+    if key in _CACHE:
+        _CACHE.move_to_end(key)
+        return _CACHE[key]
+    config = SOUND_BASELINE
+    gp = GPTrajectory(config.inducing_dt_s, config.lengthscale_s, kernel=config.kernel).fit(demo)
+    target = TargetSound.build(demo, np.random.default_rng(target_seed), window_s=window_s, n_seeds=n_seeds)
+    z = gp.inducing_times_
+    per_window = max(1, int(round(window_s / config.inducing_dt_s)))
+    windows = []
+    for lo in target.edges_s[:-1]:
+        first = int(np.searchsorted(z, lo - 1e-9))
+        windows.append(np.arange(first, min(first + per_window, z.size)))
+    context = DemoContext(demo, gp, Placement(), target, int(n_seeds), windows)
+    _CACHE[key] = context
+    while len(_CACHE) > CACHE_SIZE:
+        _CACHE.popitem(last=False)
+    return context
+
+
+def _hermite_join(t: np.ndarray, q: np.ndarray, t0: float, q0: np.ndarray, qd0: np.ndarray, blend_s: float) -> np.ndarray:
+    """``q`` (N, 6) on ``t`` changed over [t0, t0 + blend_s] so that it starts at (q0, qd0)
+    at t0 with continuous position and velocity, unchanged after the blend."""
+    u = np.clip((t - t0) / blend_s, 0.0, 1.0)[:, None]
+    dq = q0 - np.array([np.interp(t0, t, q[:, j]) for j in range(6)])
+    qd_new = np.array([np.interp(t0, t, np.gradient(q[:, j], t)) for j in range(6)])
+    dqd = qd0 - qd_new
+    h00 = 2 * u**3 - 3 * u**2 + 1
+    h10 = u**3 - 2 * u**2 + u
+    return q + h00 * dq + h10 * blend_s * dqd
+
+
+@dataclass
+class WindowResult:
+    """One played window."""
+
+    similarity: float
+    terms: dict
+    audio: np.ndarray  # float32, the window's audio
+    limit_deviation_rad: float  # RMS change the limit stage made on the window
+    unreachable_fraction: float
+    unstable: bool
+    n_escaped_seeds: int
+    n_events: int
+
+
+class Performance:
+    """One performance on the robot scene, played window by window."""
+
+    def __init__(self, context: DemoContext, model, state_index: int, *, context_s: float = CONTEXT_S, blend_s: float = BLEND_S):
+        self.context = context
+        self.sim = ShakerSim(model)
+        self.state_index = int(state_index)
+        self.context_s = float(context_s)
+        self.blend_s = float(blend_s)
+        demo = context.demo
+        self.t = demo.t
+        self.q_played = np.full((self.t.size, 6), np.nan)
+        self.qd_played = np.full((self.t.size, 6), np.nan)
+        # the start: the baseline's first joints, at rest; seeds from the state index
+        q0 = self._solve(context.gp, 0, min(self.t.size, 2))[1][0]
+        self.sim.reset(np.random.default_rng([self.state_index, 0x5EED]), start_q=q0)
+        self.q_start = q0
+        self.window = 0
+        self.timings_s: dict[str, float] = defaultdict(float)  # wall time per stage, summed over windows
+
+    def _tick(self, stage: str, since: float) -> float:
+        now = time.perf_counter()
+        self.timings_s[stage] += now - since
+        return now
+
+    def _solve(self, gp: GPTrajectory, a: int, b: int, q_start=None):
+        t = self.t[a:b]
+        clock = time.perf_counter()
+        position, rotation = gp.predict(t)
+        clock = self._tick("prediction", clock) if hasattr(self, "timings_s") else clock
+        ik = solve_trajectory(flange_targets(position, rotation, self.context.placement), q_start=q_start)
+        if hasattr(self, "timings_s"):
+            self._tick("ik", clock)
+        reachable = ik.reachable
+        if not reachable.any():
+            return t, np.tile(q_start if q_start is not None else np.zeros(6), (t.size, 1)), 1.0
+        return t, bridge_unreachable(t, ik.q, reachable), float(1.0 - reachable.mean())
+
+    def joint_reference(self, i: int, gp: GPTrajectory) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
+        """(t, q, qd, limit deviation rad, unreachable fraction) of window ``i``."""
+        lo, hi = self.context.target.edges_s[i], self.context.target.edges_s[i + 1]
+        a = int(np.searchsorted(self.t, lo - self.context_s - 1e-9))
+        b = int(np.searchsorted(self.t, hi + self.context_s + 1e-9))
+        w0 = int(np.searchsorted(self.t, lo - 1e-9))
+        w1 = min(int(np.searchsorted(self.t, hi - 1e-9)) + 1, self.t.size)
+        q_start = self.q_played[a] if i > 0 and np.all(np.isfinite(self.q_played[a])) else None
+        t, q_ik, unreachable = self._solve(gp, a, b, q_start)
+        clock = time.perf_counter()
+        q_lim = limits.enforce_limits_qp(t, q_ik, ur3.MAX_JOINT_SPEED_RAD_S, SOUND_BASELINE.accel_limits)
+        if i > 0:  # continue from the joints already played
+            q_lim = _hermite_join(t, q_lim, self.t[w0], self.q_played[w0], self.qd_played[w0], self.blend_s)
+        inside = slice(w0 - a, w1 - a)
+        deviation = float(np.sqrt(np.mean((q_lim[inside] - q_ik[inside]) ** 2)))
+        qd = np.gradient(q_lim, t, axis=0)
+        self._tick("limits", clock)
+        return t[inside], q_lim[inside], qd[inside], deviation, unreachable
+
+    def play_window(self, i: int, gp: GPTrajectory) -> WindowResult:
+        """Simulate window ``i`` (the next one) following ``gp``; see the module docstring."""
+        if i != self.window:
+            raise PercussionGymError(f"window {i} played out of order (next is {self.window})")
+        t, q, qd, deviation, unreachable = self.joint_reference(i, gp)
+        w0 = int(np.searchsorted(self.t, t[0] - 1e-9))
+        self.q_played[w0 : w0 + t.size] = q
+        self.qd_played[w0 : w0 + t.size] = qd
+        clock = time.perf_counter()
+        record = self.sim.run_window(t, q_ref=q, qd_ref=qd)
+        clock = self._tick("simulation", clock)
+        events = impacts_of_window(self.sim.model, record)
+        clock = self._tick("impacts", clock)
+        start = float(t[0])
+        duration = float(t[-1] - t[0])
+        audio_rng = np.random.default_rng([self.state_index, 0xA0D10, i])
+        audio = synthesize(events.shifted(-start), duration, rng=audio_rng)
+        clock = self._tick("synthesis", clock)
+        target = self.context.target
+        if record.unstable or not np.all(np.isfinite(audio)):
+            total, terms = 0.0, {name: 0.0 for name in ("rhythm", "tempo", "timbre", "loudness")}
+        else:
+            total, terms = target.score_window(i, audio, offset_s=start)
+        self._tick("features", clock)
+        self.window += 1
+        return WindowResult(total, terms, audio, deviation, unreachable, bool(record.unstable), int(record.n_escaped_seeds), len(events))
+
+
+def baseline_windows(context: DemoContext, model, state_index: int) -> list[WindowResult]:
+    """The zero-action performance for a seed state (cached in the context)."""
+    if state_index not in context.baselines:
+        performance = Performance(context, model, state_index)
+        results = [performance.play_window(i, context.gp) for i in range(context.n_windows)]
+        for r in results:
+            r.audio = r.audio[:0]  # keep the scores, not the sound
+        context.baselines[state_index] = results
+    return context.baselines[state_index]
+

@@ -1,0 +1,196 @@
+"""The refinement environment: Gymnasium/SB3 conformance, determinism, reward bookkeeping."""
+
+from __future__ import annotations
+
+import pickle
+
+import numpy as np
+import pytest
+
+gym = pytest.importorskip("gymnasium")
+pytest.importorskip("mujoco")
+
+from percussion_gym.demo.synthetic import perform  # noqa: E402
+from percussion_gym.envs import FULL_ID, WINDOW_ID  # noqa: E402
+from percussion_gym.envs.caxixi_refine import CaxixiRefineEnv  # noqa: E402
+from percussion_gym.envs.wrappers import EpisodeAudioRecorder  # noqa: E402
+
+SHORT = perform("samba", 0, duration_s=3.0).measured  # 3 windows of 1 s
+
+
+def make(mode="window", **kwargs):
+    return CaxixiRefineEnv(demo=SHORT, mode=mode, n_seed_states=2, **kwargs)
+
+
+@pytest.fixture(scope="module")
+def env():
+    return make()
+
+
+def rollout(env, seed, actions):
+    obs, _ = env.reset(seed=seed)
+    out = [obs]
+    rewards, infos = [], []
+    for a in actions:
+        obs, r, term, trunc, info = env.step(a)
+        out.append(obs)
+        rewards.append(r)
+        infos.append(info)
+        if term or trunc:
+            break
+    return np.array(out), np.array(rewards), infos
+
+
+def test_registered_ids_make_without_import():
+    import gymnasium
+
+    spec = gymnasium.spec(WINDOW_ID)
+    assert spec.max_episode_steps and gymnasium.spec(FULL_ID).max_episode_steps == 1
+    env = gymnasium.make(f"percussion_gym:{WINDOW_ID}", demo=SHORT, n_seed_states=1, window_s=1.5)
+    assert env.unwrapped.window_s == 1.5 and env.unwrapped.n_steps == 2  # kwargs pass through make
+    assert env.action_space.shape == (15 * 3,)
+    env.close()
+
+
+@pytest.mark.parametrize("mode", ["window", "full"])
+def test_gymnasium_and_sb3_check_env(mode):
+    from gymnasium.utils.env_checker import check_env as gym_check
+    from stable_baselines3.common.env_checker import check_env as sb3_check
+
+    env = make(mode)
+    gym_check(env, skip_render_check=True)
+    sb3_check(env, warn=True)
+
+
+def test_same_seed_same_episode(env):
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (3,) + env.action_space.shape).astype(np.float32)
+    other = make()
+    a = rollout(env, 7, actions)
+    b = rollout(other, 7, actions)
+    assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+    assert len(a[1]) == 3 and a[2][-1]["window"] == 2
+
+
+def test_zero_action_reproduces_the_baseline_and_terms_sum(env):
+    _, rewards, infos = rollout(env, 3, [np.zeros(env.action_space.shape, np.float32)] * 3)
+    for r, info in zip(rewards, infos):
+        assert info["similarity"] == info["baseline_similarity"]
+        parts = [v for k, v in info.items() if k.startswith("reward_")]
+        assert r == pytest.approx(sum(parts), abs=1e-12)
+        assert 0.0 <= info["similarity"] <= 1.0 and 0.0 < info["ceiling_similarity"] <= 1.0
+        assert not info["sim_unstable"]
+
+
+def test_actions_change_the_sound_and_are_penalised(env):
+    _, base, _ = rollout(env, 3, [np.zeros(env.action_space.shape, np.float32)] * 3)
+    _, pushed, infos = rollout(env, 3, [np.ones(env.action_space.shape, np.float32)] * 3)
+    assert infos[0]["reward_action"] == pytest.approx(-0.01)
+    assert not np.allclose(base, pushed)
+    assert any(i["similarity"] != i["baseline_similarity"] for i in infos)
+
+
+def test_bad_actions(env):
+    env.reset(seed=1)
+    a = np.zeros(env.action_space.shape, np.float32)
+    a[4] = np.nan
+    with pytest.raises(ValueError, match=r"action\[4\]"):
+        env.step(a)
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros(3))
+    # out of range is clipped: 5 plays like 1
+    _, r_big, _ = rollout(env, 2, [np.full(env.action_space.shape, 5.0, np.float32)])
+    _, r_one, _ = rollout(env, 2, [np.ones(env.action_space.shape, np.float32)])
+    assert np.array_equal(r_big, r_one)
+
+
+def test_unstable_simulation_truncates_with_a_flag():
+    env = make()
+    env.reset(seed=0)
+    env.unwrapped.model.opt.gravity[:] = [0.0, 0.0, -5e4]  # seeds smash through the gourd
+    _, reward, terminated, truncated, info = env.step(np.zeros(env.action_space.shape, np.float32))
+    assert truncated and not terminated and info["sim_unstable"]
+    assert np.isfinite(reward)
+
+
+def test_pickle_and_options_switch_the_demo(env):
+    clone = pickle.loads(pickle.dumps(env))
+    obs, _ = clone.reset(seed=0)
+    assert obs.shape == (109,) and obs.dtype == np.float32
+    other = perform("tilt", 0, duration_s=3.0).measured
+    _, info = clone.reset(seed=0, options={"demo": other})
+    assert info["demo"] == other.name
+
+
+def test_vector_envs():
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    vec = make_vec_env(WINDOW_ID, n_envs=2, seed=0, vec_env_cls=SubprocVecEnv,
+                       env_kwargs={"demo": SHORT, "n_seed_states": 1})
+    obs = vec.reset()
+    assert obs.shape == (2, 109)
+    obs, rewards, dones, infos = vec.step(np.zeros((2,) + vec.action_space.shape, np.float32))
+    assert rewards.shape == (2,) and "similarity" in infos[0]
+    vec.close()
+    envs = gym.make_vec(WINDOW_ID, num_envs=2, vectorization_mode="sync", demo=SHORT, n_seed_states=1)
+    obs, _ = envs.reset(seed=0)
+    assert obs.shape == (2, 109)
+    envs.close()
+
+
+def test_episode_wav_and_last_audio(tmp_path):
+    from percussion_gym.audio.synthesis import read_wav
+
+    env = EpisodeAudioRecorder(make(), tmp_path)
+    env.reset(seed=0)
+    info = {}
+    for _ in range(3):
+        _, _, term, trunc, info = env.step(np.zeros(env.action_space.shape, np.float32))
+        assert env.unwrapped.last_audio.dtype == np.float32 and env.unwrapped.last_audio.size > 40000
+    assert term and "episode_wav" in info
+    audio, rate = read_wav(info["episode_wav"])
+    assert rate == 44100 and audio.size == pytest.approx(3 * 44100, abs=10)
+
+
+def test_render_rgb_array():
+    import mujoco
+
+    env = make(render_mode="rgb_array")
+    env.reset(seed=0)
+    try:
+        frame = env.render()
+    except (mujoco.FatalError, RuntimeError, Exception) as exc:  # no GL backend here
+        pytest.skip(f"no OpenGL backend: {exc}")
+    assert frame.shape == (240, 320, 3) and frame.dtype == np.uint8 and frame.std() > 0
+
+
+def test_short_ppo_run_saves_and_loads(tmp_path):
+    """64 real env steps (one rollout): train, save beside VecNormalize, load, evaluate."""
+    import json
+    import sys
+    from pathlib import Path
+
+    pytest.importorskip("stable_baselines3")
+    agents = Path(__file__).resolve().parents[1] / "agents"
+    sys.path.insert(0, str(agents))
+    try:
+        import evaluate
+        import train_ppo
+    finally:
+        sys.path.remove(str(agents))
+    out = tmp_path / "run"
+    run = train_ppo.main(["--env-id", WINDOW_ID, "--env-kwargs", "demo=builtin:eighths", "n_seed_states=1",
+                           "--timesteps", "64", "--n-envs", "1", "--out", str(out), "--checkpoint-freq", "0",
+                           "--eval-freq", "0", "--no-progress"])
+    assert run["env_kwargs"] == {"demo": "builtin:eighths", "n_seed_states": 1}
+    assert (out / "model.zip").exists() and (out / "vecnormalize.pkl").exists()
+    import contextlib
+    import io
+
+    buffer = io.StringIO()
+    with contextlib.redirect_stdout(buffer):
+        evaluate.main(["--model", str(out), "--episodes", "1", "--policies", "zero,ppo", "--json"])
+    report = json.loads(buffer.getvalue())
+    assert report["policies"]["zero"]["gap_closure"] == pytest.approx(0.0, abs=1e-12)
+    assert 0.0 <= report["policies"]["ppo"]["similarity"] <= 1.0
