@@ -1,0 +1,168 @@
+"""Evaluate policies on a refinement env: zero action, random actions, a trained PPO.
+
+Every policy plays the same ``--episodes`` episodes: episode i resets with seed
+``--seed + i`` for each policy, so all hear the same seed states. Scores come
+from the info contract: S = mean of ``info["similarity"]`` over the episode's
+steps (likewise baseline and ceiling), G = (S - S_baseline) / (S_ceiling - S_baseline).
+
+``--model`` takes a run directory (``model.zip`` + ``vecnormalize.pkl``) or a
+``.zip`` (its VecNormalize stats are looked up beside it); observations are
+normalised with the saved stats (training=False). ``--pretrained [NAME]`` is
+``--model agents/pretrained/NAME`` (default ``ppo_samba``). When ``--env-id`` is
+omitted it is read from the model's ``run.json``.
+
+Usage::
+
+    python agents/evaluate.py --env-id PercussionGym/CaxixiRefine-v0 \\
+        --env-kwargs demo=builtin:samba --episodes 5 --seed 0 --model runs/ppo_samba --json
+    python agents/evaluate.py --pretrained --policies zero,ppo
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from common import (
+    emit,
+    make_env,
+    parse_env_kwargs,
+    random_policy,
+    report,
+    run_episodes,
+    summarise,
+    zero_policy,
+)
+
+HERE = Path(__file__).resolve().parent
+PRETRAINED_DIR = HERE / "pretrained"
+KNOWN_POLICIES = ("zero", "random", "ppo")
+
+
+def resolve_model(path: Path) -> tuple[Path, Path | None, Path | None]:
+    """(model zip, VecNormalize stats or None, run.json or None) for a run dir or zip."""
+    if path.is_dir():
+        for name in ("model.zip", "best_model.zip"):
+            if (path / name).is_file():
+                zip_path = path / name
+                break
+        else:
+            raise SystemExit(f"--model {path}: no model.zip in this directory")
+    elif path.is_file() or path.with_suffix(".zip").is_file():
+        zip_path = path if path.is_file() else path.with_suffix(".zip")
+    else:
+        raise SystemExit(f"--model {path}: no such file or directory")
+    from train_ppo import vecnormalize_for
+
+    stats = vecnormalize_for(zip_path)
+    run_json = next((p / "run.json" for p in (zip_path.parent, zip_path.parent.parent)
+                     if (p / "run.json").is_file()), None)
+    return zip_path, stats, run_json
+
+
+def ppo_policy(env, zip_path: Path, stats: Path | None, device: str):
+    """A deterministic PPO policy, observations normalised with the saved stats."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    model = PPO.load(str(zip_path), device=device)
+    if model.observation_space.shape != env.observation_space.shape:
+        raise SystemExit(f"--model {zip_path}: observation shape {model.observation_space.shape} "
+                         f"does not match the env's {env.observation_space.shape}")
+    norm = None
+    if stats is not None:
+        norm = VecNormalize.load(str(stats), DummyVecEnv([lambda: env]))
+        norm.training = False
+        norm.norm_reward = False
+    else:
+        print(f"note: no VecNormalize stats beside {zip_path}; using raw observations", file=sys.stderr)
+
+    def act(obs):
+        if norm is not None:
+            obs = norm.normalize_obs(obs)
+        action, _ = model.predict(obs, deterministic=True)
+        return action
+
+    return act
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--env-id", help="default: the env id in the model's run.json")
+    p.add_argument("--env-kwargs", nargs="*", default=None, metavar="KEY=VALUE",
+                   help="default: the model's run.json env kwargs (or none)")
+    p.add_argument("--episodes", type=int, default=5)
+    p.add_argument("--seed", type=int, default=0)
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--model", type=Path, help="run directory or model .zip")
+    src.add_argument("--pretrained", nargs="?", const="ppo_samba", metavar="NAME",
+                     help="agents/pretrained/NAME (default ppo_samba)")
+    p.add_argument("--policies", help=f"comma list of {','.join(KNOWN_POLICIES)}; default: all available")
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--json", action="store_true", help="print the JSON report (table to stderr)")
+    return p
+
+
+def choose_policies(text: str | None, have_model: bool) -> list[str]:
+    """Validate ``--policies``; default zero, random, and ppo when a model is given."""
+    if text is None:
+        return ["zero", "random", *(["ppo"] if have_model else [])]
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    bad = [n for n in names if n not in KNOWN_POLICIES]
+    if bad or not names:
+        raise SystemExit(f"--policies: unknown {bad or text!r}; choose from {','.join(KNOWN_POLICIES)}")
+    if "ppo" in names and not have_model:
+        raise SystemExit("--policies ppo needs --model DIR_or_zip or --pretrained")
+    return names
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    """Run the chosen policies, print the table (or JSON) and return the report."""
+    args = build_parser().parse_args(argv)
+    if args.episodes < 1:
+        raise SystemExit("--episodes must be >= 1")
+    model_path = args.model
+    if args.pretrained is not None:
+        model_path = PRETRAINED_DIR / args.pretrained
+        if not model_path.exists():
+            raise SystemExit(f"--pretrained {args.pretrained}: {model_path} not found "
+                             "(train one with agents/train_ppo.py or pass --model)")
+    names = choose_policies(args.policies, model_path is not None)
+
+    zip_path = stats = run_info = None
+    if model_path is not None:
+        zip_path, stats, run_json = resolve_model(model_path)
+        run_info = json.loads(run_json.read_text()) if run_json else None
+    env_id = args.env_id or (run_info or {}).get("env_id")
+    if not env_id:
+        raise SystemExit("--env-id is required (no run.json with an env id beside the model)")
+    if args.env_kwargs is not None:
+        env_kwargs = parse_env_kwargs(args.env_kwargs)
+    else:
+        env_kwargs = dict((run_info or {}).get("env_kwargs", {})) if env_id == (run_info or {}).get("env_id") else {}
+
+    env = make_env(env_id, env_kwargs)
+    try:
+        makers = {
+            "zero": lambda: zero_policy(env),
+            "random": lambda: random_policy(env, args.seed),
+            "ppo": lambda: ppo_policy(env, zip_path, stats, args.device),
+        }
+        results = {}
+        for name in names:
+            episodes = run_episodes(env, makers[name](), args.episodes, args.seed)
+            extra = {"model": str(zip_path)} if name == "ppo" else {}
+            results[name] = summarise(episodes, **extra)
+    finally:
+        env.close()
+    result = report(env_id, env_kwargs, args.episodes, results)
+    emit(result, args.json)
+    return result
+
+
+if __name__ == "__main__":
+    main()

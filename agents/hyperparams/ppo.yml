@@ -1,0 +1,47 @@
+# PPO hyperparameters per env id, rl-zoo3 style. train_ppo.py picks the entry
+# for --env-id, else `default`; CLI flags (--timesteps, --n-envs) override.
+# policy_kwargs / normalize may be strings like "dict(net_arch=[64, 64])"
+# (parsed safely, no eval). learning_rate may be "lin_3e-4" (linear decay).
+
+# Window mode: one step per 1 s window, an episode is the whole piece (~20 steps).
+PercussionGym/CaxixiRefine-v0:
+  n_timesteps: 20000        # each step is a simulated + synthesised window: expensive
+  policy: MlpPolicy
+  n_envs: 2                 # the box has 2 cores; one SubprocVecEnv worker each
+  normalize: true           # obs and reward normalisation (VecNormalize)
+  n_steps: 64               # per env: 128 steps per update, ~6 pieces
+  batch_size: 64            # 2 minibatches per epoch
+  gae_lambda: 0.9
+  gamma: 0.93               # windows are nearly independent: short horizon
+  n_epochs: 10
+  ent_coef: 0.001           # a little exploration pressure, actions are continuous refinements
+  learning_rate: 3.0e-4
+  clip_range: 0.2
+  policy_kwargs: "dict(net_arch=[64, 64])"   # small obs vector: small nets suffice
+
+# Full mode: one step per episode (a contextual bandit).
+PercussionGym/CaxixiRefineFull-v0:
+  n_timesteps: 4000         # each step renders the whole clip
+  policy: MlpPolicy
+  n_envs: 2
+  normalize: true
+  n_steps: 16               # per env: 32 one-step episodes per update
+  batch_size: 32            # one minibatch = the whole rollout
+  gae_lambda: 1.0           # irrelevant with one-step episodes (advantage = r - V)
+  gamma: 0.0                # no future: the episode ends after the only step
+  n_epochs: 10
+  ent_coef: 0.0             # exploration comes from the Gaussian policy's std
+  learning_rate: 3.0e-4
+  clip_range: 0.2
+  policy_kwargs: "dict(net_arch=[64, 64])"
+
+# Any other id (tests, experiments): SB3 PPO defaults except a smaller rollout,
+# so short runs still do several updates.
+default:
+  n_timesteps: 100000
+  policy: MlpPolicy
+  n_envs: 1
+  normalize: true
+  n_steps: 256
+  batch_size: 64
+  policy_kwargs: "dict(net_arch=[64, 64])"

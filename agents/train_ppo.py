@@ -1,0 +1,337 @@
+"""Train a Stable-Baselines3 PPO agent on a percussion_gym refinement env.
+
+Hyperparameters come from ``agents/hyperparams/ppo.yml`` (rl-zoo3 format, keyed
+by env id, with a ``default`` entry); ``--timesteps`` and ``--n-envs`` override
+the file. The run directory gets::
+
+    DIR/model.zip, DIR/vecnormalize.pkl    final policy + normalisation stats
+    DIR/checkpoints/ppo_<N>_steps.zip (+ ppo_vecnormalize_<N>_steps.pkl)
+    DIR/best/best_model.zip (+ vecnormalize.pkl)   best EvalCallback policy
+    DIR/tb/                                 TensorBoard logs
+    DIR/run.json                            args, env kwargs, hyperparameters, seed, timings
+
+``--resume`` loads the newest model in DIR (final or checkpoint, whichever has
+more steps) with its VecNormalize stats and trains ``--timesteps`` *more* steps,
+keeping the step counter (``reset_num_timesteps=False``).
+
+Usage::
+
+    python agents/train_ppo.py --env-id PercussionGym/CaxixiRefine-v0 \\
+        --env-kwargs demo=builtin:samba window_s=1.0 \\
+        --timesteps 20000 --n-envs 2 --seed 0 --out runs/ppo_samba
+    python agents/train_ppo.py --env-id PercussionGym/CaxixiRefine-v0 --out runs/ppo_samba \\
+        --timesteps 10000 --resume
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import json
+import platform
+import re
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import yaml
+from common import env_factory, lookup_id, parse_env_kwargs
+
+HERE = Path(__file__).resolve().parent
+DEFAULT_HYPERPARAMS = HERE / "hyperparams" / "ppo.yml"
+SCRIPT_KEYS = ("n_timesteps", "policy", "n_envs", "normalize", "normalize_kwargs")
+ACTIVATIONS = ("Tanh", "ReLU", "ELU", "LeakyReLU", "GELU", "SiLU")
+CHECKPOINT_RE = re.compile(r"ppo_(\d+)_steps\.zip$")
+
+
+# ------------------------------------------------------------ safe parsing
+def _literal(node: ast.AST, where: str) -> Any:
+    """Evaluate a whitelisted expression node: literals, lists, dicts, dict(...), nn.<Activation>."""
+    if isinstance(node, ast.Constant):
+        return node.value
+    if isinstance(node, (ast.List, ast.Tuple)):
+        items = [_literal(e, where) for e in node.elts]
+        return items if isinstance(node, ast.List) else tuple(items)
+    if isinstance(node, ast.Dict):
+        return {_literal(k, where): _literal(v, where) for k, v in zip(node.keys, node.values)}
+    if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
+        return -_literal(node.operand, where)
+    if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "dict":
+        if node.args:
+            raise SystemExit(f"{where}: dict(...) takes keyword arguments only")
+        return {kw.arg: _literal(kw.value, where) for kw in node.keywords}
+    if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
+            and node.value.id in ("nn", "th", "torch") and node.attr in ACTIVATIONS):
+        import torch.nn
+
+        return getattr(torch.nn, node.attr)
+    raise SystemExit(f"{where}: unsupported expression {ast.unparse(node)!r}")
+
+
+def parse_kwargs_string(value: Any, where: str) -> Any:
+    """Parse rl-zoo3 strings like ``"dict(net_arch=[64, 64])"`` without eval; dicts pass through."""
+    if not isinstance(value, str):
+        return value
+    try:
+        tree = ast.parse(value, mode="eval")
+    except SyntaxError as exc:
+        raise SystemExit(f"{where}: cannot parse {value!r}: {exc}") from exc
+    return _literal(tree.body, where)
+
+
+def linear_schedule(initial: float):
+    """Learning rate decaying linearly from ``initial`` to 0 over training."""
+    return lambda progress_remaining: progress_remaining * initial
+
+
+def resolve_learning_rate(value: Any) -> Any:
+    """Accept floats and rl-zoo3's ``"lin_3e-4"`` linear schedules."""
+    if isinstance(value, str) and value.startswith("lin_"):
+        return linear_schedule(float(value[4:]))
+    return float(value) if isinstance(value, str) else value
+
+
+# ------------------------------------------------------------ hyperparameters
+def load_hyperparams(path: Path, env_id: str) -> tuple[dict[str, Any], str]:
+    """The YAML entry for ``env_id`` (or ``default``, or {}) and which key was used."""
+    if not path.is_file():
+        raise SystemExit(f"--hyperparams {path}: file not found")
+    with path.open() as fh:
+        table = yaml.safe_load(fh) or {}
+    if not isinstance(table, dict):
+        raise SystemExit(f"--hyperparams {path}: expected a mapping of env id -> hyperparameters")
+    for key in (env_id, lookup_id(env_id), "default"):
+        if key in table:
+            return dict(table[key] or {}), key
+    return {}, "sb3-defaults"
+
+
+def normalize_settings(hp: dict[str, Any]) -> dict[str, Any] | None:
+    """VecNormalize kwargs from the ``normalize`` key (bool, dict or dict-string); None = off."""
+    value = parse_kwargs_string(hp.get("normalize", False), "hyperparams normalize")
+    if value is False or value is None:
+        return None
+    settings = {"norm_obs": True, "norm_reward": True}
+    if isinstance(value, dict):
+        settings.update(value)
+    elif value is not True:
+        raise SystemExit(f"hyperparams normalize: expected bool or dict, got {value!r}")
+    settings.update(parse_kwargs_string(hp.get("normalize_kwargs", {}), "hyperparams normalize_kwargs"))
+    return settings
+
+
+def ppo_kwargs(hp: dict[str, Any]) -> dict[str, Any]:
+    """The PPO constructor kwargs: everything in the entry except script-level keys."""
+    kwargs = {k: v for k, v in hp.items() if k not in SCRIPT_KEYS}
+    if "policy_kwargs" in kwargs:
+        kwargs["policy_kwargs"] = parse_kwargs_string(kwargs["policy_kwargs"], "hyperparams policy_kwargs")
+    if "learning_rate" in kwargs:
+        kwargs["learning_rate"] = resolve_learning_rate(kwargs["learning_rate"])
+    for key in ("clip_range", "clip_range_vf"):
+        if isinstance(kwargs.get(key), str) and kwargs[key].startswith("lin_"):
+            kwargs[key] = linear_schedule(float(kwargs[key][4:]))
+    return kwargs
+
+
+# ------------------------------------------------------------ vec envs
+def make_vec(env_id: str, env_kwargs: dict, n_envs: int, seed: int, normalize: dict | None,
+             gamma: float, training: bool, stats_path: Path | None = None):
+    """DummyVecEnv (1 env) or SubprocVecEnv, VecMonitor, then VecNormalize (loaded or new)."""
+    from stable_baselines3.common.vec_env import (
+        DummyVecEnv,
+        SubprocVecEnv,
+        VecMonitor,
+        VecNormalize,
+    )
+
+    fns = [env_factory(env_id, env_kwargs) for _ in range(n_envs)]
+    venv = SubprocVecEnv(fns) if n_envs > 1 else DummyVecEnv(fns)
+    venv.seed(seed)  # env i is reset with seed + i on its first reset
+    venv = VecMonitor(venv)
+    if stats_path is not None:
+        venv = VecNormalize.load(str(stats_path), venv)
+    elif normalize is not None:
+        venv = VecNormalize(venv, gamma=gamma, **normalize)
+    if isinstance(venv, VecNormalize):
+        venv.training = training
+        if not training:
+            venv.norm_reward = False
+    return venv
+
+
+# ------------------------------------------------------------ resuming
+def vecnormalize_for(model_path: Path) -> Path | None:
+    """The VecNormalize stats saved with a model: ``vecnormalize.pkl`` or the checkpoint twin."""
+    m = CHECKPOINT_RE.search(model_path.name)
+    twin = model_path.with_name(f"ppo_vecnormalize_{m.group(1)}_steps.pkl") if m else None
+    for candidate in (twin, model_path.with_name("vecnormalize.pkl")):
+        if candidate is not None and candidate.is_file():
+            return candidate
+    return None
+
+
+def latest_model(out: Path) -> tuple[Path, int]:
+    """The newest model in ``out`` (final ``model.zip`` or a checkpoint) and its step count."""
+    candidates: list[tuple[int, Path]] = []
+    for ckpt in (out / "checkpoints").glob("ppo_*_steps.zip"):
+        m = CHECKPOINT_RE.search(ckpt.name)
+        if m:
+            candidates.append((int(m.group(1)), ckpt))
+    final = out / "model.zip"
+    if final.is_file():
+        steps = -1
+        run_json = out / "run.json"
+        if run_json.is_file():
+            steps = int(json.loads(run_json.read_text()).get("num_timesteps", -1))
+        candidates.append((steps, final))
+    if not candidates:
+        raise SystemExit(f"--resume: no model.zip or checkpoints/ppo_*_steps.zip in {out}")
+    steps, path = max(candidates, key=lambda c: (c[0], c[1].name == "model.zip"))
+    return path, steps
+
+
+# ------------------------------------------------------------ callbacks
+def build_callbacks(args, out: Path, eval_env, n_envs: int):
+    """Checkpoints (model + VecNormalize) and an EvalCallback saving the best model with its stats."""
+    from stable_baselines3.common.callbacks import (
+        BaseCallback,
+        CheckpointCallback,
+        EvalCallback,
+    )
+
+    class SaveBestStats(BaseCallback):
+        """On a new best eval, store the training VecNormalize stats beside best_model.zip."""
+
+        def _on_step(self) -> bool:
+            venv = self.model.get_vec_normalize_env()
+            if venv is not None:
+                venv.save(str(out / "best" / "vecnormalize.pkl"))
+            return True
+
+    callbacks = []
+    if args.checkpoint_freq > 0:
+        callbacks.append(CheckpointCallback(
+            save_freq=max(1, args.checkpoint_freq // n_envs), save_path=str(out / "checkpoints"),
+            name_prefix="ppo", save_vecnormalize=True,
+        ))
+    if args.eval_freq > 0 and eval_env is not None:
+        callbacks.append(EvalCallback(
+            eval_env, callback_on_new_best=SaveBestStats(), n_eval_episodes=args.eval_episodes,
+            eval_freq=max(1, args.eval_freq // n_envs), best_model_save_path=str(out / "best"),
+            log_path=str(out / "eval"), deterministic=True, verbose=0,
+        ))
+    return callbacks
+
+
+# ------------------------------------------------------------ main
+def library_versions() -> dict[str, str]:
+    """Versions that matter for reproducing a run."""
+    import gymnasium
+    import stable_baselines3
+    import torch
+
+    return {"python": sys.version.split()[0], "gymnasium": gymnasium.__version__,
+            "stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--env-id", required=True)
+    p.add_argument("--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE")
+    p.add_argument("--timesteps", type=int, help="steps to train (more steps with --resume); default: YAML n_timesteps")
+    p.add_argument("--n-envs", type=int, help="parallel envs (SubprocVecEnv if > 1); default: YAML n_envs")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, required=True, help="run directory")
+    p.add_argument("--resume", action="store_true", help="continue the newest model in --out")
+    p.add_argument("--checkpoint-freq", type=int, default=10000, help="env steps between checkpoints (0: off)")
+    p.add_argument("--eval-freq", type=int, default=5000, help="env steps between evaluations (0: off)")
+    p.add_argument("--eval-episodes", type=int, default=5)
+    p.add_argument("--hyperparams", type=Path, default=DEFAULT_HYPERPARAMS)
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True)
+    p.add_argument("--device", default="cpu")
+    return p
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    """Train (or resume) and write the run directory; returns the run.json content."""
+    args = build_parser().parse_args(argv)
+    env_kwargs = parse_env_kwargs(args.env_kwargs)
+    hp, hp_key = load_hyperparams(args.hyperparams, args.env_id)
+    n_envs = int(args.n_envs or hp.get("n_envs", 1))
+    timesteps = int(args.timesteps or hp.get("n_timesteps", 100_000))
+    if n_envs < 1 or timesteps < 1:
+        raise SystemExit("--n-envs and --timesteps must be >= 1")
+    policy = hp.get("policy", "MlpPolicy")
+    normalize = normalize_settings(hp)
+    kwargs = ppo_kwargs(hp)
+    gamma = float(kwargs.get("gamma", 0.99))
+
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.utils import set_random_seed
+
+    set_random_seed(args.seed)
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    resumed_from = None
+    start = time.time()
+    if args.resume:
+        model_path, _ = latest_model(out)
+        stats = vecnormalize_for(model_path)
+        if normalize is not None and stats is None:
+            raise SystemExit(f"--resume: {model_path} has no VecNormalize stats beside it")
+        env = make_vec(args.env_id, env_kwargs, n_envs, args.seed, normalize, gamma, True, stats)
+        model = PPO.load(str(model_path), env=env, device=args.device,
+                         tensorboard_log=str(out / "tb"))
+        model.set_random_seed(args.seed)
+        resumed_from = {"model": str(model_path), "num_timesteps": int(model.num_timesteps)}
+        if (out / "run.json").is_file():
+            resumed_from["previous_run"] = json.loads((out / "run.json").read_text())
+    else:
+        env = make_vec(args.env_id, env_kwargs, n_envs, args.seed, normalize, gamma, True)
+        model = PPO(policy, env, seed=args.seed, device=args.device,
+                    tensorboard_log=str(out / "tb"), verbose=0, **kwargs)
+
+    eval_env = None
+    if args.eval_freq > 0:
+        # own process-free copy; EvalCallback syncs its obs stats from the training env
+        eval_env = make_vec(args.env_id, env_kwargs, 1, args.seed + 10_000, normalize, gamma, False)
+    try:
+        model.learn(total_timesteps=timesteps, callback=build_callbacks(args, out, eval_env, n_envs),
+                    progress_bar=args.progress, reset_num_timesteps=not args.resume,
+                    tb_log_name="PPO")
+        model.save(str(out / "model.zip"))
+        venv = model.get_vec_normalize_env()
+        if venv is not None:
+            venv.save(str(out / "vecnormalize.pkl"))
+    finally:
+        env.close()
+        if eval_env is not None:
+            eval_env.close()
+
+    record = {
+        "args": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
+        "env_id": args.env_id,
+        "env_kwargs": env_kwargs,
+        "hyperparams_file": str(args.hyperparams),
+        "hyperparams_key": hp_key,
+        "hyperparams": {**hp, "n_envs": n_envs, "n_timesteps": timesteps},
+        "normalize": normalize,
+        "seed": args.seed,
+        "env_seeds": {"train": [args.seed + i for i in range(n_envs)], "eval": args.seed + 10_000},
+        "timesteps_this_run": timesteps,
+        "num_timesteps": int(model.num_timesteps),
+        "resumed_from": resumed_from,
+        "wall_time_s": round(time.time() - start, 3),
+        "versions": library_versions(),
+        "platform": platform.platform(),
+    }
+    (out / "run.json").write_text(json.dumps(record, indent=2, default=str))
+    print(f"saved {out / 'model.zip'} after {model.num_timesteps} steps "
+          f"({record['wall_time_s']:.1f} s)", file=sys.stderr)
+    return record
+
+
+if __name__ == "__main__":
+    main()

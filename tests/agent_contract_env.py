@@ -1,0 +1,91 @@
+"""A tiny, cheap Gymnasium env honouring the agents' info contract (tests only).
+
+Each window w has a hidden target vector t_w (fixed by ``target_seed``, jittered
+a little per reset seed so evaluation noise is real). The window's similarity
+for action a is exp(-|a - t_w|^2 / d), d the action dimension, computed
+honestly, so optimising really improves it; the baseline is the zero action's
+similarity and the ceiling is 1 (a = t_w). The reward is the similarity.
+
+``AgentContract/Window-v0``: 5 windows per episode, observation = one-hot window.
+``AgentContract/OneStep-v0``: one step per episode (like the full mode).
+
+Usage::
+
+    import agent_contract_env, gymnasium as gym
+    agent_contract_env.register_envs()
+    env = gym.make("AgentContract/OneStep-v0")
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import gymnasium as gym
+import numpy as np
+
+WINDOW_ID = "AgentContract/Window-v0"
+ONE_STEP_ID = "AgentContract/OneStep-v0"
+
+
+class ContractEnv(gym.Env):
+    """Hidden per-window targets; similarity = exp(-|a - t|^2 / d)."""
+
+    metadata: ClassVar[dict] = {"render_modes": []}
+
+    def __init__(self, n_windows: int = 5, action_dim: int = 3, jitter: float = 0.05,
+                 target_seed: int = 1234, unstable_above: float = np.inf):
+        self.n_windows = int(n_windows)
+        self.action_dim = int(action_dim)
+        self.jitter = float(jitter)
+        self.unstable_above = float(unstable_above)
+        rng = np.random.default_rng(target_seed)
+        self.targets = rng.uniform(-0.7, 0.7, size=(self.n_windows, self.action_dim))
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(self.action_dim,), dtype=np.float32)
+        self.observation_space = gym.spaces.Box(0.0, 1.0, shape=(self.n_windows,), dtype=np.float32)
+        self.max_episode_steps = self.n_windows
+        self._episode_targets = self.targets.copy()
+        self._w = 0
+
+    def _obs(self) -> np.ndarray:
+        obs = np.zeros(self.n_windows, dtype=np.float32)
+        obs[min(self._w, self.n_windows - 1)] = 1.0
+        return obs
+
+    def _similarity(self, action: np.ndarray) -> float:
+        diff = np.asarray(action, dtype=float) - self._episode_targets[self._w]
+        return float(np.exp(-np.sum(diff**2) / self.action_dim))
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        noise = self.np_random.normal(0.0, self.jitter, size=self.targets.shape)
+        self._episode_targets = np.clip(self.targets + noise, -1.0, 1.0)
+        self._w = 0
+        return self._obs(), {}
+
+    def step(self, action):
+        action = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
+        sim = self._similarity(action)
+        info = {
+            "similarity": sim,
+            "baseline_similarity": self._similarity(np.zeros(self.action_dim)),
+            "ceiling_similarity": 1.0,
+            "sim_unstable": bool(np.max(np.abs(action)) > self.unstable_above),
+        }
+        self._w += 1
+        terminated = self._w >= self.n_windows
+        return self._obs(), sim, terminated, False, info
+
+
+def register_envs() -> None:
+    """Register both ids once (safe to call repeatedly, e.g. from tests and subprocesses)."""
+    for env_id, n_windows in ((WINDOW_ID, 5), (ONE_STEP_ID, 1)):
+        if env_id not in gym.registry:
+            gym.register(
+                id=env_id,
+                entry_point=ContractEnv,
+                kwargs={"n_windows": n_windows},
+                max_episode_steps=n_windows,
+            )
+
+
+register_envs()

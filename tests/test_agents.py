@@ -1,0 +1,270 @@
+"""Plumbing tests for the agent scripts in agents/ on a cheap contract env.
+
+The scripts are imported by putting the repository's ``agents/`` folder on
+sys.path (they import each other as ``common``, ``train_ppo`` ...), and run
+in-process through their ``main(argv)``. Envs are named
+``agent_contract_env:<id>`` so SubprocVecEnv workers import and register them.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+for folder in (ROOT / "agents", ROOT / "tests"):
+    if str(folder) not in sys.path:
+        sys.path.insert(0, str(folder))
+
+pytest.importorskip("stable_baselines3")
+pytest.importorskip("cma")
+
+import agent_contract_env
+import cmaes
+import common
+import evaluate
+import train_ppo
+
+agent_contract_env.register_envs()
+agent_contract_env.register_envs()  # double registration is a no-op
+
+WINDOW = "agent_contract_env:" + agent_contract_env.WINDOW_ID
+ONE_STEP = "agent_contract_env:" + agent_contract_env.ONE_STEP_ID
+
+TEST_HYPERPARAMS = """
+AgentContract/Window-v0:
+  policy: MlpPolicy
+  n_envs: 2
+  normalize: "dict(norm_obs=True, norm_reward=True)"
+  n_steps: 64
+  batch_size: 64
+  gamma: 0.9
+  n_epochs: 10
+  learning_rate: 1.0e-3
+  policy_kwargs: "dict(net_arch=[32, 32])"
+"""
+
+
+# ------------------------------------------------------------------ common
+def test_parse_env_kwargs_types_and_errors():
+    kw = common.parse_env_kwargs(["demo=builtin:samba", "window_s=1.0", "n=3", "flag=true",
+                                  "xs=[1, 2]", "name=a=b", "empty="])
+    assert kw == {"demo": "builtin:samba", "window_s": 1.0, "n": 3, "flag": True,
+                  "xs": [1, 2], "name": "a=b", "empty": ""}
+    assert common.parse_env_kwargs(None) == {}
+    for bad in (["novalue"], ["=3"]):
+        with pytest.raises(SystemExit, match="--env-kwargs"):
+            common.parse_env_kwargs(bad)
+
+
+def test_gap_closure_edge_cases():
+    assert common.gap_closure(0.75, 0.5, 1.0) == (0.5, None)
+    assert common.gap_closure(0.5, 0.5, 1.0)[0] == 0.0
+    assert common.gap_closure(1.0, 0.5, 1.0)[0] == 1.0
+    assert common.gap_closure(0.25, 0.5, 1.0)[0] == -0.5  # worse than the demonstration
+    g, note = common.gap_closure(0.6, 0.5, 0.5)
+    assert math.isnan(g) and note == common.CEILING_EQUALS_BASELINE
+    g, note = common.gap_closure(float("nan"), 0.5, 1.0)
+    assert math.isnan(g) and "non-finite" in note
+    entry = common.summarise([{"similarity": 0.5, "baseline_similarity": 0.5,
+                               "ceiling_similarity": 0.5, "steps": 2, "unstable_steps": 0}])
+    assert entry["gap_closure"] is None and entry["gap_closure_note"] == common.CEILING_EQUALS_BASELINE
+    assert "note: ceiling equals baseline" in common.format_table(common.report("x", {}, 1, {"p": entry}))
+    json.dumps(entry, allow_nan=False)  # the report stays strict JSON
+
+
+def test_make_env_errors_name_the_flag():
+    with pytest.raises(SystemExit, match="--env-id"):
+        common.make_env("AgentContract/NoSuchEnv-v0")
+    with pytest.raises(SystemExit, match="--env-kwargs"):
+        common.make_env(agent_contract_env.ONE_STEP_ID, {"no_such_kwarg": 1})
+
+
+def test_run_episodes_pairs_seeds_and_reads_contract():
+    env = common.make_env(WINDOW)
+    zero = common.run_episodes(env, common.zero_policy(env), 3, seed=7)
+    again = common.run_episodes(env, common.zero_policy(env), 3, seed=7)
+    assert [e["steps"] for e in zero] == [5, 5, 5]
+    assert zero == again  # same seeds, same seed states
+    assert all(e["similarity"] == pytest.approx(e["baseline_similarity"]) for e in zero)
+    rand = common.summarise(common.run_episodes(env, common.random_policy(env, 7), 3, seed=7))
+    assert rand["baseline_similarity"] == pytest.approx(common.summarise(zero)["baseline_similarity"])
+    assert rand["env_steps"] == 15 and rand["ceiling_similarity"] == 1.0
+
+
+# ------------------------------------------------------------------ hyperparams
+def test_policy_kwargs_parsed_safely():
+    parse = train_ppo.parse_kwargs_string
+    assert parse("dict(net_arch=[64, 64])", "x") == {"net_arch": [64, 64]}
+    assert parse("dict(net_arch=dict(pi=[8], vf=[8]), log_std_init=-1.0)", "x") == {
+        "net_arch": {"pi": [8], "vf": [8]}, "log_std_init": -1.0}
+    import torch.nn
+
+    assert parse("dict(activation_fn=nn.Tanh)", "x") == {"activation_fn": torch.nn.Tanh}
+    assert parse({"a": 1}, "x") == {"a": 1}
+    for evil in ("__import__('os').system('true')", "dict(a=open('f'))", "nn.Module"):
+        with pytest.raises(SystemExit, match="unsupported"):
+            parse(evil, "hyperparams policy_kwargs")
+
+
+def test_repo_hyperparams_have_entries_and_fallback(tmp_path):
+    path = train_ppo.DEFAULT_HYPERPARAMS
+    window, key = train_ppo.load_hyperparams(path, "PercussionGym/CaxixiRefine-v0")
+    full, _ = train_ppo.load_hyperparams(path, "percussion_gym:PercussionGym/CaxixiRefineFull-v0")
+    assert key == "PercussionGym/CaxixiRefine-v0" and 0.9 <= window["gamma"] <= 0.95
+    assert full["gamma"] == 0
+    other, key = train_ppo.load_hyperparams(path, "Pendulum-v1")
+    assert key == "default" and other["policy"] == "MlpPolicy"
+    assert train_ppo.normalize_settings(window) == {"norm_obs": True, "norm_reward": True}
+    for hp in (window, full, other):
+        train_ppo.ppo_kwargs(hp)  # every entry parses
+    empty = tmp_path / "empty.yml"
+    empty.write_text("{}\n")
+    assert train_ppo.load_hyperparams(empty, "X-v0") == ({}, "sb3-defaults")
+    with pytest.raises(SystemExit, match="--hyperparams"):
+        train_ppo.load_hyperparams(tmp_path / "missing.yml", "X-v0")
+
+
+# ------------------------------------------------------------------ PPO
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """One short PPO run with 2 SubprocVecEnv workers, then a resumed run (1 env)."""
+    base = tmp_path_factory.mktemp("ppo")
+    hp = base / "ppo.yml"
+    hp.write_text(TEST_HYPERPARAMS)
+    out = base / "run"
+    common_args = ["--env-id", WINDOW, "--env-kwargs", "jitter=0.05", "--seed", "3", "--out", str(out),
+                   "--hyperparams", str(hp), "--checkpoint-freq", "128", "--eval-freq", "256",
+                   "--eval-episodes", "2", "--no-progress"]
+    first = train_ppo.main([*common_args, "--timesteps", "768"])
+    files_after_first = sorted(p.name for p in (out / "checkpoints").iterdir())
+    second = train_ppo.main([*common_args, "--timesteps", "256", "--n-envs", "1", "--resume"])
+    return out, first, second, files_after_first
+
+
+def test_train_writes_run_directory(trained):
+    out, first, _, ckpts = trained
+    assert first["num_timesteps"] == 768 and first["hyperparams"]["n_envs"] == 2
+    assert first["hyperparams_key"] == "AgentContract/Window-v0"
+    assert first["env_kwargs"] == {"jitter": 0.05} and first["seed"] == 3
+    assert "ppo_128_steps.zip" in ckpts and "ppo_vecnormalize_128_steps.pkl" in ckpts
+    for name in ("model.zip", "vecnormalize.pkl", "run.json", "best/best_model.zip",
+                 "best/vecnormalize.pkl"):
+        assert (out / name).is_file(), name
+    assert list((out / "tb").rglob("events.out.tfevents.*"))
+
+
+def test_resume_continues_step_count(trained):
+    out, first, second, _ = trained
+    assert second["resumed_from"]["num_timesteps"] == first["num_timesteps"]
+    assert second["num_timesteps"] == first["num_timesteps"] + 256
+    assert json.loads((out / "run.json").read_text())["num_timesteps"] == 1024
+    assert (out / "checkpoints" / "ppo_1024_steps.zip").is_file()
+    _, steps = train_ppo.latest_model(out)
+    assert steps == 1024
+
+
+def test_resume_without_model_fails(tmp_path):
+    with pytest.raises(SystemExit, match="--resume"):
+        train_ppo.main(["--env-id", WINDOW, "--out", str(tmp_path), "--resume", "--timesteps", "10",
+                        "--no-progress"])
+
+
+def test_evaluate_trained_model_json(trained, capsys):
+    out, *_ = trained
+    capsys.readouterr()
+    evaluate.main(["--model", str(out), "--episodes", "4", "--seed", "11", "--json"])
+    result = json.loads(capsys.readouterr().out)
+    assert result["env_id"] == WINDOW and result["env_kwargs"] == {"jitter": 0.05}  # from run.json
+    assert result["episodes"] == 4 and set(result["policies"]) == {"zero", "random", "ppo"}
+    pol = result["policies"]
+    assert pol["zero"]["gap_closure"] == pytest.approx(0.0, abs=1e-9)
+    base = {p["baseline_similarity"] for p in pol.values()}
+    assert max(base) - min(base) < 1e-12  # every policy heard the same seed states
+    for p in pol.values():
+        assert p["env_steps"] == 20 and math.isfinite(p["gap_closure"])
+        assert 0.0 <= p["similarity"] <= 1.0
+    assert pol["ppo"]["similarity"] > pol["random"]["similarity"]  # it learnt something
+
+
+def test_evaluate_zip_and_policy_selection(trained, capsys):
+    out, *_ = trained
+    result = evaluate.main(["--env-id", WINDOW, "--env-kwargs", "jitter=0.05", "--episodes", "1",
+                            "--model", str(out / "checkpoints" / "ppo_256_steps.zip"),
+                            "--policies", "ppo,zero"])
+    assert list(result["policies"]) == ["ppo", "zero"]
+    assert "policy" in capsys.readouterr().out  # the table
+    with pytest.raises(SystemExit, match="--policies"):
+        evaluate.main(["--env-id", WINDOW, "--policies", "ppo"])
+    with pytest.raises(SystemExit, match="--policies"):
+        evaluate.main(["--env-id", WINDOW, "--policies", "zero,greedy"])
+
+
+def test_evaluate_pretrained_missing_is_clear(tmp_path, monkeypatch):
+    monkeypatch.setattr(evaluate, "PRETRAINED_DIR", tmp_path)
+    with pytest.raises(SystemExit, match="--pretrained ppo_samba"):
+        evaluate.main(["--env-id", WINDOW, "--pretrained"])
+    with pytest.raises(SystemExit, match="--model"):
+        evaluate.main(["--env-id", WINDOW, "--model", str(tmp_path / "nothing")])
+
+
+# ------------------------------------------------------------------ CMA-ES
+def _cmaes(out: Path, seed: int, budget: int = 120, dim: int = 8) -> dict:
+    return cmaes.main(["--env-id", ONE_STEP, "--env-kwargs", f"action_dim={dim}", "--budget", str(budget),
+                       "--seed", str(seed), "--eval-episodes", "5", "--out", str(out)])
+
+
+def test_cmaes_improves_on_zero_and_writes_outputs(tmp_path, capsys):
+    result = _cmaes(tmp_path, seed=0)
+    pol = result["policies"]
+    assert set(pol) == {"zero", "cmaes", "random_search"}
+    assert pol["cmaes"]["similarity"] > pol["zero"]["similarity"] + 0.05
+    assert pol["cmaes"]["gap_closure"] > 0.3
+    assert pol["cmaes"]["optimisation_env_steps"] == 120 == pol["random_search"]["optimisation_env_steps"]
+    best = np.load(tmp_path / "best_action.npy")
+    assert best.shape == (8,) and np.all(np.abs(best) <= 1.0)
+    with (tmp_path / "curve.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    cm = [r for r in rows if r["method"] == "cmaes"]
+    assert int(cm[-1]["env_steps"]) == 120
+    bests = [float(r["best_similarity"]) for r in cm]
+    assert bests == sorted(bests)  # best-so-far never decreases
+    assert json.loads((tmp_path / "result.json").read_text())["policies"].keys() == pol.keys()
+    assert "cmaes" in capsys.readouterr().out
+
+
+def test_cmaes_beats_random_search_more_often_than_not(tmp_path):
+    wins = 0
+    for seed in range(3):
+        pol = _cmaes(tmp_path / str(seed), seed=seed)["policies"]
+        wins += pol["cmaes"]["similarity"] >= pol["random_search"]["similarity"]
+    assert wins >= 2
+
+
+def test_cmaes_refuses_multi_step_env(tmp_path):
+    with pytest.raises(SystemExit, match="more than one step"):
+        cmaes.main(["--env-id", WINDOW, "--budget", "10", "--out", str(tmp_path)])
+    with pytest.raises(SystemExit, match="--budget"):
+        cmaes.main(["--env-id", ONE_STEP, "--budget", "0", "--out", str(tmp_path)])
+
+
+def test_training_is_deterministic_given_seed(tmp_path):
+    hp = tmp_path / "ppo.yml"
+    hp.write_text("default:\n  n_envs: 1\n  n_steps: 32\n  batch_size: 32\n  normalize: true\n")
+    params = []
+    for run in ("a", "b"):
+        train_ppo.main(["--env-id", ONE_STEP, "--timesteps", "64", "--seed", "5", "--out", str(tmp_path / run),
+                        "--hyperparams", str(hp), "--checkpoint-freq", "0", "--eval-freq", "0",
+                        "--no-progress"])
+        from stable_baselines3 import PPO
+
+        model = PPO.load(str(tmp_path / run / "model.zip"), device="cpu")
+        params.append({k: v.clone() for k, v in model.policy.state_dict().items()})
+    assert params[0].keys() == params[1].keys()
+    assert all((params[0][k] == params[1][k]).all() for k in params[0])
