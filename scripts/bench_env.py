@@ -1,0 +1,96 @@
+"""Benchmark the refinement env: steps per second in window mode (default config, one
+process) and each stage's share of a step; optionally a soak that checks memory growth.
+
+Run:  .venv/bin/python scripts/bench_env.py --episodes 3 --out docs/benchmarks.md
+      .venv/bin/python scripts/bench_env.py --soak 2000     (memory growth over 2000 steps)
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # one core, as the figures state
+
+import argparse  # noqa: E402
+import time  # noqa: E402
+from collections import defaultdict  # noqa: E402
+
+import numpy as np  # noqa: E402
+from scripts_common import write_section  # noqa: E402
+
+from percussion_gym.envs.caxixi_refine import CaxixiRefineEnv  # noqa: E402
+
+STAGES = ("prediction", "ik", "limits", "simulation", "impacts", "synthesis", "features")
+
+
+def rss_mb() -> float:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    return float("nan")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--demo", default="builtin:samba")
+    parser.add_argument("--episodes", type=int, default=3)
+    parser.add_argument("--soak", type=int, default=0, help="run this many random-action steps and report RSS growth")
+    parser.add_argument("--out", help="replace the env section of this markdown file")
+    args = parser.parse_args()
+    start = time.perf_counter()
+    env = CaxixiRefineEnv(demo=args.demo)
+    build_s = time.perf_counter() - start
+    rng = np.random.default_rng(0)
+    if args.soak:
+        env.reset(seed=0)
+        rss = []
+        for k in range(args.soak):
+            _, _, term, trunc, _ = env.step(rng.uniform(-1, 1, env.action_space.shape).astype(np.float32))
+            if term or trunc:
+                env.reset()
+            if k % 100 == 0:
+                rss.append(rss_mb())
+        print(f"soak: {args.soak} steps, RSS {rss[0]:.0f} MB after the first step, {rss[-1]:.0f} MB at the end "
+              f"(growth {rss[-1] - rss[0]:.1f} MB; target < 50 MB); samples every 100 steps: {[round(r) for r in rss]}")
+        return
+    stage_s, steps, step_s, reset_s = defaultdict(float), 0, 0.0, []
+    for episode in range(args.episodes):
+        t0 = time.perf_counter()
+        env.reset(seed=episode)
+        reset_s.append(time.perf_counter() - t0)
+        before = dict(env._performance.timings_s)
+        done = False
+        t0 = time.perf_counter()
+        while not done:
+            _, _, term, trunc, _ = env.step(rng.uniform(-1, 1, env.action_space.shape).astype(np.float32))
+            steps += 1
+            done = term or trunc
+        step_s += time.perf_counter() - t0
+        for stage, value in env._performance.timings_s.items():
+            stage_s[stage] += value - before.get(stage, 0.0)
+    per_step = step_s / steps
+    lines = [
+        "## Refinement env (`scripts/bench_env.py`)",
+        "",
+        f"Command: `.venv/bin/python scripts/bench_env.py --episodes {args.episodes} --out docs/benchmarks.md` "
+        f"(one process, one BLAS thread); `CaxixiRefineEnv(demo=\"{args.demo}\")`, window mode, default config "
+        f"(8 seeds, 1 s windows), random actions.",
+        "",
+        f"**{1.0 / per_step:.1f} env steps/s** ({per_step * 1e3:.0f} ms per step, {steps} steps; target ≥ 10). "
+        f"First construction (GP fit + target sound: four 20 s renders) {build_s:.1f} s; "
+        f"reset {min(reset_s):.2f}–{max(reset_s):.2f} s (the first reset of a seed state also plays its baseline).",
+        "",
+        "| stage | ms per step | share |",
+        "|---|---:|---:|",
+    ]
+    for stage in STAGES:
+        ms = stage_s[stage] / steps * 1e3
+        lines.append(f"| {stage} | {ms:.1f} | {ms / (per_step * 1e3):.0%} |")
+    other = per_step * 1e3 - sum(stage_s[s] for s in STAGES) / steps * 1e3
+    lines.append(f"| env bookkeeping (observation, GP copy, info) | {other:.1f} | {other / (per_step * 1e3):.0%} |")
+    write_section(args.out, "## Refinement env", "\n".join(lines) + "\n")
+
+
+if __name__ == "__main__":
+    main()
