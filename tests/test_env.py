@@ -48,7 +48,7 @@ def test_registered_ids_make_without_import():
     assert spec.max_episode_steps and gymnasium.spec(FULL_ID).max_episode_steps == 1
     env = gymnasium.make(f"percussion_gym:{WINDOW_ID}", demo=SHORT, n_seed_states=1, window_s=1.5)
     assert env.unwrapped.window_s == 1.5 and env.unwrapped.n_steps == 2  # kwargs pass through make
-    assert env.action_space.shape == (15 * 3,)
+    assert env.action_space.shape == (30 * 3,)  # 1.5 s of inducing points every 0.05 s, x y z
     env.close()
 
 
@@ -116,7 +116,7 @@ def test_unstable_simulation_truncates_with_a_flag():
 def test_pickle_and_options_switch_the_demo(env):
     clone = pickle.loads(pickle.dumps(env))
     obs, _ = clone.reset(seed=0)
-    assert obs.shape == (109,) and obs.dtype == np.float32
+    assert obs.shape == (169,) and obs.dtype == np.float32
     other = perform("tilt", 0, duration_s=3.0).measured
     _, info = clone.reset(seed=0, options={"demo": other})
     assert info["demo"] == other.name
@@ -129,13 +129,13 @@ def test_vector_envs():
     vec = make_vec_env(WINDOW_ID, n_envs=2, seed=0, vec_env_cls=SubprocVecEnv,
                        env_kwargs={"demo": SHORT, "n_seed_states": 1})
     obs = vec.reset()
-    assert obs.shape == (2, 109)
+    assert obs.shape == (2, 169)
     obs, rewards, dones, infos = vec.step(np.zeros((2,) + vec.action_space.shape, np.float32))
     assert rewards.shape == (2,) and "similarity" in infos[0]
     vec.close()
     envs = gym.make_vec(WINDOW_ID, num_envs=2, vectorization_mode="sync", demo=SHORT, n_seed_states=1)
     obs, _ = envs.reset(seed=0)
-    assert obs.shape == (2, 109)
+    assert obs.shape == (2, 169)
     envs.close()
 
 
@@ -153,16 +153,38 @@ def test_episode_wav_and_last_audio(tmp_path):
     assert rate == 44100 and audio.size == pytest.approx(3 * 44100, abs=10)
 
 
-def test_render_rgb_array():
-    import mujoco
+RENDER_SCRIPT = """
+import sys, numpy as np
+from percussion_gym.demo.synthetic import perform
+from percussion_gym.envs.caxixi_refine import CaxixiRefineEnv
+env = CaxixiRefineEnv(demo=perform("samba", 0, duration_s=2.0).measured, n_seed_states=1, render_mode="rgb_array")
+env.reset(seed=0)
+try:
+    frame = env.render()
+except Exception as exc:
+    print("NO-GL", exc)
+    sys.exit(0)
+env.step(np.zeros(env.action_space.shape, np.float32))
+after = env.render()
+print("FRAME", frame.shape, frame.dtype, float(frame.std()), float(np.abs(after.astype(int) - frame).mean()))
+"""
 
-    env = make(render_mode="rgb_array")
-    env.reset(seed=0)
-    try:
-        frame = env.render()
-    except (mujoco.FatalError, RuntimeError, Exception) as exc:  # no GL backend here
-        pytest.skip(f"no OpenGL backend: {exc}")
-    assert frame.shape == (240, 320, 3) and frame.dtype == np.uint8 and frame.std() > 0
+
+def test_render_rgb_array():
+    """Off-screen rendering in a fresh process (the GL backend is chosen at MuJoCo's
+    import: EGL unless MUJOCO_GL says otherwise); skipped without a backend."""
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    out = subprocess.run([sys.executable, "-c", RENDER_SCRIPT], capture_output=True, text=True, env=env, timeout=600)
+    if "NO-GL" in out.stdout or "FRAME" not in out.stdout:
+        pytest.skip(f"no OpenGL backend: {out.stdout[-300:]} {out.stderr[-300:]}")
+
+    words = out.stdout.split("FRAME", 1)[1].split()
+    assert "(240, 320, 3)" in " ".join(words[:3]) and "uint8" in words
+    assert float(words[-2]) > 1.0 and float(words[-1]) > 0.0  # a picture, and the arm moved
 
 
 def test_short_ppo_run_saves_and_loads(tmp_path):

@@ -24,34 +24,36 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     """
     ## Description
     A UR3 plays a caxixi (a basket shaker with seeds) along the Gaussian-process
-    trajectory fitted to a human's demonstration (inducing values every 0.1 s, Matérn 5/2
-    kernel). MuJoCo simulates the seeds; their impacts become audio. The agent perturbs
+    trajectory fitted to a human's demonstration (inducing values every 0.05 s, Matérn 5/2
+    kernel; ``pipeline.SOUND_BASELINE``). MuJoCo simulates the seeds; their impacts become audio. The agent perturbs
     the inducing values so that the robot's sound comes closer to the human's (the same
     caxixi carried along the human's motion). The paper's stages run inside the env:
     prediction → IK → joint limits (QP) → simulation → impacts → synthesis → features.
 
     ## Action Space
     ``Box(-1, 1, (K·D,), float32)``. Window mode: K = inducing points per window
-    (``window_s`` / 0.1 s, 10 by default), D = 3 (``dofs="position"``, x y z), 3
+    (``window_s`` / 0.05 s, 20 by default), D = 3 (``dofs="position"``, x y z), 3
     (``"orientation"``, rotation vector) or 6 (``"all"``), ordered point-major
     ([p0x p0y p0z p1x ...]). Full mode: K = every inducing point. A value a adds
     ``a · action_scale`` (m for positions, rad for rotations) to the inducing value.
     Out-of-range actions are clipped to [-1, 1]; NaN/inf raise ``ValueError``.
 
     ## Observation Space
-    ``Box(-inf, inf, (109,), float32)``, for the upcoming window:
+    ``Box(-inf, inf, (31 + 6K + 18,), float32)`` (169 with the default K = 20), for the
+    upcoming window (full mode: the whole clip's target features, the first window's
+    inducing values):
 
-    | slice | what |
+    | slice (K = 20) | what |
     |---|---|
     | 0:20 | target onset envelope, 20 bins, / the clip's onset maximum |
     | 20:30 | target long-term mel spectrum, 10 bands, dB minus its mean, / 20 |
     | 30 | target RMS level, (dB + 60) / 60 |
-    | 31:91 | the window's current inducing values minus the prior mean, 10 points × 6 (x y z m / 0.05, rotation vector rad / 0.5) |
-    | 91:97 | robot joint angles at the window start, rad / π |
-    | 97:103 | robot joint velocities, rad/s / π |
-    | 103 | progress: windows played / windows |
-    | 104:108 | last window's similarity terms (rhythm, tempo, timbre, loudness; 0 at reset) |
-    | 108 | last window's similarity |
+    | 31:151 | the window's current inducing values minus the prior mean, K points × 6 (x y z m / 0.05, rotation vector rad / 0.5) |
+    | 151:157 | robot joint angles at the window start, rad / π |
+    | 157:163 | robot joint velocities, rad/s / π |
+    | 163 | progress: windows played / windows |
+    | 164:168 | last window's similarity terms (rhythm, tempo, timbre, loudness; 0 at reset) |
+    | 168 | last window's similarity |
 
     ## Rewards
     ``reward = similarity − limit_penalty − unreachable_penalty − action_penalty``:
@@ -138,7 +140,10 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         if getattr(self, "action_space", None) is not None and self.action_space.shape != shape:
             raise ValueError(f"demo {self.demo.name!r} needs actions of shape {shape}, this env has {self.action_space.shape}")
         self.action_space = spaces.Box(-1.0, 1.0, shape, dtype=np.float32)
-        self.observation_space = spaces.Box(-np.inf, np.inf, (109,), dtype=np.float32)
+        n_obs = N_ONSET_BINS + N_MEL_BINS + 1 + 6 * self.context.per_window + 18
+        if getattr(self, "observation_space", None) is not None and self.observation_space.shape != (n_obs,):
+            raise ValueError(f"demo {self.demo.name!r} needs observations of shape {(n_obs,)}, this env has {self.observation_space.shape}")
+        self.observation_space = spaces.Box(-np.inf, np.inf, (n_obs,), dtype=np.float32)
         onset_max = max(float(self.context.target.features.onset.max()), 1e-9)
         self._target_obs = [self._target_features(w.features, onset_max) for w in self.context.target.windows]
         self._whole_obs = self._target_features(self.context.target.features, onset_max)
@@ -255,7 +260,8 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         if self._performance:
             mujoco.mj_setState(self.model, data, self._performance.sim.state(), mujoco.mjtState.mjSTATE_FULLPHYSICS)
             mujoco.mj_forward(self.model, data)
-        self._renderer.update_scene(data)
+        camera = "front" if any(self.model.camera(i).name == "front" for i in range(self.model.ncam)) else -1
+        self._renderer.update_scene(data, camera=camera)
         return self._renderer.render()
 
     def close(self):
