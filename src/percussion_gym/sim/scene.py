@@ -189,7 +189,17 @@ def robot_scene(
     xyzw = Rotation.from_matrix(tool[:3, :3]).as_quat()
     frame = spec.body("tool").add_frame(pos=tool[:3, 3].tolist(), quat=[xyzw[3], xyzw[0], xyzw[1], xyzw[2]])
     _compose(spec, n_seeds, seed_collisions, timestep_s, frame, seed_joint)
+    _add_view(spec)
     return _compile(spec)
+
+
+def _add_view(spec) -> None:
+    """Lights and the ``front`` camera of scene.xml, for off-screen rendering only
+    (no physical effect)."""
+    spec.visual.headlight.diffuse = [0.6, 0.6, 0.6]
+    spec.visual.headlight.ambient = [0.3, 0.3, 0.3]
+    spec.worldbody.add_light(name="key", pos=[0.6, -0.8, 2.2], dir=[-0.25, 0.35, -1.0])
+    spec.worldbody.add_camera(name="front", pos=[1.1, -0.75, 0.7], xyaxes=[0.6078, 0.7941, 0, -0.2982, 0.2282, 0.9268], fovy=55)
 
 
 def target_scene(n_seeds: int = DEFAULT_N_SEEDS, seed_collisions: bool = False, timestep_s: float = DEFAULT_TIMESTEP_S, seed_joint: str = DEFAULT_SEED_JOINT):
