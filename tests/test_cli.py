@@ -68,8 +68,8 @@ def test_demo_writes_plot_and_report(tmp_path):
     result = subprocess.run(
         [sys.executable, "-m", "percussion_gym.cli", "demo", "--out", str(out)], capture_output=True, text=True, check=True
     )
-    assert "[4/4]" in result.stdout
-    for png in ("demonstration.png", "fit.png"):
+    assert "[5/5]" in result.stdout and "similarity of the robot to the target" in result.stdout
+    for png in ("demonstration.png", "fit.png", "comparison.png"):
         assert (out / png).read_bytes()[:8] == PNG_MAGIC
     report = json.loads((out / "report.json").read_text())
     assert report["demonstration"]["n_samples"] == 6001
@@ -77,3 +77,6 @@ def test_demo_writes_plot_and_report(tmp_path):
     assert report["reproduction"]["max_acceleration_ratio"] <= 1 + 1e-6
     assert report["reproduction"]["tracking_rms_rad"] <= 0.010
     assert (out / "trajectory.script").read_text().startswith("def ")
+    sound = report["sound"]
+    assert sound["random_motion_similarity"] < sound["similarity"] < sound["ceiling_similarity"]
+    assert (out / "target.wav").stat().st_size > 44100 * 4 * 19 and (out / "robot.wav").stat().st_size > 44100 * 4 * 19

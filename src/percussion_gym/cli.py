@@ -236,8 +236,10 @@ def _format_reproduction(r: dict) -> str:
     return "\n".join(lines)
 
 
-def cmd_listen(args: argparse.Namespace) -> int:
-    """Render the target (human motion) and the robot's baseline, compare them."""
+def listen_to(demo, out: Path, *, seed: int = 0, n_seeds: int | None = None, say=print) -> dict:
+    """Render the target (human motion, three seed states and a random shake) and the
+    robot's baseline, write target.wav, robot.wav, comparison.png and listen.json into
+    ``out``, and return the report."""
     import time
 
     import numpy as np
@@ -249,18 +251,16 @@ def cmd_listen(args: argparse.Namespace) -> int:
     from percussion_gym.audio.synthesis import RATE, write_wav
     from percussion_gym.audio.target import TargetSound
     from percussion_gym.pipeline import SOUND_BASELINE, reproduce
+    from percussion_gym.sim.scene import DEFAULT_N_SEEDS
 
-    (demo,) = _load(args, args.demo)
-    out = Path(args.out)
+    n_seeds = DEFAULT_N_SEEDS if n_seeds is None else n_seeds
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    say = (lambda text: None) if args.json else (lambda text: print(text, flush=True))
-    say(f"[1/3] target: the caxixi along {demo.name} (three seed states, and a random shake for the chance level)")
-    target = TargetSound.build(demo, np.random.default_rng(args.seed), n_seeds=args.n_seeds)
-    say("[2/3] robot: the baseline reproduction on the UR3")
+    say(f"  target: the caxixi along {demo.name} (three seed states, and a random shake for the chance level)")
+    target = TargetSound.build(demo, np.random.default_rng(seed), n_seeds=n_seeds)
+    say("  robot: the baseline reproduction on the UR3 (0.05 s inducing spacing, Matérn 5/2)")
     reproduction = reproduce(demo, SOUND_BASELINE)
-    robot = render_robot(reproduction.t_ref_s, reproduction.q_ref, np.random.default_rng(args.seed), n_seeds=args.n_seeds)
-    say("[3/3] features and similarity")
+    robot = render_robot(reproduction.t_ref_s, reproduction.q_ref, np.random.default_rng(seed), n_seeds=n_seeds)
     total, terms = target.score(robot.audio)
     robot_features = compute_features(robot.audio, RATE)
     write_wav(out / "target.wav", target.target.audio, RATE)
@@ -268,7 +268,6 @@ def cmd_listen(args: argparse.Namespace) -> int:
     plot_comparison({"target (human motion)": (target.target.audio, target.features), "robot": (robot.audio, robot_features)},
                     out / "comparison.png")
     renders = (target.target, target.second, target.third, target.random, robot)
-    simulated_s = sum(r.duration_s for r in renders)
     report = {
         "demo": demo.name,
         "similarity": total,
@@ -277,28 +276,43 @@ def cmd_listen(args: argparse.Namespace) -> int:
         "ceiling_similarity": target.ceiling_similarity,
         "random_motion_similarity": target.score(target.random.audio)[0],
         "events_per_s": {"target": target.target.events_per_s, "robot": robot.events_per_s},
-        "realtime_factor": simulated_s / (time.perf_counter() - start),
+        "realtime_factor": sum(r.duration_s for r in renders) / (time.perf_counter() - start),
         "sim_realtime_factor": {"target": target.target.realtime_factor, "robot": robot.realtime_factor},
         "sim_unstable": any(r.unstable for r in renders),
+        "n_seeds": n_seeds,
         "files": {name: str(out / name) for name in ("target.wav", "robot.wav", "comparison.png")},
     }
     (out / "listen.json").write_text(json.dumps(report, indent=2))
-    if args.json:
-        print(json.dumps(report, indent=2))
-    else:
-        print(f"{demo.name}: similarity of the robot to the target {total:.3f} "
-              f"(a third target render: {target.ceiling_similarity:.3f}, a random shake: {report['random_motion_similarity']:.3f})")
-        print("  terms: " + ", ".join(f"{k} {v:.3f}" for k, v in terms.items()))
-        print(f"  impacts per s: target {target.target.events_per_s:.0f}, robot {robot.events_per_s:.0f}; "
-              f"{report['realtime_factor']:.1f}x real time overall")
-        print("  files: " + ", ".join(report["files"].values()))
+    return report
+
+
+def _format_listen(report: dict) -> str:
+    return "\n".join([
+        f"{report['demo']}: similarity of the robot to the target {report['similarity']:.3f} "
+        f"(a third target render: {report['ceiling_similarity']:.3f}, a random shake: {report['random_motion_similarity']:.3f})",
+        "  terms: " + ", ".join(f"{k} {v:.3f}" for k, v in report["terms"].items()),
+        f"  impacts per s: target {report['events_per_s']['target']:.0f}, robot {report['events_per_s']['robot']:.0f}; "
+        f"{report['realtime_factor']:.1f}x real time overall",
+        "  files: " + ", ".join(report["files"].values()),
+    ])
+
+
+def cmd_listen(args: argparse.Namespace) -> int:
+    """Render the target (human motion) and the robot's baseline, compare them."""
+    (demo,) = _load(args, args.demo)
+    say = (lambda text: None) if args.json else (lambda text: print(text, flush=True))
+    report = listen_to(demo, Path(args.out), seed=args.seed, n_seeds=args.n_seeds, say=say)
+    print(json.dumps(report, indent=2) if args.json else _format_listen(report))
     return 0
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
     """The main job on the built-in demo: inspect, fit (GP vs GMM), reproduce on the
-    UR3 with the MuJoCo tracking check and export. (Audio and the refinement
-    environment join in later issues.)"""
+    UR3 with the MuJoCo tracking check and export, then render the human's and the
+    robot's sound and score the baseline similarity."""
+    import time
+
+    start = time.perf_counter()
     from percussion_gym.demo.plot import plot_demonstration
     from percussion_gym.pipeline import ReproductionConfig, export_reproduction, reproduce, track_reproduction
     from percussion_gym.trajectory.compare import compare_models
@@ -306,26 +320,30 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    print(f"[1/4] loading {args.demo}", flush=True)
+    print(f"[1/5] loading {args.demo}", flush=True)
     (demo,) = _load(args, args.demo)
     summary = demo.summary()
     print(_format_summary(summary))
     plot_demonstration(demo, out / "demonstration.png")
-    print("[2/4] fitting the GP (and the GMM baseline)", flush=True)
+    print("[2/5] fitting the GP (and the GMM baseline)", flush=True)
     comparison = compare_models([demo], truth=_truth_of(demo))
     comparison.report["name"] = demo.name
     print(_format_fit(comparison.report))
     plot_fit(demo, {"GP": comparison.gp, "GMM (K = M, k-means)": comparison.gmms["gmm"]}, out / "fit.png")
-    print("[3/4] reproducing on the UR3 (IK, QP limits, MuJoCo tracking check)", flush=True)
+    print("[3/5] reproducing on the UR3 (IK, QP limits, MuJoCo tracking check)", flush=True)
     reproduction = reproduce(demo, ReproductionConfig(), gp=comparison.gp)
     track_reproduction(reproduction)
-    print("[4/4] exporting", flush=True)
     files = {k: str(out / k) for k in ("demonstration.png", "fit.png")}
     reproduction.report["files"] = {**files, **export_reproduction(reproduction, out)}
     print(_format_reproduction(reproduction.report))
-    report = {"demonstration": summary, "fit": comparison.report, "reproduction": reproduction.report}
+    print("[4/5] sound: the caxixi along the human's motion and on the robot", flush=True)
+    sound = listen_to(demo, out, say=lambda text: print(text, flush=True))
+    print(_format_listen(sound))
+    print("[5/5] report", flush=True)
+    report = {"demonstration": summary, "fit": comparison.report, "reproduction": reproduction.report, "sound": sound,
+              "wall_time_s": time.perf_counter() - start}
     (out / "report.json").write_text(json.dumps(report, indent=2))
-    print(f"wrote {out / 'report.json'}")
+    print(f"wrote {out / 'report.json'} in {report['wall_time_s']:.0f} s")
     return 0
 
 
