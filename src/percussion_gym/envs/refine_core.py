@@ -7,7 +7,7 @@ normalisers, the windows and their inducing indices.
 
 :class:`Performance` plays one performance window by window on the robot scene:
 ``play_window(i, gamma)`` re-predicts the instrument poses from inducing values
-``gamma`` on the window plus ``context_s`` either side, solves IK (continuing from the
+``gamma`` on the window plus a short context (``CONTEXT_BEFORE_S``, ``CONTEXT_AFTER_S``), solves IK (continuing from the
 joints already played), enforces the joint limits (our QP) on that stretch, joins the
 result onto what was already played (a C¹ Hermite blend over ``blend_s``: the past cannot
 change), simulates the window continuing the physical state, synthesises its audio and
@@ -37,7 +37,12 @@ from percussion_gym.sim.scene import DEFAULT_N_SEEDS
 from percussion_gym.trajectory.gp import GPTrajectory
 
 DOFS = {"position": slice(0, 3), "orientation": slice(3, 6), "all": slice(0, 6)}
-CONTEXT_S = 0.5  # IK/limit stretch either side of the window
+# IK/limit stretch around the window: before it, the joints already played (the join
+# overrides them, IK needs them for branch continuity); after it, enough look-ahead for
+# the QP to slow down in time (stopping from pi rad/s at 40 rad/s² takes 0.08 s). The
+# QP's cost grows with the stretch (51 ms for 2 s, 34 ms for 1.2 s): keep it short.
+CONTEXT_BEFORE_S = 0.1
+CONTEXT_AFTER_S = 0.3
 BLEND_S = 0.1  # join onto the joints already played over this time
 CACHE_SIZE = 4  # demonstrations kept per process
 
@@ -125,11 +130,10 @@ class WindowResult:
 class Performance:
     """One performance on the robot scene, played window by window."""
 
-    def __init__(self, context: DemoContext, model, state_index: int, *, context_s: float = CONTEXT_S, blend_s: float = BLEND_S):
+    def __init__(self, context: DemoContext, model, state_index: int, *, blend_s: float = BLEND_S):
         self.context = context
         self.sim = ShakerSim(model)
         self.state_index = int(state_index)
-        self.context_s = float(context_s)
         self.blend_s = float(blend_s)
         demo = context.demo
         self.t = demo.t
@@ -163,8 +167,8 @@ class Performance:
     def joint_reference(self, i: int, gp: GPTrajectory) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
         """(t, q, qd, limit deviation rad, unreachable fraction) of window ``i``."""
         lo, hi = self.context.target.edges_s[i], self.context.target.edges_s[i + 1]
-        a = int(np.searchsorted(self.t, lo - self.context_s - 1e-9))
-        b = int(np.searchsorted(self.t, hi + self.context_s + 1e-9))
+        a = int(np.searchsorted(self.t, lo - CONTEXT_BEFORE_S - 1e-9))
+        b = int(np.searchsorted(self.t, hi + CONTEXT_AFTER_S + 1e-9))
         w0 = int(np.searchsorted(self.t, lo - 1e-9))
         w1 = min(int(np.searchsorted(self.t, hi - 1e-9)) + 1, self.t.size)
         q_start = self.q_played[a] if i > 0 and np.all(np.isfinite(self.q_played[a])) else None
