@@ -26,7 +26,7 @@ from percussion_gym.audio.features import compute_features  # noqa: E402
 from percussion_gym.audio.render import render_target  # noqa: E402
 from percussion_gym.audio.synthesis import RATE, synthesize  # noqa: E402
 from percussion_gym.demo.loading import load_demonstration  # noqa: E402
-from percussion_gym.pipeline import reproduce  # noqa: E402
+from percussion_gym.pipeline import SOUND_BASELINE, reproduce  # noqa: E402
 from percussion_gym.sim.impacts import impacts_of_window  # noqa: E402
 from percussion_gym.sim.runner import ShakerSim, joint_controls  # noqa: E402
 from percussion_gym.sim.scene import DEFAULT_N_SEEDS, robot_scene  # noqa: E402
@@ -41,7 +41,7 @@ def main() -> None:
     import mujoco
 
     demo = load_demonstration("builtin:samba")
-    reproduction = reproduce(demo)
+    reproduction = reproduce(demo, SOUND_BASELINE)
     keep = reproduction.t_ref_s <= WINDOW_S
     t, q = reproduction.t_ref_s[keep], reproduction.q_ref[keep]
     model = robot_scene()
