@@ -51,8 +51,12 @@ def main() -> None:
                 env.reset()
             if k % 100 == 0:
                 rss.append(rss_mb())
-        print(f"soak: {args.soak} steps, RSS {rss[0]:.0f} MB after the first step, {rss[-1]:.0f} MB at the end "
-              f"(growth {rss[-1] - rss[0]:.1f} MB; target < 50 MB); samples every 100 steps: {[round(r) for r in rss]}")
+        text = (f"## Refinement env soak (`scripts/bench_env.py --soak`)\n\n"
+                f"Command: `.venv/bin/python scripts/bench_env.py --soak {args.soak} --out docs/benchmarks.md`: "
+                f"{args.soak} random-action steps on `{args.demo}` with resets (8 seed states). "
+                f"RSS {rss[0]:.0f} MB after the first step, {rss[-1]:.0f} MB at the end "
+                f"(growth {rss[-1] - rss[0]:.1f} MB; target < 50 MB); every 100 steps: {[round(r) for r in rss]} MB.\n")
+        write_section(args.out, "## Refinement env soak", text)
         return
     stage_s, steps, step_s, reset_s = defaultdict(float), 0, 0.0, []
     for episode in range(args.episodes):
