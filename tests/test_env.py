@@ -82,6 +82,16 @@ def test_zero_action_reproduces_the_baseline_and_terms_sum(env):
         assert not info["sim_unstable"]
 
 
+def test_full_mode_zero_action_reproduces_the_clip_baseline():
+    full = make("full")
+    assert full.action_space.shape == (full.unwrapped.context.gp.inducing_times_.size * 3,)
+    full.reset(seed=3)
+    _, reward, terminated, truncated, info = full.step(np.zeros(full.action_space.shape, np.float32))
+    assert terminated and not truncated
+    assert info["similarity"] == info["baseline_similarity"] and info["window"] == 0
+    assert full.unwrapped.last_audio.size == pytest.approx(3 * 44100, abs=10)
+
+
 def test_actions_change_the_sound_and_are_penalised(env):
     _, base, _ = rollout(env, 3, [np.zeros(env.action_space.shape, np.float32)] * 3)
     _, pushed, infos = rollout(env, 3, [np.ones(env.action_space.shape, np.float32)] * 3)

@@ -10,7 +10,7 @@ from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
 from percussion_gym.demo.demonstration import Demonstration
-from percussion_gym.envs.refine_core import DOFS, Performance, baseline_windows, demo_context
+from percussion_gym.envs.refine_core import DOFS, Performance, baseline, demo_context
 from percussion_gym.sim.scene import DEFAULT_N_SEEDS, robot_scene
 
 TERMS = ("rhythm", "tempo", "timbre", "loudness")
@@ -168,7 +168,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         self._gamma = np.array(self.context.gp.inducing_values_, dtype=np.float64)
         self._last_terms = np.zeros(5)
         self.last_audio = np.zeros(0, dtype=np.float32)
-        self._baseline = baseline_windows(self.context, self.model, self.state_index)
+        self._baseline = baseline(self.context, self.model, self.state_index)
         return self._observation(), {"state_index": self.state_index, "n_windows": self.n_steps, "demo": self.demo.name}
 
     def step(self, action):
@@ -187,7 +187,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         delta = a.reshape(-1, self.action_scale.size)[: rows.size] * self.action_scale
         self._gamma[rows, DOFS[self.dofs]] += delta
         gp = self.context.gp.with_values(self._gamma, keep_prior_mean=True)
-        windows = range(self.n_steps_total()) if self.mode == "full" else [window]
+        windows = range(self.context.n_windows) if self.mode == "full" else [window]
         results = []
         for i in windows:
             results.append(perf.play_window(i, gp))
@@ -197,11 +197,11 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         unstable = any(r.unstable or r.n_escaped_seeds for r in results)
         if self.mode == "full":
             similarity, terms = (0.0, {t: 0.0 for t in TERMS}) if unstable else self.context.target.score(self.last_audio)
-            baseline = float(np.mean([b.similarity for b in self._baseline]))
+            baseline = self._baseline.clip_similarity
             ceiling = self.context.target.ceiling_similarity
         else:
             similarity, terms = results[0].similarity, results[0].terms
-            baseline = self._baseline[window].similarity
+            baseline = self._baseline.windows[window].similarity
             ceiling = self.context.target.windows[window].ceiling_similarity
         deviation = float(np.mean([r.limit_deviation_rad for r in results]))
         unreachable = float(np.mean([r.unreachable_fraction for r in results]))
@@ -228,9 +228,6 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         }
         observation = self._observation() if not terminated else self._observation(final=True)
         return observation, reward, terminated, bool(unstable), info
-
-    def n_steps_total(self) -> int:
-        return self.context.n_windows
 
     def _observation(self, final: bool = False) -> np.ndarray:
         perf = self._performance

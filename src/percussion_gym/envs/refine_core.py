@@ -211,13 +211,22 @@ class Performance:
         return WindowResult(total, terms, audio, deviation, unreachable, bool(record.unstable), int(record.n_escaped_seeds), len(events))
 
 
-def baseline_windows(context: DemoContext, model, state_index: int) -> list[WindowResult]:
-    """The zero-action performance for a seed state (cached in the context)."""
+@dataclass(frozen=True)
+class Baseline:
+    """The zero-action performance of one seed state: per-window results (scores only)
+    and the whole clip's similarity."""
+
+    windows: list
+    clip_similarity: float
+
+
+def baseline(context: DemoContext, model, state_index: int) -> Baseline:
+    """The zero-action performance for a seed state (computed once, cached in the context)."""
     if state_index not in context.baselines:
         performance = Performance(context, model, state_index)
         results = [performance.play_window(i, context.gp) for i in range(context.n_windows)]
+        clip = context.target.score(np.concatenate([r.audio for r in results]))[0]
         for r in results:
             r.audio = r.audio[:0]  # keep the scores, not the sound
-        context.baselines[state_index] = results
+        context.baselines[state_index] = Baseline(results, float(clip))
     return context.baselines[state_index]
-
