@@ -101,6 +101,20 @@ def demo_context(demo: Demonstration, *, window_s: float, n_seeds: int = DEFAULT
     return context
 
 
+def enforce_limits(t: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """The QP limit stage on the joints that need it: the joints are independent and a
+    joint already within its limits is its own optimum, so only the others are solved
+    (usually the shoulder and the elbow; half the QP's time on samba's windows)."""
+    v = np.asarray(ur3.MAX_JOINT_SPEED_RAD_S, dtype=np.float64)
+    a = SOUND_BASELINE.accel_limits
+    dt = float(t[1] - t[0])
+    over = (np.abs(np.diff(q, axis=0)) > v * dt).any(axis=0) | (np.abs(np.diff(q, 2, axis=0)) > a * dt * dt).any(axis=0)
+    out = q.copy()
+    if over.any():
+        out[:, over] = limits.enforce_limits_qp(t, q[:, over], v[over], a[over])
+    return out
+
+
 def _hermite_join(t: np.ndarray, q: np.ndarray, t0: float, q0: np.ndarray, qd0: np.ndarray, blend_s: float) -> np.ndarray:
     """``q`` (N, 6) on ``t`` changed over [t0, t0 + blend_s] so that it starts at (q0, qd0)
     at t0 with continuous position and velocity, unchanged after the blend."""
@@ -174,7 +188,7 @@ class Performance:
         q_start = self.q_played[a] if i > 0 and np.all(np.isfinite(self.q_played[a])) else None
         t, q_ik, unreachable = self._solve(gp, a, b, q_start)
         clock = time.perf_counter()
-        q_lim = limits.enforce_limits_qp(t, q_ik, ur3.MAX_JOINT_SPEED_RAD_S, SOUND_BASELINE.accel_limits)
+        q_lim = enforce_limits(t, q_ik)
         if i > 0:  # continue from the joints already played
             q_lim = _hermite_join(t, q_lim, self.t[w0], self.q_played[w0], self.qd_played[w0], self.blend_s)
         inside = slice(w0 - a, w1 - a)
