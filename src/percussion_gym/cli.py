@@ -390,7 +390,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     listen = sub.add_parser("listen", help="render target and robot sound and compare them")
     _add_job_arguments(listen)
-    listen.add_argument("--n-seeds", type=int, default=10, help="simulated seeds (default 10)")
+    listen.add_argument("--n-seeds", type=int, default=None, help="simulated seeds (default: sim.scene.DEFAULT_N_SEEDS, 6)")
     listen.add_argument("--seed", type=int, default=0, help="random seed of the seeds' initial state")
     _add_demo_arguments(listen)
     listen.set_defaults(func=cmd_listen)

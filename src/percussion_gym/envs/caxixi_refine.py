@@ -78,7 +78,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     ## Arguments
     ``demo`` ("builtin:NAME", a path, or a Demonstration; ``reset(options={"demo": ...})``
     switches it), ``mode`` ("window" or "full"), ``window_s`` (1.0), ``dofs``
-    ("position"), ``action_scale`` ((0.01 m, 0.05 rad)), ``n_seeds`` (8),
+    ("position"), ``action_scale`` ((0.01 m, 0.05 rad)), ``n_seeds`` (6),
     ``n_seed_states`` (8), ``target_seed`` (0), ``limit_weight`` (0.1),
     ``unreachable_weight`` (0.5), ``action_weight`` (0.01), ``render_mode``
     (None or "rgb_array").

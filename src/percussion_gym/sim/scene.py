@@ -43,7 +43,7 @@ BASKET_BODY = "caxixi_basket"
 BASKET_SITE = "caxixi_instrument"
 TARGET_BODY = "caxixi_target"
 WELD_NAME = "caxixi_weld"
-DEFAULT_N_SEEDS = 8
+DEFAULT_N_SEEDS = 6
 DEFAULT_TIMESTEP_S = 0.0005
 # weld basket <- mocap: time constant and damping ratio (MuJoCo solref). It lags a
 # moving target by about 2 * timeconst * dampratio**2 * velocity; the runner leads the
