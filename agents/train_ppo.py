@@ -35,6 +35,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 from common import env_factory, lookup_id, parse_env_kwargs
 
@@ -209,7 +210,31 @@ def build_callbacks(args, out: Path, eval_env, n_envs: int):
                 venv.save(str(out / "best" / "vecnormalize.pkl"))
             return True
 
-    callbacks = []
+    class SimilarityCurve(BaseCallback):
+        """Append one row per rollout to ``DIR/curve.csv``: env steps so far and the mean
+        of ``info["similarity"]`` / ``info["baseline_similarity"]`` over the rollout's
+        steps (the training policy's learning curve; envs without them log nothing)."""
+
+        def _on_training_start(self) -> None:
+            self.sims, self.bases = [], []
+            self.path = out / "curve.csv"
+            if not self.path.exists():
+                self.path.write_text("env_steps,similarity,baseline_similarity,n\n")
+
+        def _on_step(self) -> bool:
+            for info in self.locals.get("infos", []):
+                if "similarity" in info:
+                    self.sims.append(float(info["similarity"]))
+                    self.bases.append(float(info.get("baseline_similarity", float("nan"))))
+            return True
+
+        def _on_rollout_end(self) -> None:
+            if self.sims:
+                with self.path.open("a") as f:
+                    f.write(f"{self.num_timesteps},{np.mean(self.sims):.6f},{np.mean(self.bases):.6f},{len(self.sims)}\n")
+            self.sims, self.bases = [], []
+
+    callbacks = [SimilarityCurve()]
     if args.checkpoint_freq > 0:
         callbacks.append(CheckpointCallback(
             save_freq=max(1, args.checkpoint_freq // n_envs), save_path=str(out / "checkpoints"),

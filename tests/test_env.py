@@ -217,6 +217,10 @@ def test_short_ppo_run_saves_and_loads(tmp_path):
                            "--eval-freq", "0", "--no-progress"])
     assert run["env_kwargs"] == {"demo": "builtin:eighths", "n_seed_states": 1}
     assert (out / "model.zip").exists() and (out / "vecnormalize.pkl").exists()
+    curve = (out / "curve.csv").read_text().splitlines()
+    assert curve[0].startswith("env_steps,similarity") and len(curve) == 2  # one rollout of 64 steps
+    steps, similarity, baseline, n = curve[1].split(",")
+    assert int(steps) == 64 and int(n) == 64 and 0.0 <= float(similarity) <= 1.0
     import contextlib
     import io
 
@@ -226,3 +230,16 @@ def test_short_ppo_run_saves_and_loads(tmp_path):
     report = json.loads(buffer.getvalue())
     assert report["policies"]["zero"]["gap_closure"] == pytest.approx(0.0, abs=1e-12)
     assert 0.0 <= report["policies"]["ppo"]["similarity"] <= 1.0
+
+
+def test_limit_stage_on_violating_joints_equals_the_full_qp():
+    from percussion_gym.envs.refine_core import enforce_limits
+    from percussion_gym.pipeline import SOUND_BASELINE, reproduce
+    from percussion_gym.robot import limits, ur3
+
+    reproduction = reproduce(SHORT, SOUND_BASELINE)
+    t, q = reproduction.t_s[150:570], reproduction.q_ik[150:570]
+    full = limits.enforce_limits_qp(t, q, ur3.MAX_JOINT_SPEED_RAD_S, SOUND_BASELINE.accel_limits)
+    ours = enforce_limits(t, q)
+    assert not np.allclose(full, q)  # the stretch does need the limit stage
+    np.testing.assert_allclose(ours, full, rtol=0, atol=1e-9)
