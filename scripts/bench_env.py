@@ -35,11 +35,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--demo", default="builtin:samba")
     parser.add_argument("--episodes", type=int, default=3)
+    parser.add_argument("--n-seeds", type=int, default=None, help="seeds in the caxixi (default: the env's)")
     parser.add_argument("--soak", type=int, default=0, help="run this many random-action steps and report RSS growth")
     parser.add_argument("--out", help="replace the env section of this markdown file")
     args = parser.parse_args()
     start = time.perf_counter()
-    env = CaxixiRefineEnv(demo=args.demo)
+    env = CaxixiRefineEnv(demo=args.demo, **({} if args.n_seeds is None else {"n_seeds": args.n_seeds}))
     build_s = time.perf_counter() - start
     rng = np.random.default_rng(0)
     if args.soak:
@@ -79,7 +80,7 @@ def main() -> None:
         "",
         f"Command: `.venv/bin/python scripts/bench_env.py --episodes {args.episodes} --out docs/benchmarks.md` "
         f"(one process, one BLAS thread); `CaxixiRefineEnv(demo=\"{args.demo}\")`, window mode, default config "
-        f"(8 seeds, 1 s windows), random actions.",
+        f"(6 seeds, 1 s windows), random actions.",
         "",
         f"**{1.0 / per_step:.1f} env steps/s** ({per_step * 1e3:.0f} ms per step, {steps} steps; target ≥ 10). "
         f"First construction (GP fit + target sound: four 20 s renders) {build_s:.1f} s; "

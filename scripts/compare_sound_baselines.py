@@ -44,7 +44,7 @@ def main() -> None:
         "# Sound baseline: GP spacing and kernel",
         "",
         "Command: `.venv/bin/python scripts/compare_sound_baselines.py --out docs/results/sound_baselines.md`. "
-        "Whole 20 s built-ins, 8 seeds; robot similarity to the target / robot impacts per second.",
+        "Whole 20 s built-ins, 6 seeds; robot similarity to the target / robot impacts per second.",
         "",
         "| GP | " + " | ".join(STYLES) + " |",
         "|---|" + "---:|" * len(STYLES),

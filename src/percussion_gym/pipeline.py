@@ -64,9 +64,9 @@ class ReproductionConfig:
 # inducing values every 0.05 s (401 for 20 s, 6.7 % of the poses) with a Matérn 5/2
 # kernel, instead of the paper's 0.1 s with SE. Measured on the whole built-ins
 # (docs/results/sound_baselines.md): at 0.1 s the smooth reversals no longer throw the
-# seeds (eighths: 6-7 impacts/s against the human's 85) and the robot scores below or
-# near a random shake of the same size; at 0.05 s it is well above (eighths 0.75, samba
-# 0.64, tilt 0.46 against 0.14-0.30 for a random shake), leaving the refinement a gap. Matérn
+# seeds (eighths: 4-5 impacts/s against the human's 64) and the robot scores below or
+# near a random shake of the same size; at 0.05 s it is well above (eighths 0.77, samba
+# 0.64, tilt 0.48 against 0.17-0.27 for a random shake), leaving the refinement a gap. Matérn
 # 5/2 is local (an inducing value weighs 2e-4 on poses 1 s away, SE 0.1), so that an
 # action on one window stays in that window.
 SOUND_BASELINE = ReproductionConfig(kernel="matern52", inducing_dt_s=0.05)
