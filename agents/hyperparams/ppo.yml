@@ -17,7 +17,10 @@ PercussionGym/CaxixiRefine-v0:
   ent_coef: 0.001           # a little exploration pressure, actions are continuous refinements
   learning_rate: 3.0e-4
   clip_range: 0.2
-  policy_kwargs: "dict(net_arch=[64, 64])"   # small obs vector: small nets suffice
+  # small obs vector: small nets suffice. log_std_init -2 (std 0.14): with the default
+  # std 1 the exploration noise alone (±2 mm per inducing value) cost 0.11 similarity
+  # and PPO had not shrunk it after 6k steps (docs/results/refinement.md)
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-2.0)"
 
 # Full mode: one step per episode (a contextual bandit).
 PercussionGym/CaxixiRefineFull-v0:
