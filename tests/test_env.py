@@ -243,3 +243,21 @@ def test_limit_stage_on_violating_joints_equals_the_full_qp():
     ours = enforce_limits(t, q)
     assert not np.allclose(full, q)  # the stretch does need the limit stage
     np.testing.assert_allclose(ours, full, rtol=0, atol=1e-9)
+
+
+def test_pretrained_policy_loads_and_listens(tmp_path, monkeypatch):
+    """The shipped policy runs on its training piece and beats the zero action there."""
+    from pathlib import Path
+
+    pytest.importorskip("stable_baselines3")
+    root = Path(__file__).resolve().parents[1]
+    pretrained = root / "agents" / "pretrained" / "ppo_samba"
+    if not (pretrained / "model.zip").is_file():
+        pytest.skip("no shipped policy")
+    monkeypatch.syspath_prepend(str(root / "agents"))  # the scripts import each other lazily
+    import listen_policy
+
+    result = listen_policy.main(["--model", str(pretrained), "--seed", "0", "--out", str(tmp_path)])
+    assert result["refined"]["similarity"] > result["baseline"]["similarity"]
+    for name in ("target.wav", "baseline.wav", "refined.wav", "comparison.png"):
+        assert (tmp_path / name).stat().st_size > 1000
