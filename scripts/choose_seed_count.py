@@ -12,6 +12,7 @@ For each seed count, on the first ``--seconds`` of each built-in:
   the target scene (one core).
 
 Run:  .venv/bin/python scripts/choose_seed_count.py --out docs/results/seed_count.md
+(rewrites the table; the "Choice" paragraph below it in that file is written by hand)
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import argparse  # noqa: E402
 import platform  # noqa: E402
 
 import numpy as np  # noqa: E402
+from scripts_common import write_document  # noqa: E402
 
 from percussion_gym.audio.features import compute_features  # noqa: E402
 from percussion_gym.audio.render import render_robot, render_target  # noqa: E402
@@ -86,11 +88,7 @@ def main() -> None:
             f"| {m['events_per_s']:.0f} | {m['target_rtf']:.1f} | {m['robot_rtf']:.1f} | {m['escaped']} |"
         )
         print(lines[-1], flush=True)
-    text = "\n".join(lines) + "\n"
-    if args.out:
-        with open(args.out, "w") as f:
-            f.write(text)
-    print(text)
+    write_document(args.out, "\n".join(lines) + "\n")
 
 
 if __name__ == "__main__":

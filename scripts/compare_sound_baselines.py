@@ -13,6 +13,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import argparse  # noqa: E402
 
 import numpy as np  # noqa: E402
+from scripts_common import write_document  # noqa: E402
 
 from percussion_gym.audio.render import render_robot  # noqa: E402
 from percussion_gym.audio.target import TargetSound  # noqa: E402
@@ -53,11 +54,7 @@ def main() -> None:
         label = "the human (target render)" if dt == "target" else f"{dt:g} s, {kernel}"
         lines.append(f"| {label} | " + " | ".join(row[s] for s in STYLES) + " |")
     lines.append("| random shake (chance) | " + " | ".join(f"{chance[s]:.3f}" for s in STYLES) + " |")
-    text = "\n".join(lines) + "\n"
-    if args.out:
-        with open(args.out, "w") as f:
-            f.write(text)
-    print(text)
+    write_document(args.out, "\n".join(lines) + "\n")
 
 
 if __name__ == "__main__":

@@ -19,6 +19,13 @@ def median_time(fn: Callable[[], object], repeat: int) -> float:
     return statistics.median(times)
 
 
+def write_document(out: str | None, text: str) -> None:
+    """Print ``text``; with ``out``, also write it as that whole file (a results page)."""
+    if out:
+        Path(out).write_text(text)
+    print(text)
+
+
 def write_section(out: str | None, heading: str, text: str) -> None:
     """Print ``text``; with ``out``, also replace its section in that markdown file."""
     print(text)
