@@ -146,6 +146,7 @@ class Performance:
 
     def __init__(self, context: DemoContext, model, state_index: int, *, blend_s: float = BLEND_S):
         self.context = context
+        self.timings_s: dict[str, float] = defaultdict(float)  # wall time per stage, summed over windows
         self.sim = ShakerSim(model)
         self.state_index = int(state_index)
         self.blend_s = float(blend_s)
@@ -158,7 +159,6 @@ class Performance:
         self.sim.reset(np.random.default_rng([self.state_index, 0x5EED]), start_q=q0)
         self.q_start = q0
         self.window = 0
-        self.timings_s: dict[str, float] = defaultdict(float)  # wall time per stage, summed over windows
 
     def _tick(self, stage: str, since: float) -> float:
         now = time.perf_counter()
@@ -169,10 +169,9 @@ class Performance:
         t = self.t[a:b]
         clock = time.perf_counter()
         position, rotation = gp.predict(t)
-        clock = self._tick("prediction", clock) if hasattr(self, "timings_s") else clock
+        clock = self._tick("prediction", clock)
         ik = solve_trajectory(flange_targets(position, rotation, self.context.placement), q_start=q_start)
-        if hasattr(self, "timings_s"):
-            self._tick("ik", clock)
+        self._tick("ik", clock)
         reachable = ik.reachable
         if not reachable.any():
             return t, np.tile(q_start if q_start is not None else np.zeros(6), (t.size, 1)), 1.0
