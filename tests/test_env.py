@@ -11,7 +11,7 @@ gym = pytest.importorskip("gymnasium")
 pytest.importorskip("mujoco")
 
 from percussion_gym.demo.synthetic import perform  # noqa: E402
-from percussion_gym.envs import FULL_ID, WINDOW_ID  # noqa: E402
+from percussion_gym.envs import FULL_ID, FULL_ID_V0, WINDOW_ID, WINDOW_ID_V0  # noqa: E402
 from percussion_gym.envs.caxixi_refine import CaxixiRefineEnv  # noqa: E402
 from percussion_gym.envs.wrappers import EpisodeAudioRecorder  # noqa: E402
 
@@ -50,6 +50,53 @@ def test_registered_ids_make_without_import():
     assert env.unwrapped.window_s == 1.5 and env.unwrapped.n_steps == 2  # kwargs pass through make
     assert env.action_space.shape == (30 * 3,)  # 1.5 s of inducing points every 0.05 s, x y z
     env.close()
+
+
+def test_v0_ids_keep_the_first_version():
+    import gymnasium
+
+    with pytest.warns(DeprecationWarning):  # Gymnasium points users to v1
+        env = gymnasium.make(WINDOW_ID_V0, demo=SHORT, n_seed_states=1)
+    raw = env.unwrapped
+    assert env.observation_space.shape == (169,) and raw.lead_in_s == 0.0 and not raw.observe_errors
+    assert np.allclose(raw.action_scale, 0.01)
+    assert gymnasium.spec(FULL_ID_V0).kwargs["mode"] == "full"
+    env.close()
+
+
+def test_error_slices_of_the_observation(env):
+    """169:200 is the zero action's error on the upcoming window; 200:231 the robot's on
+    the last one. With the zero action, the last error is the baseline's error."""
+    obs, _ = env.reset(seed=0)
+    raw = env.unwrapped
+    assert np.allclose(obs[200:231], 0.0)  # nothing played yet
+    upcoming = obs[169:200].copy()
+    assert np.abs(upcoming).max() > 0.01  # the baseline differs from the target
+    obs, *_ = env.step(np.zeros(env.action_space.shape, np.float32))
+    assert np.allclose(obs[200:231], upcoming, atol=1e-6)
+    assert np.allclose(obs[169:200], raw._baseline_error[1])
+    obs, *_ = env.step(np.ones(env.action_space.shape, np.float32))  # a different sound
+    assert not np.allclose(obs[200:231], raw._baseline_error[1], atol=1e-3)
+
+
+def test_lead_in_keeps_resonance_across_window_starts():
+    """v0 synthesised each window alone, so resonance stopped dead at window starts
+    (digital silence until the window's first impact). The lead-in lets the previous
+    window's last impacts ring on; the physics is the same."""
+    from percussion_gym.envs.refine_core import Performance, demo_context
+
+    context = demo_context(SHORT, window_s=1.0)
+    model = make().model
+
+    def leading_silence(lead_in_s):
+        perf = Performance(context, model, 0, lead_in_s=lead_in_s)
+        played = [perf.play_window(i, context.gp) for i in range(context.n_windows)]
+        return [int(np.flatnonzero(r.audio)[0]) for r in played[1:]], [r.n_events for r in played]
+
+    silence_v0, events_v0 = leading_silence(0.0)
+    silence_v1, events_v1 = leading_silence(0.05)
+    assert events_v0 == events_v1
+    assert all(a <= b for a, b in zip(silence_v1, silence_v0)) and sum(silence_v1) < sum(silence_v0)
 
 
 @pytest.mark.parametrize("mode", ["window", "full"])
@@ -114,6 +161,25 @@ def test_bad_actions(env):
     assert np.array_equal(r_big, r_one)
 
 
+@pytest.mark.parametrize("kwargs, match", [({"accel_limit_scale": 0.0}, "accel_limit_scale"),
+                                           ({"lead_in_s": -0.1}, "lead_in_s"),
+                                           ({"action_scale": (-1.0, 0.1)}, "action_scale")])
+def test_bad_arguments_name_the_problem(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        make(**kwargs)
+
+
+def test_accel_limit_scale_loosens_the_limit_stage():
+    """samba needs ~90 rad/s² on the shoulder lift against a playing limit of 40: the
+    limit stage changes the joints; with twice the limits it changes less."""
+    deviation = {}
+    for scale in (1.0, 2.0):
+        e = make(accel_limit_scale=scale)
+        _, _, infos = rollout(e, 0, [np.zeros(e.action_space.shape, np.float32)] * 3)
+        deviation[scale] = np.mean([i["limit_deviation_rad"] for i in infos])
+    assert deviation[1.0] > 3e-4 and deviation[2.0] < 0.5 * deviation[1.0], deviation
+
+
 def test_unstable_simulation_truncates_with_a_flag():
     env = make()
     env.reset(seed=0)
@@ -126,10 +192,20 @@ def test_unstable_simulation_truncates_with_a_flag():
 def test_pickle_and_options_switch_the_demo(env):
     clone = pickle.loads(pickle.dumps(env))
     obs, _ = clone.reset(seed=0)
-    assert obs.shape == (169,) and obs.dtype == np.float32
+    assert obs.shape == (231,) and obs.dtype == np.float32
     other = perform("tilt", 0, duration_s=3.0).measured
     _, info = clone.reset(seed=0, options={"demo": other})
     assert info["demo"] == other.name
+
+
+def test_a_list_of_demos_draws_one_per_episode():
+    other = perform("samba", 1, duration_s=3.0).measured
+    e = CaxixiRefineEnv(demo=[SHORT, other], n_seed_states=1)
+    drawn = [e.reset(seed=s)[1]["demo"] for s in range(8)]
+    assert set(drawn) == {SHORT.name, other.name}
+    assert drawn == [e.reset(seed=s)[1]["demo"] for s in range(8)]  # seeded
+    with pytest.raises(ValueError, match="non-empty"):
+        CaxixiRefineEnv(demo=[])
 
 
 def test_vector_envs():
@@ -139,13 +215,13 @@ def test_vector_envs():
     vec = make_vec_env(WINDOW_ID, n_envs=2, seed=0, vec_env_cls=SubprocVecEnv,
                        env_kwargs={"demo": SHORT, "n_seed_states": 1})
     obs = vec.reset()
-    assert obs.shape == (2, 169)
+    assert obs.shape == (2, 231)
     obs, rewards, dones, infos = vec.step(np.zeros((2,) + vec.action_space.shape, np.float32))
     assert rewards.shape == (2,) and "similarity" in infos[0]
     vec.close()
     envs = gym.make_vec(WINDOW_ID, num_envs=2, vectorization_mode="sync", demo=SHORT, n_seed_states=1)
     obs, _ = envs.reset(seed=0)
-    assert obs.shape == (2, 169)
+    assert obs.shape == (2, 231)
     envs.close()
 
 

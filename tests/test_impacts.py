@@ -339,3 +339,12 @@ def test_resting_seed_at_a_1_ms_step_gives_no_events():
     events = extract_impacts(np.arange(K) * dt, pos, vel, *static_basket(K), dt_s=dt, geometry=GEOM, seed_mass_kg=MASS,
                              min_normal_speed_m_s=0.0)
     assert len(events) == 0
+
+
+def test_events_since_keeps_the_later_events_with_all_fields():
+    ev = ImpactEvents(np.array([0.1, 0.2, 0.3]), np.array([1.0, 2.0, 3.0]), np.array([0.5, 0.6, 0.7]),
+                      np.array([WALL, BOTTOM, SEED]), np.array([0, 1, 2]))
+    later = ev.since(0.2)
+    assert np.allclose(later.time_s, [0.2, 0.3]) and np.allclose(later.impulse_ns, [2.0, 3.0])
+    assert list(later.surface) == [BOTTOM, SEED] and list(later.seed) == [1, 2]
+    assert len(ev.since(1.0)) == 0

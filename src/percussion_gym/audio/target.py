@@ -131,12 +131,21 @@ class TargetSound:
         candidate = compute_features(audio_slice(audio, 0.0, self.duration_s), RATE)
         return similarity(self.features, candidate, self.normaliser, self.weights)
 
-    def score_window(self, index: int, audio: np.ndarray, offset_s: float | None = None) -> tuple[float, dict[str, float]]:
-        """Similarity of window ``index``. ``audio`` starts at ``offset_s`` (default:
-        the window's start, i.e. it is the window's audio)."""
+    def window_features(self, index: int, audio: np.ndarray, offset_s: float | None = None):
+        """Features of a candidate's window ``index``; ``audio`` starts at ``offset_s``
+        (default: the window's start, i.e. it is the window's audio)."""
         if not 0 <= index < self.n_windows:
             raise AudioError(f"window index {index} outside 0..{self.n_windows - 1}")
         w = self.windows[index]
         start = w.start_s if offset_s is None else float(offset_s)
-        clip = audio_slice(audio, w.start_s - start, w.stop_s - start)
-        return similarity(w.features, compute_features(clip, RATE), w.normaliser, self.weights)
+        return compute_features(audio_slice(audio, w.start_s - start, w.stop_s - start), RATE)
+
+    def score_window_features(self, index: int, candidate) -> tuple[float, dict[str, float]]:
+        """Similarity of window ``index`` from the candidate's features of that window."""
+        w = self.windows[index]
+        return similarity(w.features, candidate, w.normaliser, self.weights)
+
+    def score_window(self, index: int, audio: np.ndarray, offset_s: float | None = None) -> tuple[float, dict[str, float]]:
+        """Similarity of window ``index``. ``audio`` starts at ``offset_s`` (default:
+        the window's start, i.e. it is the window's audio)."""
+        return self.score_window_features(index, self.window_features(index, audio, offset_s))

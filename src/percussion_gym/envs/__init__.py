@@ -2,16 +2,22 @@
 
 Registered on ``import percussion_gym`` (string entry points, nothing imported yet):
 
-* ``PercussionGym/CaxixiRefine-v0``: window mode, one step per window of the piece;
-* ``PercussionGym/CaxixiRefineFull-v0``: full mode, one step perturbs everything.
+* ``PercussionGym/CaxixiRefine-v1``: window mode, one step per window of the piece;
+* ``PercussionGym/CaxixiRefineFull-v1``: full mode, one step perturbs everything;
+* the ``-v0`` ids: the first version (see the Version History in
+  :class:`~percussion_gym.envs.caxixi_refine.CaxixiRefineEnv`), kept so that results
+  and policies trained on it stay reproducible.
 """
 
 from __future__ import annotations
 
-WINDOW_ID = "PercussionGym/CaxixiRefine-v0"
-FULL_ID = "PercussionGym/CaxixiRefineFull-v0"
+WINDOW_ID = "PercussionGym/CaxixiRefine-v1"
+FULL_ID = "PercussionGym/CaxixiRefineFull-v1"
+WINDOW_ID_V0 = "PercussionGym/CaxixiRefine-v0"
+FULL_ID_V0 = "PercussionGym/CaxixiRefineFull-v0"
 ENTRY_POINT = "percussion_gym.envs.caxixi_refine:CaxixiRefineEnv"
-MAX_WINDOWS = 600  # max_episode_steps of the window id: a 10-minute piece at 1 s windows
+MAX_WINDOWS = 600  # max_episode_steps of the window ids: a 10-minute piece at 1 s windows
+V0_KWARGS = {"lead_in_s": 0.0, "observe_errors": False, "action_scale": (0.01, 0.05)}
 
 
 def register_envs() -> None:
@@ -20,7 +26,12 @@ def register_envs() -> None:
         from gymnasium.envs.registration import register, registry
     except ImportError:
         return
-    if WINDOW_ID not in registry:
-        register(id=WINDOW_ID, entry_point=ENTRY_POINT, max_episode_steps=MAX_WINDOWS, kwargs={"mode": "window"})
-    if FULL_ID not in registry:
-        register(id=FULL_ID, entry_point=ENTRY_POINT, max_episode_steps=1, kwargs={"mode": "full"})
+    ids = (
+        (WINDOW_ID, MAX_WINDOWS, {"mode": "window"}),
+        (FULL_ID, 1, {"mode": "full"}),
+        (WINDOW_ID_V0, MAX_WINDOWS, {"mode": "window", **V0_KWARGS}),
+        (FULL_ID_V0, 1, {"mode": "full", **V0_KWARGS}),
+    )
+    for env_id, max_steps, kwargs in ids:
+        if env_id not in registry:
+            register(id=env_id, entry_point=ENTRY_POINT, max_episode_steps=max_steps, kwargs=kwargs)

@@ -10,12 +10,13 @@ from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
 from percussion_gym.demo.demonstration import Demonstration
-from percussion_gym.envs.refine_core import DOFS, Performance, baseline, demo_context
+from percussion_gym.envs.refine_core import DOFS, LEAD_IN_S, Performance, baseline, demo_context
 from percussion_gym.sim.scene import DEFAULT_N_SEEDS, robot_scene
 
 TERMS = ("rhythm", "tempo", "timbre", "loudness")
 N_ONSET_BINS = 20
 N_MEL_BINS = 10
+N_SOUND_FEATURES = N_ONSET_BINS + N_MEL_BINS + 1  # one window's sound in the observation
 POSITION_SCALE_M = 0.05  # observation scale of inducing position deviations
 ROTATION_SCALE_RAD = 0.5  # ... and of rotation-vector deviations
 
@@ -39,9 +40,9 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     Out-of-range actions are clipped to [-1, 1]; NaN/inf raise ``ValueError``.
 
     ## Observation Space
-    ``Box(-inf, inf, (31 + 6K + 18,), float32)`` (169 with the default K = 20), for the
-    upcoming window (full mode: the whole clip's target features, the first window's
-    inducing values):
+    ``Box(-inf, inf, (31 + 6K + 18 + 62,), float32)`` (231 with the default K = 20;
+    without ``observe_errors``, as in v0: 169), for the upcoming window (full mode: the
+    whole clip's target features, the first window's inducing values):
 
     | slice (K = 20) | what |
     |---|---|
@@ -54,6 +55,12 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     | 163 | progress: windows played / windows |
     | 164:168 | last window's similarity terms (rhythm, tempo, timbre, loudness; 0 at reset) |
     | 168 | last window's similarity |
+    | 169:200 | the error the zero action makes on the upcoming window (this seed state's baseline): its sound features, encoded like 0:31, minus the target's |
+    | 200:231 | the error the robot made on the last window: its sound features minus the target's (0 at reset) |
+
+    The two error slices tell the agent what is wrong with the sound where, in the
+    units of the target slice, so that a policy can learn corrections that carry over
+    to another performance (not only memorise this one).
 
     ## Rewards
     ``reward = similarity − limit_penalty − unreachable_penalty − action_penalty``:
@@ -76,26 +83,38 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     ``info["sim_unstable"] = True`` if the simulation goes unstable or seeds escape.
 
     ## Arguments
-    ``demo`` ("builtin:NAME", a path, or a Demonstration; ``reset(options={"demo": ...})``
-    switches it), ``mode`` ("window" or "full"), ``window_s`` (1.0), ``dofs``
-    ("position"), ``action_scale`` ((0.01 m, 0.05 rad)), ``n_seeds`` (6),
+    ``demo`` ("builtin:NAME", a path, or a Demonstration; a list of them: one is drawn
+    with ``np_random`` at every reset, to train on several performances; they must
+    give the same spaces; ``reset(options={"demo": ...})`` switches for that episode), ``mode`` ("window" or "full"), ``window_s`` (1.0), ``dofs``
+    ("position"), ``action_scale`` ((0.002 m, 0.01 rad)), ``n_seeds`` (6),
     ``n_seed_states`` (8), ``target_seed`` (0), ``limit_weight`` (0.1),
-    ``unreachable_weight`` (0.5), ``action_weight`` (0.01), ``render_mode``
-    (None or "rgb_array").
+    ``unreachable_weight`` (0.5), ``action_weight`` (0.01), ``lead_in_s`` (0.05 s of
+    the previous window's impacts ringing into each window's audio),
+    ``observe_errors`` (True: the two error slices), ``accel_limit_scale`` (1.0: the
+    joint acceleration limits of the limit stage, ``ur3.PLAYING_ACCEL_LIMIT_RAD_S2``,
+    which keep a 2× margin below the torque-limited acceleration measured in our MuJoCo
+    UR3; 2.0 removes that margin), ``render_mode`` (None or "rgb_array"). The class
+    defaults are the newest version's.
 
     ## Version History
-    * v0: initial version.
+    * v1: the error slices in the observation (169 → 231); each window's audio
+      includes the previous window's last 50 ms of impacts (v0 cut their resonance at
+      window starts); ``action_scale`` (0.01 m, 0.05 rad) → (0.002 m, 0.01 rad),
+      because a random ±2 mm per inducing value already costs 0.08 similarity and
+      PPO's exploration at ±1 cm destroyed the rhythm (docs/results/refinement.md).
+    * v0: initial version (``lead_in_s=0``, ``observe_errors=False``,
+      ``action_scale=(0.01, 0.05)``).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
 
     def __init__(
         self,
-        demo: str | Demonstration = "builtin:samba",
+        demo: str | Demonstration | list = "builtin:samba",
         mode: str = "window",
         window_s: float = 1.0,
         dofs: str = "position",
-        action_scale: tuple[float, float] = (0.01, 0.05),
+        action_scale: tuple[float, float] = (0.002, 0.01),
         n_seeds: int = DEFAULT_N_SEEDS,
         n_seed_states: int = 8,
         target_seed: int = 0,
@@ -103,9 +122,12 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         unreachable_weight: float = 0.5,
         action_weight: float = 0.01,
         render_mode: str | None = None,
+        lead_in_s: float = LEAD_IN_S,
+        observe_errors: bool = True,
+        accel_limit_scale: float = 1.0,
     ):
         EzPickle.__init__(self, demo, mode, window_s, dofs, action_scale, n_seeds, n_seed_states, target_seed,
-                          limit_weight, unreachable_weight, action_weight, render_mode)
+                          limit_weight, unreachable_weight, action_weight, render_mode, lead_in_s, observe_errors, accel_limit_scale)
         if mode not in ("window", "full"):
             raise ValueError(f"mode must be 'window' or 'full', got {mode!r}")
         if dofs not in DOFS:
@@ -121,18 +143,33 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         self.action_scale = np.concatenate([np.full(3, scale[0]), np.full(3, scale[1])])[DOFS[dofs]]
         self.n_seeds, self.n_seed_states, self.target_seed = int(n_seeds), int(n_seed_states), int(target_seed)
         self.weights = {"limit": float(limit_weight), "unreachable": float(unreachable_weight), "action": float(action_weight)}
+        if not (np.isfinite(lead_in_s) and lead_in_s >= 0):
+            raise ValueError(f"lead_in_s must be a number >= 0 (s), got {lead_in_s!r}")
+        self.lead_in_s, self.observe_errors = float(lead_in_s), bool(observe_errors)
+        if not (np.isfinite(accel_limit_scale) and accel_limit_scale > 0):
+            raise ValueError(f"accel_limit_scale must be a number > 0, got {accel_limit_scale!r}")
+        self.accel_limit_scale = float(accel_limit_scale)
         self.render_mode = render_mode
         self.model = robot_scene(n_seeds=self.n_seeds)
         self._renderer = None
         self.last_audio = np.zeros(0, dtype=np.float32)
-        self._load(demo)
+        self._demo_choices = list(demo) if isinstance(demo, (list, tuple)) else [demo]
+        if not self._demo_choices:
+            raise ValueError("demo must be a demonstration or a non-empty list of them")
+        self._loaded: dict[str, Demonstration] = {}
+        self._load(self._demo_choices[0])
         self._performance: Performance | None = None
 
     # ------------------------------------------------------------ setup
     def _load(self, demo) -> None:
         from percussion_gym.demo.loading import load_demonstration
 
-        self.demo = demo if isinstance(demo, Demonstration) else load_demonstration(demo)
+        if isinstance(demo, Demonstration):
+            self.demo = demo
+        else:
+            if str(demo) not in self._loaded:
+                self._loaded[str(demo)] = load_demonstration(demo)
+            self.demo = self._loaded[str(demo)]
         self.context = demo_context(self.demo, window_s=self.window_s, n_seeds=self.n_seeds, target_seed=self.target_seed)
         n_dofs = len(range(6)[DOFS[self.dofs]])
         per_step = self.context.gp.inducing_times_.size if self.mode == "full" else self.context.per_window
@@ -140,16 +177,17 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         if getattr(self, "action_space", None) is not None and self.action_space.shape != shape:
             raise ValueError(f"demo {self.demo.name!r} needs actions of shape {shape}, this env has {self.action_space.shape}")
         self.action_space = spaces.Box(-1.0, 1.0, shape, dtype=np.float32)
-        n_obs = N_ONSET_BINS + N_MEL_BINS + 1 + 6 * self.context.per_window + 18
+        n_obs = N_SOUND_FEATURES + 6 * self.context.per_window + 18 + (2 * N_SOUND_FEATURES if self.observe_errors else 0)
         if getattr(self, "observation_space", None) is not None and self.observation_space.shape != (n_obs,):
             raise ValueError(f"demo {self.demo.name!r} needs observations of shape {(n_obs,)}, this env has {self.observation_space.shape}")
         self.observation_space = spaces.Box(-np.inf, np.inf, (n_obs,), dtype=np.float32)
-        onset_max = max(float(self.context.target.features.onset.max()), 1e-9)
-        self._target_obs = [self._target_features(w.features, onset_max) for w in self.context.target.windows]
-        self._whole_obs = self._target_features(self.context.target.features, onset_max)
+        self._onset_max = max(float(self.context.target.features.onset.max()), 1e-9)
+        self._target_obs = [self._sound_features(w.features) for w in self.context.target.windows]
+        self._whole_obs = self._sound_features(self.context.target.features)
 
-    @staticmethod
-    def _target_features(features, onset_max: float) -> np.ndarray:
+    def _sound_features(self, features) -> np.ndarray:
+        """One window's (or the clip's) sound as 31 observation numbers."""
+        onset_max = self._onset_max
         onset = np.array([b.mean() if b.size else 0.0 for b in np.array_split(features.onset, N_ONSET_BINS)]) / onset_max
         mel = np.array([b.mean() for b in np.array_split(features.mel_db, N_MEL_BINS)])
         return np.concatenate([onset, (mel - mel.mean()) / 20.0, [(features.rms_db + 60.0) / 60.0]])
@@ -163,12 +201,18 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         super().reset(seed=seed)
         if options and "demo" in options:
             self._load(options["demo"])
+        elif len(self._demo_choices) > 1:  # one of several performances, drawn per episode
+            self._load(self._demo_choices[int(self.np_random.integers(len(self._demo_choices)))])
         self.state_index = int(self.np_random.integers(self.n_seed_states))
-        self._performance = Performance(self.context, self.model, self.state_index)
+        self._performance = Performance(self.context, self.model, self.state_index, lead_in_s=self.lead_in_s,
+                                        accel_limit_scale=self.accel_limit_scale)
         self._gamma = np.array(self.context.gp.inducing_values_, dtype=np.float64)
         self._last_terms = np.zeros(5)
+        self._last_error = np.zeros(N_SOUND_FEATURES)
         self.last_audio = np.zeros(0, dtype=np.float32)
-        self._baseline = baseline(self.context, self.model, self.state_index)
+        self._baseline = baseline(self.context, self.model, self.state_index, lead_in_s=self.lead_in_s,
+                                  accel_limit_scale=self.accel_limit_scale)
+        self._baseline_error = self._baseline_errors()
         return self._observation(), {"state_index": self.state_index, "n_windows": self.n_steps, "demo": self.demo.name}
 
     def step(self, action):
@@ -213,6 +257,9 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         }
         reward = float(sum(reward_terms.values()))
         self._last_terms = np.array([terms[t] for t in TERMS] + [similarity])
+        if self.mode == "window":
+            played = results[0].features
+            self._last_error = np.zeros(N_SOUND_FEATURES) if played is None else self._sound_features(played) - self._target_obs[window]
         terminated = (not unstable) and perf.window >= self.context.n_windows
         info = {
             **reward_terms,
@@ -243,8 +290,17 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         qvel = state[1 + self.model.nq : 1 + self.model.nq + self.model.nv]
         joints = perf.sim._qadr
         progress = perf.window / self.context.n_windows
-        obs = np.concatenate([target, values.reshape(-1), qpos[joints] / np.pi, qvel[joints] / np.pi, [progress], self._last_terms])
-        return obs.astype(np.float32)
+        parts = [target, values.reshape(-1), qpos[joints] / np.pi, qvel[joints] / np.pi, [progress], self._last_terms]
+        if self.observe_errors:
+            parts += [self._baseline_error[0 if self.mode == "full" else i], self._last_error]
+        return np.concatenate(parts).astype(np.float32)
+
+    def _baseline_errors(self) -> list[np.ndarray]:
+        """Per window (full mode: for the clip), the zero action's sound features minus the target's."""
+        if self.mode == "full":
+            return [self._sound_features(self._baseline.clip_features) - self._whole_obs]
+        return [np.zeros(N_SOUND_FEATURES) if r.features is None else self._sound_features(r.features) - self._target_obs[k]
+                for k, r in enumerate(self._baseline.windows)]
 
     def render(self):
         if self.render_mode != "rgb_array":

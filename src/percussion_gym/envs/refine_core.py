@@ -23,14 +23,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from percussion_gym.audio.synthesis import synthesize
-from percussion_gym.audio.target import TargetSound
+from percussion_gym.audio.features import compute_features
+from percussion_gym.audio.synthesis import RATE, synthesize
+from percussion_gym.audio.target import TargetSound, audio_slice
 from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.errors import PercussionGymError
 from percussion_gym.pipeline import SOUND_BASELINE, bridge_unreachable
 from percussion_gym.robot import limits, ur3
 from percussion_gym.robot.kinematics import solve_trajectory
 from percussion_gym.robot.retarget import Placement, flange_targets
+from percussion_gym.sim.events import ImpactEvents
 from percussion_gym.sim.impacts import impacts_of_window
 from percussion_gym.sim.runner import ShakerSim
 from percussion_gym.sim.scene import DEFAULT_N_SEEDS
@@ -44,7 +46,12 @@ DOFS = {"position": slice(0, 3), "orientation": slice(3, 6), "all": slice(0, 6)}
 CONTEXT_BEFORE_S = 0.1
 CONTEXT_AFTER_S = 0.3
 BLEND_S = 0.1  # join onto the joints already played over this time
-CACHE_SIZE = 4  # demonstrations kept per process
+# Each window's audio is synthesised with the previous window's last impacts, so that
+# their resonance (time constants up to ~1.5 ms, audible for ~10 ms) rings on into the
+# window as it does in the one-piece target render. Without it (v0 envs: 0) a window
+# that starts without an impact starts with up to ~10 ms of digital silence.
+LEAD_IN_S = 0.05
+CACHE_SIZE = 8  # demonstrations kept per process (a training set of several fits)
 
 
 def demo_key(demo: Demonstration) -> str:
@@ -65,7 +72,7 @@ class DemoContext:
     target: TargetSound
     n_seeds: int
     window_inducing: list[np.ndarray]  # per window, the inducing indices it perturbs
-    baselines: dict = field(default_factory=dict)  # seed-state index -> per-window results
+    baselines: dict = field(default_factory=dict)  # (seed-state index, lead-in s, accel scale) -> Baseline
 
     @property
     def n_windows(self) -> int:
@@ -101,12 +108,13 @@ def demo_context(demo: Demonstration, *, window_s: float, n_seeds: int = DEFAULT
     return context
 
 
-def enforce_limits(t: np.ndarray, q: np.ndarray) -> np.ndarray:
+def enforce_limits(t: np.ndarray, q: np.ndarray, accel_limits_rad_s2: np.ndarray | None = None) -> np.ndarray:
     """The QP limit stage on the joints that need it: the joints are independent and a
     joint already within its limits is its own optimum, so only the others are solved
-    (usually the shoulder and the elbow; half the QP's time on samba's windows)."""
+    (usually the shoulder and the elbow; half the QP's time on samba's windows).
+    Acceleration limits default to the sound baseline's (``ur3.PLAYING_ACCEL_LIMIT_RAD_S2``)."""
     v = np.asarray(ur3.MAX_JOINT_SPEED_RAD_S, dtype=np.float64)
-    a = SOUND_BASELINE.accel_limits
+    a = SOUND_BASELINE.accel_limits if accel_limits_rad_s2 is None else np.asarray(accel_limits_rad_s2, dtype=np.float64)
     dt = float(t[1] - t[0])
     over = (np.abs(np.diff(q, axis=0)) > v * dt).any(axis=0) | (np.abs(np.diff(q, 2, axis=0)) > a * dt * dt).any(axis=0)
     out = q.copy()
@@ -139,17 +147,26 @@ class WindowResult:
     unstable: bool
     n_escaped_seeds: int
     n_events: int
+    features: object = None  # the window's AudioFeatures (None if unstable)
 
 
 class Performance:
     """One performance on the robot scene, played window by window."""
 
-    def __init__(self, context: DemoContext, model, state_index: int, *, blend_s: float = BLEND_S):
+    def __init__(self, context: DemoContext, model, state_index: int, *, blend_s: float = BLEND_S,
+                 lead_in_s: float = LEAD_IN_S, accel_limit_scale: float = 1.0):
         self.context = context
         self.timings_s: dict[str, float] = defaultdict(float)  # wall time per stage, summed over windows
         self.sim = ShakerSim(model)
         self.state_index = int(state_index)
         self.blend_s = float(blend_s)
+        if not lead_in_s >= 0:
+            raise PercussionGymError(f"lead_in_s must be >= 0, got {lead_in_s!r}")
+        self.lead_in_s = float(lead_in_s)
+        if not accel_limit_scale > 0:
+            raise PercussionGymError(f"accel_limit_scale must be > 0, got {accel_limit_scale!r}")
+        self.accel_limits_rad_s2 = SOUND_BASELINE.accel_limits * float(accel_limit_scale)
+        self._last_events = None  # the previous window's impacts (for the lead-in)
         demo = context.demo
         self.t = demo.t
         self.q_played = np.full((self.t.size, 6), np.nan)
@@ -187,7 +204,7 @@ class Performance:
         q_start = self.q_played[a] if i > 0 and np.all(np.isfinite(self.q_played[a])) else None
         t, q_ik, unreachable = self._solve(gp, a, b, q_start)
         clock = time.perf_counter()
-        q_lim = enforce_limits(t, q_ik)
+        q_lim = enforce_limits(t, q_ik, self.accel_limits_rad_s2)
         if i > 0:  # continue from the joints already played
             q_lim = _hermite_join(t, q_lim, self.t[w0], self.q_played[w0], self.qd_played[w0], self.blend_s)
         inside = slice(w0 - a, w1 - a)
@@ -211,17 +228,30 @@ class Performance:
         clock = self._tick("impacts", clock)
         start = float(t[0])
         duration = float(t[-1] - t[0])
-        audio_rng = np.random.default_rng([self.state_index, 0xA0D10, i])
-        audio = synthesize(events.shifted(-start), duration, rng=audio_rng)
+        audio = self._synthesize(i, events, start, duration)
         clock = self._tick("synthesis", clock)
         target = self.context.target
+        features = None
         if record.unstable or not np.all(np.isfinite(audio)):
             total, terms = 0.0, {name: 0.0 for name in ("rhythm", "tempo", "timbre", "loudness")}
         else:
-            total, terms = target.score_window(i, audio, offset_s=start)
+            features = target.window_features(i, audio, offset_s=start)
+            total, terms = target.score_window_features(i, features)
         self._tick("features", clock)
         self.window += 1
-        return WindowResult(total, terms, audio, deviation, unreachable, bool(record.unstable), int(record.n_escaped_seeds), len(events))
+        return WindowResult(total, terms, audio, deviation, unreachable, bool(record.unstable),
+                            int(record.n_escaped_seeds), len(events), features)
+
+    def _synthesize(self, i: int, events, start: float, duration: float) -> np.ndarray:
+        """The window's audio from ``start``, with ``lead_in_s`` of the previous
+        window's impacts ringing into it (see ``LEAD_IN_S``)."""
+        audio_rng = np.random.default_rng([self.state_index, 0xA0D10, i])
+        skip = int(round(self.lead_in_s * RATE)) if self._last_events is not None else 0
+        lead = skip / RATE
+        heard = events if skip == 0 else ImpactEvents.concatenate([self._last_events.since(start - lead), events])
+        self._last_events = events
+        n = int(round(duration * RATE))
+        return synthesize(heard.shifted(lead - start), (skip + n) / RATE, rng=audio_rng)[skip:]
 
 
 @dataclass(frozen=True)
@@ -231,15 +261,20 @@ class Baseline:
 
     windows: list
     clip_similarity: float
+    clip_features: object = None  # AudioFeatures of the whole clip
 
 
-def baseline(context: DemoContext, model, state_index: int) -> Baseline:
+def baseline(context: DemoContext, model, state_index: int, *, lead_in_s: float = LEAD_IN_S,
+             accel_limit_scale: float = 1.0) -> Baseline:
     """The zero-action performance for a seed state (computed once, cached in the context)."""
-    if state_index not in context.baselines:
-        performance = Performance(context, model, state_index)
+    key = (int(state_index), float(lead_in_s), float(accel_limit_scale))
+    if key not in context.baselines:
+        performance = Performance(context, model, state_index, lead_in_s=lead_in_s, accel_limit_scale=accel_limit_scale)
         results = [performance.play_window(i, context.gp) for i in range(context.n_windows)]
-        clip = context.target.score(np.concatenate([r.audio for r in results]))[0]
+        audio = np.concatenate([r.audio for r in results])
+        clip = context.target.score(audio)[0]
+        clip_features = compute_features(audio_slice(audio, 0.0, context.target.duration_s), RATE)
         for r in results:
-            r.audio = r.audio[:0]  # keep the scores, not the sound
-        context.baselines[state_index] = Baseline(results, float(clip))
-    return context.baselines[state_index]
+            r.audio = r.audio[:0]  # keep the scores and features, not the sound
+        context.baselines[key] = Baseline(results, float(clip), clip_features)
+    return context.baselines[key]

@@ -45,6 +45,11 @@ class ImpactEvents:
         """The same events ``offset_s`` later (for concatenating windows)."""
         return ImpactEvents(self.time_s + offset_s, self.impulse_ns, self.normal_speed_m_s, self.surface, self.seed)
 
+    def since(self, start_s: float) -> "ImpactEvents":
+        """The events at or after ``start_s``."""
+        keep = self.time_s >= start_s
+        return ImpactEvents(*(getattr(self, f)[keep] for f in ("time_s", "impulse_ns", "normal_speed_m_s", "surface", "seed")))
+
     @staticmethod
     def concatenate(parts: list["ImpactEvents"]) -> "ImpactEvents":
         if not parts:
