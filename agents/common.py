@@ -27,6 +27,8 @@ import gymnasium as gym
 import numpy as np
 
 INFO_KEYS = ("similarity", "baseline_similarity", "ceiling_similarity", "sim_unstable")
+# optional, on an episode's last step: the whole piece scored as one clip (full mode's scale)
+CLIP_KEYS = ("clip_similarity", "clip_baseline_similarity", "clip_ceiling_similarity")
 PERCUSSION_PREFIX = "PercussionGym/"
 CEILING_EQUALS_BASELINE = "ceiling equals baseline: gap closure undefined"
 
@@ -143,7 +145,7 @@ def run_episode(env: gym.Env, policy: Policy, seed: int | None) -> dict[str, flo
         ceils.append(float(contract_value(info, "ceiling_similarity")))
         unstable += bool(contract_value(info, "sim_unstable"))
         done = terminated or truncated
-    return {
+    record = {
         "similarity": float(np.mean(sims)),
         "baseline_similarity": float(np.mean(bases)),
         "ceiling_similarity": float(np.mean(ceils)),
@@ -151,6 +153,8 @@ def run_episode(env: gym.Env, policy: Policy, seed: int | None) -> dict[str, flo
         "unstable_steps": unstable,
         "seed": seed,
     }
+    record.update({key: float(info[key]) for key in CLIP_KEYS if key in info})  # optional: whole-clip scores
+    return record
 
 
 def run_episodes(env: gym.Env, policy: Policy, episodes: int, seed: int) -> list[dict[str, float]]:
@@ -196,6 +200,11 @@ def summarise(episodes: Sequence[dict[str, float]], **extra: Any) -> dict[str, A
     }
     if note:
         entry["gap_closure_note"] = note
+    if all(key in e for e in episodes for key in CLIP_KEYS):
+        clip = [float(np.mean([e[key] for e in episodes])) for key in CLIP_KEYS]
+        g_clip, _ = gap_closure(*clip)
+        entry.update(clip_similarity=clip[0], clip_baseline_similarity=clip[1], clip_ceiling_similarity=clip[2],
+                     clip_gap_closure=None if math.isnan(g_clip) else g_clip)
     entry.update(extra)
     return entry
 
@@ -216,7 +225,7 @@ def _fmt(value: float | None, digits: int = 4) -> str:
 
 def format_table(result: dict) -> str:
     """A plain-text table: policy, similarity ± std, baseline, ceiling, G, env steps."""
-    header = ("policy", "similarity", "baseline", "ceiling", "G", "env steps")
+    header = ("policy", "similarity", "baseline", "ceiling", "G", "env steps", "G whole clip")
     rows = [header]
     for name, p in result["policies"].items():
         rows.append((
@@ -226,6 +235,7 @@ def format_table(result: dict) -> str:
             _fmt(p["ceiling_similarity"]),
             _fmt(p["gap_closure"], 3),
             str(p["env_steps"]),
+            _fmt(p["clip_gap_closure"], 3) if "clip_gap_closure" in p else "-",
         ))
     widths = [max(len(r[i]) for r in rows) for i in range(len(header))]
     lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths)) for r in rows]

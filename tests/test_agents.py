@@ -268,3 +268,12 @@ def test_training_is_deterministic_given_seed(tmp_path):
         params.append({k: v.clone() for k, v in model.policy.state_dict().items()})
     assert params[0].keys() == params[1].keys()
     assert all((params[0][k] == params[1][k]).all() for k in params[0])
+
+
+def test_summarise_reports_the_whole_clip_scale_when_every_episode_has_it():
+    base = {"similarity": 0.7, "baseline_similarity": 0.6, "ceiling_similarity": 1.0, "steps": 20, "unstable_steps": 0}
+    clip = {"clip_similarity": 0.8, "clip_baseline_similarity": 0.6, "clip_ceiling_similarity": 1.0}
+    entry = common.summarise([{**base, **clip}, {**base, **clip, "clip_similarity": 0.6}])
+    assert entry["clip_similarity"] == pytest.approx(0.7) and entry["clip_gap_closure"] == pytest.approx(0.25)
+    assert "clip_gap_closure" not in common.summarise([{**base, **clip}, base])  # one episode lacks it
+    assert "0.250" in common.format_table(common.report("x", {}, 2, {"p": entry}))

@@ -127,6 +127,10 @@ def test_zero_action_reproduces_the_baseline_and_terms_sum(env):
         assert r == pytest.approx(sum(parts), abs=1e-12)
         assert 0.0 <= info["similarity"] <= 1.0 and 0.0 < info["ceiling_similarity"] <= 1.0
         assert not info["sim_unstable"]
+    # the last step scores the whole episode as one clip: the zero action is the clip baseline
+    assert all("clip_similarity" not in info for info in infos[:-1])
+    assert infos[-1]["clip_similarity"] == infos[-1]["clip_baseline_similarity"]
+    assert 0.0 < infos[-1]["clip_ceiling_similarity"] <= 1.0
 
 
 def test_full_mode_zero_action_reproduces_the_clip_baseline():

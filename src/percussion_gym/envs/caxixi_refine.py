@@ -71,7 +71,9 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     ``reward_unreachable``, ``reward_action``; they sum to the reward), with
     ``similarity``, ``terms``, ``baseline_similarity`` (the zero action's score for the
     same window and seed state, computed once) and ``ceiling_similarity`` (a third
-    target render's score: the best to expect).
+    target render's score: the best to expect). The last step's ``info`` also scores
+    the episode's audio as one clip: ``clip_similarity``, ``clip_baseline_similarity``
+    and ``clip_ceiling_similarity`` (the scale of full mode, for comparing the two).
 
     ## Starting State
     The baseline reproduction's first joints, at rest; the seeds at one of
@@ -210,6 +212,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         self._last_terms = np.zeros(5)
         self._last_error = np.zeros(N_SOUND_FEATURES)
         self.last_audio = np.zeros(0, dtype=np.float32)
+        self._episode_audio: list[np.ndarray] = []
         self._baseline = baseline(self.context, self.model, self.state_index, lead_in_s=self.lead_in_s,
                                   accel_limit_scale=self.accel_limit_scale)
         self._baseline_error = self._baseline_errors()
@@ -238,6 +241,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
             if results[-1].unstable or results[-1].n_escaped_seeds:
                 break
         self.last_audio = np.concatenate([r.audio for r in results])
+        self._episode_audio.append(self.last_audio)
         unstable = any(r.unstable or r.n_escaped_seeds for r in results)
         if self.mode == "full":
             similarity, terms = (0.0, {t: 0.0 for t in TERMS}) if unstable else self.context.target.score(self.last_audio)
@@ -273,6 +277,10 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
             "n_impacts": int(sum(r.n_events for r in results)),
             "sim_unstable": bool(unstable),
         }
+        if terminated:  # the whole piece has been played: score it as one clip
+            clip = similarity if self.mode == "full" else self.context.target.score(np.concatenate(self._episode_audio))[0]
+            info.update(clip_similarity=float(clip), clip_baseline_similarity=float(self._baseline.clip_similarity),
+                        clip_ceiling_similarity=float(self.context.target.ceiling_similarity))
         observation = self._observation() if not terminated else self._observation(final=True)
         return observation, reward, terminated, bool(unstable), info
 
