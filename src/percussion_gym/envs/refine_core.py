@@ -1,7 +1,7 @@
 """What the refinement environment computes, without the Gymnasium wrapping.
 
 :class:`DemoContext` is everything fixed per demonstration (built once, cached by
-:func:`demo_context`): the GP fit (the paper's 0.1 s inducing spacing, Matérn 5/2, see
+:func:`demo_context`): the GP fit (inducing values every 0.05 s, Matérn 5/2: see
 ``pipeline.SOUND_BASELINE``), the placement, the target sound with its per-window
 normalisers, the windows and their inducing indices.
 
