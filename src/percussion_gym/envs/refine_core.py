@@ -160,11 +160,7 @@ class Performance:
         self.sim = ShakerSim(model)
         self.state_index = int(state_index)
         self.blend_s = float(blend_s)
-        if not lead_in_s >= 0:
-            raise PercussionGymError(f"lead_in_s must be >= 0, got {lead_in_s!r}")
-        self.lead_in_s = float(lead_in_s)
-        if not accel_limit_scale > 0:
-            raise PercussionGymError(f"accel_limit_scale must be > 0, got {accel_limit_scale!r}")
+        self.lead_in_s = float(lead_in_s)  # lead_in_s and accel_limit_scale: checked by the env
         self.accel_limits_rad_s2 = SOUND_BASELINE.accel_limits * float(accel_limit_scale)
         self._last_events = None  # the previous window's impacts (for the lead-in)
         demo = context.demo
