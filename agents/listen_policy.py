@@ -1,7 +1,10 @@
 """Listen to a trained policy: one episode with the zero action (the baseline) and one
 with the policy, on the same seed state; writes baseline.wav, refined.wav, target.wav
 (the target's first render) and a spectrogram/onset comparison PNG, and prints the mean
-similarity terms of both.
+similarity terms of both. For a built-in demo (``builtin:NAME[/SEED]``) it also scores
+the three whole clips against the performer's true sound: the caxixi along the
+synthetic performance's noise-free motion, which no recording-based target matches
+exactly (docs/results/sound_gap.md).
 
 Usage::
 
@@ -35,10 +38,21 @@ def episode(env, act, seed: int):
     return np.concatenate(parts), float(np.mean(sims)), mean_terms
 
 
+def true_sound_scores(spec: str, clips: dict[str, np.ndarray], n_seeds: int) -> dict[str, float]:
+    """Whole-clip similarity of each clip to the true sound of built-in ``spec``."""
+    from percussion_gym.audio.render import TARGET_FIT_MATERN
+    from percussion_gym.audio.target import TargetSound
+    from percussion_gym.demo.synthetic import load_builtin
+
+    truth = TargetSound.build(load_builtin(spec, truth=True), np.random.default_rng(0), n_seeds=n_seeds,
+                              fit=TARGET_FIT_MATERN)
+    return {name: float(truth.score(audio)[0]) for name, audio in clips.items()}
+
+
 def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--model", type=Path, required=True, help="run directory or model zip")
-    p.add_argument("--env-id", default=None, help="default: the run's, else PercussionGym/CaxixiRefine-v1")
+    p.add_argument("--env-id", default=None, help="default: the run's, else PercussionGym/CaxixiRefine-v2")
     p.add_argument("--env-kwargs", nargs="*", default=None, metavar="KEY=VALUE", help="default: the run's")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, required=True)
@@ -49,7 +63,7 @@ def main(argv: list[str] | None = None) -> dict:
 
     zip_path, stats, run_json = resolve_model(args.model)
     run = json.loads(run_json.read_text()) if run_json else {}
-    env_id = args.env_id or run.get("env_id", "PercussionGym/CaxixiRefine-v1")
+    env_id = args.env_id or run.get("env_id", "PercussionGym/CaxixiRefine-v2")
     kwargs = parse_env_kwargs(args.env_kwargs) if args.env_kwargs is not None else run.get("env_kwargs", {})
     env = make_env(env_id, kwargs)
     policy = ppo_policy(env, zip_path, stats, "cpu")
@@ -63,10 +77,15 @@ def main(argv: list[str] | None = None) -> dict:
     plot_comparison({name: (audio, compute_features(audio, RATE)) for name, audio in
                      (("target (human motion)", target), ("baseline (zero action)", base_audio), ("refined (PPO)", ref_audio))},
                     args.out / "comparison.png")
+    clips = {"target": target, "baseline": base_audio, "refined": ref_audio}
     result = {"env_id": env_id, "env_kwargs": kwargs, "seed": args.seed,
               "baseline": {"similarity": base_sim, "terms": base_terms, "rms_db": compute_features(base_audio, RATE).rms_db},
               "refined": {"similarity": ref_sim, "terms": ref_terms, "rms_db": compute_features(ref_audio, RATE).rms_db},
-              "target_rms_db": compute_features(target, RATE).rms_db}
+              "target_rms_db": compute_features(target, RATE).rms_db,
+              "clip_similarity": {k: float(env.unwrapped.context.target.score(a)[0]) for k, a in clips.items()}}
+    demo = kwargs.get("demo", "builtin:samba")
+    if isinstance(demo, str) and demo.startswith("builtin:"):
+        result["true_sound_similarity"] = true_sound_scores(demo, clips, env.unwrapped.n_seeds)
     (args.out / "listen.json").write_text(json.dumps(result, indent=2))
     print(json.dumps(result, indent=2))
     return result

@@ -1,10 +1,13 @@
-"""Where does the robot's sound gap come from: the GP's smoothing, the limit stage or the robot?
+"""Where does the robot's sound gap come from, and what is the right target?
 
-Renders, for each built-in, the caxixi carried freely (no robot) along the human's
-motion and along each GP fit of it; then the UR3 playing the sound baseline's GP with
-IK only (no limit stage), with the limit QP at twice and at once the playing
-acceleration limits, and as the refinement env plays it (window by window, the zero
-action of full mode). Each row is one render; the seeds' chaos makes ±0.01–0.02.
+For each built-in, three targets: the caxixi along the motion-capture recording as the
+v1 envs estimate it (SE GP at 1/30 s), as the v2 envs estimate it (Matérn 5/2 GP at
+0.025 s), and along the performer's true motion (the synthetic performance's
+noise-free ground truth: what a microphone would have heard). Against each, the sound
+of the free caxixi along the true motion and along GP fits of the recording; then the
+UR3 playing the v1 and v2 robot GPs with IK only (no limit stage), with the limit QP at
+twice and at once the playing acceleration limits. Every render is scored against all
+three targets; the seeds' chaos makes about ±0.01–0.02 per render.
 
     .venv/bin/python scripts/diagnose_sound_gap.py --out docs/results/sound_gap.md
 """
@@ -13,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -21,29 +25,27 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from scripts_common import write_document  # noqa: E402
 
-from percussion_gym.audio.render import render_target  # noqa: E402
+from percussion_gym.audio.render import TARGET_FIT_MATERN, TARGET_FIT_SE, TargetFit, render_poses, target_poses  # noqa: E402
 from percussion_gym.audio.target import TargetSound  # noqa: E402
 from percussion_gym.demo.demonstration import Demonstration  # noqa: E402
-from percussion_gym.demo.loading import load_demonstration  # noqa: E402
+from percussion_gym.demo.synthetic import load_builtin  # noqa: E402
 from percussion_gym.pipeline import SOUND_BASELINE  # noqa: E402
 from percussion_gym.trajectory.gp import GPTrajectory  # noqa: E402
 
-FITS = {
-    "GP 0.1 s, SE (paper)": replace(SOUND_BASELINE, inducing_dt_s=0.1, kernel="se"),
-    "GP 0.05 s, Matérn 5/2 (sound baseline)": SOUND_BASELINE,
-    "GP 0.025 s, Matérn 5/2": replace(SOUND_BASELINE, inducing_dt_s=0.025),
+TARGETS = ("v1 target (SE 1/30 s)", "v2 target (Matérn 0.025 s)", "true motion's sound")
+FREE_FITS = {  # free caxixi rows: the recording through these fits
+    "recording, SE GP 1/30 s (the v1 target's motion)": TARGET_FIT_SE,
+    "recording, Matérn GP 0.025 s (the v2 target's motion; the v2 robot's GP)": TARGET_FIT_MATERN,
+    "recording, Matérn GP 0.05 s (the v1 robot's GP)": TargetFit("matern52", 0.05),
+    "recording, SE GP 0.1 s (the paper's)": TargetFit("se", 0.1),
 }
+ROBOT_GPS = {"v1 robot GP (0.05 s)": 0.05, "v2 robot GP (0.025 s)": 0.025}
+RENDER_SEED = 7
 
 
-def gp_motion(demo: Demonstration, config) -> Demonstration:
-    """The demonstration with its poses replaced by a GP fit's prediction."""
-    gp = GPTrajectory(config.inducing_dt_s, config.lengthscale_s, kernel=config.kernel).fit(demo)
-    position, rotation = gp.predict(demo.t)
-    return Demonstration(demo.t, position, rotation, name=f"{demo.name} (GP)")
-
-
-def robot_rows(demo: Demonstration, target: TargetSound) -> dict[str, float]:
-    """The UR3 playing the sound baseline's GP: IK only, then the limit QP at 2× and 1×."""
+def robot_rows(demo: Demonstration, inducing_dt_s: float, rng_seed: int) -> dict[str, np.ndarray]:
+    """The UR3's audio playing the recording's Matérn GP at ``inducing_dt_s``: IK only,
+    then the limit QP at 2× and 1× the playing acceleration limits."""
     from percussion_gym.audio.render import render_robot
     from percussion_gym.envs.refine_core import enforce_limits
     from percussion_gym.pipeline import bridge_unreachable
@@ -51,64 +53,68 @@ def robot_rows(demo: Demonstration, target: TargetSound) -> dict[str, float]:
     from percussion_gym.robot.retarget import Placement, flange_targets
     from percussion_gym.sim.scene import robot_scene
 
-    config = SOUND_BASELINE
+    config = replace(SOUND_BASELINE, inducing_dt_s=inducing_dt_s)
     gp = GPTrajectory(config.inducing_dt_s, config.lengthscale_s, kernel=config.kernel).fit(demo)
     position, rotation = gp.predict(demo.t)
     ik = solve_trajectory(flange_targets(position, rotation, Placement()))
     q = bridge_unreachable(demo.t, ik.q, ik.reachable)
     model = robot_scene()
+    references = {"IK only": q,
+                  "limit QP at 2× the playing limits": enforce_limits(demo.t, q, 2 * config.accel_limits),
+                  "limit QP at the playing limits": enforce_limits(demo.t, q)}
+    return {label: render_robot(demo.t, q_ref, np.random.default_rng(rng_seed), model=model).audio
+            for label, q_ref in references.items()}
+
+
+def diagnose(name: str) -> dict[str, list[float]]:
+    """Row label -> similarity against each of :data:`TARGETS`."""
+    measured = load_builtin(f"builtin:{name}")
+    truth = load_builtin(f"builtin:{name}", truth=True)
+    targets = [TargetSound.build(measured, np.random.default_rng(0), fit=TARGET_FIT_SE),  # the envs' target seed 0
+               TargetSound.build(measured, np.random.default_rng(0), fit=TARGET_FIT_MATERN),
+               TargetSound.build(truth, np.random.default_rng(0), fit=TARGET_FIT_MATERN)]
+    audio = {"ceiling: the same motion again (each target's 3rd render)": None,
+             "true motion (noise-free ground truth)": render_poses(*target_poses(truth, fit=TARGET_FIT_MATERN),
+                                                                   np.random.default_rng(RENDER_SEED)).audio}
+    for label, fit in FREE_FITS.items():
+        audio[label] = render_poses(*target_poses(measured, fit=fit), np.random.default_rng(RENDER_SEED)).audio
+    for gp_label, dt in ROBOT_GPS.items():
+        for label, robot_audio in robot_rows(measured, dt, RENDER_SEED).items():
+            audio[f"UR3, {gp_label}, {label}"] = robot_audio
     rows = {}
-    for label, q_ref in (("robot, IK only (no limit stage)", q),
-                         ("robot, limit QP at 2× the playing acceleration limits", enforce_limits(demo.t, q, 2 * config.accel_limits)),
-                         ("robot, limit QP at the playing limits (whole clip)", enforce_limits(demo.t, q))):
-        rows[label] = target.score(render_robot(demo.t, q_ref, np.random.default_rng(7), model=model).audio)[0]
+    for label, clip in audio.items():
+        rows[label] = [t.ceiling_similarity if clip is None else t.score(clip)[0] for t in targets]
     return rows
-
-
-def robot_baseline(name: str) -> float:
-    import gymnasium as gym
-
-    import percussion_gym  # noqa: F401  (registers the ids)
-
-    env = gym.make("PercussionGym/CaxixiRefineFull-v1", demo=name, n_seed_states=1)
-    env.reset(seed=0)
-    _, _, _, _, info = env.step(np.zeros(env.action_space.shape, np.float32))
-    return float(info["similarity"])
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--demos", nargs="+", default=["builtin:samba", "builtin:tilt", "builtin:eighths"])
+    p.add_argument("--demos", nargs="+", default=["samba", "tilt", "eighths"], help="built-in names")
     p.add_argument("--out", type=Path)
     args = p.parse_args(argv)
-    rows: dict[str, list[float]] = {}
+    start = time.perf_counter()
+    sections = []
     for name in args.demos:
-        demo = load_demonstration(name)
-        target = TargetSound.build(demo, np.random.default_rng(0))  # the env's target (seed 0)
-        found = {"human (free caxixi, 3rd render)": target.ceiling_similarity}
-        for label, config in FITS.items():
-            render = render_target(gp_motion(demo, config), np.random.default_rng(7))
-            found[label] = target.score(render.audio)[0]
-        found.update(robot_rows(demo, target))
-        found["robot, window by window (env zero action)"] = robot_baseline(name)
-        for label, value in found.items():
-            rows.setdefault(label, []).append(value)
-        print(name, {k: round(v[-1], 3) for k, v in rows.items()}, file=sys.stderr)
-    header = "| motion | " + " | ".join(n.removeprefix("builtin:") for n in args.demos) + " |"
-    lines = [header, "|---|" + "---:|" * len(args.demos)]
-    lines += [f"| {label} | " + " | ".join(f"{v:.3f}" for v in values) + " |" for label, values in rows.items()]
-    table = "\n".join(lines)
+        rows = diagnose(name)
+        lines = [f"### {name}", "", "| sound | " + " | ".join(TARGETS) + " |", "|---|" + "---:|" * len(TARGETS)]
+        lines += [f"| {label} | " + " | ".join(f"{v:.3f}" for v in values) + " |" for label, values in rows.items()]
+        sections.append("\n".join(lines))
+        print(name, "done", round(time.perf_counter() - start), "s", file=sys.stderr)
     write_document(args.out, "\n\n".join([
-        "# Where the sound gap comes from",
-        "Whole-clip similarity to the target (20 s, 6 seeds, one render per row: the seeds' chaos "
-        "makes about ±0.01–0.02). The free caxixi rows carry the instrument along the motion with "
-        "no robot. The robot rows play the sound baseline's GP (inducing values every 0.05 s, "
-        "Matérn 5/2) on the UR3 in MuJoCo (torque-limited actuators, PD tracking): with IK only, "
-        "with the joint-limit QP at twice and at once the playing acceleration limits "
-        "(`ur3.PLAYING_ACCEL_LIMIT_RAD_S2`, half the torque-limited acceleration), and window by "
-        "window as the refinement env plays it.",
-        table,
-        f"Command: `.venv/bin/python scripts/diagnose_sound_gap.py --out {args.out or 'docs/results/sound_gap.md'}`.",
+        "# Where the sound gap comes from, and the right target",
+        "Whole-clip similarity (20 s, 6 seeds; one render per cell, the seeds' chaos makes about "
+        "±0.01–0.02) of each sound (rows) to three targets (columns): the caxixi carried along the "
+        "motion-capture recording (1 mm RMS noise, gaps) as the v1 envs estimate the human's motion "
+        "(SE GP, inducing values every 1/30 s), as the v2 envs estimate it (Matérn 5/2 GP every "
+        "0.025 s), and along the performer's true motion (the synthetic performance's noise-free "
+        "ground truth: what a microphone would have heard). The free caxixi rows carry the "
+        "instrument along a motion with no robot; the UR3 rows play a Matérn GP of the recording "
+        "on the UR3 in MuJoCo (torque-limited actuators, PD tracking): with IK only, with the "
+        "joint-limit QP at twice and at once the playing acceleration limits "
+        "(`ur3.PLAYING_ACCEL_LIMIT_RAD_S2`).",
+        *sections,
+        f"Command: `.venv/bin/python scripts/diagnose_sound_gap.py --out {args.out or 'docs/results/sound_gap.md'}` "
+        f"({time.perf_counter() - start:.0f} s).",
     ]) + "\n")
     return 0
 

@@ -11,11 +11,13 @@ gym = pytest.importorskip("gymnasium")
 pytest.importorskip("mujoco")
 
 from percussion_gym.demo.synthetic import perform  # noqa: E402
-from percussion_gym.envs import FULL_ID, FULL_ID_V0, WINDOW_ID, WINDOW_ID_V0  # noqa: E402
+from percussion_gym.envs import FULL_ID, FULL_ID_V0, FULL_ID_V1, WINDOW_ID, WINDOW_ID_V0, WINDOW_ID_V1  # noqa: E402
 from percussion_gym.envs.caxixi_refine import CaxixiRefineEnv  # noqa: E402
 from percussion_gym.envs.wrappers import EpisodeAudioRecorder  # noqa: E402
 
 SHORT = perform("samba", 0, duration_s=3.0).measured  # 3 windows of 1 s
+N_OBS = 31 + 6 * 40 + 18 + 62  # v2: 40 inducing points per 1 s window
+ERRORS = 31 + 6 * 40 + 18  # where the two error slices start
 
 
 def make(mode="window", **kwargs):
@@ -48,35 +50,75 @@ def test_registered_ids_make_without_import():
     assert spec.max_episode_steps and gymnasium.spec(FULL_ID).max_episode_steps == 1
     env = gymnasium.make(f"percussion_gym:{WINDOW_ID}", demo=SHORT, n_seed_states=1, window_s=1.5)
     assert env.unwrapped.window_s == 1.5 and env.unwrapped.n_steps == 2  # kwargs pass through make
-    assert env.action_space.shape == (30 * 3,)  # 1.5 s of inducing points every 0.05 s, x y z
+    assert env.action_space.shape == (60 * 3,)  # 1.5 s of inducing points every 0.025 s, x y z
     env.close()
 
 
 def test_v0_ids_keep_the_first_version():
     import gymnasium
 
-    with pytest.warns(DeprecationWarning):  # Gymnasium points users to v1
+    with pytest.warns(DeprecationWarning):  # Gymnasium points users to the newest version
         env = gymnasium.make(WINDOW_ID_V0, demo=SHORT, n_seed_states=1)
     raw = env.unwrapped
     assert env.observation_space.shape == (169,) and raw.lead_in_s == 0.0 and not raw.observe_errors
     assert np.allclose(raw.action_scale, 0.01)
+    assert raw.inducing_dt_s == 0.05 and raw.target_fit.kernel == "se"
     assert gymnasium.spec(FULL_ID_V0).kwargs["mode"] == "full"
     env.close()
 
 
+def test_v1_ids_keep_the_v1_fits():
+    """v1: the robot's GP every 0.05 s, the target's motion from the SE fit at 1/30 s;
+    v2 (the class defaults): both Matérn 5/2 at 0.025 s."""
+    import gymnasium
+
+    with pytest.warns(DeprecationWarning):
+        env = gymnasium.make(WINDOW_ID_V1, demo=SHORT, n_seed_states=1)
+    raw = env.unwrapped
+    assert env.observation_space.shape == (231,) and env.action_space.shape == (60,)
+    assert raw.inducing_dt_s == 0.05 and raw.target_fit.kernel == "se" and raw.lead_in_s == 0.05
+    assert np.isclose(raw.target_fit.inducing_dt_s, 1 / 30)
+    assert gymnasium.spec(FULL_ID_V1).kwargs["mode"] == "full"
+    env.close()
+    v2 = make()
+    assert v2.observation_space.shape == (N_OBS,) and v2.action_space.shape == (120,)
+    assert v2.target_fit.kernel == "matern52" and v2.target_fit.inducing_dt_s == 0.025 == v2.inducing_dt_s
+
+
+def test_the_target_fit_changes_the_target():
+    """The target's motion estimate decides what the target sounds like: the same
+    recording through the v1 and v2 fits gives two different targets."""
+    v1 = make(target_kernel="se", target_inducing_dt_s=1 / 30)
+    v2 = make()
+    a, b = v1.context.target.features.onset, v2.context.target.features.onset
+    assert a.shape == b.shape and not np.allclose(a, b, atol=1e-3)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"target_kernel": "cubic"}, "kernel"),
+    ({"target_inducing_dt_s": 0.0}, "inducing_dt_s"),
+    ({"inducing_dt_s": -0.01}, "inducing_dt_s"),
+    ({"inducing_dt_s": 2.0}, "window_s"),
+])
+def test_bad_fit_arguments_are_named(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        make(**kwargs)
+
+
 def test_error_slices_of_the_observation(env):
-    """169:200 is the zero action's error on the upcoming window; 200:231 the robot's on
+    """289:320 is the zero action's error on the upcoming window; 320:351 the robot's on
     the last one. With the zero action, the last error is the baseline's error."""
+    upcoming_slice, last_slice = slice(ERRORS, ERRORS + 31), slice(ERRORS + 31, ERRORS + 62)
     obs, _ = env.reset(seed=0)
     raw = env.unwrapped
-    assert np.allclose(obs[200:231], 0.0)  # nothing played yet
-    upcoming = obs[169:200].copy()
+    assert np.allclose(obs[last_slice], 0.0)  # nothing played yet
+    upcoming = obs[upcoming_slice].copy()
     assert np.abs(upcoming).max() > 0.01  # the baseline differs from the target
     obs, *_ = env.step(np.zeros(env.action_space.shape, np.float32))
-    assert np.allclose(obs[200:231], upcoming, atol=1e-6)
-    assert np.allclose(obs[169:200], raw._baseline_error[1])
+    assert np.allclose(obs[last_slice], upcoming, atol=1e-6)
+    assert np.allclose(obs[upcoming_slice], raw._baseline_error[1])
     obs, *_ = env.step(np.ones(env.action_space.shape, np.float32))  # a different sound
-    assert not np.allclose(obs[200:231], raw._baseline_error[1], atol=1e-3)
+    assert not np.allclose(obs[last_slice], raw._baseline_error[1], atol=1e-3)
 
 
 def test_lead_in_keeps_resonance_across_window_starts():
@@ -196,7 +238,7 @@ def test_unstable_simulation_truncates_with_a_flag():
 def test_pickle_and_options_switch_the_demo(env):
     clone = pickle.loads(pickle.dumps(env))
     obs, _ = clone.reset(seed=0)
-    assert obs.shape == (231,) and obs.dtype == np.float32
+    assert obs.shape == (N_OBS,) and obs.dtype == np.float32
     other = perform("tilt", 0, duration_s=3.0).measured
     _, info = clone.reset(seed=0, options={"demo": other})
     assert info["demo"] == other.name
@@ -219,13 +261,13 @@ def test_vector_envs():
     vec = make_vec_env(WINDOW_ID, n_envs=2, seed=0, vec_env_cls=SubprocVecEnv,
                        env_kwargs={"demo": SHORT, "n_seed_states": 1})
     obs = vec.reset()
-    assert obs.shape == (2, 231)
+    assert obs.shape == (2, N_OBS)
     obs, rewards, dones, infos = vec.step(np.zeros((2,) + vec.action_space.shape, np.float32))
     assert rewards.shape == (2,) and "similarity" in infos[0]
     vec.close()
     envs = gym.make_vec(WINDOW_ID, num_envs=2, vectorization_mode="sync", demo=SHORT, n_seed_states=1)
     obs, _ = envs.reset(seed=0)
-    assert obs.shape == (2, 231)
+    assert obs.shape == (2, N_OBS)
     envs.close()
 
 
@@ -339,5 +381,8 @@ def test_pretrained_policy_loads_and_listens(tmp_path, monkeypatch):
 
     result = listen_policy.main(["--model", str(pretrained), "--seed", "0", "--out", str(tmp_path)])
     assert result["refined"]["similarity"] > result["baseline"]["similarity"]
+    assert result["clip_similarity"]["target"] == pytest.approx(1.0)  # the target scored against itself
+    truth = result["true_sound_similarity"]  # a built-in: also scored against the performer's true sound
+    assert set(truth) == {"target", "baseline", "refined"} and all(0.0 <= v <= 1.0 for v in truth.values())
     for name in ("target.wav", "baseline.wav", "refined.wav", "comparison.png"):
         assert (tmp_path / name).stat().st_size > 1000

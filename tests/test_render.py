@@ -8,7 +8,15 @@ import pytest
 pytest.importorskip("mujoco")
 
 from percussion_gym.audio.features import compute_features  # noqa: E402
-from percussion_gym.audio.render import render_target  # noqa: E402
+from percussion_gym.audio.render import (  # noqa: E402
+    TARGET_FIT_MATERN,
+    TARGET_FIT_SE,
+    TargetFit,
+    render_poses,
+    render_target,
+    target_poses,
+)
+from percussion_gym.errors import AudioError  # noqa: E402
 from percussion_gym.audio.similarity import raw_terms  # noqa: E402
 from percussion_gym.demo.loading import load_demonstration  # noqa: E402
 
@@ -25,6 +33,18 @@ def test_target_render_is_deterministic_and_stable(demo):
     assert a.audio.dtype == np.float32 and a.audio.size == pytest.approx(44100 * demo.duration_s, abs=2)
     assert not a.unstable and a.n_escaped_seeds == 0
     assert a.events_per_s > 50 and np.abs(a.audio).max() > 0
+
+
+def test_render_target_is_the_free_caxixi_along_the_fitted_poses(demo):
+    fitted = render_poses(*target_poses(demo, fit=TARGET_FIT_MATERN), np.random.default_rng(3))
+    assert np.array_equal(render_target(demo, np.random.default_rng(3), fit=TARGET_FIT_MATERN).audio, fitted.audio)
+
+
+@pytest.mark.parametrize("kernel, dt, match", [("cubic", 0.025, "kernel"), ("se", 0.0, "inducing_dt_s"),
+                                               ("se", float("nan"), "inducing_dt_s")])
+def test_target_fit_rejects_bad_values(kernel, dt, match):
+    with pytest.raises(AudioError, match=match):
+        TargetFit(kernel, dt)
 
 
 def test_two_seed_states_sound_alike(demo):

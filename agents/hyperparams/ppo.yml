@@ -4,7 +4,7 @@
 # (parsed safely, no eval). learning_rate may be "lin_3e-4" (linear decay).
 
 # Window mode: one step per 1 s window, an episode is the whole piece (~20 steps).
-PercussionGym/CaxixiRefine-v1: &window
+PercussionGym/CaxixiRefine-v2: &window
   n_timesteps: 20000        # each step is a simulated + synthesised window: expensive
   policy: MlpPolicy
   n_envs: 2                 # the box has 2 cores; one SubprocVecEnv worker each
@@ -22,10 +22,11 @@ PercussionGym/CaxixiRefine-v1: &window
   # and PPO had not shrunk it after 6k steps (docs/results/refinement.md)
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-2.0)"
 
+PercussionGym/CaxixiRefine-v1: *window
 PercussionGym/CaxixiRefine-v0: *window
 
 # Full mode: one step per episode (a contextual bandit).
-PercussionGym/CaxixiRefineFull-v1: &full
+PercussionGym/CaxixiRefineFull-v2: &full
   n_timesteps: 4000         # each step renders the whole clip
   policy: MlpPolicy
   n_envs: 2
@@ -40,6 +41,7 @@ PercussionGym/CaxixiRefineFull-v1: &full
   clip_range: 0.2
   policy_kwargs: "dict(net_arch=[64, 64])"
 
+PercussionGym/CaxixiRefineFull-v1: *full
 PercussionGym/CaxixiRefineFull-v0: *full
 
 # Any other id (tests, experiments): SB3 PPO defaults except a smaller rollout,

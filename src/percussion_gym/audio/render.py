@@ -1,10 +1,14 @@
 """Sound of a motion: simulate the caxixi along it, extract the impacts, synthesise.
 
 * target: the human's motion carried by a free-flying caxixi (no robot). The motion
-  is the demonstration through a GP with inducing points every 1/30 s: it fills the
-  occlusion gaps and removes the mocap noise (whose 1 mm at 300 Hz would shake the
-  seeds with hundreds of m/s²) while staying within ~1 mm of the true motion
-  (docs/results/table1.md, inducing spacing).
+  is the demonstration through a GP (:class:`TargetFit`): it fills the occlusion gaps
+  and removes the mocap noise (whose 1 mm at 300 Hz would shake the seeds with
+  hundreds of m/s²). Staying within ~1 mm of the true motion is not enough for the
+  sound. On the synthetic built-ins, whose noise-free motion is known, the caxixi along
+  the true motion scores only 0.58 / 0.46 / 0.46 (samba / tilt / eighths) against the
+  SE fit at 1/30 s (``TARGET_FIT_SE``: the v0/v1 envs' target), and 0.91 / 0.86 / 0.84
+  against the Matérn 5/2 fit at 0.025 s (``TARGET_FIT_MATERN``: the v2 envs'); the
+  two fits' acceleration errors have about the same RMS (docs/results/sound_gap.md).
 * robot: the UR3 holding the caxixi plays a joint reference (the reproduction).
 """
 
@@ -16,14 +20,35 @@ import numpy as np
 
 from percussion_gym.audio.synthesis import ShakerSoundParams, synthesize
 from percussion_gym.demo.demonstration import Demonstration
+from percussion_gym.errors import AudioError
 from percussion_gym.sim.events import ImpactEvents
 from percussion_gym.sim.impacts import impacts_of_window
 from percussion_gym.sim.runner import ShakerSim
 from percussion_gym.sim.scene import DEFAULT_N_SEEDS, DEFAULT_TIMESTEP_S, robot_scene, target_scene
 
-TARGET_INDUCING_DT_S = 1.0 / 30.0
 TARGET_POSE_RATE_HZ = 1.0 / DEFAULT_TIMESTEP_S  # the physics rate
 RANDOM_MOTION_BAND_HZ = (0.5, 6.0)  # a hand's range of shaking frequencies
+
+
+@dataclass(frozen=True)
+class TargetFit:
+    """How the target's motion is estimated from the recording: the GP's kernel and
+    inducing spacing (s); the lengthscale is chosen automatically."""
+
+    kernel: str
+    inducing_dt_s: float
+
+    def __post_init__(self) -> None:
+        from percussion_gym.trajectory.kernels import KERNELS
+
+        if self.kernel not in KERNELS:
+            raise AudioError(f"target fit kernel must be one of {KERNELS}, got {self.kernel!r}")
+        if not (np.isfinite(self.inducing_dt_s) and self.inducing_dt_s > 0):
+            raise AudioError(f"target fit inducing_dt_s must be a number > 0 (s), got {self.inducing_dt_s!r}")
+
+
+TARGET_FIT_SE = TargetFit("se", 1.0 / 30.0)  # v0/v1 envs and the listen job
+TARGET_FIT_MATERN = TargetFit("matern52", 0.025)  # v2 envs: the closest to the true motion's sound
 
 
 @dataclass(frozen=True)
@@ -43,14 +68,15 @@ class Render:
         return len(self.events) / self.duration_s
 
 
-def target_poses(demo: Demonstration, rate_hz: float = TARGET_POSE_RATE_HZ) -> tuple[np.ndarray, np.ndarray]:
+def target_poses(demo: Demonstration, rate_hz: float = TARGET_POSE_RATE_HZ,
+                 fit: TargetFit = TARGET_FIT_SE) -> tuple[np.ndarray, np.ndarray]:
     """(t_s, poses (N, 7) as [x y z qw qx qy qz]) of the demonstration's instrument,
-    smoothed and gap-filled by a dense GP and sampled at ``rate_hz``; the shoulder
+    smoothed and gap-filled by the GP ``fit`` and sampled at ``rate_hz``; the shoulder
     frame is the world frame. The weld follows the mocap's piecewise-linear path, so
     a coarse grid (the recording's 300 Hz) would kick the basket at every corner."""
     from percussion_gym.trajectory.gp import GPTrajectory
 
-    gp = GPTrajectory(TARGET_INDUCING_DT_S).fit(demo)
+    gp = GPTrajectory(fit.inducing_dt_s, kernel=fit.kernel).fit(demo)
     t = np.arange(int(np.floor(demo.duration_s * rate_hz)) + 1) / rate_hz
     position, rotation = gp.predict(t)
     quat_xyzw = rotation.as_quat()
@@ -93,17 +119,33 @@ def render_target(
     sound: ShakerSoundParams | None = None,
     model=None,
     random_motion: bool = False,
+    fit: TargetFit = TARGET_FIT_SE,
 ) -> Render:
-    """The target sound: the caxixi carried along the human's motion (or, with
-    ``random_motion``, along a random motion as large: the chance level)."""
-    t, poses = target_poses(demo)
+    """The target sound: the caxixi carried along the human's motion as ``fit``
+    estimates it (or, with ``random_motion``, along a random motion as large: the
+    chance level)."""
+    t, poses = target_poses(demo, fit=fit)
     if random_motion:
         poses = random_motion_poses(t, poses, rng)
+    return render_poses(t, poses, rng, n_seeds=n_seeds, sound=sound, model=model)
+
+
+def render_poses(
+    t_s: np.ndarray,
+    poses: np.ndarray,
+    rng: np.random.Generator,
+    *,
+    n_seeds: int = DEFAULT_N_SEEDS,
+    sound: ShakerSoundParams | None = None,
+    model=None,
+) -> Render:
+    """The sound of a free caxixi carried along ``poses`` (N, 7) [x y z qw qx qy qz]
+    at times ``t_s`` (from 0, at the physics rate: see :func:`target_poses`)."""
     model = model or target_scene(n_seeds=n_seeds)
     sim = ShakerSim(model)
     sim.reset(rng, start_pose=poses[0])
-    record = sim.run_window(t, poses=poses)
-    return _finish(model, record, float(t[-1]), sound, rng)
+    record = sim.run_window(t_s, poses=poses)
+    return _finish(model, record, float(t_s[-1]), sound, rng)
 
 
 def render_random_motion(demo: Demonstration, rng: np.random.Generator, **options) -> Render:

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from percussion_gym.audio.features import AudioFeatures, compute_features
-from percussion_gym.audio.render import Render, render_random_motion, render_target
+from percussion_gym.audio.render import TARGET_FIT_SE, Render, TargetFit, render_random_motion, render_target
 from percussion_gym.audio.similarity import Normaliser, fit_normaliser, similarity
 from percussion_gym.audio.synthesis import RATE, ShakerSoundParams
 from percussion_gym.demo.demonstration import Demonstration
@@ -101,12 +101,13 @@ class TargetSound:
         n_seeds: int = DEFAULT_N_SEEDS,
         sound: ShakerSoundParams | None = None,
         weights: Mapping[str, float] | None = None,
+        fit: TargetFit = TARGET_FIT_SE,
     ) -> TargetSound:
-        """Render and analyse the target of ``demo``; every render draws its seed state
-        (and texture noise) from ``rng``, in a fixed order."""
+        """Render and analyse the target of ``demo`` (its motion estimated by ``fit``);
+        every render draws its seed state (and texture noise) from ``rng``, in a fixed order."""
         model = target_scene(n_seeds=n_seeds)
-        target, second, third = (render_target(demo, rng, sound=sound, model=model) for _ in range(3))
-        random = render_random_motion(demo, rng, sound=sound, model=model)
+        target, second, third = (render_target(demo, rng, sound=sound, model=model, fit=fit) for _ in range(3))
+        random = render_random_motion(demo, rng, sound=sound, model=model, fit=fit)
         duration = target.duration_s
         silence = np.zeros_like(target.audio)
 

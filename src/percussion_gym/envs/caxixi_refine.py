@@ -9,8 +9,10 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
+from percussion_gym.audio.render import TARGET_FIT_MATERN, TargetFit
 from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.envs.refine_core import DOFS, LEAD_IN_S, Performance, baseline, demo_context
+from percussion_gym.errors import AudioError
 from percussion_gym.sim.scene import DEFAULT_N_SEEDS, robot_scene
 
 TERMS = ("rhythm", "tempo", "timbre", "loudness")
@@ -25,38 +27,41 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     """
     ## Description
     A UR3 plays a caxixi (a basket shaker with seeds) along the Gaussian-process
-    trajectory fitted to a human's demonstration (inducing values every 0.05 s, Matérn 5/2
-    kernel; ``pipeline.SOUND_BASELINE``). MuJoCo simulates the seeds; their impacts become audio. The agent perturbs
-    the inducing values so that the robot's sound comes closer to the human's (the same
-    caxixi carried along the human's motion). The paper's stages run inside the env:
+    trajectory fitted to a human's demonstration (Matérn 5/2 kernel, inducing values
+    every ``inducing_dt_s``: 0.025 s). MuJoCo simulates the seeds; their impacts become
+    audio. The agent perturbs the inducing values so that the robot's sound comes closer
+    to the human's (the same caxixi carried along the human's motion as the GP
+    ``target_kernel`` / ``target_inducing_dt_s`` estimates it from the recording; by
+    default the robot's own fit, so that the gap is what the robot loses). The paper's stages run inside the env:
     prediction → IK → joint limits (QP) → simulation → impacts → synthesis → features.
 
     ## Action Space
     ``Box(-1, 1, (K·D,), float32)``. Window mode: K = inducing points per window
-    (``window_s`` / 0.05 s, 20 by default), D = 3 (``dofs="position"``, x y z), 3
+    (``window_s`` / ``inducing_dt_s``, 40 by default), D = 3 (``dofs="position"``, x y z), 3
     (``"orientation"``, rotation vector) or 6 (``"all"``), ordered point-major
     ([p0x p0y p0z p1x ...]). Full mode: K = every inducing point. A value a adds
     ``a · action_scale`` (m for positions, rad for rotations) to the inducing value.
     Out-of-range actions are clipped to [-1, 1]; NaN/inf raise ``ValueError``.
 
     ## Observation Space
-    ``Box(-inf, inf, (31 + 6K + 18 + 62,), float32)`` (231 with the default K = 20;
-    without ``observe_errors``, as in v0: 169), for the upcoming window (full mode: the
-    whole clip's target features, the first window's inducing values):
+    ``Box(-inf, inf, (31 + 6K + 18 + 62,), float32)`` (351 with the default K = 40;
+    231 in v1, K = 20; without ``observe_errors``, as in v0: 169), for the upcoming
+    window (full mode: the whole clip's target features, the first window's inducing
+    values). With B = 31 + 6K:
 
-    | slice (K = 20) | what |
+    | slice | what |
     |---|---|
     | 0:20 | target onset envelope, 20 bins, / the clip's onset maximum |
     | 20:30 | target long-term mel spectrum, 10 bands, dB minus its mean, / 20 |
     | 30 | target RMS level, (dB + 60) / 60 |
-    | 31:151 | the window's current inducing values minus the prior mean, K points × 6 (x y z m / 0.05, rotation vector rad / 0.5) |
-    | 151:157 | robot joint angles at the window start, rad / π |
-    | 157:163 | robot joint velocities, rad/s / π |
-    | 163 | progress: windows played / windows |
-    | 164:168 | last window's similarity terms (rhythm, tempo, timbre, loudness; 0 at reset) |
-    | 168 | last window's similarity |
-    | 169:200 | the error the zero action makes on the upcoming window (this seed state's baseline): its sound features, encoded like 0:31, minus the target's |
-    | 200:231 | the error the robot made on the last window: its sound features minus the target's (0 at reset) |
+    | 31:B | the window's current inducing values minus the prior mean, K points × 6 (x y z m / 0.05, rotation vector rad / 0.5) |
+    | B:B+6 | robot joint angles at the window start, rad / π |
+    | B+6:B+12 | robot joint velocities, rad/s / π |
+    | B+12 | progress: windows played / windows |
+    | B+13:B+17 | last window's similarity terms (rhythm, tempo, timbre, loudness; 0 at reset) |
+    | B+17 | last window's similarity |
+    | B+18:B+49 | the error the zero action makes on the upcoming window (this seed state's baseline): its sound features, encoded like 0:31, minus the target's |
+    | B+49:B+80 | the error the robot made on the last window: its sound features minus the target's (0 at reset) |
 
     The two error slices tell the agent what is wrong with the sound where, in the
     units of the target slice, so that a policy can learn corrections that carry over
@@ -95,10 +100,20 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     ``observe_errors`` (True: the two error slices), ``accel_limit_scale`` (1.0: the
     joint acceleration limits of the limit stage, ``ur3.PLAYING_ACCEL_LIMIT_RAD_S2``,
     which keep a 2× margin below the torque-limited acceleration measured in our MuJoCo
-    UR3; 2.0 removes that margin), ``render_mode`` (None or "rgb_array"). The class
-    defaults are the newest version's.
+    UR3; 2.0 removes that margin), ``inducing_dt_s`` (0.025 s: the robot's GP),
+    ``target_kernel`` ("matern52") and ``target_inducing_dt_s`` (0.025 s: the GP that
+    estimates the human's motion for the target), ``render_mode`` (None or
+    "rgb_array"). The class defaults are the newest version's.
 
     ## Version History
+    * v2: the target and the robot both play the Matérn 5/2 GP at 0.025 s
+      (``inducing_dt_s``, ``target_inducing_dt_s``, ``target_kernel``). v1's target
+      came from an SE fit of the recording at 1/30 s, which sounds unlike the
+      performer's true (noise-free) motion: the true motion scored 0.58 against it on
+      samba, 0.91 against the v2 target (docs/results/sound_gap.md). So v1 rewarded
+      imitating an artefact of the fit: the v1 policy's refined clip came closer to the
+      v1 target (0.675 → 0.707) but not to the true motion's sound (0.586 → 0.583).
+      The action doubles (60 → 120 per window) and the observation grows (231 → 351).
     * v1: the error slices in the observation (169 → 231); each window's audio
       includes the previous window's last 50 ms of impacts (v0 cut their resonance at
       window starts); ``action_scale`` (0.01 m, 0.05 rad) → (0.002 m, 0.01 rad),
@@ -127,9 +142,13 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         lead_in_s: float = LEAD_IN_S,
         observe_errors: bool = True,
         accel_limit_scale: float = 1.0,
+        inducing_dt_s: float = TARGET_FIT_MATERN.inducing_dt_s,
+        target_kernel: str = TARGET_FIT_MATERN.kernel,
+        target_inducing_dt_s: float = TARGET_FIT_MATERN.inducing_dt_s,
     ):
         EzPickle.__init__(self, demo, mode, window_s, dofs, action_scale, n_seeds, n_seed_states, target_seed,
-                          limit_weight, unreachable_weight, action_weight, render_mode, lead_in_s, observe_errors, accel_limit_scale)
+                          limit_weight, unreachable_weight, action_weight, render_mode, lead_in_s, observe_errors,
+                          accel_limit_scale, inducing_dt_s, target_kernel, target_inducing_dt_s)
         if mode not in ("window", "full"):
             raise ValueError(f"mode must be 'window' or 'full', got {mode!r}")
         if dofs not in DOFS:
@@ -151,6 +170,13 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         if not (np.isfinite(accel_limit_scale) and accel_limit_scale > 0):
             raise ValueError(f"accel_limit_scale must be a number > 0, got {accel_limit_scale!r}")
         self.accel_limit_scale = float(accel_limit_scale)
+        if not (np.isfinite(inducing_dt_s) and 0 < inducing_dt_s <= self.window_s):
+            raise ValueError(f"inducing_dt_s must be a number in (0, window_s = {self.window_s}] (s), got {inducing_dt_s!r}")
+        self.inducing_dt_s = float(inducing_dt_s)
+        try:
+            self.target_fit = TargetFit(str(target_kernel), float(target_inducing_dt_s))
+        except (AudioError, TypeError) as exc:
+            raise ValueError(f"target_kernel / target_inducing_dt_s: {exc}") from None
         self.render_mode = render_mode
         self.model = robot_scene(n_seeds=self.n_seeds)
         self._renderer = None
@@ -172,7 +198,8 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
             if str(demo) not in self._loaded:
                 self._loaded[str(demo)] = load_demonstration(demo)
             self.demo = self._loaded[str(demo)]
-        self.context = demo_context(self.demo, window_s=self.window_s, n_seeds=self.n_seeds, target_seed=self.target_seed)
+        self.context = demo_context(self.demo, window_s=self.window_s, n_seeds=self.n_seeds, target_seed=self.target_seed,
+                                    inducing_dt_s=self.inducing_dt_s, target_fit=self.target_fit)
         n_dofs = len(range(6)[DOFS[self.dofs]])
         per_step = self.context.gp.inducing_times_.size if self.mode == "full" else self.context.per_window
         shape = (per_step * n_dofs,)

@@ -1,8 +1,8 @@
 """What the refinement environment computes, without the Gymnasium wrapping.
 
 :class:`DemoContext` is everything fixed per demonstration (built once, cached by
-:func:`demo_context`): the GP fit (inducing values every 0.05 s, Matérn 5/2: see
-``pipeline.SOUND_BASELINE``), the placement, the target sound with its per-window
+:func:`demo_context`): the GP fit (Matérn 5/2, inducing values every 0.025 s in the
+v2 envs, 0.05 s before: see ``pipeline.SOUND_BASELINE``), the placement, the target sound with its per-window
 normalisers, the windows and their inducing indices.
 
 :class:`Performance` plays one performance window by window on the robot scene:
@@ -19,11 +19,12 @@ from __future__ import annotations
 import hashlib
 import time
 from collections import OrderedDict, defaultdict
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from percussion_gym.audio.features import compute_features
+from percussion_gym.audio.render import TARGET_FIT_SE, TargetFit
 from percussion_gym.audio.synthesis import RATE, synthesize
 from percussion_gym.audio.target import TargetSound, audio_slice
 from percussion_gym.demo.demonstration import Demonstration
@@ -86,15 +87,19 @@ class DemoContext:
 _CACHE: OrderedDict = OrderedDict()
 
 
-def demo_context(demo: Demonstration, *, window_s: float, n_seeds: int = DEFAULT_N_SEEDS, target_seed: int = 0) -> DemoContext:
-    """The cached :class:`DemoContext` of ``demo`` (built on first use, a few seconds)."""
-    key = (demo_key(demo), float(window_s), int(n_seeds), int(target_seed))
+def demo_context(demo: Demonstration, *, window_s: float, n_seeds: int = DEFAULT_N_SEEDS, target_seed: int = 0,
+                 inducing_dt_s: float = SOUND_BASELINE.inducing_dt_s, target_fit: TargetFit = TARGET_FIT_SE) -> DemoContext:
+    """The cached :class:`DemoContext` of ``demo`` (built on first use, a few seconds):
+    the robot's GP has inducing values every ``inducing_dt_s`` (the sound baseline's
+    kernel), the target's motion is estimated by ``target_fit``."""
+    key = (demo_key(demo), float(window_s), int(n_seeds), int(target_seed), float(inducing_dt_s), target_fit)
     if key in _CACHE:
         _CACHE.move_to_end(key)
         return _CACHE[key]
-    config = SOUND_BASELINE
+    config = replace(SOUND_BASELINE, inducing_dt_s=float(inducing_dt_s))
     gp = GPTrajectory(config.inducing_dt_s, config.lengthscale_s, kernel=config.kernel).fit(demo)
-    target = TargetSound.build(demo, np.random.default_rng(target_seed), window_s=window_s, n_seeds=n_seeds)
+    target = TargetSound.build(demo, np.random.default_rng(target_seed), window_s=window_s, n_seeds=n_seeds,
+                               fit=target_fit)
     z = gp.inducing_times_
     per_window = max(1, int(round(window_s / config.inducing_dt_s)))
     windows = []
