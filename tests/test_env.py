@@ -78,11 +78,13 @@ def test_v1_ids_keep_the_v1_fits():
     assert env.observation_space.shape == (231,) and env.action_space.shape == (60,)
     assert raw.inducing_dt_s == 0.05 and raw.target_fit.kernel == "se" and raw.lead_in_s == 0.05
     assert np.isclose(raw.target_fit.inducing_dt_s, 1 / 30)
+    assert np.allclose(raw.action_scale, 0.002)
     assert gymnasium.spec(FULL_ID_V1).kwargs["mode"] == "full"
     env.close()
     v2 = make()
     assert v2.observation_space.shape == (N_OBS,) and v2.action_space.shape == (120,)
     assert v2.target_fit.kernel == "matern52" and v2.target_fit.inducing_dt_s == 0.025 == v2.inducing_dt_s
+    assert np.allclose(v2.action_scale, 0.0005)  # the same acceleration per unit action as v1's 2 mm
 
 
 def test_the_target_fit_changes_the_target():

@@ -19,8 +19,9 @@ WINDOW_ID_V0 = "PercussionGym/CaxixiRefine-v0"
 FULL_ID_V0 = "PercussionGym/CaxixiRefineFull-v0"
 ENTRY_POINT = "percussion_gym.envs.caxixi_refine:CaxixiRefineEnv"
 MAX_WINDOWS = 600  # max_episode_steps of the window ids: a 10-minute piece at 1 s windows
-# v1: the robot's GP every 0.05 s, the target's motion from the SE fit at 1/30 s
-V1_KWARGS = {"inducing_dt_s": 0.05, "target_kernel": "se", "target_inducing_dt_s": 1.0 / 30.0}
+# v1: the robot's GP every 0.05 s, the target's motion from the SE fit at 1/30 s, 2 mm actions
+V1_KWARGS = {"inducing_dt_s": 0.05, "target_kernel": "se", "target_inducing_dt_s": 1.0 / 30.0,
+             "action_scale": (0.002, 0.01)}
 V0_KWARGS = {**V1_KWARGS, "lead_in_s": 0.0, "observe_errors": False, "action_scale": (0.01, 0.05)}
 
 
