@@ -78,11 +78,15 @@ def main(argv: list[str] | None = None) -> dict:
                      (("target (human motion)", target), ("baseline (zero action)", base_audio), ("refined (PPO)", ref_audio))},
                     args.out / "comparison.png")
     clips = {"target": target, "baseline": base_audio, "refined": ref_audio}
+    clip_scores = {k: env.unwrapped.context.target.score(a) for k, a in clips.items()}
     result = {"env_id": env_id, "env_kwargs": kwargs, "seed": args.seed,
               "baseline": {"similarity": base_sim, "terms": base_terms, "rms_db": compute_features(base_audio, RATE).rms_db},
               "refined": {"similarity": ref_sim, "terms": ref_terms, "rms_db": compute_features(ref_audio, RATE).rms_db},
               "target_rms_db": compute_features(target, RATE).rms_db,
-              "clip_similarity": {k: float(env.unwrapped.context.target.score(a)[0]) for k, a in clips.items()}}
+              "clip_similarity": {k: float(score) for k, (score, _) in clip_scores.items()},
+              # the whole clip's terms: a window-mean gain need not show in them (global tempo, rhythm)
+              "clip_terms": {k: {t: float(v) for t, v in terms.items()} for k, (_, terms) in clip_scores.items()
+                             if k != "target"}}
     demo = kwargs.get("demo", "builtin:samba")
     if isinstance(demo, str) and demo.startswith("builtin:"):
         result["true_sound_similarity"] = true_sound_scores(demo, clips, env.unwrapped.n_seeds)

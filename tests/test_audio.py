@@ -256,3 +256,34 @@ def test_normalised_similarity(target_setup):
     assert loud_only == 0.0
     with pytest.raises(AudioError):
         similarity(target, target, norm, {"pitch": 1.0})
+
+
+def test_window_vs_clip_terms_shows_the_per_window_lag(tmp_path, monkeypatch):
+    """Clicks shifted by +-30 ms in alternate windows: each window's lag search forgives
+    the shift, the whole clip's single lag cannot; a missing WAV is named."""
+    from pathlib import Path
+
+    from percussion_gym.audio.synthesis import RATE, write_wav
+
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "scripts"))
+    import window_vs_clip_terms as probe
+    from percussion_gym.audio.similarity import rhythm_term
+
+    rng = np.random.default_rng(3)
+    n_s, shift = 6, int(0.03 * RATE)
+    target = np.zeros(n_s * RATE, np.float32)
+    shifted = np.zeros_like(target)
+    for second in range(n_s):
+        for t in np.sort(rng.uniform(0.1, 0.85, 6)):  # clear of the window edges
+            i = second * RATE + int(t * RATE)
+            target[i:i + 200] = rng.uniform(-1, 1, 200)
+            j = i + (shift if second % 2 else -shift)
+            shifted[j:j + 200] = target[i:i + 200]
+    win_lag, clip_lag = probe.window_and_clip(rhythm_term, target, shifted)
+    win_zero, _ = probe.window_and_clip(rhythm_term, target, shifted, max_lag_s=0.0)
+    assert win_lag > 0.8 and win_zero < 0.3 and clip_lag < 0.6
+    with pytest.raises(SystemExit, match="target.wav not found"):
+        probe.main([str(tmp_path)])
+    for name in ("target", "baseline", "refined"):
+        write_wav(tmp_path / f"{name}.wav", target if name != "refined" else shifted)
+    assert "| rhythm, lag 0 |" in probe.main([str(tmp_path)])

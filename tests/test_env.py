@@ -384,6 +384,8 @@ def test_pretrained_policy_loads_and_listens(tmp_path, monkeypatch):
     result = listen_policy.main(["--model", str(pretrained), "--seed", "0", "--out", str(tmp_path)])
     assert result["refined"]["similarity"] > result["baseline"]["similarity"]
     assert result["clip_similarity"]["target"] == pytest.approx(1.0)  # the target scored against itself
+    assert set(result["clip_terms"]) == {"baseline", "refined"}
+    assert set(result["clip_terms"]["refined"]) == set(result["refined"]["terms"])  # the same terms, whole clip
     truth = result["true_sound_similarity"]  # a built-in: also scored against the performer's true sound
     assert set(truth) == {"target", "baseline", "refined"} and all(0.0 <= v <= 1.0 for v in truth.values())
     for name in ("target.wav", "baseline.wav", "refined.wav", "comparison.png"):
