@@ -84,7 +84,7 @@ def test_v1_ids_keep_the_v1_fits():
     v2 = make()
     assert v2.observation_space.shape == (N_OBS,) and v2.action_space.shape == (120,)
     assert v2.target_fit.kernel == "matern52" and v2.target_fit.inducing_dt_s == 0.025 == v2.inducing_dt_s
-    assert np.allclose(v2.action_scale, 0.002)  # PPO learns faster at 2 mm than at 0.5 mm
+    assert np.allclose(v2.action_scale, 0.0005)  # the same acceleration per unit action as v1's 2 mm
 
 
 def test_the_target_fit_changes_the_target():

@@ -20,9 +20,9 @@ N_ONSET_BINS = 20
 N_MEL_BINS = 10
 N_SOUND_FEATURES = N_ONSET_BINS + N_MEL_BINS + 1  # one window's sound in the observation
 POSITION_SCALE_M = 0.05  # observation scale of inducing position deviations
-# (m, rad) per unit action. v2 keeps v1's 2 mm / 0.01 rad: PPO learned three times
-# faster with it than with 0.5 mm (docs/results/refinement.md)
-ACTION_SCALE = (0.002, 0.01)
+# (m, rad) per unit action: v1's 2 mm / 0.01 rad at 0.05 s spacing, scaled by the
+# spacing squared so that a unit action changes the acceleration as much at 0.025 s
+ACTION_SCALE = (0.0005, 0.0025)
 ROTATION_SCALE_RAD = 0.5  # ... and of rotation-vector deviations
 
 
@@ -96,7 +96,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     ``demo`` ("builtin:NAME", a path, or a Demonstration; a list of them: one is drawn
     with ``np_random`` at every reset, to train on several performances; they must
     give the same spaces; ``reset(options={"demo": ...})`` switches for that episode), ``mode`` ("window" or "full"), ``window_s`` (1.0), ``dofs``
-    ("position"), ``action_scale`` ((0.002 m, 0.01 rad)), ``n_seeds`` (6),
+    ("position"), ``action_scale`` ((0.0005 m, 0.0025 rad)), ``n_seeds`` (6),
     ``n_seed_states`` (8), ``target_seed`` (0), ``limit_weight`` (0.1),
     ``unreachable_weight`` (0.5), ``action_weight`` (0.01), ``lead_in_s`` (0.05 s of
     the previous window's impacts ringing into each window's audio),
@@ -117,10 +117,9 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
       imitating an artefact of the fit: the v1 policy's refined clip came closer to the
       v1 target (0.675 → 0.707) but not to the true motion's sound (0.586 → 0.583).
       The action doubles (60 → 120 per window) and the observation grows (231 → 351).
-      ``action_scale`` stays (0.002 m, 0.01 rad), although at half the spacing the
-      same offset makes four times the acceleration (random actions cost 0.18
-      similarity at 2 mm, 0.04 at 0.5 mm): PPO at 0.5 mm reached window G 0.12 after
-      15k steps, at 2 mm 0.25 (samba, seed 0).
+      ``action_scale`` (0.002 m, 0.01 rad) → (0.0005 m, 0.0025 rad): at half the
+      spacing the same offset makes four times the acceleration; random actions cost
+      0.18 similarity at 2 mm, 0.04 at 0.5 mm (samba, 3 episodes).
     * v1: the error slices in the observation (169 → 231); each window's audio
       includes the previous window's last 50 ms of impacts (v0 cut their resonance at
       window starts); ``action_scale`` (0.01 m, 0.05 rad) → (0.002 m, 0.01 rad),
