@@ -119,7 +119,9 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
       The action doubles (60 → 120 per window) and the observation grows (231 → 351).
       ``action_scale`` (0.002 m, 0.01 rad) → (0.0005 m, 0.0025 rad): at half the
       spacing the same offset makes four times the acceleration; random actions cost
-      0.18 similarity at 2 mm, 0.04 at 0.5 mm (samba, 3 episodes).
+      0.18 similarity at 2 mm, 0.04 at 0.5 mm (samba, 3 episodes). PPO at 2 mm
+      learned the window reward faster (window G 0.24 against 0.15 at 25k steps) but
+      not the whole clip (clip G 0.01 against 0.04).
     * v1: the error slices in the observation (169 → 231); each window's audio
       includes the previous window's last 50 ms of impacts (v0 cut their resonance at
       window starts); ``action_scale`` (0.01 m, 0.05 rad) → (0.002 m, 0.01 rad),
