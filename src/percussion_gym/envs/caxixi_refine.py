@@ -115,7 +115,8 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
       performer's true (noise-free) motion: the true motion scored 0.58 against it on
       samba, 0.91 against the v2 target (docs/results/sound_gap.md). So v1 rewarded
       imitating an artefact of the fit: the v1 policy's refined clip came closer to the
-      v1 target (0.675 → 0.707) but not to the true motion's sound (0.586 → 0.583).
+      v1 target (0.696 → 0.775) but not to the true motion's sound (0.471 → 0.474;
+      docs/results/listen_refined_v1).
       The action doubles (60 → 120 per window) and the observation grows (231 → 351).
       ``action_scale`` (0.002 m, 0.01 rad) → (0.0005 m, 0.0025 rad): at half the
       spacing the same offset makes four times the acceleration; random actions cost
