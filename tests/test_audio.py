@@ -216,6 +216,23 @@ def test_rhythm_tolerates_small_shifts_only(target_setup):
     assert rhythm_term(target, far) < 0.5 * rhythm_term(target, near)
 
 
+def test_rhythm_lag_search_is_passed_through_the_similarity(target_setup):
+    """rhythm_max_lag_s reaches the rhythm term in raw_terms, fit_normaliser and
+    similarity: lag 0 does not forgive a 30 ms shift; other terms are unchanged."""
+    dur, target, second, silence, random_motion = target_setup
+    near = features(shaking(0.25, dur, seed=1, shift_s=0.03), dur, seed=3)
+    searched, at_zero = raw_terms(target, near), raw_terms(target, near, rhythm_max_lag_s=0.0)
+    assert at_zero["rhythm"] == pytest.approx(rhythm_term(target, near, max_lag_s=0.0))
+    assert at_zero["rhythm"] < 0.5 * searched["rhythm"]
+    assert {k: v for k, v in at_zero.items() if k != "rhythm"} == {k: v for k, v in searched.items() if k != "rhythm"}
+    norm0 = fit_normaliser(target, second, [silence, random_motion], rhythm_max_lag_s=0.0)
+    norm = fit_normaliser(target, second, [silence, random_motion])
+    assert norm0.chance["rhythm"] != norm.chance["rhythm"] and norm0.chance["timbre"] == norm.chance["timbre"]
+    assert similarity(target, near, norm0, rhythm_max_lag_s=0.0)[1]["rhythm"] < similarity(target, near, norm)[1]["rhythm"]
+    with pytest.raises(AudioError, match="rhythm_max_lag_s"):
+        raw_terms(target, near, rhythm_max_lag_s=-0.01)
+
+
 def test_other_tempo_lowers_rhythm_and_tempo(target_setup):
     dur, target, second, *_ = target_setup
     other = features(shaking(0.37, dur, seed=1), dur, seed=3)

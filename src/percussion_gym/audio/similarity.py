@@ -2,8 +2,9 @@
 
 Raw terms (each 1 for identical features; see the functions):
 
-rhythm: maximum over lags within +-``max_lag_s`` (50 ms) of the normalised
-    cross-correlation of the mean-removed onset envelopes.
+rhythm: maximum over lags within +-``max_lag_s`` (``RHYTHM_MAX_LAG_S``, 50 ms; the
+    callers' ``rhythm_max_lag_s``) of the normalised cross-correlation of the
+    mean-removed onset envelopes. 0 compares the onsets at the same instants.
 tempo: Pearson correlation of the onset autocorrelations over lags from
     ``min_lag_s`` (50 ms, shorter lags only describe the burst shape) to 2 s.
 timbre: exp(-d / ``scale_db``), d the RMS difference in dB of the long-term mel
@@ -36,6 +37,7 @@ from percussion_gym.audio.features import AudioFeatures
 from percussion_gym.errors import AudioError
 
 TERMS = ("rhythm", "tempo", "timbre", "loudness")
+RHYTHM_MAX_LAG_S = 0.05  # the rhythm term's default lag search, +- s
 
 
 def _check_compatible(a: AudioFeatures, b: AudioFeatures) -> None:
@@ -45,7 +47,7 @@ def _check_compatible(a: AudioFeatures, b: AudioFeatures) -> None:
         )
 
 
-def rhythm_term(a: AudioFeatures, b: AudioFeatures, max_lag_s: float = 0.05) -> float:
+def rhythm_term(a: AudioFeatures, b: AudioFeatures, max_lag_s: float = RHYTHM_MAX_LAG_S) -> float:
     """max over |lag| <= max_lag_s of sum x[n] y[n+lag] / (|x| |y|), x, y the
     mean-removed onset envelopes over their common length, clipped at 0; 0 if
     either is flat."""
@@ -103,9 +105,14 @@ def loudness_term(a: AudioFeatures, b: AudioFeatures, scale_db: float = 6.0) -> 
 _TERM_FUNCTIONS = {"rhythm": rhythm_term, "tempo": tempo_term, "timbre": timbre_term, "loudness": loudness_term}
 
 
-def raw_terms(target: AudioFeatures, candidate: AudioFeatures) -> dict[str, float]:
-    """Every raw term of ``candidate`` against ``target``."""
-    return {name: fn(target, candidate) for name, fn in _TERM_FUNCTIONS.items()}
+def raw_terms(target: AudioFeatures, candidate: AudioFeatures,
+              rhythm_max_lag_s: float = RHYTHM_MAX_LAG_S) -> dict[str, float]:
+    """Every raw term of ``candidate`` against ``target`` (the rhythm term searching
+    lags within +-``rhythm_max_lag_s``)."""
+    if not (np.isfinite(rhythm_max_lag_s) and rhythm_max_lag_s >= 0):
+        raise AudioError(f"rhythm_max_lag_s must be a number >= 0 (s), got {rhythm_max_lag_s!r}")
+    out = {name: fn(target, candidate) for name, fn in _TERM_FUNCTIONS.items() if name != "rhythm"}
+    return {"rhythm": rhythm_term(target, candidate, rhythm_max_lag_s), **out}
 
 
 @dataclass(frozen=True)
@@ -140,6 +147,7 @@ def fit_normaliser(
     second_render: AudioFeatures | Sequence[AudioFeatures],
     chance_candidates: Sequence[AudioFeatures],
     reduce: str = "mean",
+    rhythm_max_lag_s: float = RHYTHM_MAX_LAG_S,
 ) -> Normaliser:
     """Ceiling = raw terms of ``second_render`` (or the mean over several renders)
     against ``target``; chance = ``reduce`` ("mean" or "max") over the chance
@@ -148,14 +156,15 @@ def fit_normaliser(
     "mean" is the default because a single kind of chance candidate is often at
     the ceiling for some term (shuffled target events have the target's loudness
     and timbre; silence has none of them); "max" is the stricter choice when every
-    candidate is a fair chance level for every term."""
+    candidate is a fair chance level for every term. ``rhythm_max_lag_s``: as in
+    :func:`raw_terms`; score candidates with the same value."""
     renders = [second_render] if isinstance(second_render, AudioFeatures) else list(second_render)
     if not renders or not chance_candidates:
         raise AudioError("fit_normaliser needs at least one second render and one chance candidate")
     if reduce not in ("mean", "max"):
         raise AudioError(f"reduce must be 'mean' or 'max', got {reduce!r}")
-    ceil_raw = [raw_terms(target, r) for r in renders]
-    chance_raw = [raw_terms(target, c) for c in chance_candidates]
+    ceil_raw = [raw_terms(target, r, rhythm_max_lag_s) for r in renders]
+    chance_raw = [raw_terms(target, c, rhythm_max_lag_s) for c in chance_candidates]
     agg = np.mean if reduce == "mean" else np.max
     ceiling = {t: float(np.mean([r[t] for r in ceil_raw])) for t in TERMS}
     chance = {t: float(agg([r[t] for r in chance_raw])) for t in TERMS}
@@ -178,10 +187,12 @@ def similarity(
     candidate_features: AudioFeatures,
     normaliser: Normaliser | None = None,
     weights: Mapping[str, float] | None = None,
+    rhythm_max_lag_s: float = RHYTHM_MAX_LAG_S,
 ) -> tuple[float, dict[str, float]]:
     """(weighted mean of the normalised terms in [0, 1], {term: normalised value}).
     Without a normaliser the raw terms are clipped to [0, 1]. Terms with weight 0
-    or missing from ``weights`` do not count."""
+    or missing from ``weights`` do not count. ``rhythm_max_lag_s``: as in
+    :func:`raw_terms` (the normaliser must have been fitted with the same value)."""
     normaliser = normaliser or Normaliser.identity()
     weights = dict(DEFAULT_WEIGHTS if weights is None else weights)
     unknown = set(weights) - set(TERMS)
@@ -189,6 +200,6 @@ def similarity(
         raise AudioError(f"unknown similarity terms {sorted(unknown)}; known: {TERMS}")
     if any(w < 0 for w in weights.values()) or sum(weights.values()) <= 0:
         raise AudioError(f"weights must be non-negative with a positive sum, got {weights}")
-    terms = normaliser.normalise(raw_terms(target_features, candidate_features))
+    terms = normaliser.normalise(raw_terms(target_features, candidate_features, rhythm_max_lag_s))
     total = sum(weights.get(t, 0.0) * terms[t] for t in TERMS) / sum(weights.values())
     return float(total), terms

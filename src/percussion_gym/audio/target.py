@@ -12,6 +12,10 @@ users (the ``listen`` command, the refinement environment). It holds:
   of the same size (:func:`percussion_gym.audio.render.random_motion_poses`);
 * features and normalisers for the whole clip and for every window.
 
+The whole clip's rhythm term searches lags within +-50 ms (one offset for the whole
+clip); a window's rhythm term searches +-``window_rhythm_lag_s`` (50 ms by default;
+0 in the v3 envs, so that windows cannot each be aligned on their own).
+
 Windows are ``n = max(1, round(duration / window_s))`` equal slices of the clip (a 20 s
 demonstration with ``window_s=1`` gives twenty 1 s windows); window ``i`` covers
 ``[edges[i], edges[i + 1])`` seconds.
@@ -27,7 +31,7 @@ import numpy as np
 
 from percussion_gym.audio.features import AudioFeatures, compute_features
 from percussion_gym.audio.render import TARGET_FIT_SE, Render, TargetFit, render_random_motion, render_target
-from percussion_gym.audio.similarity import Normaliser, fit_normaliser, similarity
+from percussion_gym.audio.similarity import RHYTHM_MAX_LAG_S, Normaliser, fit_normaliser, similarity
 from percussion_gym.audio.synthesis import RATE, ShakerSoundParams
 from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.errors import AudioError
@@ -65,12 +69,13 @@ class WindowTarget:
     ceiling_similarity: float  # the third render's similarity in this window
 
 
-def _normaliser(target: AudioFeatures, second: AudioFeatures, chance: list[AudioFeatures]) -> Normaliser:
+def _normaliser(target: AudioFeatures, second: AudioFeatures, chance: list[AudioFeatures],
+                rhythm_max_lag_s: float) -> Normaliser:
     # quiet windows (the lead-in) have terms whose ceiling is not above chance:
     # expected there, and handled by Normaliser; no warning per window
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        return fit_normaliser(target, second, chance)
+        return fit_normaliser(target, second, chance, rhythm_max_lag_s=rhythm_max_lag_s)
 
 
 @dataclass(frozen=True)
@@ -90,6 +95,7 @@ class TargetSound:
     ceiling_similarity: float
     windows: tuple[WindowTarget, ...]
     weights: Mapping[str, float] | None = None
+    window_rhythm_lag_s: float = RHYTHM_MAX_LAG_S
 
     @classmethod
     def build(
@@ -102,26 +108,32 @@ class TargetSound:
         sound: ShakerSoundParams | None = None,
         weights: Mapping[str, float] | None = None,
         fit: TargetFit = TARGET_FIT_SE,
+        window_rhythm_lag_s: float = RHYTHM_MAX_LAG_S,
     ) -> TargetSound:
         """Render and analyse the target of ``demo`` (its motion estimated by ``fit``);
-        every render draws its seed state (and texture noise) from ``rng``, in a fixed order."""
+        every render draws its seed state (and texture noise) from ``rng``, in a fixed order.
+        ``window_rhythm_lag_s``: the windows' rhythm lag search (module docstring)."""
+        if not (np.isfinite(window_rhythm_lag_s) and window_rhythm_lag_s >= 0):
+            raise AudioError(f"window_rhythm_lag_s must be a number >= 0 (s), got {window_rhythm_lag_s!r}")
         model = target_scene(n_seeds=n_seeds)
         target, second, third = (render_target(demo, rng, sound=sound, model=model, fit=fit) for _ in range(3))
         random = render_random_motion(demo, rng, sound=sound, model=model, fit=fit)
         duration = target.duration_s
         silence = np.zeros_like(target.audio)
 
-        def analyse(start: float, stop: float):
+        def analyse(start: float, stop: float, lag_s: float):
             a, b, c, r, s = (compute_features(audio_slice(x, start, stop), RATE)
                              for x in (target.audio, second.audio, third.audio, random.audio, silence))
-            normaliser = _normaliser(a, b, [s, r])
-            return a, normaliser, similarity(a, c, normaliser, weights)[0]
+            normaliser = _normaliser(a, b, [s, r], lag_s)
+            return a, normaliser, similarity(a, c, normaliser, weights, lag_s)[0]
 
-        features, normaliser, ceiling = analyse(0.0, duration)
+        features, normaliser, ceiling = analyse(0.0, duration, RHYTHM_MAX_LAG_S)
         edges = window_edges(duration, window_s)
-        windows = tuple(WindowTarget(float(lo), float(hi), *analyse(lo, hi)) for lo, hi in zip(edges[:-1], edges[1:]))
+        windows = tuple(WindowTarget(float(lo), float(hi), *analyse(lo, hi, float(window_rhythm_lag_s)))
+                        for lo, hi in zip(edges[:-1], edges[1:]))
         return cls(demo.name, duration, float(window_s), edges, target, second, third, random, features,
-                   normaliser, float(ceiling), windows, None if weights is None else dict(weights))
+                   normaliser, float(ceiling), windows, None if weights is None else dict(weights),
+                   float(window_rhythm_lag_s))
 
     @property
     def n_windows(self) -> int:
@@ -144,7 +156,7 @@ class TargetSound:
     def score_window_features(self, index: int, candidate) -> tuple[float, dict[str, float]]:
         """Similarity of window ``index`` from the candidate's features of that window."""
         w = self.windows[index]
-        return similarity(w.features, candidate, w.normaliser, self.weights)
+        return similarity(w.features, candidate, w.normaliser, self.weights, self.window_rhythm_lag_s)
 
     def score_window(self, index: int, audio: np.ndarray, offset_s: float | None = None) -> tuple[float, dict[str, float]]:
         """Similarity of window ``index``. ``audio`` starts at ``offset_s`` (default:
