@@ -16,10 +16,10 @@ keeping the step counter (``reset_num_timesteps=False``).
 
 Usage::
 
-    python agents/train_ppo.py --env-id PercussionGym/CaxixiRefine-v2 \\
+    python agents/train_ppo.py --env-id PercussionGym/CaxixiRefine-v3 \\
         --env-kwargs demo=builtin:samba window_s=1.0 \\
         --timesteps 20000 --n-envs 2 --seed 0 --out runs/ppo_samba
-    python agents/train_ppo.py --env-id PercussionGym/CaxixiRefine-v2 --out runs/ppo_samba \\
+    python agents/train_ppo.py --env-id PercussionGym/CaxixiRefine-v3 --out runs/ppo_samba \\
         --timesteps 10000 --resume
 """
 

@@ -11,12 +11,13 @@ gym = pytest.importorskip("gymnasium")
 pytest.importorskip("mujoco")
 
 from percussion_gym.demo.synthetic import perform  # noqa: E402
-from percussion_gym.envs import FULL_ID, FULL_ID_V0, FULL_ID_V1, WINDOW_ID, WINDOW_ID_V0, WINDOW_ID_V1  # noqa: E402
+from percussion_gym.envs import (FULL_ID, FULL_ID_V0, FULL_ID_V1, FULL_ID_V2, WINDOW_ID, WINDOW_ID_V0,  # noqa: E402
+                                 WINDOW_ID_V1, WINDOW_ID_V2)
 from percussion_gym.envs.caxixi_refine import CaxixiRefineEnv  # noqa: E402
 from percussion_gym.envs.wrappers import EpisodeAudioRecorder  # noqa: E402
 
 SHORT = perform("samba", 0, duration_s=3.0).measured  # 3 windows of 1 s
-N_OBS = 31 + 6 * 40 + 18 + 62  # v2: 40 inducing points per 1 s window
+N_OBS = 31 + 6 * 40 + 18 + 62  # v2, v3: 40 inducing points per 1 s window
 ERRORS = 31 + 6 * 40 + 18  # where the two error slices start
 
 
@@ -87,6 +88,33 @@ def test_v1_ids_keep_the_v1_fits():
     assert np.allclose(v2.action_scale, 0.0005)  # the same acceleration per unit action as v1's 2 mm
 
 
+def test_v2_ids_keep_the_windows_rhythm_lag_search():
+    """v2: a window's rhythm term searched lags within ±50 ms; v3 (the class defaults)
+    compares the onsets at lag 0. Same spaces, same whole-clip scale; the windows'
+    normalisers and scores differ."""
+    import gymnasium
+
+    with pytest.warns(DeprecationWarning):
+        env = gymnasium.make(WINDOW_ID_V2, demo=SHORT, n_seed_states=2)
+    v2 = env.unwrapped
+    assert v2.window_rhythm_lag_s == 0.05 and v2.context.target.window_rhythm_lag_s == 0.05
+    assert gymnasium.spec(FULL_ID_V2).kwargs == {"mode": "full", "window_rhythm_lag_s": 0.05}
+    v3 = make()
+    assert v3.window_rhythm_lag_s == 0.0 and v3.context.target.window_rhythm_lag_s == 0.0
+    assert v2.observation_space == v3.observation_space and v2.action_space == v3.action_space
+    t2, t3 = v2.context.target, v3.context.target
+    assert t2.normaliser == t3.normaliser  # the clip keeps its lag search
+    assert [w.normaliser.ceiling["timbre"] for w in t2.windows] == [w.normaliser.ceiling["timbre"] for w in t3.windows]
+    pairs = list(zip(t2.windows, t3.windows))  # a lag search includes lag 0: never lower
+    assert all(a.normaliser.chance["rhythm"] >= b.normaliser.chance["rhythm"] for a, b in pairs)
+    assert any(a.normaliser.chance["rhythm"] > b.normaliser.chance["rhythm"] for a, b in pairs)
+    zero = np.zeros(v3.action_space.shape)
+    infos2, infos3 = rollout(v2, 0, [zero] * 3)[2], rollout(v3, 0, [zero] * 3)[2]
+    assert infos2[-1]["clip_similarity"] == infos3[-1]["clip_similarity"]  # the same sound, the same clip score
+    assert [i["terms"]["rhythm"] for i in infos2] != [i["terms"]["rhythm"] for i in infos3]
+    env.close()
+
+
 def test_the_target_fit_changes_the_target():
     """The target's motion estimate decides what the target sounds like: the same
     recording through the v1 and v2 fits gives two different targets."""
@@ -101,6 +129,8 @@ def test_the_target_fit_changes_the_target():
     ({"target_inducing_dt_s": 0.0}, "inducing_dt_s"),
     ({"inducing_dt_s": -0.01}, "inducing_dt_s"),
     ({"inducing_dt_s": 2.0}, "window_s"),
+    ({"window_rhythm_lag_s": -0.01}, "window_rhythm_lag_s"),
+    ({"window_rhythm_lag_s": float("nan")}, "window_rhythm_lag_s"),
 ])
 def test_bad_fit_arguments_are_named(kwargs, match):
     with pytest.raises(ValueError, match=match):

@@ -4,7 +4,7 @@
 # (parsed safely, no eval). learning_rate may be "lin_3e-4" (linear decay).
 
 # Window mode: one step per 1 s window, an episode is the whole piece (~20 steps).
-PercussionGym/CaxixiRefine-v2: &window
+PercussionGym/CaxixiRefine-v3: &window
   n_timesteps: 20000        # each step is a simulated + synthesised window: expensive
   policy: MlpPolicy
   n_envs: 2                 # the box has 2 cores; one SubprocVecEnv worker each
@@ -12,7 +12,9 @@ PercussionGym/CaxixiRefine-v2: &window
   n_steps: 64               # per env: 128 steps per update, ~6 pieces
   batch_size: 64            # 2 minibatches per epoch
   gae_lambda: 0.9
-  gamma: 0.93               # windows are nearly independent: short horizon
+  gamma: 0.0                # an action changes its own window: the advantage is that
+                            # window's reward minus the value, not the next windows'
+                            # rewards (noise from the seeds' chaos; v2 used 0.93)
   n_epochs: 10
   ent_coef: 0.001           # a little exploration pressure, actions are continuous refinements
   learning_rate: 3.0e-4
@@ -22,11 +24,14 @@ PercussionGym/CaxixiRefine-v2: &window
   # and PPO had not shrunk it after 6k steps (docs/results/refinement.md)
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-2.0)"
 
-PercussionGym/CaxixiRefine-v1: *window
-PercussionGym/CaxixiRefine-v0: *window
+PercussionGym/CaxixiRefine-v2: &window_v2
+  <<: *window
+  gamma: 0.93               # windows are nearly independent: short horizon
+PercussionGym/CaxixiRefine-v1: *window_v2
+PercussionGym/CaxixiRefine-v0: *window_v2
 
 # Full mode: one step per episode (a contextual bandit).
-PercussionGym/CaxixiRefineFull-v2: &full
+PercussionGym/CaxixiRefineFull-v3: &full
   n_timesteps: 4000         # each step renders the whole clip
   policy: MlpPolicy
   n_envs: 2
@@ -41,6 +46,7 @@ PercussionGym/CaxixiRefineFull-v2: &full
   clip_range: 0.2
   policy_kwargs: "dict(net_arch=[64, 64])"
 
+PercussionGym/CaxixiRefineFull-v2: *full
 PercussionGym/CaxixiRefineFull-v1: *full
 PercussionGym/CaxixiRefineFull-v0: *full
 

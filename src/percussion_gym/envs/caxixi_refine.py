@@ -24,6 +24,9 @@ POSITION_SCALE_M = 0.05  # observation scale of inducing position deviations
 # spacing squared so that a unit action changes the acceleration as much at 0.025 s
 ACTION_SCALE = (0.0005, 0.0025)
 ROTATION_SCALE_RAD = 0.5  # ... and of rotation-vector deviations
+# the windows' rhythm term compares onsets at the same instants (v2: best lag within
+# +-50 ms per window, which PPO used to align each window on its own)
+WINDOW_RHYTHM_LAG_S = 0.0
 
 
 class CaxixiRefineEnv(gym.Env, EzPickle):
@@ -72,7 +75,9 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
 
     ## Rewards
     ``reward = similarity − limit_penalty − unreachable_penalty − action_penalty``:
-    the window's (full mode: the clip's) normalised sound similarity in [0, 1]; minus
+    the window's (full mode: the clip's) normalised sound similarity in [0, 1] (a
+    window's rhythm term compares the onsets at lags within ±``window_rhythm_lag_s``:
+    0, the same instants; the clip's allows one offset within ±50 ms); minus
     ``limit_weight`` × the RMS change the limit stage made (rad, capped at 1 rad);
     ``unreachable_weight`` × the fraction of unreachable samples; ``action_weight`` ×
     mean(a²). Every term is in ``info`` (``reward_similarity``, ``reward_limit``,
@@ -105,10 +110,17 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     which keep a 2× margin below the torque-limited acceleration measured in our MuJoCo
     UR3; 2.0 removes that margin), ``inducing_dt_s`` (0.025 s: the robot's GP),
     ``target_kernel`` ("matern52") and ``target_inducing_dt_s`` (0.025 s: the GP that
-    estimates the human's motion for the target), ``render_mode`` (None or
+    estimates the human's motion for the target), ``window_rhythm_lag_s`` (0 s: the
+    windows' rhythm lag search; v2 0.05 s), ``render_mode`` (None or
     "rgb_array"). The class defaults are the newest version's.
 
     ## Version History
+    * v3: a window's rhythm term compares the onsets at lag 0 (``window_rhythm_lag_s``;
+      v2 searched ±50 ms in every window, the normalisers fitted the same way). PPO on
+      v2 used that search to align each window on its own: on the v2 policy's clip the
+      window-mean rhythm gain was 0.134 with the lag search, 0.078 at lag 0, and the
+      whole clip's (one offset for the clip) 0.057 (scripts/window_vs_clip_terms.py).
+      Spaces unchanged; full mode scores the clip and is unchanged.
     * v2: the target and the robot both play the Matérn 5/2 GP at 0.025 s
       (``inducing_dt_s``, ``target_inducing_dt_s``, ``target_kernel``). v1's target
       came from an SE fit of the recording at 1/30 s, which sounds unlike the
@@ -154,10 +166,11 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         inducing_dt_s: float = TARGET_FIT_MATERN.inducing_dt_s,
         target_kernel: str = TARGET_FIT_MATERN.kernel,
         target_inducing_dt_s: float = TARGET_FIT_MATERN.inducing_dt_s,
+        window_rhythm_lag_s: float = WINDOW_RHYTHM_LAG_S,
     ):
         EzPickle.__init__(self, demo, mode, window_s, dofs, action_scale, n_seeds, n_seed_states, target_seed,
                           limit_weight, unreachable_weight, action_weight, render_mode, lead_in_s, observe_errors,
-                          accel_limit_scale, inducing_dt_s, target_kernel, target_inducing_dt_s)
+                          accel_limit_scale, inducing_dt_s, target_kernel, target_inducing_dt_s, window_rhythm_lag_s)
         if mode not in ("window", "full"):
             raise ValueError(f"mode must be 'window' or 'full', got {mode!r}")
         if dofs not in DOFS:
@@ -182,6 +195,9 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         if not (np.isfinite(inducing_dt_s) and 0 < inducing_dt_s <= self.window_s):
             raise ValueError(f"inducing_dt_s must be a number in (0, window_s = {self.window_s}] (s), got {inducing_dt_s!r}")
         self.inducing_dt_s = float(inducing_dt_s)
+        if not (np.isfinite(window_rhythm_lag_s) and 0 <= window_rhythm_lag_s < self.window_s):
+            raise ValueError(f"window_rhythm_lag_s must be a number in [0, window_s = {self.window_s}) (s), got {window_rhythm_lag_s!r}")
+        self.window_rhythm_lag_s = float(window_rhythm_lag_s)
         try:
             self.target_fit = TargetFit(str(target_kernel), float(target_inducing_dt_s))
         except (AudioError, TypeError) as exc:
@@ -208,7 +224,8 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
                 self._loaded[str(demo)] = load_demonstration(demo)
             self.demo = self._loaded[str(demo)]
         self.context = demo_context(self.demo, window_s=self.window_s, n_seeds=self.n_seeds, target_seed=self.target_seed,
-                                    inducing_dt_s=self.inducing_dt_s, target_fit=self.target_fit)
+                                    inducing_dt_s=self.inducing_dt_s, target_fit=self.target_fit,
+                                    window_rhythm_lag_s=self.window_rhythm_lag_s)
         n_dofs = len(range(6)[DOFS[self.dofs]])
         per_step = self.context.gp.inducing_times_.size if self.mode == "full" else self.context.per_window
         shape = (per_step * n_dofs,)

@@ -25,6 +25,7 @@ import numpy as np
 
 from percussion_gym.audio.features import compute_features
 from percussion_gym.audio.render import TARGET_FIT_SE, TargetFit
+from percussion_gym.audio.similarity import RHYTHM_MAX_LAG_S
 from percussion_gym.audio.synthesis import RATE, synthesize
 from percussion_gym.audio.target import TargetSound, audio_slice
 from percussion_gym.demo.demonstration import Demonstration
@@ -88,18 +89,21 @@ _CACHE: OrderedDict = OrderedDict()
 
 
 def demo_context(demo: Demonstration, *, window_s: float, n_seeds: int = DEFAULT_N_SEEDS, target_seed: int = 0,
-                 inducing_dt_s: float = SOUND_BASELINE.inducing_dt_s, target_fit: TargetFit = TARGET_FIT_SE) -> DemoContext:
+                 inducing_dt_s: float = SOUND_BASELINE.inducing_dt_s, target_fit: TargetFit = TARGET_FIT_SE,
+                 window_rhythm_lag_s: float = RHYTHM_MAX_LAG_S) -> DemoContext:
     """The cached :class:`DemoContext` of ``demo`` (built on first use, a few seconds):
     the robot's GP has inducing values every ``inducing_dt_s`` (the sound baseline's
-    kernel), the target's motion is estimated by ``target_fit``."""
-    key = (demo_key(demo), float(window_s), int(n_seeds), int(target_seed), float(inducing_dt_s), target_fit)
+    kernel), the target's motion is estimated by ``target_fit``, its windows' rhythm
+    term searches lags within +-``window_rhythm_lag_s``."""
+    key = (demo_key(demo), float(window_s), int(n_seeds), int(target_seed), float(inducing_dt_s), target_fit,
+           float(window_rhythm_lag_s))
     if key in _CACHE:
         _CACHE.move_to_end(key)
         return _CACHE[key]
     config = replace(SOUND_BASELINE, inducing_dt_s=float(inducing_dt_s))
     gp = GPTrajectory(config.inducing_dt_s, config.lengthscale_s, kernel=config.kernel).fit(demo)
     target = TargetSound.build(demo, np.random.default_rng(target_seed), window_s=window_s, n_seeds=n_seeds,
-                               fit=target_fit)
+                               fit=target_fit, window_rhythm_lag_s=window_rhythm_lag_s)
     z = gp.inducing_times_
     per_window = max(1, int(round(window_s / config.inducing_dt_s)))
     windows = []
