@@ -420,3 +420,22 @@ def test_pretrained_policy_loads_and_listens(tmp_path, monkeypatch):
     assert set(truth) == {"target", "baseline", "refined"} and all(0.0 <= v <= 1.0 for v in truth.values())
     for name in ("target.wav", "baseline.wav", "refined.wav", "comparison.png"):
         assert (tmp_path / name).stat().st_size > 1000
+
+
+def test_reward_noise_probe(tmp_path, monkeypatch):
+    """scripts/reward_noise.py: the discounted noise sum is exact on a known reward
+    matrix, and the report runs on a built-in (2 seed states)."""
+    from pathlib import Path
+
+    pytest.importorskip("stable_baselines3")
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "scripts"))
+    import reward_noise
+
+    rewards = np.array([[1.0, 1.0], [-1.0, -1.0]])  # noise +-1, the same in both windows
+    assert reward_noise.advantage_noise(rewards, 0.0, 0.9) == pytest.approx(1.0)
+    assert reward_noise.advantage_noise(rewards, 0.5, 1.0) == pytest.approx(np.sqrt((1.5**2 + 1.0) / 2))
+    out = tmp_path / "noise.md"
+    text = reward_noise.main(["--env-kwargs", "demo=builtin:eighths", "n_seed_states=2", "--out", str(out)])
+    assert out.read_text() == text and "| 0.93 | 0.9 |" in text and "2 seed states" in text
+    with pytest.raises(SystemExit, match="window mode"):
+        reward_noise.main(["--env-id", FULL_ID, "--env-kwargs", "demo=builtin:eighths", "n_seed_states=1"])
