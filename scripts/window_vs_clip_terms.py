@@ -1,8 +1,8 @@
 """Why a window-mean gain need not show on the whole clip: raw rhythm and tempo terms
 of a listen_policy.py output (target.wav, baseline.wav, refined.wav), per 1 s window
-(mean) and over the whole clip, with the rhythm term's lag search on (±50 ms, the
-env's) and off. A per-window lag lets every window align itself on its own; the
-whole clip gets one lag.
+(mean) and over the whole clip, with the rhythm term's lag search on (±50 ms, v2's
+window term) and off (lag 0, v3's). A per-window lag lets every window align itself
+on its own; the whole clip gets one lag.
 
 Run:  .venv/bin/python scripts/window_vs_clip_terms.py docs/results/listen_refined
 """
@@ -42,8 +42,8 @@ def main(argv: list[str] | None = None) -> str:
         clips[name] = read_wav(path)[0]
     rows = ["| raw term | " + " | ".join(f"{c}: window mean | {c}: whole clip" for c in CLIPS) + " |",
             "|---|" + "---:|" * (2 * len(CLIPS))]
-    for label, term, kw in (("rhythm, lag ±50 ms (the env's)", rhythm_term, {}),
-                            ("rhythm, lag 0", rhythm_term, {"max_lag_s": 0.0}),
+    for label, term, kw in (("rhythm, lag ±50 ms (v2's window term)", rhythm_term, {}),
+                            ("rhythm, lag 0 (v3's window term)", rhythm_term, {"max_lag_s": 0.0}),
                             ("tempo", tempo_term, {})):
         cells = [f"{v:.3f}" for c in CLIPS for v in window_and_clip(term, clips["target"], clips[c], **kw)]
         rows.append(f"| {label} | " + " | ".join(cells) + " |")

@@ -303,4 +303,4 @@ def test_window_vs_clip_terms_shows_the_per_window_lag(tmp_path, monkeypatch):
         probe.main([str(tmp_path)])
     for name in ("target", "baseline", "refined"):
         write_wav(tmp_path / f"{name}.wav", target if name != "refined" else shifted)
-    assert "| rhythm, lag 0 |" in probe.main([str(tmp_path)])
+    assert "| rhythm, lag 0 (v3's window term) |" in probe.main([str(tmp_path)])
