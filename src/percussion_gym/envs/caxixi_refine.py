@@ -120,7 +120,10 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
       v2 used that search to align each window on its own: on the v2 policy's clip the
       window-mean rhythm gain was 0.134 with the lag search, 0.078 at lag 0, and the
       whole clip's (one offset for the clip) 0.057 (scripts/window_vs_clip_terms.py).
-      Spaces unchanged; full mode scores the clip and is unchanged.
+      Spaces unchanged; full mode scores the clip and is unchanged. Measured (samba,
+      seed 0, PPO with γ 0, agents/hyperparams/ppo.yml): whole-clip G 0.14 at 25k steps
+      and 0.27 at 110k, where v2 had 0.04 and 0.15 (at 90k); against the performer's
+      true sound 0.647 → 0.731 (v2's policy 0.688; docs/results/refinement.md).
     * v2: the target and the robot both play the Matérn 5/2 GP at 0.025 s
       (``inducing_dt_s``, ``target_inducing_dt_s``, ``target_kernel``). v1's target
       came from an SE fit of the recording at 1/30 s, which sounds unlike the
