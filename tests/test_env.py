@@ -10,6 +10,7 @@ import pytest
 gym = pytest.importorskip("gymnasium")
 pytest.importorskip("mujoco")
 
+from percussion_gym.audio.synthesis import RATE  # noqa: E402
 from percussion_gym.demo.synthetic import perform  # noqa: E402
 from percussion_gym.envs import (FULL_ID, FULL_ID_V0, FULL_ID_V1, FULL_ID_V2, WINDOW_ID, WINDOW_ID_V0,  # noqa: E402
                                  WINDOW_ID_V1, WINDOW_ID_V2)
@@ -105,13 +106,15 @@ def test_v2_ids_keep_the_windows_rhythm_lag_search():
     t2, t3 = v2.context.target, v3.context.target
     assert t2.normaliser == t3.normaliser  # the clip keeps its lag search
     assert [w.normaliser.ceiling["timbre"] for w in t2.windows] == [w.normaliser.ceiling["timbre"] for w in t3.windows]
-    pairs = list(zip(t2.windows, t3.windows))  # a lag search includes lag 0: never lower
-    assert all(a.normaliser.chance["rhythm"] >= b.normaliser.chance["rhythm"] for a, b in pairs)
-    assert any(a.normaliser.chance["rhythm"] > b.normaliser.chance["rhythm"] for a, b in pairs)
+    # the target itself 30 ms late: v2's window lag search forgives it, v3's lag 0 does not
+    late = np.concatenate([np.zeros(int(0.03 * RATE), np.float32), t2.target.audio])
+    loudest = int(np.argmax([w.features.onset.max() for w in t2.windows]))
+    rhythm2 = t2.score_window(loudest, late, offset_s=0.0)[1]["rhythm"]
+    rhythm3 = t3.score_window(loudest, late, offset_s=0.0)[1]["rhythm"]
+    assert rhythm2 > 0.9 and rhythm3 < rhythm2 - 0.2
     zero = np.zeros(v3.action_space.shape)
     infos2, infos3 = rollout(v2, 0, [zero] * 3)[2], rollout(v3, 0, [zero] * 3)[2]
     assert infos2[-1]["clip_similarity"] == infos3[-1]["clip_similarity"]  # the same sound, the same clip score
-    assert [i["terms"]["rhythm"] for i in infos2] != [i["terms"]["rhythm"] for i in infos3]
     env.close()
 
 
