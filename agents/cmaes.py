@@ -40,6 +40,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from percussion_gym.envs import FULL_ID
 from common import (
     constant_policy,
     contract_value,
@@ -133,7 +134,7 @@ def write_curve(path: Path, rows: list[tuple]) -> None:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--env-id", default="PercussionGym/CaxixiRefineFull-v3")
+    p.add_argument("--env-id", default=FULL_ID)
     p.add_argument("--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE")
     p.add_argument("--budget", type=int, default=400, help="env steps per method")
     p.add_argument("--sigma0", type=float, default=0.3)

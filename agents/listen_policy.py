@@ -19,6 +19,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from percussion_gym.envs import WINDOW_ID
 from common import make_env, parse_env_kwargs
 from evaluate import ppo_policy, resolve_model
 
@@ -52,7 +53,7 @@ def true_sound_scores(spec: str, clips: dict[str, np.ndarray], n_seeds: int) -> 
 def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--model", type=Path, required=True, help="run directory or model zip")
-    p.add_argument("--env-id", default=None, help="default: the run's, else PercussionGym/CaxixiRefine-v3")
+    p.add_argument("--env-id", default=None, help=f"default: the run's, else {WINDOW_ID}")
     p.add_argument("--env-kwargs", nargs="*", default=None, metavar="KEY=VALUE", help="default: the run's")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, required=True)
@@ -63,7 +64,7 @@ def main(argv: list[str] | None = None) -> dict:
 
     zip_path, stats, run_json = resolve_model(args.model)
     run = json.loads(run_json.read_text()) if run_json else {}
-    env_id = args.env_id or run.get("env_id", "PercussionGym/CaxixiRefine-v3")
+    env_id = args.env_id or run.get("env_id", WINDOW_ID)
     kwargs = parse_env_kwargs(args.env_kwargs) if args.env_kwargs is not None else run.get("env_kwargs", {})
     env = make_env(env_id, kwargs)
     policy = ppo_policy(env, zip_path, stats, "cpu")

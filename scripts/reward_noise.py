@@ -22,6 +22,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "agents"))
 from common import make_env, parse_env_kwargs  # noqa: E402
 
+from percussion_gym.envs import WINDOW_ID  # noqa: E402
 from percussion_gym.envs.refine_core import baseline  # noqa: E402
 
 DISCOUNTS = ((0.0, 0.9), (0.5, 0.9), (0.93, 0.9), (0.99, 0.95))  # (gamma, gae_lambda); 0.93/0.9 is v2's
@@ -68,7 +69,7 @@ def section(env_id: str, env_kwargs: list[str]) -> list[str]:
 
 def main(argv: list[str] | None = None) -> str:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--env-id", nargs="+", default=["PercussionGym/CaxixiRefine-v3"])
+    p.add_argument("--env-id", nargs="+", default=[WINDOW_ID])
     p.add_argument("--env-kwargs", nargs="*", default=["demo=builtin:samba"], metavar="KEY=VALUE")
     p.add_argument("--out", type=Path, help="write the tables here (markdown)")
     args = p.parse_args(argv)
