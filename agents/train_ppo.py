@@ -12,7 +12,10 @@ the file. The run directory gets::
 
 ``--resume`` loads the newest model in DIR (final or checkpoint, whichever has
 more steps) with its VecNormalize stats and trains ``--timesteps`` *more* steps,
-keeping the step counter (``reset_num_timesteps=False``).
+keeping the step counter (``reset_num_timesteps=False``). The entry's training
+hyperparameters (learning rate, entropy coefficient, rollout size, discount, …) apply
+to the resumed model, as in rl-zoo3, so a run can be continued with changed ones; the
+network (``policy``, ``policy_kwargs``) is the saved model's.
 
 Usage::
 
@@ -133,6 +136,12 @@ def ppo_kwargs(hp: dict[str, Any]) -> dict[str, Any]:
         if isinstance(kwargs.get(key), str) and kwargs[key].startswith("lin_"):
             kwargs[key] = linear_schedule(float(kwargs[key][4:]))
     return kwargs
+
+
+def resume_kwargs(kwargs: dict[str, Any]) -> dict[str, Any]:
+    """The PPO kwargs a resumed model takes over: all but the network's shape, which
+    the saved weights fix (SB3 refuses a changed ``policy_kwargs``)."""
+    return {k: v for k, v in kwargs.items() if k != "policy_kwargs"}
 
 
 # ------------------------------------------------------------ vec envs
@@ -308,7 +317,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             raise SystemExit(f"--resume: {model_path} has no VecNormalize stats beside it")
         env = make_vec(args.env_id, env_kwargs, n_envs, args.seed, normalize, gamma, True, stats)
         model = PPO.load(str(model_path), env=env, device=args.device,
-                         tensorboard_log=str(out / "tb"))
+                         tensorboard_log=str(out / "tb"), **resume_kwargs(kwargs))
         model.set_random_seed(args.seed)
         resumed_from = {"model": str(model_path), "num_timesteps": int(model.num_timesteps)}
         if (out / "run.json").is_file():

@@ -134,17 +134,20 @@ def test_repo_hyperparams_have_entries_and_fallback(tmp_path):
 # ------------------------------------------------------------------ PPO
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
-    """One short PPO run with 2 SubprocVecEnv workers, then a resumed run (1 env)."""
+    """One short PPO run with 2 SubprocVecEnv workers, then a resumed run (1 env) whose
+    hyperparameters file changes the entropy coefficient and the epochs."""
     base = tmp_path_factory.mktemp("ppo")
     hp = base / "ppo.yml"
     hp.write_text(TEST_HYPERPARAMS)
+    hp_resume = base / "ppo_resume.yml"
+    hp_resume.write_text(TEST_HYPERPARAMS.replace("n_epochs: 10", "n_epochs: 5\n  ent_coef: 0.005"))
     out = base / "run"
     common_args = ["--env-id", WINDOW, "--env-kwargs", "jitter=0.05", "--seed", "3", "--out", str(out),
-                   "--hyperparams", str(hp), "--checkpoint-freq", "128", "--eval-freq", "256",
-                   "--eval-episodes", "2", "--no-progress"]
-    first = train_ppo.main([*common_args, "--timesteps", "768"])
+                   "--checkpoint-freq", "128", "--eval-freq", "256", "--eval-episodes", "2", "--no-progress"]
+    first = train_ppo.main([*common_args, "--hyperparams", str(hp), "--timesteps", "768"])
     files_after_first = sorted(p.name for p in (out / "checkpoints").iterdir())
-    second = train_ppo.main([*common_args, "--timesteps", "256", "--n-envs", "1", "--resume"])
+    second = train_ppo.main([*common_args, "--hyperparams", str(hp_resume), "--timesteps", "256",
+                             "--n-envs", "1", "--resume"])
     return out, first, second, files_after_first
 
 
@@ -168,6 +171,18 @@ def test_resume_continues_step_count(trained):
     assert (out / "checkpoints" / "ppo_1024_steps.zip").is_file()
     _, steps = train_ppo.latest_model(out)
     assert steps == 1024
+
+
+def test_resume_applies_the_files_hyperparameters(trained):
+    from stable_baselines3 import PPO
+
+    out, first, second, _ = trained
+    before = PPO.load(str(out / "checkpoints" / "ppo_768_steps.zip"), device="cpu")
+    after = PPO.load(str(out / "model.zip"), device="cpu")
+    assert (before.ent_coef, before.n_epochs) == (0.0, 10)
+    assert (after.ent_coef, after.n_epochs) == (0.005, 5)  # the resume file's, not the saved model's
+    assert second["hyperparams"]["ent_coef"] == 0.005 and "ent_coef" not in first["hyperparams"]
+    assert after.policy.mlp_extractor.policy_net[0].out_features == 32  # the saved network
 
 
 def test_resume_without_model_fails(tmp_path):
