@@ -86,6 +86,10 @@ def ppo_policy(env, zip_path: Path, stats: Path | None, device: str):
         action, _ = model.predict(obs, deterministic=True)
         return action
 
+    # the training rollouts' Gaussian std (mean over action dims): evaluation acts on the mean,
+    # but a std that grew during training means the rollouts heard noisier actions
+    log_std = getattr(model.policy, "log_std", None)
+    act.exploration_std = None if log_std is None else float(log_std.detach().exp().mean())
     return act
 
 
@@ -154,8 +158,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         }
         results = {}
         for name in names:
-            episodes = run_episodes(env, makers[name](), args.episodes, args.seed)
-            extra = {"model": str(zip_path)} if name == "ppo" else {}
+            policy = makers[name]()
+            episodes = run_episodes(env, policy, args.episodes, args.seed)
+            extra = {"model": str(zip_path), "exploration_std": policy.exploration_std} if name == "ppo" else {}
             results[name] = summarise(episodes, **extra)
     finally:
         env.close()

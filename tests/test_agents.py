@@ -206,6 +206,11 @@ def test_evaluate_trained_model_json(trained, capsys):
         assert p["env_steps"] == 20 and math.isfinite(p["gap_closure"])
         assert 0.0 <= p["similarity"] <= 1.0
     assert pol["ppo"]["similarity"] > pol["random"]["similarity"]  # it learnt something
+    from stable_baselines3 import PPO
+
+    log_std = PPO.load(str(out / "model.zip"), device="cpu").policy.log_std.detach().numpy()
+    assert pol["ppo"]["exploration_std"] == pytest.approx(float(np.exp(log_std).mean()))
+    assert "exploration_std" not in pol["zero"]
 
 
 def test_evaluate_zip_and_policy_selection(trained, capsys):
