@@ -43,6 +43,7 @@ def main(argv: list[str] | None = None):
     parser.add_argument("--labels", nargs="*", default=[], help="legend names of the PPO runs (default: folder names)")
     parser.add_argument("--gain", action="store_true", help="PPO only: similarity minus the zero action's (module doc)")
     parser.add_argument("--smooth", type=int, default=5, help="rollouts per moving mean")
+    parser.add_argument("--xmin", type=float, help="first env step shown (to zoom on runs continued from a checkpoint)")
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args(argv)
     if args.gain and args.cmaes:
@@ -78,7 +79,7 @@ def main(argv: list[str] | None = None):
         ax.set_ylabel("rollout similarity − zero action's")
         ax.legend(fontsize=8, loc="upper left")
         ax.set_title("PPO on builtin:samba: training rollouts' gain over the zero action", fontsize=10)
-        return finish(fig, args.out)
+        return finish(fig, args.out, args.xmin)
     ax.axhline(args.baseline, color="k", ls="--", lw=1, label=f"baseline (zero action) {args.baseline:.3f}")
     if args.clip_baseline is not None:
         ax.axhline(args.clip_baseline, color="0.5", ls="-.", lw=1, label=f"full-mode baseline (whole clip) {args.clip_baseline:.3f}")
@@ -88,10 +89,12 @@ def main(argv: list[str] | None = None):
     ax.set_ylim(args.ymin, 1.0)
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.set_title("Refinement on builtin:samba (PPO: window mean; CMA-ES, random search: whole clip)", fontsize=10)
-    return finish(fig, args.out)
+    return finish(fig, args.out, args.xmin)
 
 
-def finish(fig, out: Path):
+def finish(fig, out: Path, xmin: float | None = None):
+    if xmin is not None:
+        fig.axes[0].set_xlim(left=xmin)
     fig.tight_layout()
     fig.savefig(out, dpi=120)
     print(f"wrote {out}")

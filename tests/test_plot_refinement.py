@@ -39,6 +39,10 @@ def test_gain_view_plots_ppo_runs_against_their_baseline(plot, tmp_path):
     assert lines["PPO A (3-rollout mean)"][-1] == pytest.approx(0.04)  # the last 3 gains' mean
     assert max(abs(y) for y in lines["PPO B (3-rollout mean)"]) == pytest.approx(0.0)
     assert lines["ceiling − baseline 0.400"][0] == pytest.approx(0.4)
+    common = ["--ppo", str(a), "--gain", "--smooth", "1", "--baseline", "0.5", "--ceiling", "0.9"]
+    assert plot.main([*common, "--out", str(tmp_path / "all.png")]).axes[0].get_xlim()[0] < 64
+    zoom = plot.main([*common, "--xmin", "256", "--out", str(tmp_path / "zoom.png")])
+    assert zoom.axes[0].get_xlim()[0] == 256  # zoomed on the later rollouts
     fig = plot.main(["--ppo", str(a), "--baseline", "0.5", "--ceiling", "0.9", "--out", str(tmp_path / "plain.png")])
     assert fig.axes[0].lines[0].get_ydata()[-1] == pytest.approx(0.55)  # raw similarity in the plain view
 
