@@ -17,7 +17,9 @@ PercussionGym/CaxixiRefine-v3: &window
                             # rewards (noise from the seeds' chaos; v2 used 0.93)
   n_epochs: 10
   ent_coef: 0.001           # a little exploration pressure, actions are continuous refinements
-  learning_rate: 3.0e-4
+  learning_rate: 3.0e-4     # with the small std on 120 dims these updates are large (approx_kl 1-16):
+                            # fast at first, stalled after ~110k steps; ppo_v3_kl.yml (target_kl)
+                            # continues a run further (docs/results/refinement.md, "Longer training")
   clip_range: 0.2
   # small obs vector: small nets suffice. log_std_init -2 (std 0.14): with the default
   # std 1 the exploration noise alone (±2 mm per inducing value) cost 0.11 similarity
