@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "agents"))
+from scripts_common import write_document  # noqa: E402
 from common import make_env, parse_env_kwargs  # noqa: E402
 
 from percussion_gym.envs import WINDOW_ID  # noqa: E402
@@ -79,9 +80,7 @@ def main(argv: list[str] | None = None) -> str:
     lines += [f"Command: `.venv/bin/python scripts/reward_noise.py --env-id {' '.join(args.env_id)} "
               f"--env-kwargs {' '.join(args.env_kwargs)}" + (f" --out {args.out}`" if args.out else "`"), ""]
     text = "\n".join(lines)
-    if args.out:
-        args.out.write_text(text)
-    print(text)
+    write_document(args.out, text)
     return text
 
 

@@ -261,6 +261,18 @@ def test_accel_limit_scale_loosens_the_limit_stage():
     assert deviation[1.0] > 3e-4 and deviation[2.0] < 0.5 * deviation[1.0], deviation
 
 
+def test_info_reports_the_motors_torque_use():
+    """The zero action keeps the UR3 below its torque limits; with the limits cut to a
+    tenth the actuators clamp, and info says so."""
+    e = make()
+    _, _, infos = rollout(e, 0, [np.zeros(e.action_space.shape, np.float32)])
+    assert 0.05 < infos[0]["max_torque_ratio"] < 1.0 and infos[0]["torque_saturated_fraction"] == 0.0
+    e.reset(seed=0)
+    e.unwrapped.model.jnt_actfrcrange[:] *= 0.1
+    info = e.step(np.zeros(e.action_space.shape, np.float32))[4]
+    assert info["max_torque_ratio"] == pytest.approx(1.0) and info["torque_saturated_fraction"] > 0.5
+
+
 def test_unstable_simulation_truncates_with_a_flag():
     env = make()
     env.reset(seed=0)
@@ -442,3 +454,20 @@ def test_reward_noise_probe(tmp_path, monkeypatch):
     assert out.read_text() == text and "| 0.93 | 0.9 |" in text and "2 seed states" in text
     with pytest.raises(SystemExit, match="window mode"):
         reward_noise.main(["--env-id", FULL_ID, "--env-kwargs", "demo=builtin:eighths", "n_seed_states=1"])
+
+
+def test_torque_headroom_report(tmp_path, monkeypatch):
+    """scripts/torque_headroom.py: looser acceleration limits change the joints less and
+    work the motors harder; the table has one row per (built-in, scale)."""
+    from pathlib import Path
+
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "scripts"))
+    import torque_headroom
+
+    out = tmp_path / "headroom.md"
+    text = torque_headroom.main(["--demos", "builtin:eighths", "--scales", "1", "3", "--states", "1", "--out", str(out)])
+    assert out.read_text() == text
+    rows = [line.split("|")[1:-1] for line in text.splitlines() if line.startswith("| builtin:eighths")]
+    assert [r[1].strip() for r in rows] == ["1", "3"]
+    deviation, torque = [float(r[4]) for r in rows], [float(r[5]) for r in rows]
+    assert deviation[1] < 0.5 * deviation[0] and 0.3 < torque[0] <= torque[1] <= 1.0

@@ -263,3 +263,16 @@ def test_malformed_reference_raises(model):
     with pytest.raises(PercussionGymError, match="sim_dt_s"):
         track(t, q, model=model, sim_dt_s=-1.0)
     assert tracking.TrackingResult is not None
+
+
+def test_torque_use_reports_peak_ratio_and_saturated_steps():
+    from percussion_gym.robot.tracking import torque_use
+
+    limits = np.array([10.0, 10.0, 5.0, 2.0, 2.0, np.inf])
+    torque = np.zeros((4, 6))
+    torque[1, 0] = -8.0  # 0.8 of the limit, not saturated
+    torque[2, 2] = 5.0  # at the limit
+    torque[3, 5] = 1e3  # unlimited joint: never a ratio
+    ratio, saturated = torque_use(torque, limits)
+    np.testing.assert_allclose(ratio, [0.8, 0.0, 1.0, 0.0, 0.0, 0.0])
+    assert saturated == 0.25

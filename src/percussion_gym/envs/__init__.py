@@ -13,6 +13,7 @@ from __future__ import annotations
 
 WINDOW_ID = "PercussionGym/CaxixiRefine-v3"
 FULL_ID = "PercussionGym/CaxixiRefineFull-v3"
+WINDOW_ID_V3 = "PercussionGym/CaxixiRefine-v3"
 WINDOW_ID_V2 = "PercussionGym/CaxixiRefine-v2"
 FULL_ID_V2 = "PercussionGym/CaxixiRefineFull-v2"
 WINDOW_ID_V1 = "PercussionGym/CaxixiRefine-v1"

@@ -87,6 +87,11 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     target render's score: the best to expect). The last step's ``info`` also scores
     the episode's audio as one clip: ``clip_similarity``, ``clip_baseline_similarity``
     and ``clip_ceiling_similarity`` (the scale of full mode, for comparing the two).
+    ``max_torque_ratio`` (max |torque| / the UR3's torque limit over the step's
+    joints and physics steps) and ``torque_saturated_fraction`` (the share of physics
+    steps with some joint at its limit, where MuJoCo's actuators clamp and the joint
+    stops following its reference) show how hard the motors work; they are reported,
+    not penalised.
 
     ## Starting State
     The baseline reproduction's first joints, at rest; the seeds at one of
@@ -331,6 +336,8 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
             "limit_deviation_rad": deviation,
             "unreachable_fraction": unreachable,
             "n_impacts": int(sum(r.n_events for r in results)),
+            "max_torque_ratio": float(max(r.max_torque_ratio for r in results)),
+            "torque_saturated_fraction": float(np.mean([r.torque_saturated_fraction for r in results])),
             "sim_unstable": bool(unstable),
         }
         if terminated:  # the whole piece has been played: score it as one clip

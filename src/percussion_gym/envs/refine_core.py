@@ -157,6 +157,8 @@ class WindowResult:
     n_escaped_seeds: int
     n_events: int
     features: object = None  # the window's AudioFeatures (None if unstable)
+    max_torque_ratio: float = float("nan")  # max |tau| / torque limit over the window's steps and joints
+    torque_saturated_fraction: float = float("nan")  # fraction of the window's steps with a joint at its limit
 
 
 class Performance:
@@ -245,7 +247,8 @@ class Performance:
         self._tick("features", clock)
         self.window += 1
         return WindowResult(total, terms, audio, deviation, unreachable, bool(record.unstable),
-                            int(record.n_escaped_seeds), len(events), features)
+                            int(record.n_escaped_seeds), len(events), features,
+                            record.max_torque_ratio, record.torque_saturated_fraction)
 
     def _synthesize(self, i: int, events, start: float, duration: float) -> np.ndarray:
         """The window's audio from ``start``, with ``lead_in_s`` of the previous

@@ -184,7 +184,8 @@ def _geodesic_angle(r_a: np.ndarray, r_b: np.ndarray) -> np.ndarray:
     return 2.0 * np.arcsin(np.clip(chord, 0.0, 1.0))
 
 
-def _sensor_columns(model, names: tuple[str, ...]) -> np.ndarray | None:
+def sensor_columns(model, names: tuple[str, ...]) -> np.ndarray | None:
+    """``sensordata`` columns of the named scalar sensors, or None if one is missing."""
     mujoco = import_mujoco()
     columns = []
     for name in names:
@@ -193,6 +194,17 @@ def _sensor_columns(model, names: tuple[str, ...]) -> np.ndarray | None:
             return None
         columns.append(int(model.sensor_adr[sid]))
     return np.array(columns, dtype=np.intp)
+
+
+def torque_use(torque_nm: np.ndarray, limits_nm: np.ndarray) -> tuple[np.ndarray, float]:
+    """Effort against the torque limits: per joint the max ``|tau| / limit`` over the
+    steps (6,), and the fraction of steps with some joint at its limit (the actuators
+    clamp there, so the joint no longer follows its reference)."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratio = np.abs(torque_nm) / limits_nm
+    ratio_joint = np.max(np.where(np.isfinite(ratio), ratio, 0.0), axis=0, initial=0.0)
+    at_limit = np.any(ratio >= 1.0 - SATURATION_TOLERANCE, axis=1)
+    return ratio_joint, float(np.mean(at_limit)) if at_limit.size else 0.0
 
 
 def track(
@@ -328,20 +340,15 @@ def track(
         rot_err[finite] = _geodesic_angle(pose_ref[:, :3, :3], pose_sim[:, :3, :3])
 
     # Effort against the torque limits.
-    torque_cols = _sensor_columns(model, TORQUE_SENSORS)
-    limits = torque_limits_nm(model)
+    torque_cols = sensor_columns(model, TORQUE_SENSORS)
     if torque_cols is not None:
         torque = sensordata[:, torque_cols]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            ratio = np.abs(torque) / limits
-        ratio_joint = np.max(np.where(np.isfinite(ratio), ratio, 0.0), axis=0)
-        at_limit = np.any(ratio >= 1.0 - SATURATION_TOLERANCE, axis=1)
-        saturated_fraction = float(np.mean(at_limit))
+        ratio_joint, saturated_fraction = torque_use(torque, torque_limits_nm(model))
     else:
         torque = np.full((n_steps, len(ARM_JOINTS)), np.nan)
         ratio_joint = np.full(len(ARM_JOINTS), np.nan)
         saturated_fraction = math.nan
-    contact_cols = _sensor_columns(model, (CONTACT_SENSOR,))
+    contact_cols = sensor_columns(model, (CONTACT_SENSOR,))
     max_contacts = -1 if contact_cols is None else int(np.nanmax(sensordata[:, contact_cols[0]], initial=0))
 
     jid = joint_ids(model)

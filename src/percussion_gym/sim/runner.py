@@ -25,7 +25,8 @@ How the references reach the physics
 Recorded per physics step (state at the start of step k, world frame; from sensors)
     t_s (n,), seed_pos_m / seed_vel_m_s (n, S, 3), basket_pos_m (n, 3), basket_quat_wxyz
     (n, 4), basket_linvel_m_s (n, 3), basket_angvel_rad_s (n, 3) of the instrument
-    frame (origin at the centre of the gourd bottom, z towards the handle).
+    frame (origin at the centre of the gourd bottom, z towards the handle). Robot scene:
+    the window's torque use (max |tau| / limit, the fraction of steps at a limit).
 
 Nothing raises mid-run: NaN/inf, MuJoCo warnings and seeds outside the basket's
 bounding cylinder (+ ``escape_margin_m``) are reported in the result.
@@ -43,9 +44,12 @@ from percussion_gym.errors import TrajectoryError
 from percussion_gym.robot.model import (
     import_mujoco,
     position_actuator_ids,
+    TORQUE_SENSORS,
     qpos_indices,
+    torque_limits_nm,
     velocity_actuator_ids,
 )
+from percussion_gym.robot.tracking import sensor_columns, torque_use
 from percussion_gym.sim.scene import scene_info, weld_lead_s
 
 ESCAPE_MARGIN_M = 0.005
@@ -74,6 +78,8 @@ class WindowRecord:
     backend: str  # "rollout"
     wall_time_s: float
     realtime_factor: float  # simulated s per wall-clock s
+    max_torque_ratio: float = math.nan  # robot: max |tau| / torque limit over joints and steps (NaN: no torque sensors)
+    torque_saturated_fraction: float = math.nan  # robot: fraction of steps with some joint at its torque limit
 
     @property
     def ok(self) -> bool:
@@ -172,8 +178,10 @@ class ShakerSim:
             self._pos_act = position_actuator_ids(model)
             self._vel_act = velocity_actuator_ids(model)
             self._control_spec = mujoco.mjtState.mjSTATE_CTRL
+            self._torque_cols = sensor_columns(model, TORQUE_SENSORS)
         else:
             self._control_spec = mujoco.mjtState.mjSTATE_MOCAP_POS | mujoco.mjtState.mjSTATE_MOCAP_QUAT
+            self._torque_cols = None
         self._state: np.ndarray | None = None
         self._warmstart: np.ndarray | None = None
         self.step = 0  # physics steps since reset
@@ -289,6 +297,10 @@ class ShakerSim:
         bquat = sens[:, info.sensor_basket_quat]
         outside = outside_basket(info, seed_pos, bpos, bquat, self.escape_margin_m)
         simulated = n * self.dt_s
+        torque_ratio, saturated = math.nan, math.nan
+        if self._torque_cols is not None:
+            ratio_joint, saturated = torque_use(sens[:, self._torque_cols], torque_limits_nm(self.model))
+            torque_ratio = float(np.max(ratio_joint))
         return WindowRecord(
             t_s=t_steps,
             seed_pos_m=seed_pos,
@@ -308,6 +320,8 @@ class ShakerSim:
             backend="rollout",
             wall_time_s=wall,
             realtime_factor=simulated / wall if wall > 0 else math.inf,
+            max_torque_ratio=torque_ratio,
+            torque_saturated_fraction=saturated,
         )
 
 
