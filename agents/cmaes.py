@@ -1,6 +1,6 @@
 """CMA-ES over the full-mode action vector, with a random-search control at the same budget.
 
-Only for envs whose episodes are one step (``PercussionGym/CaxixiRefineFull-v3``):
+Only for envs whose episodes are one step (``PercussionGym/CaxixiRefineFull-v4``):
 one fitness evaluation = one ``reset(seed=s)`` + one ``step(x)``, fitness =
 -info["similarity"]. Reset seeds are drawn from a generator seeded with
 ``--seed``, so each evaluation hears fresh noise (the optimiser cannot overfit
@@ -24,7 +24,7 @@ shared evaluate.py JSON shape.
 
 Usage::
 
-    python agents/cmaes.py --env-id PercussionGym/CaxixiRefineFull-v3 \\
+    python agents/cmaes.py --env-id PercussionGym/CaxixiRefineFull-v4 \\
         --env-kwargs demo=builtin:samba --budget 400 --sigma0 0.3 --seed 0 \\
         --out runs/cmaes_samba --json
 """
@@ -80,7 +80,7 @@ def check_one_step(env, env_id: str, seed: int) -> None:
     if not (terminated or truncated):
         raise SystemExit(
             f"--env-id {env_id}: episodes last more than one step; cmaes.py optimises one "
-            "full-mode action per episode (use e.g. PercussionGym/CaxixiRefineFull-v3)"
+            "full-mode action per episode (use e.g. PercussionGym/CaxixiRefineFull-v4)"
         )
 
 

@@ -10,7 +10,7 @@ table / JSON report.
 Usage (from another script in this folder)::
 
     from common import make_env, parse_env_kwargs, run_episodes, summarise
-    env = make_env("PercussionGym/CaxixiRefine-v3", parse_env_kwargs(["demo=builtin:samba"]))
+    env = make_env("PercussionGym/CaxixiRefine-v4", parse_env_kwargs(["demo=builtin:samba"]))
     episodes = run_episodes(env, lambda obs: env.action_space.sample() * 0, episodes=3, seed=0)
     print(summarise(episodes))
 """

@@ -13,7 +13,7 @@ omitted it is read from the model's ``run.json``.
 
 Usage::
 
-    python agents/evaluate.py --env-id PercussionGym/CaxixiRefine-v3 \\
+    python agents/evaluate.py --env-id PercussionGym/CaxixiRefine-v4 \\
         --env-kwargs demo=builtin:samba --episodes 5 --seed 0 --model runs/ppo_samba --json
     python agents/evaluate.py --pretrained --policies zero,ppo
 """

@@ -19,10 +19,10 @@ network (``policy``, ``policy_kwargs``) is the saved model's.
 
 Usage::
 
-    python agents/train_ppo.py --env-id PercussionGym/CaxixiRefine-v3 \\
+    python agents/train_ppo.py --env-id PercussionGym/CaxixiRefine-v4 \\
         --env-kwargs demo=builtin:samba window_s=1.0 \\
         --timesteps 20000 --n-envs 2 --seed 0 --out runs/ppo_samba
-    python agents/train_ppo.py --env-id PercussionGym/CaxixiRefine-v3 --out runs/ppo_samba \\
+    python agents/train_ppo.py --env-id PercussionGym/CaxixiRefine-v4 --out runs/ppo_samba \\
         --timesteps 10000 --resume
 """
 

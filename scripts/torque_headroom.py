@@ -4,7 +4,7 @@ For each built-in and each scale of the limit stage's joint acceleration limits
 (``accel_limit_scale`` × ``ur3.PLAYING_ACCEL_LIMIT_RAD_S2``), plays the zero action (the
 baseline reproduction) from the first seed states of the refinement env, on the UR3 in
 MuJoCo carrying the caxixi (torque-limited actuators), and reports the sound's
-similarity to the target (window mean, v3 metric, and the whole clip), the RMS change
+similarity to the target (window mean and the whole clip), the RMS change
 the limit stage made to the joints, and the motors' torque use: the peak |torque| /
 limit over all joints and physics steps, and the share of steps with some joint at its
 limit (where the actuator clamps and the joint stops following its reference).
@@ -25,7 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "agents"))
 from scripts_common import write_document  # noqa: E402
 from common import make_env  # noqa: E402
 
-from percussion_gym.envs import WINDOW_ID_V3  # noqa: E402
+from percussion_gym.envs import WINDOW_ID  # noqa: E402
 from percussion_gym.envs.refine_core import baseline  # noqa: E402
 
 DEMOS = ("builtin:samba", "builtin:eighths", "builtin:tilt")
@@ -57,13 +57,13 @@ def main(argv: list[str] | None = None) -> str:
     start = time.perf_counter()
     lines = ["# Torque headroom of the playing acceleration limits", "",
              __doc__.split("\n\n")[1].replace("\n", " "), "",
-             f"Zero action, seed states 0-{args.states - 1}, `{WINDOW_ID_V3}` (the window and clip ceilings are "
+             f"Zero action, seed states 0-{args.states - 1}, `{WINDOW_ID}` (the window and clip ceilings are "
              "0.95 and 1.00 on samba).", "",
              "| built-in | accel scale | window similarity | whole clip | limit stage change (rad RMS) | "
              "peak torque / limit | steps at a torque limit |",
              "|---|---:|---:|---:|---:|---:|---:|"]
     for demo in args.demos:
-        env = make_env(WINDOW_ID_V3, {"demo": demo, "n_seed_states": max(args.states, 1)})
+        env = make_env(WINDOW_ID, {"demo": demo, "n_seed_states": max(args.states, 1)})
         for scale in args.scales:
             m = measure(env, scale, args.states)
             lines.append(f"| {demo} | {scale:g} | {m['window']:.3f} | {m['clip']:.3f} | {m['deviation_rad']:.4f} | "

@@ -12,8 +12,8 @@ pytest.importorskip("mujoco")
 
 from percussion_gym.audio.synthesis import RATE  # noqa: E402
 from percussion_gym.demo.synthetic import perform  # noqa: E402
-from percussion_gym.envs import (FULL_ID, FULL_ID_V0, FULL_ID_V1, FULL_ID_V2, WINDOW_ID, WINDOW_ID_V0,  # noqa: E402
-                                 WINDOW_ID_V1, WINDOW_ID_V2)
+from percussion_gym.envs import (FULL_ID, FULL_ID_V0, FULL_ID_V1, FULL_ID_V2, FULL_ID_V3, WINDOW_ID,  # noqa: E402
+                                 WINDOW_ID_V0, WINDOW_ID_V1, WINDOW_ID_V2, WINDOW_ID_V3)
 from percussion_gym.envs.caxixi_refine import CaxixiRefineEnv  # noqa: E402
 from percussion_gym.envs.wrappers import EpisodeAudioRecorder  # noqa: E402
 
@@ -90,8 +90,8 @@ def test_v1_ids_keep_the_v1_fits():
 
 
 def test_v2_ids_keep_the_windows_rhythm_lag_search():
-    """v2: a window's rhythm term searched lags within ±50 ms; v3 (the class defaults)
-    compares the onsets at lag 0. Same spaces, same whole-clip scale; the windows'
+    """v2: a window's rhythm term searched lags within ±50 ms; v3 compares the onsets
+    at lag 0. Same spaces, same whole-clip scale; the windows'
     normalisers and scores differ."""
     import gymnasium
 
@@ -99,8 +99,8 @@ def test_v2_ids_keep_the_windows_rhythm_lag_search():
         env = gymnasium.make(WINDOW_ID_V2, demo=SHORT, n_seed_states=2)
     v2 = env.unwrapped
     assert v2.window_rhythm_lag_s == 0.05 and v2.context.target.window_rhythm_lag_s == 0.05
-    assert gymnasium.spec(FULL_ID_V2).kwargs == {"mode": "full", "window_rhythm_lag_s": 0.05}
-    v3 = make()
+    assert gymnasium.spec(FULL_ID_V2).kwargs == {"mode": "full", "window_rhythm_lag_s": 0.05, "accel_limit_scale": 1.0}
+    v3 = make(accel_limit_scale=1.0)
     assert v3.window_rhythm_lag_s == 0.0 and v3.context.target.window_rhythm_lag_s == 0.0
     assert v2.observation_space == v3.observation_space and v2.action_space == v3.action_space
     t2, t3 = v2.context.target, v3.context.target
@@ -116,6 +116,25 @@ def test_v2_ids_keep_the_windows_rhythm_lag_search():
     infos2, infos3 = rollout(v2, 0, [zero] * 3)[2], rollout(v3, 0, [zero] * 3)[2]
     assert infos2[-1]["clip_similarity"] == infos3[-1]["clip_similarity"]  # the same sound, the same clip score
     env.close()
+
+
+def test_v3_ids_keep_the_playing_acceleration_limits():
+    """v4 (the class defaults) lets the limit stage use 1.5x the playing acceleration
+    limits; the v3 ids keep 1x. Same spaces; v4's limit stage changes the joints less."""
+    import gymnasium
+
+    assert gymnasium.spec(WINDOW_ID_V3).kwargs == {"mode": "window", "accel_limit_scale": 1.0}
+    assert gymnasium.spec(FULL_ID_V3).kwargs == {"mode": "full", "accel_limit_scale": 1.0}
+    assert gymnasium.spec(WINDOW_ID).kwargs == {"mode": "window"} and WINDOW_ID.endswith("-v4")
+    with pytest.warns(DeprecationWarning):
+        v3 = gymnasium.make(WINDOW_ID_V3, demo=SHORT, n_seed_states=2).unwrapped
+    v4 = make()
+    assert v3.accel_limit_scale == 1.0 and v4.accel_limit_scale == 1.5
+    assert v3.observation_space == v4.observation_space and v3.action_space == v4.action_space
+    zero = np.zeros(v4.action_space.shape, np.float32)
+    dev3 = np.mean([i["limit_deviation_rad"] for i in rollout(v3, 0, [zero] * 3)[2]])
+    dev4 = np.mean([i["limit_deviation_rad"] for i in rollout(v4, 0, [zero] * 3)[2]])
+    assert dev4 < 0.8 * dev3, (dev3, dev4)
 
 
 def test_the_target_fit_changes_the_target():

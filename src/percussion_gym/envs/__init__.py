@@ -2,18 +2,19 @@
 
 Registered on ``import percussion_gym`` (string entry points, nothing imported yet):
 
-* ``PercussionGym/CaxixiRefine-v3``: window mode, one step per window of the piece;
-* ``PercussionGym/CaxixiRefineFull-v3``: full mode, one step perturbs everything;
-* the ``-v2``, ``-v1`` and ``-v0`` ids: earlier versions (see the Version History in
+* ``PercussionGym/CaxixiRefine-v4``: window mode, one step per window of the piece;
+* ``PercussionGym/CaxixiRefineFull-v4``: full mode, one step perturbs everything;
+* the ``-v3``, ``-v2``, ``-v1`` and ``-v0`` ids: earlier versions (see the Version History in
   :class:`~percussion_gym.envs.caxixi_refine.CaxixiRefineEnv`), kept so that results
   and policies trained on them stay reproducible.
 """
 
 from __future__ import annotations
 
-WINDOW_ID = "PercussionGym/CaxixiRefine-v3"
-FULL_ID = "PercussionGym/CaxixiRefineFull-v3"
+WINDOW_ID = "PercussionGym/CaxixiRefine-v4"
+FULL_ID = "PercussionGym/CaxixiRefineFull-v4"
 WINDOW_ID_V3 = "PercussionGym/CaxixiRefine-v3"
+FULL_ID_V3 = "PercussionGym/CaxixiRefineFull-v3"
 WINDOW_ID_V2 = "PercussionGym/CaxixiRefine-v2"
 FULL_ID_V2 = "PercussionGym/CaxixiRefineFull-v2"
 WINDOW_ID_V1 = "PercussionGym/CaxixiRefine-v1"
@@ -22,8 +23,10 @@ WINDOW_ID_V0 = "PercussionGym/CaxixiRefine-v0"
 FULL_ID_V0 = "PercussionGym/CaxixiRefineFull-v0"
 ENTRY_POINT = "percussion_gym.envs.caxixi_refine:CaxixiRefineEnv"
 MAX_WINDOWS = 600  # max_episode_steps of the window ids: a 10-minute piece at 1 s windows
+# v3: the limit stage at the playing acceleration limits themselves (v4: 1.5x)
+V3_KWARGS = {"accel_limit_scale": 1.0}
 # v2: each window's rhythm term searched lags within +-50 ms
-V2_KWARGS = {"window_rhythm_lag_s": 0.05}
+V2_KWARGS = {**V3_KWARGS, "window_rhythm_lag_s": 0.05}
 # v1: the robot's GP every 0.05 s, the target's motion from the SE fit at 1/30 s, 2 mm actions
 V1_KWARGS = {**V2_KWARGS, "inducing_dt_s": 0.05, "target_kernel": "se", "target_inducing_dt_s": 1.0 / 30.0,
              "action_scale": (0.002, 0.01)}
@@ -39,6 +42,8 @@ def register_envs() -> None:
     ids = (
         (WINDOW_ID, MAX_WINDOWS, {"mode": "window"}),
         (FULL_ID, 1, {"mode": "full"}),
+        (WINDOW_ID_V3, MAX_WINDOWS, {"mode": "window", **V3_KWARGS}),
+        (FULL_ID_V3, 1, {"mode": "full", **V3_KWARGS}),
         (WINDOW_ID_V2, MAX_WINDOWS, {"mode": "window", **V2_KWARGS}),
         (FULL_ID_V2, 1, {"mode": "full", **V2_KWARGS}),
         (WINDOW_ID_V1, MAX_WINDOWS, {"mode": "window", **V1_KWARGS}),

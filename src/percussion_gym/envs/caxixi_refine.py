@@ -110,16 +110,25 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     ``n_seed_states`` (8), ``target_seed`` (0), ``limit_weight`` (0.1),
     ``unreachable_weight`` (0.5), ``action_weight`` (0.01), ``lead_in_s`` (0.05 s of
     the previous window's impacts ringing into each window's audio),
-    ``observe_errors`` (True: the two error slices), ``accel_limit_scale`` (1.0: the
-    joint acceleration limits of the limit stage, ``ur3.PLAYING_ACCEL_LIMIT_RAD_S2``,
-    which keep a 2× margin below the torque-limited acceleration measured in our MuJoCo
-    UR3; 2.0 removes that margin), ``inducing_dt_s`` (0.025 s: the robot's GP),
+    ``observe_errors`` (True: the two error slices), ``accel_limit_scale`` (1.5: the
+    joint acceleration limits of the limit stage, × ``ur3.PLAYING_ACCEL_LIMIT_RAD_S2``,
+    which keep a 2× margin below the torque-limited acceleration of each joint alone
+    measured in our MuJoCo UR3; at 1.5× no joint reaches its torque limit on samba or
+    eighths, docs/results/torque_headroom.md), ``inducing_dt_s`` (0.025 s: the robot's GP),
     ``target_kernel`` ("matern52") and ``target_inducing_dt_s`` (0.025 s: the GP that
     estimates the human's motion for the target), ``window_rhythm_lag_s`` (0 s: the
     windows' rhythm lag search; v2 0.05 s), ``render_mode`` (None or
     "rgb_array"). The class defaults are the newest version's.
 
     ## Version History
+    * v4: the limit stage allows 1.5 × the playing acceleration limits
+      (``accel_limit_scale``; v3: 1.0). At 1× it cost samba most of its sound while the
+      motors used at most 0.78 of their torque; at 1.5× the zero action scores window
+      0.681 / whole clip 0.791 on samba against v3's 0.541 / 0.620 (3 seed states), and
+      no joint reaches its torque limit on samba or eighths (peak 0.88, 0.96; tilt
+      clamps on 0.07 % of the steps, 0.03 % at 1×; scripts/torque_headroom.py). Spaces
+      unchanged; ``info`` now reports ``max_torque_ratio`` and
+      ``torque_saturated_fraction`` (all versions).
     * v3: a window's rhythm term compares the onsets at lag 0 (``window_rhythm_lag_s``;
       v2 searched ±50 ms in every window, the normalisers fitted the same way). PPO on
       v2 used that search to align each window on its own: on the v2 policy's clip the
@@ -170,7 +179,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         render_mode: str | None = None,
         lead_in_s: float = LEAD_IN_S,
         observe_errors: bool = True,
-        accel_limit_scale: float = 1.0,
+        accel_limit_scale: float = 1.5,
         inducing_dt_s: float = TARGET_FIT_MATERN.inducing_dt_s,
         target_kernel: str = TARGET_FIT_MATERN.kernel,
         target_inducing_dt_s: float = TARGET_FIT_MATERN.inducing_dt_s,
