@@ -128,7 +128,10 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
       no joint reaches its torque limit on samba or eighths (peak 0.88, 0.96; tilt
       clamps on 0.07 % of the steps, 0.03 % at 1×; scripts/torque_headroom.py). Spaces
       unchanged; ``info`` now reports ``max_torque_ratio`` and
-      ``torque_saturated_fraction`` (all versions).
+      ``torque_saturated_fraction`` (all versions). Measured (samba, seed 0, PPO with
+      agents/hyperparams/ppo.yml): window G 0.62, whole-clip G 0.42 at 100k steps
+      (v3: 0.33 / 0.27 at 110k); against the performer's true sound the zero action
+      scores 0.790 (v3: 0.647), the policy 0.806 (docs/results/refinement.md).
     * v3: a window's rhythm term compares the onsets at lag 0 (``window_rhythm_lag_s``;
       v2 searched ±50 ms in every window, the normalisers fitted the same way). PPO on
       v2 used that search to align each window on its own: on the v2 policy's clip the
