@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "agents"))
-from scripts_common import write_document  # noqa: E402
 from common import make_env, parse_env_kwargs  # noqa: E402
+from scripts_common import write_document  # noqa: E402
 
 from percussion_gym.envs import WINDOW_ID  # noqa: E402
 from percussion_gym.envs.refine_core import baseline  # noqa: E402

@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "agents"))
-from scripts_common import write_document  # noqa: E402
 from common import make_env  # noqa: E402
+from scripts_common import write_document  # noqa: E402
 
 from percussion_gym.envs import WINDOW_ID  # noqa: E402
 from percussion_gym.envs.refine_core import baseline  # noqa: E402
@@ -57,20 +57,24 @@ def main(argv: list[str] | None = None) -> str:
     start = time.perf_counter()
     lines = ["# Torque headroom of the playing acceleration limits", "",
              __doc__.split("\n\n")[1].replace("\n", " "), "",
-             f"Zero action, seed states 0-{args.states - 1}, `{WINDOW_ID}` (the window and clip ceilings are "
-             "0.95 and 1.00 on samba).", "",
+             f"Zero action, seed states 0-{args.states - 1}, `{WINDOW_ID}`.", "",
              "| built-in | accel scale | window similarity | whole clip | limit stage change (rad RMS) | "
              "peak torque / limit | steps at a torque limit |",
              "|---|---:|---:|---:|---:|---:|---:|"]
+    ceilings = []
     for demo in args.demos:
         env = make_env(WINDOW_ID, {"demo": demo, "n_seed_states": max(args.states, 1)})
+        target = env.unwrapped.context.target
+        window_ceiling = np.mean([w.ceiling_similarity for w in target.windows])
+        ceilings.append(f"{demo} {window_ceiling:.3f} / {target.ceiling_similarity:.3f}")
         for scale in args.scales:
             m = measure(env, scale, args.states)
             lines.append(f"| {demo} | {scale:g} | {m['window']:.3f} | {m['clip']:.3f} | {m['deviation_rad']:.4f} | "
                          f"{m['torque']:.2f} | {100 * m['saturated']:.3f} % |")
         env.close()
     command = "scripts/torque_headroom.py" + (f" --out {args.out}" if args.out else "")
-    lines += ["", f"Command: `.venv/bin/python {command}` ({time.perf_counter() - start:.0f} s).", ""]
+    lines += ["", "Ceilings (a third target render; window mean / whole clip): " + ", ".join(ceilings) + ".", "",
+              f"Command: `.venv/bin/python {command}` ({time.perf_counter() - start:.0f} s).", ""]
     text = "\n".join(lines)
     write_document(args.out, text)
     return text

@@ -42,9 +42,9 @@ import numpy as np
 
 from percussion_gym.errors import TrajectoryError
 from percussion_gym.robot.model import (
+    TORQUE_SENSORS,
     import_mujoco,
     position_actuator_ids,
-    TORQUE_SENSORS,
     qpos_indices,
     torque_limits_nm,
     velocity_actuator_ids,
