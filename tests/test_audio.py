@@ -275,6 +275,17 @@ def test_normalised_similarity(target_setup):
         similarity(target, target, norm, {"pitch": 1.0})
 
 
+def test_a_degenerate_term_gives_no_credit_below_chance():
+    """A term whose ceiling is not above its chance level (a quiet lead-in window) tells
+    only 'as good as both or not': below chance it scores 0 even above the ceiling."""
+    from percussion_gym.audio.similarity import Normaliser
+
+    norm = Normaliser({"rhythm": 0.5, "tempo": 0.2}, {"rhythm": 0.3, "tempo": 0.2})
+    assert norm.normalise({"rhythm": 0.4, "tempo": 0.1}) == {"rhythm": 0.0, "tempo": 0.0}  # worse than chance
+    assert norm.normalise({"rhythm": 0.5, "tempo": 0.2}) == {"rhythm": 1.0, "tempo": 1.0}
+    assert norm.normalise({"rhythm": 0.6, "tempo": 0.3}) == {"rhythm": 1.0, "tempo": 1.0}
+
+
 def test_window_vs_clip_terms_shows_the_per_window_lag(tmp_path, monkeypatch):
     """Clicks shifted by +-30 ms in alternate windows: each window's lag search forgives
     the shift, the whole clip's single lag cannot; a missing WAV is named."""

@@ -129,3 +129,28 @@ def test_window_edges():
     assert window_edges(0.4, 1.0).tolist() == [0.0, 0.4]
     with pytest.raises(AudioError, match="window_s"):
         window_edges(20.0, 0.0)
+
+
+def test_a_mean_of_renders_is_the_target_and_another_stream_agrees_with_it_more():
+    """With n_renders K the target's features are the mean over K renders; K = 1 is the
+    single render. Two targets of the same motion from other random streams (what another
+    CPU's floating-point path gives too) differ by the seeds' chaos; the mean of 4
+    differs about half as much as one render (1/sqrt(K))."""
+    from percussion_gym.audio.features import compute_features, mean_features
+    from percussion_gym.audio.synthesis import RATE
+
+    demo = perform(SAMBA, 0, duration_s=3.0).measured
+    single = [TargetSound.build(demo, np.random.default_rng(seed)) for seed in (0, 1)]
+    mean = [TargetSound.build(demo, np.random.default_rng(seed), n_renders=4) for seed in (0, 1)]
+    assert len(mean[0].renders) == 4 and mean[0].renders[0] is mean[0].target and single[0].renders == (single[0].target,)
+    expected = mean_features([compute_features(r.audio, RATE) for r in mean[0].renders])
+    np.testing.assert_allclose(mean[0].features.onset, expected.onset)
+    np.testing.assert_allclose(single[0].features.onset, compute_features(single[0].target.audio, RATE).onset)
+
+    def spread(pair):
+        a, b = (t.features.onset / t.features.onset.max() for t in pair)
+        return float(np.linalg.norm(a - b))
+
+    assert spread(mean) < 0.75 * spread(single), (spread(mean), spread(single))
+    with pytest.raises(AudioError, match="n_renders"):
+        TargetSound.build(demo, np.random.default_rng(0), n_renders=0)

@@ -148,3 +148,25 @@ def onset_autocorrelation(onset: np.ndarray, max_lag: int) -> np.ndarray:
     if ac[0] <= 1e-12 * max(1.0, float(np.max(np.abs(x))) ** 2):
         return np.zeros(max_lag + 1)
     return ac / ac[0]
+
+
+def mean_features(features: list[AudioFeatures]) -> AudioFeatures:
+    """The expected sound of several renders of one motion: every feature averaged over
+    ``features`` (onset envelope, its autocorrelation, mel spectrum in dB, RMS in dB).
+    The seeds' chaos makes each render's impact pattern a random sample; the mean keeps
+    what the motion decides (how many impacts when, how loud, how bright)."""
+    if not features:
+        raise AudioError("mean_features needs at least one AudioFeatures")
+    first = features[0]
+    for f in features[1:]:
+        if (f.rate, f.onset.size, f.onset_autocorr.size, f.mel_db.size) != (first.rate, first.onset.size,
+                                                                           first.onset_autocorr.size, first.mel_db.size):
+            raise AudioError("mean_features: the renders' features have different shapes (rate, frames, bands)")
+    return AudioFeatures(
+        first.rate, first.hop_s, first.duration_s,
+        np.mean([f.onset for f in features], axis=0),
+        np.mean([f.onset_autocorr for f in features], axis=0),
+        np.mean([f.mel_db for f in features], axis=0),
+        first.mel_centres_hz,
+        float(np.mean([f.rms_db for f in features])),
+    )

@@ -119,8 +119,9 @@ def raw_terms(target: AudioFeatures, candidate: AudioFeatures,
 class Normaliser:
     """Per-term chance and ceiling levels (raw term values). A term whose ceiling
     is not above its chance level (span < ``min_span``) carries no information
-    about closeness; it normalises to 1 if the raw value reaches the ceiling and
-    0 otherwise (:func:`fit_normaliser` warns about such terms)."""
+    about closeness; it normalises to 1 if the raw value reaches both the ceiling
+    and the chance level, 0 otherwise, so that a sound no better than chance never
+    gets full credit (:func:`fit_normaliser` warns about such terms)."""
 
     chance: Mapping[str, float]
     ceiling: Mapping[str, float]
@@ -131,7 +132,7 @@ class Normaliser:
         for name, value in raw.items():
             c, u = self.chance[name], self.ceiling[name]
             if u - c < self.min_span:
-                out[name] = 1.0 if value >= u else 0.0
+                out[name] = 1.0 if value >= max(u, c) else 0.0
             else:
                 out[name] = float(np.clip((value - c) / (u - c), 0.0, 1.0))
         return out

@@ -3,9 +3,15 @@
 A :class:`TargetSound` is built once per demonstration (and seed) and cached by its
 users (the ``listen`` command, the refinement environment). It holds:
 
-* ``target``: the caxixi carried along the human's motion, seed state A;
+* ``target``: the caxixi carried along the human's motion, seed state A; with
+  ``n_renders`` K > 1, ``renders`` holds K such renders (``target`` is the first) and
+  the target's features are their mean (:func:`~percussion_gym.audio.features.mean_features`):
+  the sound the motion makes in expectation over the seeds' chaos. One render is one
+  chaotic sample, and another CPU's floating-point path renders another: a policy
+  that learns to match one sample learns noise that no other machine (and no real
+  caxixi) repeats (docs/results/refinement.md);
 * ``second``: the same motion from seed state B: the ceiling of the normaliser
-  ("as close as the target is to itself");
+  ("as close as a render is to the target");
 * ``third``: seed state C, scored like any candidate: the honest ceiling
   similarity (``ceiling_similarity``), below 1 by the seeds' chaos;
 * chance candidates: silence and ``random``, the caxixi along a random smooth motion
@@ -29,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from percussion_gym.audio.features import AudioFeatures, compute_features
+from percussion_gym.audio.features import AudioFeatures, compute_features, mean_features
 from percussion_gym.audio.render import TARGET_FIT_SE, Render, TargetFit, render_random_motion, render_target
 from percussion_gym.audio.similarity import RHYTHM_MAX_LAG_S, Normaliser, fit_normaliser, similarity
 from percussion_gym.audio.synthesis import RATE, ShakerSoundParams
@@ -96,6 +102,7 @@ class TargetSound:
     windows: tuple[WindowTarget, ...]
     weights: Mapping[str, float] | None = None
     window_rhythm_lag_s: float = RHYTHM_MAX_LAG_S
+    renders: tuple[Render, ...] = ()  # the K renders whose mean is the target (K = 1: just ``target``)
 
     @classmethod
     def build(
@@ -109,21 +116,28 @@ class TargetSound:
         weights: Mapping[str, float] | None = None,
         fit: TargetFit = TARGET_FIT_SE,
         window_rhythm_lag_s: float = RHYTHM_MAX_LAG_S,
+        n_renders: int = 1,
     ) -> TargetSound:
         """Render and analyse the target of ``demo`` (its motion estimated by ``fit``);
-        every render draws its seed state (and texture noise) from ``rng``, in a fixed order.
-        ``window_rhythm_lag_s``: the windows' rhythm lag search (module docstring)."""
+        every render draws its seed state (and texture noise) from ``rng``, in a fixed order
+        (the first render, second, third, random motion, then renders 2 … K of the target).
+        ``window_rhythm_lag_s``: the windows' rhythm lag search (module docstring);
+        ``n_renders``: K, the renders averaged into the target (module docstring)."""
         if not (np.isfinite(window_rhythm_lag_s) and window_rhythm_lag_s >= 0):
             raise AudioError(f"window_rhythm_lag_s must be a number >= 0 (s), got {window_rhythm_lag_s!r}")
+        if isinstance(n_renders, bool) or not isinstance(n_renders, (int, np.integer)) or n_renders < 1:
+            raise AudioError(f"n_renders must be an integer >= 1, got {n_renders!r}")
         model = target_scene(n_seeds=n_seeds)
         target, second, third = (render_target(demo, rng, sound=sound, model=model, fit=fit) for _ in range(3))
         random = render_random_motion(demo, rng, sound=sound, model=model, fit=fit)
+        renders = (target, *(render_target(demo, rng, sound=sound, model=model, fit=fit) for _ in range(n_renders - 1)))
         duration = target.duration_s
         silence = np.zeros_like(target.audio)
 
         def analyse(start: float, stop: float, lag_s: float):
-            a, b, c, r, s = (compute_features(audio_slice(x, start, stop), RATE)
-                             for x in (target.audio, second.audio, third.audio, random.audio, silence))
+            a = mean_features([compute_features(audio_slice(x.audio, start, stop), RATE) for x in renders])
+            b, c, r, s = (compute_features(audio_slice(x, start, stop), RATE)
+                          for x in (second.audio, third.audio, random.audio, silence))
             normaliser = _normaliser(a, b, [s, r], lag_s)
             return a, normaliser, similarity(a, c, normaliser, weights, lag_s)[0]
 
@@ -133,7 +147,7 @@ class TargetSound:
                         for lo, hi in zip(edges[:-1], edges[1:]))
         return cls(demo.name, duration, float(window_s), edges, target, second, third, random, features,
                    normaliser, float(ceiling), windows, None if weights is None else dict(weights),
-                   float(window_rhythm_lag_s))
+                   float(window_rhythm_lag_s), renders)
 
     @property
     def n_windows(self) -> int:
