@@ -3,6 +3,9 @@ process) and each stage's share of a step; optionally a soak that checks memory 
 
 Run:  .venv/bin/python scripts/bench_env.py --episodes 3 --out docs/benchmarks.md
       .venv/bin/python scripts/bench_env.py --soak 2000     (memory growth over 2000 steps)
+      .venv/bin/python scripts/bench_env.py --baselines --episodes 4 --out docs/benchmarks.md
+                        (the zero-action baseline from the reference states vs each episode's own
+                         state: steps/s with resets, the two envs alternating episode by episode)
 """
 
 from __future__ import annotations
@@ -37,8 +40,13 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=3)
     parser.add_argument("--n-seeds", type=int, default=None, help="seeds in the caxixi (default: the env's)")
     parser.add_argument("--soak", type=int, default=0, help="run this many random-action steps and report RSS growth")
+    parser.add_argument("--baselines", action="store_true",
+                        help="compare baseline='reference' with baseline='state' (fresh train states, resets counted)")
     parser.add_argument("--out", help="replace the env section of this markdown file")
     args = parser.parse_args()
+    if args.baselines:
+        compare_baselines(args)
+        return
     start = time.perf_counter()
     env = CaxixiRefineEnv(demo=args.demo, **({} if args.n_seeds is None else {"n_seeds": args.n_seeds}))
     build_s = time.perf_counter() - start
@@ -95,6 +103,47 @@ def main() -> None:
     other = per_step * 1e3 - sum(stage_s[s] for s in STAGES) / steps * 1e3
     lines.append(f"| env bookkeeping (observation, GP copy, info) | {other:.1f} | {other / (per_step * 1e3):.0%} |")
     write_section(args.out, "## Refinement env", "\n".join(lines) + "\n")
+
+
+def compare_baselines(args) -> None:
+    """Steps/s, resets included, of the two baseline sources on the same fresh train
+    states; the envs alternate episode by episode so that the machine's load hits both."""
+    envs = {name: CaxixiRefineEnv(demo=args.demo, baseline=name) for name in ("reference", "state")}
+    rng = np.random.default_rng(0)
+    wall, steps = defaultdict(float), defaultdict(int)
+    first = {}
+    for name, env in envs.items():  # the first reset builds the context (and the reference baselines)
+        t0 = time.perf_counter()
+        env.reset(seed=10_000)
+        first[name] = time.perf_counter() - t0
+    for episode in range(args.episodes):
+        for name, env in envs.items():
+            t0 = time.perf_counter()
+            env.reset(seed=episode)
+            done = False
+            while not done:
+                _, _, term, trunc, _ = env.step(rng.uniform(-1, 1, env.action_space.shape).astype(np.float32))
+                steps[name] += 1
+                done = term or trunc
+            wall[name] += time.perf_counter() - t0
+    rate = {name: steps[name] / wall[name] for name in envs}
+    text = "\n".join([
+        "## Zero-action baseline: reference states vs each episode's own state (`scripts/bench_env.py --baselines`)",
+        "",
+        f"Command: `.venv/bin/python scripts/bench_env.py --baselines --episodes {args.episodes} --out docs/benchmarks.md` "
+        f"(one process, one BLAS thread, `{args.demo}`, random actions, a fresh train seed state every episode, "
+        f"resets counted, the two envs alternating episode by episode).",
+        "",
+        "| `baseline=` | env steps/s | first reset (s) |",
+        "|---|---:|---:|",
+        *(f"| `{name}` | {rate[name]:.1f} | {first[name]:.1f} |" for name in envs),
+        "",
+        f"The per-state baseline plays one more episode per new state: {rate['state'] / rate['reference']:.2f}× the "
+        "reference's steps/s. v5 uses the reference (8 fixed train states, played once per demonstration).",
+        "",
+    ])
+    write_section(args.out, "## Zero-action baseline: reference states", text)
+    print(text)
 
 
 if __name__ == "__main__":

@@ -12,8 +12,10 @@ pytest.importorskip("mujoco")
 
 from percussion_gym.audio.synthesis import RATE  # noqa: E402
 from percussion_gym.demo.synthetic import perform  # noqa: E402
-from percussion_gym.envs import (FULL_ID, FULL_ID_V0, FULL_ID_V1, FULL_ID_V2, FULL_ID_V3, WINDOW_ID,  # noqa: E402
-                                 WINDOW_ID_V0, WINDOW_ID_V1, WINDOW_ID_V2, WINDOW_ID_V3)
+from percussion_gym.envs import (FULL_ID, FULL_ID_V0, FULL_ID_V1, FULL_ID_V2, FULL_ID_V3, FULL_ID_V4,  # noqa: E402
+                                 WINDOW_ID, WINDOW_ID_V0, WINDOW_ID_V1, WINDOW_ID_V2, WINDOW_ID_V3, WINDOW_ID_V4)
+from percussion_gym.envs.seed_states import TEST_RANGE, TRAIN_RANGE  # noqa: E402
+from percussion_gym.errors import PercussionGymError  # noqa: E402
 from percussion_gym.envs.caxixi_refine import CaxixiRefineEnv  # noqa: E402
 from percussion_gym.envs.wrappers import EpisodeAudioRecorder  # noqa: E402
 
@@ -23,7 +25,8 @@ ERRORS = 31 + 6 * 40 + 18  # where the two error slices start
 
 
 def make(mode="window", **kwargs):
-    return CaxixiRefineEnv(demo=SHORT, mode=mode, n_seed_states=2, **kwargs)
+    """The newest version on SHORT; 2 reference states and 2 target renders (8 each by default) keep it quick."""
+    return CaxixiRefineEnv(demo=SHORT, mode=mode, **{"n_seed_states": 2, "n_reference_states": 2, "n_target_renders": 2, **kwargs})
 
 
 @pytest.fixture(scope="module")
@@ -49,8 +52,8 @@ def test_registered_ids_make_without_import():
     import gymnasium
 
     spec = gymnasium.spec(WINDOW_ID)
-    assert spec.max_episode_steps and gymnasium.spec(FULL_ID).max_episode_steps == 1
-    env = gymnasium.make(f"percussion_gym:{WINDOW_ID}", demo=SHORT, n_seed_states=1, window_s=1.5)
+    assert spec.max_episode_steps and gymnasium.spec(FULL_ID).max_episode_steps is None  # the env ends it
+    env = gymnasium.make(f"percussion_gym:{WINDOW_ID}", demo=SHORT, n_reference_states=1, window_s=1.5)
     assert env.unwrapped.window_s == 1.5 and env.unwrapped.n_steps == 2  # kwargs pass through make
     assert env.action_space.shape == (60 * 3,)  # 1.5 s of inducing points every 0.025 s, x y z
     env.close()
@@ -99,8 +102,9 @@ def test_v2_ids_keep_the_windows_rhythm_lag_search():
         env = gymnasium.make(WINDOW_ID_V2, demo=SHORT, n_seed_states=2)
     v2 = env.unwrapped
     assert v2.window_rhythm_lag_s == 0.05 and v2.context.target.window_rhythm_lag_s == 0.05
-    assert gymnasium.spec(FULL_ID_V2).kwargs == {"mode": "full", "window_rhythm_lag_s": 0.05, "accel_limit_scale": 1.0}
-    v3 = make(accel_limit_scale=1.0)
+    assert gymnasium.spec(FULL_ID_V2).kwargs == {"mode": "full", "window_rhythm_lag_s": 0.05, "accel_limit_scale": 1.0,
+                                                 "seed_states": "pool", "baseline": "state", "n_target_renders": 1}
+    v3 = make(accel_limit_scale=1.0, seed_states="pool", baseline="state", n_target_renders=1)
     assert v3.window_rhythm_lag_s == 0.0 and v3.context.target.window_rhythm_lag_s == 0.0
     assert v2.observation_space == v3.observation_space and v2.action_space == v3.action_space
     t2, t3 = v2.context.target, v3.context.target
@@ -123,18 +127,33 @@ def test_v3_ids_keep_the_playing_acceleration_limits():
     limits; the v3 ids keep 1x. Same spaces; v4's limit stage changes the joints less."""
     import gymnasium
 
-    assert gymnasium.spec(WINDOW_ID_V3).kwargs == {"mode": "window", "accel_limit_scale": 1.0}
-    assert gymnasium.spec(FULL_ID_V3).kwargs == {"mode": "full", "accel_limit_scale": 1.0}
-    assert gymnasium.spec(WINDOW_ID).kwargs == {"mode": "window"} and WINDOW_ID.endswith("-v4")
+    pool = {"seed_states": "pool", "baseline": "state", "n_target_renders": 1}
+    assert gymnasium.spec(WINDOW_ID_V3).kwargs == {"mode": "window", **pool, "accel_limit_scale": 1.0}
+    assert gymnasium.spec(FULL_ID_V3).kwargs == {"mode": "full", **pool, "accel_limit_scale": 1.0}
+    assert gymnasium.spec(WINDOW_ID_V4).kwargs == {"mode": "window", **pool}
     with pytest.warns(DeprecationWarning):
         v3 = gymnasium.make(WINDOW_ID_V3, demo=SHORT, n_seed_states=2).unwrapped
-    v4 = make()
+    v4 = make(**pool)
     assert v3.accel_limit_scale == 1.0 and v4.accel_limit_scale == 1.5
     assert v3.observation_space == v4.observation_space and v3.action_space == v4.action_space
     zero = np.zeros(v4.action_space.shape, np.float32)
     dev3 = np.mean([i["limit_deviation_rad"] for i in rollout(v3, 0, [zero] * 3)[2]])
     dev4 = np.mean([i["limit_deviation_rad"] for i in rollout(v4, 0, [zero] * 3)[2]])
     assert dev4 < 0.8 * dev3, (dev3, dev4)
+
+
+def test_v5_targets_the_mean_of_renders_and_v4_one_render():
+    import inspect
+
+    import gymnasium
+
+    assert inspect.signature(CaxixiRefineEnv).parameters["n_target_renders"].default == 8
+    assert gymnasium.spec(WINDOW_ID_V4).kwargs["n_target_renders"] == 1
+    e = make(n_target_renders=3)
+    assert len(e.context.target.renders) == 3
+    assert len(make(n_target_renders=1).context.target.renders) == 1
+    with pytest.raises(ValueError, match="n_target_renders"):
+        make(n_target_renders=0)
 
 
 def test_the_target_fit_changes_the_target():
@@ -159,20 +178,22 @@ def test_bad_fit_arguments_are_named(kwargs, match):
         make(**kwargs)
 
 
-def test_error_slices_of_the_observation(env):
+def test_error_slices_of_the_observation():
     """289:320 is the zero action's error on the upcoming window; 320:351 the robot's on
-    the last one. With the zero action, the last error is the baseline's error."""
+    the last one. With the zero action on the (only) reference state, the last error is
+    the baseline's error."""
+    env = make(n_reference_states=1)
     upcoming_slice, last_slice = slice(ERRORS, ERRORS + 31), slice(ERRORS + 31, ERRORS + 62)
-    obs, _ = env.reset(seed=0)
+    obs, _ = env.reset(seed=0, options={"seed_state": 0})  # the reference state
     raw = env.unwrapped
     assert np.allclose(obs[last_slice], 0.0)  # nothing played yet
     upcoming = obs[upcoming_slice].copy()
     assert np.abs(upcoming).max() > 0.01  # the baseline differs from the target
     obs, *_ = env.step(np.zeros(env.action_space.shape, np.float32))
     assert np.allclose(obs[last_slice], upcoming, atol=1e-6)
-    assert np.allclose(obs[upcoming_slice], raw._baseline_error[1])
+    assert np.allclose(obs[upcoming_slice], raw._baseline["errors"][1])
     obs, *_ = env.step(np.ones(env.action_space.shape, np.float32))  # a different sound
-    assert not np.allclose(obs[last_slice], raw._baseline_error[1], atol=1e-3)
+    assert not np.allclose(obs[last_slice], raw._baseline["errors"][1], atol=1e-3)
 
 
 def test_lead_in_keeps_resonance_across_window_starts():
@@ -215,7 +236,8 @@ def test_same_seed_same_episode(env):
     assert len(a[1]) == 3 and a[2][-1]["window"] == 2
 
 
-def test_zero_action_reproduces_the_baseline_and_terms_sum(env):
+def test_zero_action_reproduces_the_baseline_and_terms_sum():
+    env = make(baseline="state")  # the baseline of the episode's own seed state
     _, rewards, infos = rollout(env, 3, [np.zeros(env.action_space.shape, np.float32)] * 3)
     for r, info in zip(rewards, infos):
         assert info["similarity"] == info["baseline_similarity"]
@@ -230,7 +252,7 @@ def test_zero_action_reproduces_the_baseline_and_terms_sum(env):
 
 
 def test_full_mode_zero_action_reproduces_the_clip_baseline():
-    full = make("full")
+    full = make("full", baseline="state")
     assert full.action_space.shape == (full.unwrapped.context.gp.inducing_times_.size * 3,)
     full.reset(seed=3)
     _, reward, terminated, truncated, info = full.step(np.zeros(full.action_space.shape, np.float32))
@@ -292,22 +314,93 @@ def test_info_reports_the_motors_torque_use():
     assert info["max_torque_ratio"] == pytest.approx(1.0) and info["torque_saturated_fraction"] > 0.5
 
 
-def test_unstable_simulation_truncates_with_a_flag():
-    env = make()
+@pytest.mark.parametrize("mode", ["window", "full"])
+def test_unstable_simulation_ends_the_episode_as_a_failure(mode):
+    env = make(mode)
     env.reset(seed=0)
     env.unwrapped.model.opt.gravity[:] = [0.0, 0.0, -5e4]  # seeds smash through the gourd
     _, reward, terminated, truncated, info = env.step(np.zeros(env.action_space.shape, np.float32))
-    assert truncated and not terminated and info["sim_unstable"]
-    assert np.isfinite(reward)
+    assert terminated and not truncated and info["sim_unstable"]
+    assert np.isfinite(reward) and info["clip_similarity"] == 0.0
 
 
-def test_pickle_and_options_switch_the_demo(env):
+def test_pickle_clone_plays_the_same_episode(env):
     clone = pickle.loads(pickle.dumps(env))
-    obs, _ = clone.reset(seed=0)
-    assert obs.shape == (N_OBS,) and obs.dtype == np.float32
+    actions = np.random.default_rng(1).uniform(-1, 1, (3,) + env.action_space.shape).astype(np.float32)
+    a, b = rollout(env, 5, actions), rollout(clone, 5, actions)
+    assert a[0].shape == (4, N_OBS) and a[0].dtype == np.float32
+    assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+
+
+def test_options_switch_the_demo_for_one_episode_only(env):
     other = perform("tilt", 0, duration_s=3.0).measured
-    _, info = clone.reset(seed=0, options={"demo": other})
-    assert info["demo"] == other.name
+    _, info = env.reset(seed=0, options={"demo": other})
+    assert info["demo"] == other.name and env.unwrapped.demo is other
+    env.step(np.zeros(env.action_space.shape, np.float32))
+    _, info = env.reset(seed=0)
+    assert info["demo"] == SHORT.name  # back to the env's own demonstration
+
+
+def test_a_failed_reset_leaves_the_env_unchanged(env, tmp_path):
+    obs, info = env.reset(seed=2)
+    step = env.step(np.zeros(env.action_space.shape, np.float32))
+    bad_options = [{"demo": str(tmp_path / "missing.csv")}, {"seed_state": TEST_RANGE[0]}, {"seed_state": 1.5},
+                   {"seed_state": 0, "tempo": 2}]
+    for options in bad_options:
+        with pytest.raises((ValueError, PercussionGymError)):
+            env.reset(seed=9, options=options)
+    raw = env.unwrapped
+    assert raw.demo is SHORT and raw.state_index == info["seed_state"] and raw._performance.window == 1
+    again = env.step(np.zeros(env.action_space.shape, np.float32))  # the episode goes on as if nothing happened
+    assert again[4]["window"] == 1 and step[4]["window"] == 0
+
+
+def test_seed_states_are_fresh_and_split():
+    """Every reset draws a new state id from np_random; train and test ids never meet;
+    a pinned id plays that state; pool (v0-v4) draws one of the first n_seed_states."""
+    train = make()
+    ids = [train.reset(seed=s)[1]["seed_state"] for s in range(12)]
+    assert len(set(ids)) == 12 and all(TRAIN_RANGE[0] <= i < TRAIN_RANGE[1] for i in ids)
+    assert ids == [train.reset(seed=s)[1]["seed_state"] for s in range(12)]  # seeded
+    test = make(seed_states="test")
+    test_ids = [test.reset(seed=s)[1]["seed_state"] for s in range(12)]
+    assert all(TEST_RANGE[0] <= i < TEST_RANGE[1] for i in test_ids)
+    assert test.reset(seed=0, options={"seed_state": test_ids[3]})[1]["seed_state"] == test_ids[3]
+    with pytest.raises(ValueError, match="not a 'test' state id"):
+        test.reset(options={"seed_state": ids[0]})
+    pool = make(seed_states="pool", n_seed_states=3)
+    assert {pool.reset(seed=s)[1]["seed_state"] for s in range(20)} == {0, 1, 2}
+    with pytest.raises(ValueError, match="seed_states"):
+        make(seed_states="validation")
+
+
+def test_the_observation_does_not_tell_the_seed_state(env):
+    """With the reference baseline, the observation at reset (and the zero-action error
+    of every window) is the same whichever state plays, but for the arm's micro-radian
+    settling under the seeds; with baseline="state" it is not."""
+    first = [env.reset(seed=s)[0] for s in range(3)]
+    joints = slice(31 + 6 * 40, 31 + 6 * 40 + 12)
+    for o in first[1:]:
+        assert np.array_equal(np.delete(first[0], np.r_[joints]), np.delete(o, np.r_[joints]))
+        np.testing.assert_allclose(o[joints], first[0][joints], atol=1e-5)
+    own = make(baseline="state")
+    first = [own.reset(seed=s)[0] for s in range(2)]
+    assert not np.array_equal(first[0][ERRORS:ERRORS + 31], first[1][ERRORS:ERRORS + 31])
+
+
+def test_the_baseline_is_replayed_when_the_model_changes():
+    e = make(baseline="state")
+    e.reset(seed=0)
+    before = float(e.unwrapped._baseline["clip"])
+    e.unwrapped.model.geom_friction[:, 0] *= 0.2  # slipperier seeds: another sound
+    e.reset(seed=0)
+    assert len(e.unwrapped.context.baselines) >= 2 and float(e.unwrapped._baseline["clip"]) != before
+
+
+def test_render_fps_is_one_frame_per_step():
+    assert make().metadata["render_fps"] == pytest.approx(1.0)
+    assert make(window_s=1.5).metadata["render_fps"] == pytest.approx(1 / 1.5)
+    assert make("full").metadata["render_fps"] == pytest.approx(1 / SHORT.t[-1], rel=0.02)
 
 
 def test_a_list_of_demos_draws_one_per_episode():
@@ -331,9 +424,18 @@ def test_vector_envs():
     obs, rewards, dones, infos = vec.step(np.zeros((2,) + vec.action_space.shape, np.float32))
     assert rewards.shape == (2,) and "similarity" in infos[0]
     vec.close()
-    envs = gym.make_vec(WINDOW_ID, num_envs=2, vectorization_mode="sync", demo=SHORT, n_seed_states=1)
+    envs = gym.make_vec(WINDOW_ID, num_envs=2, vectorization_mode="sync", demo=SHORT, n_reference_states=1)
     obs, _ = envs.reset(seed=0)
     assert obs.shape == (2, N_OBS)
+    zero = np.zeros((2,) + envs.single_action_space.shape, np.float32)
+    for _ in range(3):  # the whole 3-window piece
+        _, _, terminated, truncated, _ = envs.step(zero)
+    assert terminated.all() and not truncated.any()
+    obs_next, rewards, terminated, _, _ = envs.step(zero)  # Gymnasium's next-step autoreset
+    np.testing.assert_allclose(obs_next, obs, atol=1e-5)  # a new episode's first observation
+    assert not terminated.any() and np.all(rewards == 0)
+    _, _, _, _, info = envs.step(zero)  # and the new episode plays
+    assert list(info["window"]) == [0, 0]
     envs.close()
 
 

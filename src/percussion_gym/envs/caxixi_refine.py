@@ -11,7 +11,14 @@ from gymnasium.utils import EzPickle
 
 from percussion_gym.audio.render import TARGET_FIT_MATERN, TargetFit
 from percussion_gym.demo.demonstration import Demonstration
-from percussion_gym.envs.refine_core import DOFS, LEAD_IN_S, Performance, baseline, demo_context
+from percussion_gym.envs import seed_states as states
+from percussion_gym.envs.refine_core import (
+    DOFS,
+    LEAD_IN_S,
+    Performance,
+    baseline,
+    demo_context,
+)
 from percussion_gym.errors import AudioError
 from percussion_gym.sim.scene import DEFAULT_N_SEEDS, robot_scene
 
@@ -27,6 +34,11 @@ ROTATION_SCALE_RAD = 0.5  # ... and of rotation-vector deviations
 # the windows' rhythm term compares onsets at the same instants (v2: best lag within
 # +-50 ms per window, which PPO used to align each window on its own)
 WINDOW_RHYTHM_LAG_S = 0.0
+BASELINES = ("reference", "state")
+N_REFERENCE_STATES = 8  # fixed train states whose mean zero-action sound the observation reports
+# the target is the mean of this many renders of the human's motion (v0-v4: one render,
+# one chaotic sample, which a policy learned to match: docs/results/refinement.md)
+N_TARGET_RENDERS = 8
 
 
 class CaxixiRefineEnv(gym.Env, EzPickle):
@@ -83,7 +95,9 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     mean(a²). Every term is in ``info`` (``reward_similarity``, ``reward_limit``,
     ``reward_unreachable``, ``reward_action``; they sum to the reward), with
     ``similarity``, ``terms``, ``baseline_similarity`` (the zero action's score for the
-    same window and seed state, computed once) and ``ceiling_similarity`` (a third
+    same window: its mean over the reference states, or with ``baseline="state"`` on this
+    episode's seed state; a paired gap closure plays the zero action on the same states,
+    as agents/evaluate.py does) and ``ceiling_similarity`` (a third
     target render's score: the best to expect). The last step's ``info`` also scores
     the episode's audio as one clip: ``clip_similarity``, ``clip_baseline_similarity``
     and ``clip_ceiling_similarity`` (the scale of full mode, for comparing the two).
@@ -94,13 +108,22 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     not penalised.
 
     ## Starting State
-    The baseline reproduction's first joints, at rest; the seeds at one of
-    ``n_seed_states`` settled states, chosen with ``np_random`` (a fixed pool keeps the
-    baseline per state cacheable).
+    The baseline reproduction's first joints, at rest; the seeds settled from a fresh
+    state id drawn with ``np_random`` from the ``seed_states`` split
+    (:mod:`percussion_gym.envs.seed_states`): ``"train"`` ids in [0, 2^62) for training
+    and searches, ``"test"`` ids in [2^62, 2^63) for evaluation, so that no test state
+    ever occurs in training; ``"pool"`` (v0–v4) draws one of the first ``n_seed_states``
+    train ids. ``reset(options={"seed_state": id})`` pins the state (an id of the split);
+    ``info["seed_state"]`` names it. The seeds are chaotic: the same motion sounds
+    different from every state, and a refinement is worth having only in expectation
+    over states it never heard.
 
     ## Episode End
-    Terminated after the last window (full mode: after the one step). Truncated with
-    ``info["sim_unstable"] = True`` if the simulation goes unstable or seeds escape.
+    Terminated after the last window (full mode: after the one step; the full-mode ids
+    have no TimeLimit, so ``truncated`` stays False). An unstable simulation or escaped
+    seeds end the episode as a failure: terminated, ``info["sim_unstable"] = True``,
+    similarity 0 in full mode and ``clip_similarity`` 0. Truncated only by the window
+    ids' TimeLimit (600 windows).
 
     ## Arguments
     ``demo`` ("builtin:NAME", a path, or a Demonstration; a list of them: one is drawn
@@ -118,9 +141,26 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     ``target_kernel`` ("matern52") and ``target_inducing_dt_s`` (0.025 s: the GP that
     estimates the human's motion for the target), ``window_rhythm_lag_s`` (0 s: the
     windows' rhythm lag search; v2 0.05 s), ``render_mode`` (None or
-    "rgb_array"). The class defaults are the newest version's.
+    "rgb_array"; ``metadata["render_fps"]`` is one frame per step: 1 / ``window_s``,
+    full mode 1 / the piece's duration), ``seed_states`` ("train", "test" or "pool"),
+    ``baseline`` ("reference": the zero action's error and score as a mean over
+    ``n_reference_states`` (8) fixed train states, computed once per demonstration;
+    "state": on the episode's own state, one more simulated episode per new state,
+    about half the steps/s: docs/benchmarks.md). The class defaults are the newest
+    version's.
 
     ## Version History
+    * v5: fresh seed states every episode, from the train or test split
+      (``seed_states="train"``; v4: a pool of 8); the zero-action error in the
+      observation and ``info["baseline_similarity"]`` come from the reference states
+      (``baseline="reference"``), so the observation no longer tells which state plays.
+      With a pool of 8 and the per-state error, a policy could memorise per-state
+      corrections and was evaluated on the states it trained on: the v4 policy's window
+      G 0.62 on two training states measured 0.36 on fresh ones. Spaces unchanged. In
+      all versions: an unstable simulation terminates the episode (it truncated), the
+      full-mode ids end with ``truncated=False``, a similarity term whose ceiling is not
+      above chance scores 0 for a sound below chance (it scored 1 at the ceiling), and
+      a baseline is recomputed when the model changes.
     * v4: the limit stage allows 1.5 × the playing acceleration limits
       (``accel_limit_scale``; v3: 1.0). At 1× it cost samba most of its sound while the
       motors used at most 0.78 of their torque; at 1.5× the zero action scores window
@@ -187,10 +227,15 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         target_kernel: str = TARGET_FIT_MATERN.kernel,
         target_inducing_dt_s: float = TARGET_FIT_MATERN.inducing_dt_s,
         window_rhythm_lag_s: float = WINDOW_RHYTHM_LAG_S,
+        seed_states: str = "train",
+        baseline: str = "reference",
+        n_reference_states: int = N_REFERENCE_STATES,
+        n_target_renders: int = N_TARGET_RENDERS,
     ):
         EzPickle.__init__(self, demo, mode, window_s, dofs, action_scale, n_seeds, n_seed_states, target_seed,
                           limit_weight, unreachable_weight, action_weight, render_mode, lead_in_s, observe_errors,
-                          accel_limit_scale, inducing_dt_s, target_kernel, target_inducing_dt_s, window_rhythm_lag_s)
+                          accel_limit_scale, inducing_dt_s, target_kernel, target_inducing_dt_s, window_rhythm_lag_s,
+                          seed_states, baseline, n_reference_states, n_target_renders)
         if mode not in ("window", "full"):
             raise ValueError(f"mode must be 'window' or 'full', got {mode!r}")
         if dofs not in DOFS:
@@ -199,6 +244,17 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if int(n_seed_states) < 1:
             raise ValueError(f"n_seed_states must be >= 1, got {n_seed_states!r}")
+        if seed_states not in states.SPLITS:
+            raise ValueError(f"seed_states must be one of {states.SPLITS}, got {seed_states!r}")
+        if baseline not in BASELINES:
+            raise ValueError(f"baseline must be one of {BASELINES}, got {baseline!r}")
+        if int(n_reference_states) < 1:
+            raise ValueError(f"n_reference_states must be >= 1, got {n_reference_states!r}")
+        self.seed_states, self.baseline_source = str(seed_states), str(baseline)
+        self.n_reference_states = int(n_reference_states)
+        if isinstance(n_target_renders, bool) or not isinstance(n_target_renders, (int, np.integer)) or n_target_renders < 1:
+            raise ValueError(f"n_target_renders must be an integer >= 1, got {n_target_renders!r}")
+        self.n_target_renders = int(n_target_renders)
         scale = np.broadcast_to(np.asarray(action_scale, dtype=np.float64), (2,))
         if not np.all(np.isfinite(scale)) or np.any(scale < 0):
             raise ValueError(f"action_scale must be (m, rad) >= 0, got {action_scale!r}")
@@ -230,35 +286,45 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         if not self._demo_choices:
             raise ValueError("demo must be a demonstration or a non-empty list of them")
         self._loaded: dict[str, Demonstration] = {}
-        self._load(self._demo_choices[0])
+        self._default = self._prepare(self._demo_choices[0])
+        self._apply(self._default)
         self._performance: Performance | None = None
 
     # ------------------------------------------------------------ setup
-    def _load(self, demo) -> None:
+    def _prepare(self, demo) -> dict[str, Any]:
+        """Everything a demonstration sets in the env (context, spaces, target slices),
+        without changing the env: a demo that fails or does not fit raises and leaves it as it was."""
         from percussion_gym.demo.loading import load_demonstration
 
-        if isinstance(demo, Demonstration):
-            self.demo = demo
-        else:
+        if not isinstance(demo, Demonstration):
             if str(demo) not in self._loaded:
                 self._loaded[str(demo)] = load_demonstration(demo)
-            self.demo = self._loaded[str(demo)]
-        self.context = demo_context(self.demo, window_s=self.window_s, n_seeds=self.n_seeds, target_seed=self.target_seed,
-                                    inducing_dt_s=self.inducing_dt_s, target_fit=self.target_fit,
-                                    window_rhythm_lag_s=self.window_rhythm_lag_s)
+            demo = self._loaded[str(demo)]
+        context = demo_context(demo, window_s=self.window_s, n_seeds=self.n_seeds, target_seed=self.target_seed,
+                               inducing_dt_s=self.inducing_dt_s, target_fit=self.target_fit,
+                               window_rhythm_lag_s=self.window_rhythm_lag_s, n_target_renders=self.n_target_renders)
         n_dofs = len(range(6)[DOFS[self.dofs]])
-        per_step = self.context.gp.inducing_times_.size if self.mode == "full" else self.context.per_window
+        per_step = context.gp.inducing_times_.size if self.mode == "full" else context.per_window
         shape = (per_step * n_dofs,)
         if getattr(self, "action_space", None) is not None and self.action_space.shape != shape:
-            raise ValueError(f"demo {self.demo.name!r} needs actions of shape {shape}, this env has {self.action_space.shape}")
-        self.action_space = spaces.Box(-1.0, 1.0, shape, dtype=np.float32)
-        n_obs = N_SOUND_FEATURES + 6 * self.context.per_window + 18 + (2 * N_SOUND_FEATURES if self.observe_errors else 0)
+            raise ValueError(f"demo {demo.name!r} needs actions of shape {shape}, this env has {self.action_space.shape}")
+        n_obs = N_SOUND_FEATURES + 6 * context.per_window + 18 + (2 * N_SOUND_FEATURES if self.observe_errors else 0)
         if getattr(self, "observation_space", None) is not None and self.observation_space.shape != (n_obs,):
-            raise ValueError(f"demo {self.demo.name!r} needs observations of shape {(n_obs,)}, this env has {self.observation_space.shape}")
-        self.observation_space = spaces.Box(-np.inf, np.inf, (n_obs,), dtype=np.float32)
-        self._onset_max = max(float(self.context.target.features.onset.max()), 1e-9)
+            raise ValueError(f"demo {demo.name!r} needs observations of shape {(n_obs,)}, this env has {self.observation_space.shape}")
+        onset_max = max(float(context.target.features.onset.max()), 1e-9)
+        return {"demo": demo, "context": context, "action_shape": shape, "n_obs": n_obs, "onset_max": onset_max}
+
+    def _apply(self, prepared: dict[str, Any]) -> None:
+        self.demo, self.context = prepared["demo"], prepared["context"]
+        self.action_space = spaces.Box(-1.0, 1.0, prepared["action_shape"], dtype=np.float32)
+        self.observation_space = spaces.Box(-np.inf, np.inf, (prepared["n_obs"],), dtype=np.float32)
+        self._onset_max = prepared["onset_max"]
         self._target_obs = [self._sound_features(w.features) for w in self.context.target.windows]
         self._whole_obs = self._sound_features(self.context.target.features)
+        # one step plays window_s of music (full mode: the whole piece): a video of the
+        # rendered frames at this rate runs in real time
+        step_s = self.context.target.duration_s if self.mode == "full" else self.window_s
+        self.metadata = {**type(self).metadata, "render_fps": 1.0 / step_s}
 
     def _sound_features(self, features) -> np.ndarray:
         """One window's (or the clip's) sound as 31 observation numbers."""
@@ -273,12 +339,26 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
 
     # ------------------------------------------------------------ Gymnasium API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """``options``: ``{"demo": ...}`` plays another demonstration for this episode
+        only (it must give the same spaces); ``{"seed_state": id}`` pins the seeds'
+        starting state (an id of this env's ``seed_states`` split). A bad option raises
+        ``ValueError`` and leaves the env as it was."""
+        options = dict(options or {})
+        unknown = set(options) - {"demo", "seed_state"}
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(unknown)}; known: ['demo', 'seed_state']")
+        prepared = self._prepare(options["demo"]) if "demo" in options else None
+        pinned = None
+        if "seed_state" in options:
+            pinned = states.check_state(options["seed_state"], self.seed_states, self.n_seed_states)
         super().reset(seed=seed)
-        if options and "demo" in options:
-            self._load(options["demo"])
-        elif len(self._demo_choices) > 1:  # one of several performances, drawn per episode
-            self._load(self._demo_choices[int(self.np_random.integers(len(self._demo_choices)))])
-        self.state_index = int(self.np_random.integers(self.n_seed_states))
+        if prepared is None and len(self._demo_choices) > 1:  # one of several performances, drawn per episode
+            prepared = self._prepare(self._demo_choices[int(self.np_random.integers(len(self._demo_choices)))])
+        prepared = prepared or self._default
+        if prepared["context"] is not self.context or prepared["demo"] is not self.demo:
+            self._apply(prepared)
+        drawn = states.draw_state(self.np_random, self.seed_states, self.n_seed_states)
+        self.state_index = drawn if pinned is None else pinned
         self._performance = Performance(self.context, self.model, self.state_index, lead_in_s=self.lead_in_s,
                                         accel_limit_scale=self.accel_limit_scale)
         self._gamma = np.array(self.context.gp.inducing_values_, dtype=np.float64)
@@ -286,10 +366,30 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         self._last_error = np.zeros(N_SOUND_FEATURES)
         self.last_audio = np.zeros(0, dtype=np.float32)
         self._episode_audio: list[np.ndarray] = []
-        self._baseline = baseline(self.context, self.model, self.state_index, lead_in_s=self.lead_in_s,
-                                  accel_limit_scale=self.accel_limit_scale)
-        self._baseline_error = self._baseline_errors()
-        return self._observation(), {"state_index": self.state_index, "n_windows": self.n_steps, "demo": self.demo.name}
+        self._baseline = self._zero_action_baseline()
+        info = {"seed_state": self.state_index, "split": self.seed_states, "state_index": self.state_index,
+                "n_windows": self.n_steps, "demo": self.demo.name}
+        return self._observation(), info
+
+    def _zero_action_baseline(self) -> dict[str, Any]:
+        """What the zero action plays, per window (full mode: for the clip): its similarity
+        and its sound features minus the target's (the observation's first error slice).
+        ``baseline="state"``: on this episode's seed state (one more simulated episode per
+        new state); ``"reference"``: the mean over the fixed reference states, the same
+        for every episode, so that the observation does not tell the state."""
+        ids = [self.state_index] if self.baseline_source == "state" else states.reference_states(self.n_reference_states)
+        runs = [baseline(self.context, self.model, i, lead_in_s=self.lead_in_s, accel_limit_scale=self.accel_limit_scale)
+                for i in ids]
+        if self.mode == "full":
+            errors = [[self._sound_features(r.clip_features) - self._whole_obs] for r in runs]
+        else:
+            errors = [[np.zeros(N_SOUND_FEATURES) if w.features is None else self._sound_features(w.features) - self._target_obs[k]
+                       for k, w in enumerate(r.windows)] for r in runs]
+        return {
+            "windows": np.mean([[w.similarity for w in r.windows] for r in runs], axis=0),
+            "clip": float(np.mean([r.clip_similarity for r in runs])),
+            "errors": list(np.mean(errors, axis=0)),
+        }
 
     def step(self, action):
         if self._performance is None:
@@ -318,11 +418,11 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         unstable = any(r.unstable or r.n_escaped_seeds for r in results)
         if self.mode == "full":
             similarity, terms = (0.0, {t: 0.0 for t in TERMS}) if unstable else self.context.target.score(self.last_audio)
-            baseline = self._baseline.clip_similarity
+            baseline = self._baseline["clip"]
             ceiling = self.context.target.ceiling_similarity
         else:
             similarity, terms = results[0].similarity, results[0].terms
-            baseline = self._baseline.windows[window].similarity
+            baseline = float(self._baseline["windows"][window])
             ceiling = self.context.target.windows[window].ceiling_similarity
         deviation = float(np.mean([r.limit_deviation_rad for r in results]))
         unreachable = float(np.mean([r.unreachable_fraction for r in results]))
@@ -337,7 +437,8 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         if self.mode == "window":
             played = results[0].features
             self._last_error = np.zeros(N_SOUND_FEATURES) if played is None else self._sound_features(played) - self._target_obs[window]
-        terminated = (not unstable) and perf.window >= self.context.n_windows
+        finished = (not unstable) and perf.window >= self.context.n_windows
+        terminated = finished or unstable  # an unstable simulation cannot go on: the episode failed
         info = {
             **reward_terms,
             "similarity": float(similarity),
@@ -352,14 +453,16 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
             "torque_saturated_fraction": float(np.mean([r.torque_saturated_fraction for r in results])),
             "sim_unstable": bool(unstable),
         }
-        if terminated:  # the whole piece has been played: score it as one clip
-            clip = similarity if self.mode == "full" else self.context.target.score(np.concatenate(self._episode_audio))[0]
-            info.update(clip_similarity=float(clip), clip_baseline_similarity=float(self._baseline.clip_similarity),
+        if terminated:  # score the episode as one clip (0 if the simulation failed)
+            if unstable:
+                clip = 0.0
+            else:
+                clip = similarity if self.mode == "full" else self.context.target.score(np.concatenate(self._episode_audio))[0]
+            info.update(clip_similarity=float(clip), clip_baseline_similarity=self._baseline["clip"],
                         clip_ceiling_similarity=float(self.context.target.ceiling_similarity))
-        observation = self._observation() if not terminated else self._observation(final=True)
-        return observation, reward, terminated, bool(unstable), info
+        return self._observation(), reward, terminated, False, info
 
-    def _observation(self, final: bool = False) -> np.ndarray:
+    def _observation(self) -> np.ndarray:
         perf = self._performance
         i = min(perf.window, self.context.n_windows - 1)
         target = self._whole_obs if self.mode == "full" else self._target_obs[i]
@@ -375,15 +478,8 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         progress = perf.window / self.context.n_windows
         parts = [target, values.reshape(-1), qpos[joints] / np.pi, qvel[joints] / np.pi, [progress], self._last_terms]
         if self.observe_errors:
-            parts += [self._baseline_error[0 if self.mode == "full" else i], self._last_error]
+            parts += [self._baseline["errors"][0 if self.mode == "full" else i], self._last_error]
         return np.concatenate(parts).astype(np.float32)
-
-    def _baseline_errors(self) -> list[np.ndarray]:
-        """Per window (full mode: for the clip), the zero action's sound features minus the target's."""
-        if self.mode == "full":
-            return [self._sound_features(self._baseline.clip_features) - self._whole_obs]
-        return [np.zeros(N_SOUND_FEATURES) if r.features is None else self._sound_features(r.features) - self._target_obs[k]
-                for k, r in enumerate(self._baseline.windows)]
 
     def render(self):
         if self.render_mode != "rgb_array":

@@ -54,6 +54,9 @@ BLEND_S = 0.1  # join onto the joints already played over this time
 # that starts without an impact starts with up to ~10 ms of digital silence.
 LEAD_IN_S = 0.05
 CACHE_SIZE = 8  # demonstrations kept per process (a training set of several fits)
+# zero-action baselines kept per demonstration: the reference states, and with
+# baseline="state" the latest episodes' own states (every episode draws a new one)
+MAX_BASELINES = 64
 
 
 def demo_key(demo: Demonstration) -> str:
@@ -74,7 +77,8 @@ class DemoContext:
     target: TargetSound
     n_seeds: int
     window_inducing: list[np.ndarray]  # per window, the inducing indices it perturbs
-    baselines: dict = field(default_factory=dict)  # (seed-state index, lead-in s, accel scale) -> Baseline
+    # (seed-state id, lead-in s, accel scale, model hash) -> Baseline, the MAX_BASELINES latest
+    baselines: OrderedDict = field(default_factory=OrderedDict)
 
     @property
     def n_windows(self) -> int:
@@ -90,20 +94,21 @@ _CACHE: OrderedDict = OrderedDict()
 
 def demo_context(demo: Demonstration, *, window_s: float, n_seeds: int = DEFAULT_N_SEEDS, target_seed: int = 0,
                  inducing_dt_s: float = SOUND_BASELINE.inducing_dt_s, target_fit: TargetFit = TARGET_FIT_SE,
-                 window_rhythm_lag_s: float = RHYTHM_MAX_LAG_S) -> DemoContext:
-    """The cached :class:`DemoContext` of ``demo`` (built on first use, a few seconds):
-    the robot's GP has inducing values every ``inducing_dt_s`` (the sound baseline's
-    kernel), the target's motion is estimated by ``target_fit``, its windows' rhythm
-    term searches lags within +-``window_rhythm_lag_s``."""
+                 window_rhythm_lag_s: float = RHYTHM_MAX_LAG_S, n_target_renders: int = 1) -> DemoContext:
+    """The cached :class:`DemoContext` of ``demo`` (built on first use, a few seconds
+    per target render): the robot's GP has inducing values every ``inducing_dt_s`` (the
+    sound baseline's kernel), the target's motion is estimated by ``target_fit``, its
+    windows' rhythm term searches lags within +-``window_rhythm_lag_s``, and the target
+    is the mean of ``n_target_renders`` renders (:class:`TargetSound`)."""
     key = (demo_key(demo), float(window_s), int(n_seeds), int(target_seed), float(inducing_dt_s), target_fit,
-           float(window_rhythm_lag_s))
+           float(window_rhythm_lag_s), int(n_target_renders))
     if key in _CACHE:
         _CACHE.move_to_end(key)
         return _CACHE[key]
     config = replace(SOUND_BASELINE, inducing_dt_s=float(inducing_dt_s))
     gp = GPTrajectory(config.inducing_dt_s, config.lengthscale_s, kernel=config.kernel).fit(demo)
     target = TargetSound.build(demo, np.random.default_rng(target_seed), window_s=window_s, n_seeds=n_seeds,
-                               fit=target_fit, window_rhythm_lag_s=window_rhythm_lag_s)
+                               fit=target_fit, window_rhythm_lag_s=window_rhythm_lag_s, n_renders=int(n_target_renders))
     z = gp.inducing_times_
     per_window = max(1, int(round(window_s / config.inducing_dt_s)))
     windows = []
@@ -272,10 +277,21 @@ class Baseline:
     clip_features: object = None  # AudioFeatures of the whole clip
 
 
+def model_fingerprint(model) -> str:
+    """A hash of the whole compiled model (its binary MJB form, about 0.1 ms): a baseline
+    played on one model must not be reused after the model changed (gravity, torque
+    limits, masses ...)."""
+    import mujoco
+
+    buffer = np.zeros(mujoco.mj_sizeModel(model), dtype=np.uint8)
+    mujoco.mj_saveModel(model, None, buffer)
+    return hashlib.sha1(buffer).hexdigest()
+
+
 def baseline(context: DemoContext, model, state_index: int, *, lead_in_s: float = LEAD_IN_S,
              accel_limit_scale: float = 1.0) -> Baseline:
-    """The zero-action performance for a seed state (computed once, cached in the context)."""
-    key = (int(state_index), float(lead_in_s), float(accel_limit_scale))
+    """The zero-action performance for a seed state (computed once per model, cached in the context)."""
+    key = (int(state_index), float(lead_in_s), float(accel_limit_scale), model_fingerprint(model))
     if key not in context.baselines:
         performance = Performance(context, model, state_index, lead_in_s=lead_in_s, accel_limit_scale=accel_limit_scale)
         results = [performance.play_window(i, context.gp) for i in range(context.n_windows)]
@@ -285,4 +301,7 @@ def baseline(context: DemoContext, model, state_index: int, *, lead_in_s: float 
         for r in results:
             r.audio = r.audio[:0]  # keep the scores and features, not the sound
         context.baselines[key] = Baseline(results, float(clip), clip_features)
+        while len(context.baselines) > MAX_BASELINES:
+            context.baselines.popitem(last=False)
+    context.baselines.move_to_end(key)
     return context.baselines[key]

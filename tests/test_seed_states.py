@@ -1,0 +1,59 @@
+"""Seed-state ids: the train and test splits never meet, draws are seeded, errors are clear."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from percussion_gym.envs.seed_states import (
+    TEST_RANGE,
+    TRAIN_RANGE,
+    check_state,
+    draw_state,
+    evaluation_states,
+    reference_states,
+)
+
+
+def test_splits_are_disjoint_ranges_and_draws_stay_inside():
+    assert TRAIN_RANGE[1] <= TEST_RANGE[0]
+    rng = np.random.default_rng(0)
+    train = [draw_state(rng, "train") for _ in range(200)]
+    test = [draw_state(rng, "test") for _ in range(200)]
+    assert all(TRAIN_RANGE[0] <= s < TRAIN_RANGE[1] for s in train)
+    assert all(TEST_RANGE[0] <= s < TEST_RANGE[1] for s in test)
+    assert len(set(train)) == 200 and len(set(test)) == 200  # fresh states, not a pool
+    assert max(test) > TEST_RANGE[0] + (TEST_RANGE[1] - TEST_RANGE[0]) // 2  # the whole range is used
+    assert {draw_state(rng, "pool", 3) for _ in range(100)} == {0, 1, 2}
+
+
+def test_draws_are_reproducible_from_the_generator():
+    a = [draw_state(np.random.default_rng(7), "test") for _ in range(3)]
+    assert a[0] == a[1] == a[2]
+    assert evaluation_states(16, 3) == evaluation_states(16, 3)
+    assert len(set(evaluation_states(16, 3))) == 16
+    assert reference_states(3) == [0, 1, 2]  # the first train ids (v0-v4's pool)
+
+
+@pytest.mark.parametrize("state, split, match", [
+    (5, "test", "not a 'test' state id"),
+    (TEST_RANGE[0], "train", "not a 'train' state id"),
+    (8, "pool", r"\[0, 8\)"),
+    (-1, "train", "not a 'train'"),
+    (1.0, "train", "integer id"),
+    (True, "train", "integer id"),
+    ("3", "train", "integer id"),
+])
+def test_bad_state_ids_are_named(state, split, match):
+    with pytest.raises(ValueError, match=match):
+        check_state(state, split)
+
+
+def test_unknown_split_and_bad_counts():
+    with pytest.raises(ValueError, match="seed_states must be one of"):
+        draw_state(np.random.default_rng(0), "validation")
+    with pytest.raises(ValueError, match="at least one"):
+        evaluation_states(0, 0)
+    with pytest.raises(ValueError, match="'train' or 'test'"):
+        evaluation_states(4, 0, "pool")
+    assert check_state(np.int64(TEST_RANGE[0]), "test") == TEST_RANGE[0]
