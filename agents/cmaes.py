@@ -1,31 +1,35 @@
 """CMA-ES over the full-mode action vector, with a random-search control at the same budget.
 
-Only for envs whose episodes are one step (``PercussionGym/CaxixiRefineFull-v4``):
-one fitness evaluation = one ``reset(seed=s)`` + one ``step(x)``, fitness =
--info["similarity"]. Reset seeds are drawn from a generator seeded with
-``--seed``, so each evaluation hears fresh noise (the optimiser cannot overfit
-one seed state). The search starts at the zero action (the demonstration).
+Only for envs whose episodes are one step (``PercussionGym/CaxixiRefineFull-v5``):
+one fitness evaluation = one ``reset(seed=s)`` + one ``step(x)`` on a fresh seed state
+of the train split, fitness = -info["similarity"]. Reset seeds are drawn from a
+generator seeded with ``--seed``, so each evaluation hears fresh noise (the optimiser
+cannot overfit one seed state). The search starts at the zero action (the demonstration).
 
 Bounds: the action box [-1, 1] is enforced with the ``cma`` package's own
 ``bounds`` option (its BoundTransform keeps every candidate inside the box);
 candidates are additionally ``np.clip``-ed to the action space as a safeguard.
 
+CMA-ES's answer is its distribution mean (``xfavorite``), not the best single
+evaluation: under the seeds' noise the best of many noisy scores is mostly luck.
 Random search draws uniform actions from the (seeded) action space and keeps the
 best. Both stop when ``--budget`` env steps are spent (a last partial CMA-ES
 generation is evaluated but not told). A one-step probe with the zero action,
-used to check the episode length, is not counted in the budget.
+used to check the episode length, is not counted in the budget. ``--snapshots``
+keeps CMA-ES's mean at smaller budgets too, for curves at equal simulated windows.
 
 Writes ``DIR/curve.csv`` (method, env_steps, best_similarity, mean_similarity:
 best so far and mean of the latest batch of ``popsize`` evaluations),
-``DIR/best_action.npy`` (CMA-ES), ``DIR/random_best_action.npy`` and
-``DIR/result.json``. Both best actions (and the zero action) are re-evaluated
-on ``--eval-episodes`` fresh seeds (``--eval-seed + i``) and reported in the
-shared evaluate.py JSON shape.
+``DIR/best_action.npy`` (CMA-ES's mean), ``DIR/cmaes_mean_<N>.npy`` (snapshots),
+``DIR/random_best_action.npy`` and ``DIR/result.json``. The answers are evaluated as
+evaluate.py does: on ``--eval-episodes`` distinct test seed states drawn from
+``--eval-seed`` (the same states as ``evaluate.py --seed`` with that value), each
+paired with the zero action on the same states, G with 95 % intervals.
 
 Usage::
 
-    python agents/cmaes.py --env-id PercussionGym/CaxixiRefineFull-v4 \\
-        --env-kwargs demo=builtin:samba --budget 400 --sigma0 0.3 --seed 0 \\
+    python agents/cmaes.py --env-id PercussionGym/CaxixiRefineFull-v5 \\
+        --env-kwargs demo=builtin:samba --budget 750 --snapshots 250,500 --seed 0 \\
         --out runs/cmaes_samba --json
 """
 
@@ -40,18 +44,20 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from percussion_gym.envs import FULL_ID
 from common import (
     constant_policy,
     contract_value,
     emit,
     make_env,
+    paired_summary,
     parse_env_kwargs,
     report,
     run_episodes,
-    summarise,
     zero_policy,
 )
+
+from percussion_gym.envs import FULL_ID
+from percussion_gym.envs.seed_states import evaluation_states
 
 
 class Evaluator:
@@ -84,27 +90,30 @@ def check_one_step(env, env_id: str, seed: int) -> None:
         )
 
 
-def run_cmaes(evaluate: Evaluator, dim: int, budget: int, sigma0: float,
-              popsize: int | None, seed: int) -> tuple[np.ndarray, float, list[tuple], int]:
-    """CMA-ES from the zero action until ``budget`` evaluations; returns best x, sim, curve, popsize."""
+def run_cmaes(evaluate: Evaluator, dim: int, budget: int, sigma0: float, popsize: int | None, seed: int,
+              snapshots: tuple[int, ...] = ()) -> tuple[np.ndarray, float, list[tuple], int, dict[int, np.ndarray]]:
+    """CMA-ES from the zero action until ``budget`` evaluations; returns its final mean,
+    the best single evaluation's similarity, the curve, the popsize and the means at
+    the first generation boundary at or past each of ``snapshots`` (env steps)."""
     import cma
 
     opts = {"bounds": [-1.0, 1.0], "seed": seed + 1, "verbose": -9, "CMA_diagonal": False}
     if popsize:
         opts["popsize"] = popsize
     es = cma.CMAEvolutionStrategy(np.zeros(dim), sigma0, opts)
-    best_x, best_sim, curve = np.zeros(dim), -np.inf, []
+    best_sim, curve, kept = -np.inf, [], {}
+    pending = sorted(int(n) for n in snapshots if 0 < int(n) < budget)
     while evaluate.steps < budget:
         xs = es.ask()
         xs = xs[: budget - evaluate.steps]
         sims = [evaluate(x) for x in xs]
-        i = int(np.argmax(sims))
-        if sims[i] > best_sim:
-            best_x, best_sim = np.asarray(xs[i], dtype=float), sims[i]
+        best_sim = max(best_sim, max(sims))
         curve.append(("cmaes", evaluate.steps, best_sim, float(np.mean(sims))))
         if len(xs) == es.popsize:
             es.tell(xs, [-s for s in sims])
-    return best_x, best_sim, curve, es.popsize
+        while pending and evaluate.steps >= pending[0]:
+            kept[pending.pop(0)] = np.array(es.result.xfavorite, dtype=float)
+    return np.array(es.result.xfavorite, dtype=float), best_sim, curve, es.popsize, kept
 
 
 def run_random_search(evaluate: Evaluator, space, budget: int,
@@ -140,8 +149,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sigma0", type=float, default=0.3)
     p.add_argument("--popsize", type=int, help="default: cma's 4 + 3 ln(dim)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--eval-episodes", type=int, default=10)
-    p.add_argument("--eval-seed", type=int, help="first re-evaluation seed; default --seed + 100000")
+    p.add_argument("--snapshots", default="", help="comma list of env steps at which to keep CMA-ES's mean too")
+    p.add_argument("--eval-episodes", type=int, default=16, help="distinct test seed states for the evaluation")
+    p.add_argument("--eval-seed", type=int, default=0, help="draws the test states (as evaluate.py --seed)")
+    p.add_argument("--no-random-search", action="store_true", help="CMA-ES only")
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--json", action="store_true", help="print the JSON report (table to stderr)")
     return p
@@ -156,45 +167,64 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         raise SystemExit("--sigma0 must be > 0")
     if args.popsize is not None and args.popsize < 2:
         raise SystemExit("--popsize must be >= 2")
+    try:
+        snapshots = tuple(int(n) for n in args.snapshots.split(",") if n.strip())
+    except ValueError:
+        raise SystemExit(f"--snapshots: expected a comma list of env steps, got {args.snapshots!r}") from None
     env_kwargs = parse_env_kwargs(args.env_kwargs)
-    env = make_env(args.env_id, env_kwargs)
+    if env_kwargs.get("seed_states", "train") != "train":
+        raise SystemExit("--env-kwargs seed_states: the search runs on the train split (the evaluation on test)")
+    env = make_env(args.env_id, {**env_kwargs, "seed_states": "train"})
+    test_env = make_env(args.env_id, {**env_kwargs, "seed_states": "test"})
+    states = evaluation_states(args.eval_episodes, args.eval_seed, "test")
     out: Path = args.out
     try:
         check_one_step(env, args.env_id, args.seed)
         dim = int(np.prod(env.action_space.shape))
         start = time.time()
         cma_eval = Evaluator(env, args.seed)
-        cma_x, cma_sim, cma_curve, popsize = run_cmaes(cma_eval, dim, args.budget, args.sigma0,
-                                                       args.popsize, args.seed)
-        space = env.action_space.__class__(env.action_space.low, env.action_space.high,
-                                           dtype=env.action_space.dtype)
-        space.seed(args.seed)
-        rs_eval = Evaluator(env, args.seed)  # same fitness seed stream as CMA-ES
-        rs_x, rs_sim, rs_curve = run_random_search(rs_eval, space, args.budget, popsize)
+        cma_x, cma_sim, cma_curve, popsize, kept = run_cmaes(cma_eval, dim, args.budget, args.sigma0,
+                                                             args.popsize, args.seed, snapshots)
+        rs_x, rs_curve, rs_eval = None, [], None
+        if not args.no_random_search:
+            space = env.action_space.__class__(env.action_space.low, env.action_space.high,
+                                               dtype=env.action_space.dtype)
+            space.seed(args.seed)
+            rs_eval = Evaluator(env, args.seed)  # same fitness seed stream as CMA-ES
+            rs_x, rs_sim, rs_curve = run_random_search(rs_eval, space, args.budget, popsize)
         wall = time.time() - start
 
-        eval_seed = args.eval_seed if args.eval_seed is not None else args.seed + 100_000
         shape = env.action_space.shape
-        policies = {
-            "zero": summarise(run_episodes(env, zero_policy(env), args.eval_episodes, eval_seed)),
-            "cmaes": summarise(
-                run_episodes(env, constant_policy(cma_x.reshape(shape)), args.eval_episodes, eval_seed),
-                optimisation_env_steps=cma_eval.steps, optimisation_best_similarity=cma_sim),
-            "random_search": summarise(
-                run_episodes(env, constant_policy(rs_x.reshape(shape)), args.eval_episodes, eval_seed),
-                optimisation_env_steps=rs_eval.steps, optimisation_best_similarity=rs_sim),
-        }
+
+        def played(action):
+            return run_episodes(test_env, constant_policy(action.reshape(shape)), len(states), args.eval_seed, states)
+
+        zero = run_episodes(test_env, zero_policy(test_env), len(states), args.eval_seed, states)
+        policies = {"zero": paired_summary(zero, zero, args.eval_seed)}
+        for steps, mean in sorted(kept.items()):
+            policies[f"cmaes@{steps}"] = paired_summary(played(mean), zero, args.eval_seed, optimisation_env_steps=steps)
+        policies["cmaes"] = paired_summary(played(cma_x), zero, args.eval_seed, optimisation_env_steps=cma_eval.steps,
+                                           optimisation_best_similarity=cma_sim)
+        if rs_x is not None:
+            policies["random_search"] = paired_summary(played(rs_x), zero, args.eval_seed,
+                                                       optimisation_env_steps=rs_eval.steps,
+                                                       optimisation_best_similarity=rs_sim)
     finally:
         env.close()
+        test_env.close()
 
     out.mkdir(parents=True, exist_ok=True)
     write_curve(out / "curve.csv", cma_curve + rs_curve)
     np.save(out / "best_action.npy", cma_x.reshape(shape).astype(np.float32))
-    np.save(out / "random_best_action.npy", rs_x.reshape(shape).astype(np.float32))
-    result = report(args.env_id, env_kwargs, args.eval_episodes, policies)
+    for steps, mean in kept.items():
+        np.save(out / f"cmaes_mean_{steps}.npy", mean.reshape(shape).astype(np.float32))
+    if rs_x is not None:
+        np.save(out / "random_best_action.npy", rs_x.reshape(shape).astype(np.float32))
+    result = report(args.env_id, env_kwargs, args.eval_episodes, policies, split="test", seed_states=states)
     result["search"] = {
         "budget": args.budget, "sigma0": args.sigma0, "popsize": popsize, "seed": args.seed,
-        "eval_seed": eval_seed, "bounds": "cma BoundTransform [-1, 1] + clip", "wall_time_s": round(wall, 3),
+        "eval_seed": args.eval_seed, "split": "train", "answer": "CMA-ES distribution mean (xfavorite)",
+        "bounds": "cma BoundTransform [-1, 1] + clip", "wall_time_s": round(wall, 3),
     }
     (out / "result.json").write_text(json.dumps(result, indent=2))
     emit(result, args.json)

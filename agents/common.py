@@ -133,10 +133,13 @@ def contract_value(info: dict[str, Any], key: str) -> Any:
     return info[key]
 
 
-def run_episode(env: gym.Env, policy: Policy, seed: int | None) -> dict[str, float]:
-    """One episode from ``reset(seed=seed)``: step-mean similarity, baseline, ceiling."""
-    obs, _ = env.reset(seed=seed)
+def run_episode(env: gym.Env, policy: Policy, seed: int | None, seed_state: int | None = None) -> dict[str, float]:
+    """One episode from ``reset(seed=seed)`` (on the seeds' starting state ``seed_state``
+    when given): step-mean similarity, baseline, ceiling, torque use."""
+    options = None if seed_state is None else {"seed_state": int(seed_state)}
+    obs, _ = env.reset(seed=seed, options=options)
     sims, bases, ceils, unstable = [], [], [], 0
+    torque, saturated = [], []
     done = False
     while not done:
         obs, _reward, terminated, truncated, info = env.step(policy(obs))
@@ -144,6 +147,8 @@ def run_episode(env: gym.Env, policy: Policy, seed: int | None) -> dict[str, flo
         bases.append(float(contract_value(info, "baseline_similarity")))
         ceils.append(float(contract_value(info, "ceiling_similarity")))
         unstable += bool(contract_value(info, "sim_unstable"))
+        torque.append(float(info.get("max_torque_ratio", math.nan)))
+        saturated.append(float(info.get("torque_saturated_fraction", math.nan)))
         done = terminated or truncated
     record = {
         "similarity": float(np.mean(sims)),
@@ -152,18 +157,26 @@ def run_episode(env: gym.Env, policy: Policy, seed: int | None) -> dict[str, flo
         "steps": len(sims),
         "unstable_steps": unstable,
         "seed": seed,
+        "seed_state": seed_state,
     }
+    if all(math.isfinite(v) for v in torque + saturated):  # optional: how hard the motors worked
+        record.update(max_torque_ratio=float(np.max(torque)), torque_saturated_fraction=float(np.mean(saturated)))
     record.update({key: float(info[key]) for key in CLIP_KEYS if key in info})  # optional: whole-clip scores
     return record
 
 
-def run_episodes(env: gym.Env, policy: Policy, episodes: int, seed: int) -> list[dict[str, float]]:
-    """``episodes`` episodes; episode i resets with seed ``seed + i``.
+def run_episodes(env: gym.Env, policy: Policy, episodes: int, seed: int,
+                 seed_states: Sequence[int] | None = None) -> list[dict[str, float]]:
+    """``episodes`` episodes; episode i resets with seed ``seed + i`` (and, when given,
+    on the seeds' starting state ``seed_states[i]``).
 
-    Every policy evaluated with the same ``seed`` hears the same seed states,
-    so their scores are paired.
+    Every policy evaluated with the same ``seed`` and ``seed_states`` hears the same
+    seed states, so their scores are paired.
     """
-    return [run_episode(env, policy, seed + i) for i in range(episodes)]
+    if seed_states is not None and len(seed_states) < episodes:
+        raise ValueError(f"{episodes} episodes need as many seed states, got {len(seed_states)}")
+    return [run_episode(env, policy, seed + i, None if seed_states is None else seed_states[i])
+            for i in range(episodes)]
 
 
 # ----------------------------------------------------------------- reporting
@@ -200,6 +213,9 @@ def summarise(episodes: Sequence[dict[str, float]], **extra: Any) -> dict[str, A
     }
     if note:
         entry["gap_closure_note"] = note
+    if all("max_torque_ratio" in e for e in episodes):
+        entry.update(max_torque_ratio=float(np.max([e["max_torque_ratio"] for e in episodes])),
+                     torque_saturated_fraction=float(np.mean([e["torque_saturated_fraction"] for e in episodes])))
     if all(key in e for e in episodes for key in CLIP_KEYS):
         clip = [float(np.mean([e[key] for e in episodes])) for key in CLIP_KEYS]
         g_clip, _ = gap_closure(*clip)
@@ -209,22 +225,94 @@ def summarise(episodes: Sequence[dict[str, float]], **extra: Any) -> dict[str, A
     return entry
 
 
-def report(env_id: str, env_kwargs: dict[str, Any], episodes: int, policies: dict[str, dict]) -> dict:
+N_BOOTSTRAP = 2000  # resamples of the states for the 95 % intervals
+
+
+def paired_gap_closure(policy: Sequence[float], zero: Sequence[float], ceiling: Sequence[float],
+                       seed: int = 0) -> tuple[float | None, list[float] | None]:
+    """G = (mean S_policy − mean S_zero) / (mean S_ceiling − mean S_zero) over the same
+    states (index i is one state for all three), and its 95 % bootstrap interval: the
+    states are resampled with replacement (``N_BOOTSTRAP`` times, ``default_rng(seed)``),
+    keeping each state's three scores together. ``(None, None)`` when G is undefined."""
+    p, z, c = (np.asarray(x, dtype=float) for x in (policy, zero, ceiling))
+    if not (p.size == z.size == c.size) or p.size == 0:
+        raise ValueError(f"paired scores need the same states: {p.size}, {z.size}, {c.size}")
+    g, _ = gap_closure(float(p.mean()), float(z.mean()), float(c.mean()))
+    if math.isnan(g):
+        return None, None
+    idx = np.random.default_rng(seed).integers(0, p.size, size=(N_BOOTSTRAP, p.size))
+    gain, span = (p[idx] - z[idx]).mean(axis=1), (c[idx] - z[idx]).mean(axis=1)
+    ok = np.abs(span) > 1e-12
+    if p.size == 1 or not ok.any():
+        return g, None
+    lo, hi = np.percentile(gain[ok] / span[ok], [2.5, 97.5])
+    return g, [float(lo), float(hi)]
+
+
+def paired_difference(a: Sequence[float], b: Sequence[float], seed: int = 0) -> tuple[float, list[float] | None]:
+    """mean(a − b) over the same states and its 95 % bootstrap interval (states resampled)."""
+    d = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
+    if d.size < 2:
+        return float(d.mean()), None
+    idx = np.random.default_rng(seed).integers(0, d.size, size=(N_BOOTSTRAP, d.size))
+    lo, hi = np.percentile(d[idx].mean(axis=1), [2.5, 97.5])
+    return float(d.mean()), [float(lo), float(hi)]
+
+
+def paired_summary(episodes: Sequence[dict[str, float]], zero: Sequence[dict[str, float]],
+                   seed: int = 0, **extra: Any) -> dict[str, Any]:
+    """:func:`summarise` with the gap closure paired against the zero action on the same
+    states (``zero[i]`` played the state of ``episodes[i]``): ``gap_closure`` and
+    ``clip_gap_closure`` with their ``_ci95`` intervals, the zero action's similarity as
+    the baseline, and a flag when the policy saturates the motors more than the zero action."""
+    states = [e.get("seed_state") for e in episodes]
+    if states != [e.get("seed_state") for e in zero]:
+        raise ValueError("paired_summary: the policy and the zero action played different seed states")
+    entry = summarise(episodes, **extra)
+    g, ci = paired_gap_closure([e["similarity"] for e in episodes], [e["similarity"] for e in zero],
+                               [e["ceiling_similarity"] for e in episodes], seed)
+    entry.update(baseline_similarity=float(np.mean([e["similarity"] for e in zero])), gap_closure=g,
+                 gap_closure_ci95=ci, paired_with="zero")
+    if g is not None:
+        entry.pop("gap_closure_note", None)
+    if all(key in e for e in list(episodes) + list(zero) for key in CLIP_KEYS):
+        g_clip, ci_clip = paired_gap_closure([e["clip_similarity"] for e in episodes],
+                                             [e["clip_similarity"] for e in zero],
+                                             [e["clip_ceiling_similarity"] for e in episodes], seed + 1)
+        entry.update(clip_baseline_similarity=float(np.mean([e["clip_similarity"] for e in zero])),
+                     clip_gap_closure=g_clip, clip_gap_closure_ci95=ci_clip)
+    if "torque_saturated_fraction" in entry and all("torque_saturated_fraction" in e for e in zero):
+        zero_saturated = float(np.mean([e["torque_saturated_fraction"] for e in zero]))
+        entry["saturates_more_than_zero"] = bool(entry["torque_saturated_fraction"] > zero_saturated + 1e-9)
+    return entry
+
+
+def report(env_id: str, env_kwargs: dict[str, Any], episodes: int, policies: dict[str, dict],
+           split: str | None = None, seed_states: Sequence[int] | None = None) -> dict:
     """The JSON shape shared by evaluate.py and cmaes.py."""
-    return {
-        "env_id": env_id,
-        "env_kwargs": env_kwargs,
-        "episodes": episodes,
-        "policies": policies,
-    }
+    out = {"env_id": env_id, "env_kwargs": env_kwargs, "episodes": episodes}
+    if split is not None:
+        out["split"] = split
+    if seed_states is not None:
+        out["seed_states"] = [int(s) for s in seed_states]
+    out["policies"] = policies
+    return out
 
 
 def _fmt(value: float | None, digits: int = 4) -> str:
     return "nan" if value is None else f"{value:.{digits}f}"
 
 
+def _fmt_g(p: dict, key: str) -> str:
+    """G, with its 95 % interval when the report has one."""
+    if key not in p:
+        return "-"
+    ci = p.get(f"{key}_ci95")
+    return _fmt(p[key], 3) + ("" if not ci else f" [{ci[0]:.2f}, {ci[1]:.2f}]")
+
+
 def format_table(result: dict) -> str:
-    """A plain-text table: policy, similarity ± std, baseline, ceiling, G, env steps."""
+    """A plain-text table: policy, similarity ± std, baseline, ceiling, G [95 % CI], env steps."""
     header = ("policy", "similarity", "baseline", "ceiling", "G", "env steps", "G whole clip")
     rows = [header]
     for name, p in result["policies"].items():
@@ -233,16 +321,20 @@ def format_table(result: dict) -> str:
             f"{p['similarity']:.4f} ± {p['similarity_std']:.4f}",
             _fmt(p["baseline_similarity"]),
             _fmt(p["ceiling_similarity"]),
-            _fmt(p["gap_closure"], 3),
+            _fmt_g(p, "gap_closure"),
             str(p["env_steps"]),
-            _fmt(p["clip_gap_closure"], 3) if "clip_gap_closure" in p else "-",
+            _fmt_g(p, "clip_gap_closure"),
         ))
     widths = [max(len(r[i]) for r in rows) for i in range(len(header))]
     lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths)) for r in rows]
     lines.insert(1, "  ".join("-" * w for w in widths))
     notes = {p["gap_closure_note"] for p in result["policies"].values() if "gap_closure_note" in p}
+    notes |= {f"{name} saturates the motors more often than the zero action"
+              for name, p in result["policies"].items() if p.get("saturates_more_than_zero")}
     lines += [f"note: {n}" for n in sorted(notes)]
     title = f"{result['env_id']}  {result['env_kwargs']}  episodes={result['episodes']}"
+    if "split" in result:
+        title += f"  split={result['split']} ({len(set(result.get('seed_states', [])))} distinct seed states)"
     return "\n".join([title, *lines])
 
 

@@ -1,9 +1,15 @@
 """Evaluate policies on a refinement env: zero action, random actions, a trained PPO.
 
-Every policy plays the same ``--episodes`` episodes: episode i resets with seed
-``--seed + i`` for each policy, so all hear the same seed states. Scores come
-from the info contract: S = mean of ``info["similarity"]`` over the episode's
-steps (likewise baseline and ceiling), G = (S - S_baseline) / (S_ceiling - S_baseline).
+The protocol (docs/results/refinement.md, "How the figures are measured"): every
+policy plays the same ``--episodes`` distinct seed states of the ``--split`` (``test``
+by default: states no training ever drew), drawn from ``--seed``; episode i resets
+with seed ``--seed + i`` on state i. The zero action always plays them too, and each
+policy's gap closure is paired with it state by state:
+G = (mean S_policy − mean S_zero) / (mean S_ceiling − mean S_zero), S = mean of
+``info["similarity"]`` over an episode's steps, with a 95 % bootstrap interval over
+the states (``gap_closure_ci95``; likewise for the whole clip, ``clip_gap_closure``).
+Torque use per policy (``max_torque_ratio``, ``torque_saturated_fraction``) is reported,
+and a policy that saturates the motors more often than the zero action is flagged.
 
 ``--model`` takes a run directory (``model.zip`` + ``vecnormalize.pkl``) or a
 ``.zip`` (its VecNormalize stats are looked up beside it); observations are
@@ -13,9 +19,9 @@ omitted it is read from the model's ``run.json``.
 
 Usage::
 
-    python agents/evaluate.py --env-id PercussionGym/CaxixiRefine-v4 \\
-        --env-kwargs demo=builtin:samba --episodes 5 --seed 0 --model runs/ppo_samba --json
-    python agents/evaluate.py --pretrained --policies zero,ppo
+    python agents/evaluate.py --env-id PercussionGym/CaxixiRefine-v5 \\
+        --env-kwargs demo=builtin:samba --episodes 16 --seed 0 --model runs/ppo_samba --json
+    python agents/evaluate.py --pretrained --episodes 16 --seed 0 --policies zero,ppo --json
 """
 
 from __future__ import annotations
@@ -29,13 +35,15 @@ from typing import Any
 from common import (
     emit,
     make_env,
+    paired_summary,
     parse_env_kwargs,
     random_policy,
     report,
     run_episodes,
-    summarise,
     zero_policy,
 )
+
+from percussion_gym.envs.seed_states import evaluation_states
 
 HERE = Path(__file__).resolve().parent
 PRETRAINED_DIR = HERE / "pretrained"
@@ -89,7 +97,8 @@ def ppo_policy(env, zip_path: Path, stats: Path | None, device: str):
     # the training rollouts' Gaussian std (mean over action dims): evaluation acts on the mean,
     # but a std that grew during training means the rollouts heard noisier actions
     log_std = getattr(model.policy, "log_std", None)
-    act.exploration_std = None if log_std is None else float(log_std.detach().exp().mean())
+    act.report = {"model": str(zip_path),
+                  "exploration_std": None if log_std is None else float(log_std.detach().exp().mean())}
     return act
 
 
@@ -99,8 +108,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--env-id", help="default: the env id in the model's run.json")
     p.add_argument("--env-kwargs", nargs="*", default=None, metavar="KEY=VALUE",
                    help="default: the model's run.json env kwargs (or none)")
-    p.add_argument("--episodes", type=int, default=5)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--episodes", type=int, default=16, help="distinct seed states (one episode each)")
+    p.add_argument("--seed", type=int, default=0, help="draws the seed states and seeds the episodes")
+    p.add_argument("--split", choices=("test", "train"), default="test",
+                   help="where the seed states come from (default test: never seen in training)")
     src = p.add_mutually_exclusive_group()
     src.add_argument("--model", type=Path, help="run directory or model .zip")
     src.add_argument("--pretrained", nargs="?", const="ppo_samba", metavar="NAME",
@@ -112,7 +123,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def choose_policies(text: str | None, have_model: bool) -> list[str]:
-    """Validate ``--policies``; default zero, random, and ppo when a model is given."""
+    """Validate ``--policies``; default zero, random, and ppo when a model is given. The
+    zero action is always played (first), since every gap closure is paired with it."""
     if text is None:
         return ["zero", "random", *(["ppo"] if have_model else [])]
     names = [n.strip() for n in text.split(",") if n.strip()]
@@ -121,7 +133,17 @@ def choose_policies(text: str | None, have_model: bool) -> list[str]:
         raise SystemExit(f"--policies: unknown {bad or text!r}; choose from {','.join(KNOWN_POLICIES)}")
     if "ppo" in names and not have_model:
         raise SystemExit("--policies ppo needs --model DIR_or_zip or --pretrained")
-    return names
+    return ["zero", *[n for n in dict.fromkeys(names) if n != "zero"]]
+
+
+def evaluate_policies(env, makers: dict, names: list[str], states: list[int], seed: int) -> dict[str, dict]:
+    """Every named policy on the same ``states``, each paired with the zero action."""
+    runs, extras = {}, {}
+    for name in names:
+        policy = makers[name]()
+        runs[name] = run_episodes(env, policy, len(states), seed, states)
+        extras[name] = getattr(policy, "report", {})
+    return {name: paired_summary(runs[name], runs["zero"], seed, **extras[name]) for name in names}
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -148,6 +170,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         env_kwargs = parse_env_kwargs(args.env_kwargs)
     else:
         env_kwargs = dict((run_info or {}).get("env_kwargs", {})) if env_id == (run_info or {}).get("env_id") else {}
+    if env_kwargs.get("seed_states", args.split) != args.split:
+        raise SystemExit(f"--env-kwargs seed_states={env_kwargs['seed_states']} contradicts --split {args.split}")
+    env_kwargs = {**env_kwargs, "seed_states": args.split}
+    states = evaluation_states(args.episodes, args.seed, args.split)
 
     env = make_env(env_id, env_kwargs)
     try:
@@ -156,15 +182,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             "random": lambda: random_policy(env, args.seed),
             "ppo": lambda: ppo_policy(env, zip_path, stats, args.device),
         }
-        results = {}
-        for name in names:
-            policy = makers[name]()
-            episodes = run_episodes(env, policy, args.episodes, args.seed)
-            extra = {"model": str(zip_path), "exploration_std": policy.exploration_std} if name == "ppo" else {}
-            results[name] = summarise(episodes, **extra)
+        results = evaluate_policies(env, makers, names, states, args.seed)
     finally:
         env.close()
-    result = report(env_id, env_kwargs, args.episodes, results)
+    result = report(env_id, env_kwargs, args.episodes, results, split=args.split, seed_states=states)
     emit(result, args.json)
     return result
 

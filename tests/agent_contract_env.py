@@ -1,7 +1,9 @@
 """A tiny, cheap Gymnasium env honouring the agents' info contract (tests only).
 
 Each window w has a hidden target vector t_w (fixed by ``target_seed``, jittered
-a little per reset seed so evaluation noise is real). The window's similarity
+a little per seed state so evaluation noise is real: ``reset(options={"seed_state": id})``
+pins the state, an id of the ``seed_states`` split as in the real env; otherwise one
+is drawn from ``np_random``). The window's similarity
 for action a is exp(-|a - t_w|^2 / d), d the action dimension, computed
 honestly, so optimising really improves it; the baseline is the zero action's
 similarity and the ceiling is 1 (a = t_w). The reward is the similarity.
@@ -23,6 +25,8 @@ from typing import ClassVar
 import gymnasium as gym
 import numpy as np
 
+from percussion_gym.envs import seed_states as states
+
 WINDOW_ID = "AgentContract/Window-v0"
 ONE_STEP_ID = "AgentContract/OneStep-v0"
 
@@ -33,11 +37,12 @@ class ContractEnv(gym.Env):
     metadata: ClassVar[dict] = {"render_modes": []}
 
     def __init__(self, n_windows: int = 5, action_dim: int = 3, jitter: float = 0.05,
-                 target_seed: int = 1234, unstable_above: float = np.inf):
+                 target_seed: int = 1234, unstable_above: float = np.inf, seed_states: str = "train"):
         self.n_windows = int(n_windows)
         self.action_dim = int(action_dim)
         self.jitter = float(jitter)
         self.unstable_above = float(unstable_above)
+        self.seed_states = seed_states
         rng = np.random.default_rng(target_seed)
         self.targets = rng.uniform(-0.7, 0.7, size=(self.n_windows, self.action_dim))
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(self.action_dim,), dtype=np.float32)
@@ -57,10 +62,14 @@ class ContractEnv(gym.Env):
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
-        noise = self.np_random.normal(0.0, self.jitter, size=self.targets.shape)
+        if options and "seed_state" in options:
+            state = states.check_state(options["seed_state"], self.seed_states)
+        else:
+            state = states.draw_state(self.np_random, self.seed_states)
+        noise = np.random.default_rng(state).normal(0.0, self.jitter, size=self.targets.shape)
         self._episode_targets = np.clip(self.targets + noise, -1.0, 1.0)
         self._w = 0
-        return self._obs(), {}
+        return self._obs(), {"seed_state": state}
 
     def step(self, action):
         action = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)

@@ -194,17 +194,23 @@ def test_resume_without_model_fails(tmp_path):
 def test_evaluate_trained_model_json(trained, capsys):
     out, *_ = trained
     capsys.readouterr()
-    evaluate.main(["--model", str(out), "--episodes", "4", "--seed", "11", "--json"])
+    evaluate.main(["--model", str(out), "--episodes", "16", "--seed", "11", "--json"])
     result = json.loads(capsys.readouterr().out)
-    assert result["env_id"] == WINDOW and result["env_kwargs"] == {"jitter": 0.05}  # from run.json
-    assert result["episodes"] == 4 and set(result["policies"]) == {"zero", "random", "ppo"}
+    assert result["env_id"] == WINDOW  # from run.json, on the test split
+    assert result["env_kwargs"] == {"jitter": 0.05, "seed_states": "test"}
+    assert result["episodes"] == 16 and set(result["policies"]) == {"zero", "random", "ppo"}
+    assert result["split"] == "test"
+    states = result["seed_states"]
+    assert len(set(states)) == 16 and all(s >= 2**62 for s in states)  # distinct test states
     pol = result["policies"]
     assert pol["zero"]["gap_closure"] == pytest.approx(0.0, abs=1e-9)
     base = {p["baseline_similarity"] for p in pol.values()}
-    assert max(base) - min(base) < 1e-12  # every policy heard the same seed states
+    assert max(base) - min(base) < 1e-12  # paired with the zero action on the same states
     for p in pol.values():
-        assert p["env_steps"] == 20 and math.isfinite(p["gap_closure"])
+        assert p["env_steps"] == 80 and math.isfinite(p["gap_closure"])
         assert 0.0 <= p["similarity"] <= 1.0
+    lo, hi = pol["ppo"]["gap_closure_ci95"]
+    assert lo <= pol["ppo"]["gap_closure"] <= hi and hi - lo > 0
     assert pol["ppo"]["similarity"] > pol["random"]["similarity"]  # it learnt something
     from stable_baselines3 import PPO
 
@@ -218,7 +224,10 @@ def test_evaluate_zip_and_policy_selection(trained, capsys):
     result = evaluate.main(["--env-id", WINDOW, "--env-kwargs", "jitter=0.05", "--episodes", "1",
                             "--model", str(out / "checkpoints" / "ppo_256_steps.zip"),
                             "--policies", "ppo,zero"])
-    assert list(result["policies"]) == ["ppo", "zero"]
+    assert list(result["policies"]) == ["zero", "ppo"]  # the zero action first: G is paired with it
+    result = evaluate.main(["--env-id", WINDOW, "--env-kwargs", "jitter=0.05", "--episodes", "2",
+                            "--model", str(out / "checkpoints" / "ppo_256_steps.zip"), "--policies", "ppo"])
+    assert list(result["policies"]) == ["zero", "ppo"]
     assert "policy" in capsys.readouterr().out  # the table
     with pytest.raises(SystemExit, match="--policies"):
         evaluate.main(["--env-id", WINDOW, "--policies", "ppo"])
@@ -297,3 +306,55 @@ def test_summarise_reports_the_whole_clip_scale_when_every_episode_has_it():
     assert entry["clip_similarity"] == pytest.approx(0.7) and entry["clip_gap_closure"] == pytest.approx(0.25)
     assert "clip_gap_closure" not in common.summarise([{**base, **clip}, base])  # one episode lacks it
     assert "0.250" in common.format_table(common.report("x", {}, 2, {"p": entry}))
+
+
+# ------------------------------------------------------------------ the evaluation protocol
+def test_paired_gap_closure_keeps_each_states_scores_together():
+    """Between-state spread cancels in a paired comparison: the policy gains 0.1 on every
+    state, while the states' similarities spread by 0.3; the interval is tight around
+    G = 0.1 / 0.2 = 0.5. Resampling the policy and the zero action independently would
+    give an interval many times wider."""
+    rng = np.random.default_rng(0)
+    zero = 0.5 + 0.3 * rng.standard_normal(16)
+    policy, ceiling = zero + 0.1, zero + 0.2
+    g, (lo, hi) = common.paired_gap_closure(policy, zero, ceiling, seed=0)
+    assert g == pytest.approx(0.5) and lo == pytest.approx(0.5) and hi == pytest.approx(0.5)
+    noisy = policy + 0.05 * rng.standard_normal(16)
+    g, (lo, hi) = common.paired_gap_closure(noisy, zero, ceiling, seed=0)
+    assert lo < g < hi and 0.05 < hi - lo < 0.5
+    assert common.paired_gap_closure(noisy, zero, ceiling, seed=0) == common.paired_gap_closure(noisy, zero, ceiling, seed=0)
+    assert common.paired_gap_closure([0.6], [0.5], [0.5]) == (None, None)  # nothing to close
+    with pytest.raises(ValueError, match="same states"):
+        common.paired_gap_closure([0.6, 0.7], [0.5], [1.0])
+
+
+def _record(sim, state, saturated=0.0):
+    return {"similarity": sim, "baseline_similarity": 0.5, "ceiling_similarity": 1.0, "steps": 1,
+            "unstable_steps": 0, "seed_state": state, "max_torque_ratio": 0.5, "torque_saturated_fraction": saturated}
+
+
+def test_paired_summary_flags_saturation_and_refuses_unpaired_states():
+    zero = [_record(0.5, 1), _record(0.6, 2)]
+    entry = common.paired_summary([_record(0.75, 1, 0.01), _record(0.8, 2)], zero)
+    assert entry["gap_closure"] == pytest.approx((0.775 - 0.55) / 0.45)
+    assert entry["baseline_similarity"] == pytest.approx(0.55) and entry["saturates_more_than_zero"]
+    assert "saturates the motors" in common.format_table(common.report("x", {}, 2, {"p": entry}, "test", [1, 2]))
+    assert not common.paired_summary(zero, zero)["saturates_more_than_zero"]
+    with pytest.raises(ValueError, match="different seed states"):
+        common.paired_summary([_record(0.75, 3), _record(0.8, 2)], zero)
+
+
+def test_evaluation_states_differ_by_seed_and_split():
+    from percussion_gym.envs.seed_states import (
+        TEST_RANGE,
+        TRAIN_RANGE,
+        evaluation_states,
+    )
+
+    a, b = evaluation_states(16, 0), evaluation_states(16, 1)
+    assert a == evaluation_states(16, 0) and not set(a) & set(b)
+    assert all(TEST_RANGE[0] <= s < TEST_RANGE[1] for s in a)
+    assert all(TRAIN_RANGE[0] <= s < TRAIN_RANGE[1] for s in evaluation_states(16, 0, "train"))
+    env = common.make_env(WINDOW, {"seed_states": "test"})
+    with pytest.raises(ValueError, match="not a 'test' state id"):
+        env.reset(options={"seed_state": 5})
