@@ -53,7 +53,7 @@ def test_registered_ids_make_without_import():
 
     spec = gymnasium.spec(WINDOW_ID)
     assert spec.max_episode_steps and gymnasium.spec(FULL_ID).max_episode_steps is None  # the env ends it
-    env = gymnasium.make(f"percussion_gym:{WINDOW_ID}", demo=SHORT, n_reference_states=1, window_s=1.5)
+    env = gymnasium.make(f"percussion_gym:{WINDOW_ID}", demo=SHORT, n_reference_states=1, n_target_renders=2, window_s=1.5)
     assert env.unwrapped.window_s == 1.5 and env.unwrapped.n_steps == 2  # kwargs pass through make
     assert env.action_space.shape == (60 * 3,)  # 1.5 s of inducing points every 0.025 s, x y z
     env.close()
@@ -502,10 +502,11 @@ def test_short_ppo_run_saves_and_loads(tmp_path):
     finally:
         sys.path.remove(str(agents))
     out = tmp_path / "run"
-    run = train_ppo.main(["--env-id", WINDOW_ID, "--env-kwargs", "demo=builtin:eighths", "n_seed_states=1",
+    kwargs = {"demo": "builtin:eighths", "n_target_renders": 1, "n_reference_states": 1}  # quick to build
+    run = train_ppo.main(["--env-id", WINDOW_ID, "--env-kwargs", *(f"{k}={v}" for k, v in kwargs.items()),
                            "--timesteps", "64", "--n-envs", "1", "--out", str(out), "--checkpoint-freq", "0",
                            "--eval-freq", "0", "--no-progress"])
-    assert run["env_kwargs"] == {"demo": "builtin:eighths", "n_seed_states": 1}
+    assert run["env_kwargs"] == kwargs
     assert (out / "model.zip").exists() and (out / "vecnormalize.pkl").exists()
     curve = (out / "curve.csv").read_text().splitlines()
     assert curve[0].startswith("env_steps,similarity") and len(curve) == 2  # one rollout of 64 steps

@@ -155,8 +155,11 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
       observation and ``info["baseline_similarity"]`` come from the reference states
       (``baseline="reference"``), so the observation no longer tells which state plays.
       With a pool of 8 and the per-state error, a policy could memorise per-state
-      corrections and was evaluated on the states it trained on: the v4 policy's window
-      G 0.62 on two training states measured 0.36 on fresh ones. Spaces unchanged. In
+      corrections and was evaluated on the states it trained on. The target is the mean
+      of 8 renders of the human's motion (``n_target_renders``; v4: one render, a single
+      chaotic sample: the v4 policy closed window G 0.67 of the gap against the render it
+      trained with and 0.32-0.36 against another render or with 2 BLAS threads, as on
+      another machine; docs/results/refinement.md). Spaces unchanged. In
       all versions: an unstable simulation terminates the episode (it truncated), the
       full-mode ids end with ``truncated=False``, a similarity term whose ceiling is not
       above chance scores 0 for a sound below chance (it scored 1 at the ceiling), and
