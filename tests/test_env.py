@@ -550,7 +550,9 @@ def test_pretrained_policy_loads_and_listens(tmp_path, monkeypatch):
 
     result = listen_policy.main(["--model", str(pretrained), "--seed", "0", "--out", str(tmp_path)])
     assert result["refined"]["similarity"] > result["baseline"]["similarity"]
-    assert result["clip_similarity"]["target"] == pytest.approx(1.0)  # the target scored against itself
+    # the target's first render against the target (v5: the mean of 8 renders): near, not at, 1
+    assert 0.95 < result["clip_similarity"]["target"] <= 1.0
+    assert result["split"] == "test" and len(result["seed_states"]) == 1
     assert set(result["clip_terms"]) == {"baseline", "refined"}
     assert set(result["clip_terms"]["refined"]) == set(result["refined"]["terms"])  # the same terms, whole clip
     truth = result["true_sound_similarity"]  # a built-in: also scored against the performer's true sound
