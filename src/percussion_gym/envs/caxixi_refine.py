@@ -370,7 +370,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         self.last_audio = np.zeros(0, dtype=np.float32)
         self._episode_audio: list[np.ndarray] = []
         self._baseline = self._zero_action_baseline()
-        info = {"seed_state": self.state_index, "split": self.seed_states, "state_index": self.state_index,
+        info = {"seed_state": self.state_index, "split": self.seed_states,
                 "n_windows": self.n_steps, "demo": self.demo.name}
         return self._observation(), info
 
