@@ -59,6 +59,8 @@ from common import (
 from percussion_gym.envs import FULL_ID
 from percussion_gym.envs.seed_states import evaluation_states
 
+METHODS = ("cmaes", "random_search")
+
 
 class Evaluator:
     """Counts env steps; each call is one fresh-seeded reset + step returning the similarity."""
@@ -131,6 +133,24 @@ def run_random_search(evaluate: Evaluator, space, budget: int,
     return best_x, best_sim, curve
 
 
+def default_popsize(dim: int) -> int:
+    """cma's default population size, 4 + floor(3 ln dim); random search logs in batches of it."""
+    return 4 + int(3 * math.log(dim))
+
+
+def choose_methods(text: str, no_random_search: bool) -> tuple[str, ...]:
+    """Validate ``--methods`` (``--no-random-search`` drops random search)."""
+    names = tuple(dict.fromkeys(n.strip() for n in text.split(",") if n.strip()))
+    bad = [n for n in names if n not in METHODS]
+    if bad or not names:
+        raise SystemExit(f"--methods: unknown {bad or text!r}; choose from {','.join(METHODS)}")
+    if no_random_search:
+        names = tuple(n for n in names if n != "random_search")
+    if not names:
+        raise SystemExit("--no-random-search leaves no method to run")
+    return names
+
+
 def write_curve(path: Path, rows: list[tuple]) -> None:
     """The learning curves of both methods as CSV."""
     with path.open("w", newline="") as fh:
@@ -152,7 +172,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--snapshots", default="", help="comma list of env steps at which to keep CMA-ES's mean too")
     p.add_argument("--eval-episodes", type=int, default=16, help="distinct test seed states for the evaluation")
     p.add_argument("--eval-seed", type=int, default=0, help="draws the test states (as evaluate.py --seed)")
-    p.add_argument("--no-random-search", action="store_true", help="CMA-ES only")
+    p.add_argument("--methods", default="cmaes,random_search",
+                   help="comma list of cmaes, random_search (each gets the whole --budget)")
+    p.add_argument("--no-random-search", action="store_true", help="same as --methods cmaes")
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--json", action="store_true", help="print the JSON report (table to stderr)")
     return p
@@ -171,6 +193,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         snapshots = tuple(int(n) for n in args.snapshots.split(",") if n.strip())
     except ValueError:
         raise SystemExit(f"--snapshots: expected a comma list of env steps, got {args.snapshots!r}") from None
+    methods = choose_methods(args.methods, args.no_random_search)
     env_kwargs = parse_env_kwargs(args.env_kwargs)
     if env_kwargs.get("seed_states", "train") != "train":
         raise SystemExit("--env-kwargs seed_states: the search runs on the train split (the evaluation on test)")
@@ -182,11 +205,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         check_one_step(env, args.env_id, args.seed)
         dim = int(np.prod(env.action_space.shape))
         start = time.time()
-        cma_eval = Evaluator(env, args.seed)
-        cma_x, cma_sim, cma_curve, popsize, kept = run_cmaes(cma_eval, dim, args.budget, args.sigma0,
-                                                             args.popsize, args.seed, snapshots)
+        cma_x, cma_curve, kept, cma_eval = None, [], {}, None
+        popsize = args.popsize or default_popsize(dim)
+        if "cmaes" in methods:
+            cma_eval = Evaluator(env, args.seed)
+            cma_x, cma_sim, cma_curve, popsize, kept = run_cmaes(cma_eval, dim, args.budget, args.sigma0,
+                                                                 args.popsize, args.seed, snapshots)
         rs_x, rs_curve, rs_eval = None, [], None
-        if not args.no_random_search:
+        if "random_search" in methods:
             space = env.action_space.__class__(env.action_space.low, env.action_space.high,
                                                dtype=env.action_space.dtype)
             space.seed(args.seed)
@@ -203,8 +229,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         policies = {"zero": paired_summary(zero, zero, args.eval_seed)}
         for steps, mean in sorted(kept.items()):
             policies[f"cmaes@{steps}"] = paired_summary(played(mean), zero, args.eval_seed, optimisation_env_steps=steps)
-        policies["cmaes"] = paired_summary(played(cma_x), zero, args.eval_seed, optimisation_env_steps=cma_eval.steps,
-                                           optimisation_best_similarity=cma_sim)
+        if cma_x is not None:
+            policies["cmaes"] = paired_summary(played(cma_x), zero, args.eval_seed,
+                                               optimisation_env_steps=cma_eval.steps,
+                                               optimisation_best_similarity=cma_sim)
         if rs_x is not None:
             policies["random_search"] = paired_summary(played(rs_x), zero, args.eval_seed,
                                                        optimisation_env_steps=rs_eval.steps,
@@ -215,14 +243,15 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
     out.mkdir(parents=True, exist_ok=True)
     write_curve(out / "curve.csv", cma_curve + rs_curve)
-    np.save(out / "best_action.npy", cma_x.reshape(shape).astype(np.float32))
+    if cma_x is not None:
+        np.save(out / "best_action.npy", cma_x.reshape(shape).astype(np.float32))
     for steps, mean in kept.items():
         np.save(out / f"cmaes_mean_{steps}.npy", mean.reshape(shape).astype(np.float32))
     if rs_x is not None:
         np.save(out / "random_best_action.npy", rs_x.reshape(shape).astype(np.float32))
     result = report(args.env_id, env_kwargs, args.eval_episodes, policies, split="test", seed_states=states)
     result["search"] = {
-        "budget": args.budget, "sigma0": args.sigma0, "popsize": popsize, "seed": args.seed,
+        "methods": list(methods), "budget": args.budget, "sigma0": args.sigma0, "popsize": popsize, "seed": args.seed,
         "eval_seed": args.eval_seed, "split": "train", "answer": "CMA-ES distribution mean (xfavorite)",
         "bounds": "cma BoundTransform [-1, 1] + clip", "wall_time_s": round(wall, 3),
     }

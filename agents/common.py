@@ -225,60 +225,94 @@ def summarise(episodes: Sequence[dict[str, float]], **extra: Any) -> dict[str, A
     return entry
 
 
-N_BOOTSTRAP = 2000  # resamples of the states for the 95 % intervals
+N_BOOTSTRAP = 2000  # resamples for the 95 % intervals
+
+
+def bootstrap_indices(n: int, seed: int = 0, groups: Sequence[Any] | None = None) -> list[np.ndarray]:
+    """``N_BOOTSTRAP`` resamples of the indices 0 … n−1 (``default_rng(seed)``).
+
+    Without ``groups`` (or with one group) the states are resampled with replacement.
+    With ``groups`` (index i: the target draw state i was heard against) it is a
+    two-level bootstrap: the groups are resampled with replacement, then the states
+    within each drawn group, so the interval covers the target's chaos (another
+    machine's draw) as well as the robot's.
+    """
+    rng = np.random.default_rng(seed)
+    labels = np.zeros(n, dtype=int) if groups is None else np.unique(np.asarray(groups), return_inverse=True)[1]
+    if labels.size != n:
+        raise ValueError(f"{n} scores need as many group labels, got {labels.size}")
+    members = [np.flatnonzero(labels == g) for g in range(int(labels.max()) + 1)] if n else []
+    if len(members) <= 1:
+        return list(rng.integers(0, n, size=(N_BOOTSTRAP, n)))
+    resamples = []
+    for _ in range(N_BOOTSTRAP):
+        picked = rng.integers(0, len(members), size=len(members))
+        resamples.append(np.concatenate([rng.choice(members[g], size=members[g].size) for g in picked]))
+    return resamples
+
+
+def _interval(values: np.ndarray) -> list[float]:
+    lo, hi = np.percentile(values, [2.5, 97.5])
+    return [float(lo), float(hi)]
 
 
 def paired_gap_closure(policy: Sequence[float], zero: Sequence[float], ceiling: Sequence[float],
-                       seed: int = 0) -> tuple[float | None, list[float] | None]:
+                       seed: int = 0, groups: Sequence[Any] | None = None) -> tuple[float | None, list[float] | None]:
     """G = (mean S_policy − mean S_zero) / (mean S_ceiling − mean S_zero) over the same
-    states (index i is one state for all three), and its 95 % bootstrap interval: the
-    states are resampled with replacement (``N_BOOTSTRAP`` times, ``default_rng(seed)``),
-    keeping each state's three scores together. ``(None, None)`` when G is undefined."""
+    states (index i is one state for all three), and its 95 % bootstrap interval
+    (:func:`bootstrap_indices`: states resampled, within resampled ``groups`` when
+    given), keeping each state's three scores together. ``(None, None)`` when G is undefined."""
     p, z, c = (np.asarray(x, dtype=float) for x in (policy, zero, ceiling))
     if not (p.size == z.size == c.size) or p.size == 0:
         raise ValueError(f"paired scores need the same states: {p.size}, {z.size}, {c.size}")
     g, _ = gap_closure(float(p.mean()), float(z.mean()), float(c.mean()))
     if math.isnan(g):
         return None, None
-    idx = np.random.default_rng(seed).integers(0, p.size, size=(N_BOOTSTRAP, p.size))
-    gain, span = (p[idx] - z[idx]).mean(axis=1), (c[idx] - z[idx]).mean(axis=1)
-    ok = np.abs(span) > 1e-12
-    if p.size == 1 or not ok.any():
+    if p.size == 1:
         return g, None
-    lo, hi = np.percentile(gain[ok] / span[ok], [2.5, 97.5])
-    return g, [float(lo), float(hi)]
+    resamples = bootstrap_indices(p.size, seed, groups)
+    gain = np.array([(p[i] - z[i]).mean() for i in resamples])
+    span = np.array([(c[i] - z[i]).mean() for i in resamples])
+    ok = np.abs(span) > 1e-12
+    if not ok.any():
+        return g, None
+    return g, _interval(gain[ok] / span[ok])
 
 
-def paired_difference(a: Sequence[float], b: Sequence[float], seed: int = 0) -> tuple[float, list[float] | None]:
-    """mean(a − b) over the same states and its 95 % bootstrap interval (states resampled)."""
+def paired_difference(a: Sequence[float], b: Sequence[float], seed: int = 0,
+                      groups: Sequence[Any] | None = None) -> tuple[float, list[float] | None]:
+    """mean(a − b) over the same states and its 95 % bootstrap interval (as :func:`paired_gap_closure`)."""
     d = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
     if d.size < 2:
         return float(d.mean()), None
-    idx = np.random.default_rng(seed).integers(0, d.size, size=(N_BOOTSTRAP, d.size))
-    lo, hi = np.percentile(d[idx].mean(axis=1), [2.5, 97.5])
-    return float(d.mean()), [float(lo), float(hi)]
+    return float(d.mean()), _interval(np.array([d[i].mean() for i in bootstrap_indices(d.size, seed, groups)]))
 
 
 def paired_summary(episodes: Sequence[dict[str, float]], zero: Sequence[dict[str, float]],
                    seed: int = 0, **extra: Any) -> dict[str, Any]:
     """:func:`summarise` with the gap closure paired against the zero action on the same
     states (``zero[i]`` played the state of ``episodes[i]``): ``gap_closure`` and
-    ``clip_gap_closure`` with their ``_ci95`` intervals, the zero action's similarity as
+    ``clip_gap_closure`` with their ``_ci95`` intervals (two-level when the episodes
+    were heard against several target draws, ``target_seed``), the zero action's similarity as
     the baseline, and a flag when the policy saturates the motors more than the zero action."""
     states = [e.get("seed_state") for e in episodes]
-    if states != [e.get("seed_state") for e in zero]:
-        raise ValueError("paired_summary: the policy and the zero action played different seed states")
+    if states != [e.get("seed_state") for e in zero] or \
+            [e.get("target_seed") for e in episodes] != [e.get("target_seed") for e in zero]:
+        raise ValueError("paired_summary: the policy and the zero action played different seed states or target draws")
+    targets = [e.get("target_seed") for e in episodes]
+    groups = targets if len(set(targets)) > 1 and None not in targets else None
     entry = summarise(episodes, **extra)
     g, ci = paired_gap_closure([e["similarity"] for e in episodes], [e["similarity"] for e in zero],
-                               [e["ceiling_similarity"] for e in episodes], seed)
+                               [e["ceiling_similarity"] for e in episodes], seed, groups)
     entry.update(baseline_similarity=float(np.mean([e["similarity"] for e in zero])), gap_closure=g,
-                 gap_closure_ci95=ci, paired_with="zero")
+                 gap_closure_ci95=ci, paired_with="zero",
+                 interval="target draws, then states within each" if groups else "states")
     if g is not None:
         entry.pop("gap_closure_note", None)
     if all(key in e for e in list(episodes) + list(zero) for key in CLIP_KEYS):
         g_clip, ci_clip = paired_gap_closure([e["clip_similarity"] for e in episodes],
                                              [e["clip_similarity"] for e in zero],
-                                             [e["clip_ceiling_similarity"] for e in episodes], seed + 1)
+                                             [e["clip_ceiling_similarity"] for e in episodes], seed + 1, groups)
         entry.update(clip_baseline_similarity=float(np.mean([e["clip_similarity"] for e in zero])),
                      clip_gap_closure=g_clip, clip_gap_closure_ci95=ci_clip)
     if "torque_saturated_fraction" in entry and all("torque_saturated_fraction" in e for e in zero):
@@ -288,13 +322,17 @@ def paired_summary(episodes: Sequence[dict[str, float]], zero: Sequence[dict[str
 
 
 def report(env_id: str, env_kwargs: dict[str, Any], episodes: int, policies: dict[str, dict],
-           split: str | None = None, seed_states: Sequence[int] | None = None) -> dict:
-    """The JSON shape shared by evaluate.py and cmaes.py."""
+           split: str | None = None, seed_states: Sequence[int] | None = None,
+           target_seeds: Sequence[int] | None = None) -> dict:
+    """The JSON shape shared by evaluate.py and cmaes.py (``target_seeds``: the target
+    draws the states were spread over; absent when every state heard the env's own)."""
     out = {"env_id": env_id, "env_kwargs": env_kwargs, "episodes": episodes}
     if split is not None:
         out["split"] = split
     if seed_states is not None:
         out["seed_states"] = [int(s) for s in seed_states]
+    if target_seeds is not None:
+        out["target_seeds"] = [int(t) for t in target_seeds]
     out["policies"] = policies
     return out
 
@@ -335,6 +373,8 @@ def format_table(result: dict) -> str:
     title = f"{result['env_id']}  {result['env_kwargs']}  episodes={result['episodes']}"
     if "split" in result:
         title += f"  split={result['split']} ({len(set(result.get('seed_states', [])))} distinct seed states)"
+    if "target_seeds" in result:
+        title += f"  over {len(result['target_seeds'])} target draws"
     return "\n".join([title, *lines])
 
 

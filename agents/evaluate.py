@@ -8,6 +8,14 @@ policy's gap closure is paired with it state by state:
 G = (mean S_policy − mean S_zero) / (mean S_ceiling − mean S_zero), S = mean of
 ``info["similarity"]`` over an episode's steps, with a 95 % bootstrap interval over
 the states (``gap_closure_ci95``; likewise for the whole clip, ``clip_gap_closure``).
+
+The target sound is one draw of the seeds' chaos too (the mean of a few renders), and
+another machine's float path hears another draw. So the states are spread over
+``--targets`` fresh target draws (default 4, at most ``--episodes``; env kwarg ``target_seed``, drawn from
+``--seed``; state i against draw i mod N), and the interval is a two-level bootstrap:
+draws resampled, then states within each. ``--same-target`` hears every state against
+the env's own target (the one a policy trained against): the interval then covers
+the robot's chaos only.
 Torque use per policy (``max_torque_ratio``, ``torque_saturated_fraction``) is reported,
 and a policy that saturates the motors more often than the zero action is flagged.
 
@@ -39,15 +47,16 @@ from common import (
     parse_env_kwargs,
     random_policy,
     report,
-    run_episodes,
+    run_episode,
     zero_policy,
 )
 
-from percussion_gym.envs.seed_states import evaluation_states
+from percussion_gym.envs.seed_states import evaluation_states, evaluation_target_seeds
 
 HERE = Path(__file__).resolve().parent
 PRETRAINED_DIR = HERE / "pretrained"
 KNOWN_POLICIES = ("zero", "random", "ppo")
+DEFAULT_TARGETS = 4  # fresh target draws per evaluation: enough to see the target's chaos
 
 
 def resolve_model(path: Path) -> tuple[Path, Path | None, Path | None]:
@@ -116,6 +125,11 @@ def build_parser() -> argparse.ArgumentParser:
     src.add_argument("--model", type=Path, help="run directory or model .zip")
     src.add_argument("--pretrained", nargs="?", const="ppo_samba", metavar="NAME",
                      help="agents/pretrained/NAME (default ppo_samba)")
+    p.add_argument("--targets", type=int,
+                   help="fresh target draws (env kwarg target_seed) the states are spread over "
+                        f"(default {DEFAULT_TARGETS}, at most --episodes)")
+    p.add_argument("--same-target", action="store_true",
+                   help="hear every state against the env's own target (its configured target_seed)")
     p.add_argument("--policies", help=f"comma list of {','.join(KNOWN_POLICIES)}; default: all available")
     p.add_argument("--device", default="cpu")
     p.add_argument("--json", action="store_true", help="print the JSON report (table to stderr)")
@@ -136,14 +150,47 @@ def choose_policies(text: str | None, have_model: bool) -> list[str]:
     return ["zero", *[n for n in dict.fromkeys(names) if n != "zero"]]
 
 
-def evaluate_policies(env, makers: dict, names: list[str], states: list[int], seed: int) -> dict[str, dict]:
-    """Every named policy on the same ``states``, each paired with the zero action."""
-    runs, extras = {}, {}
-    for name in names:
-        policy = makers[name]()
-        runs[name] = run_episodes(env, policy, len(states), seed, states)
-        extras[name] = getattr(policy, "report", {})
+def evaluate_policies(env_id: str, env_kwargs: dict, makers: dict, names: list[str], states: list[int],
+                      seed: int, target_seeds: list[int] | None = None) -> dict[str, dict]:
+    """Every named policy on the same ``states``, each paired with the zero action.
+
+    With ``target_seeds``, state i is heard against the target draw
+    ``target_seeds[i % len(target_seeds)]`` (one env per draw, the env kwarg
+    ``target_seed``); without, every state against the env's own target.
+    ``makers[name](env)`` builds a policy for one env.
+    """
+    draws = [None] if target_seeds is None else list(target_seeds)
+    runs: dict[str, list] = {name: [None] * len(states) for name in names}
+    extras: dict[str, dict] = {}
+    for w, target in enumerate(draws):
+        mine = range(w, len(states), len(draws))
+        env = make_env(env_id, env_kwargs if target is None else {**env_kwargs, "target_seed": target})
+        try:
+            for name in names:
+                policy = makers[name](env)
+                for i in mine:
+                    runs[name][i] = run_episode(env, policy, seed + i, states[i])
+                    if target is not None:
+                        runs[name][i]["target_seed"] = target
+                extras[name] = getattr(policy, "report", {})
+        finally:
+            env.close()
     return {name: paired_summary(runs[name], runs["zero"], seed, **extras[name]) for name in names}
+
+
+def choose_target_seeds(args, env_kwargs: dict, explicit_kwargs: bool) -> list[int] | None:
+    """The target draws to spread the states over (None: the env's own target)."""
+    if args.same_target:
+        return None
+    n = min(DEFAULT_TARGETS, args.episodes) if args.targets is None else args.targets
+    if n < 1:
+        raise SystemExit("--targets must be >= 1 (or pass --same-target)")
+    if n > args.episodes:
+        raise SystemExit(f"--targets {n}: more target draws than --episodes {args.episodes}")
+    if explicit_kwargs and "target_seed" in env_kwargs:
+        raise SystemExit(f"--env-kwargs target_seed={env_kwargs['target_seed']} fixes one target draw; "
+                         "add --same-target to evaluate on it alone")
+    return evaluation_target_seeds(n, args.seed)
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -174,18 +221,18 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         raise SystemExit(f"--env-kwargs seed_states={env_kwargs['seed_states']} contradicts --split {args.split}")
     env_kwargs = {**env_kwargs, "seed_states": args.split}
     states = evaluation_states(args.episodes, args.seed, args.split)
+    target_seeds = choose_target_seeds(args, env_kwargs, args.env_kwargs is not None)
+    if target_seeds is not None:
+        env_kwargs.pop("target_seed", None)  # a training run's own draw gives way to fresh ones
 
-    env = make_env(env_id, env_kwargs)
-    try:
-        makers = {
-            "zero": lambda: zero_policy(env),
-            "random": lambda: random_policy(env, args.seed),
-            "ppo": lambda: ppo_policy(env, zip_path, stats, args.device),
-        }
-        results = evaluate_policies(env, makers, names, states, args.seed)
-    finally:
-        env.close()
-    result = report(env_id, env_kwargs, args.episodes, results, split=args.split, seed_states=states)
+    makers = {
+        "zero": zero_policy,
+        "random": lambda env: random_policy(env, args.seed),
+        "ppo": lambda env: ppo_policy(env, zip_path, stats, args.device),
+    }
+    results = evaluate_policies(env_id, env_kwargs, makers, names, states, args.seed, target_seeds)
+    result = report(env_id, env_kwargs, args.episodes, results, split=args.split, seed_states=states,
+                    target_seeds=target_seeds)
     emit(result, args.json)
     return result
 

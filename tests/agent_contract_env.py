@@ -1,7 +1,8 @@
 """A tiny, cheap Gymnasium env honouring the agents' info contract (tests only).
 
-Each window w has a hidden target vector t_w (fixed by ``target_seed``, jittered
-a little per seed state so evaluation noise is real: ``reset(options={"seed_state": id})``
+Each window w has a hidden target vector t_w (the piece, ``piece_seed``, plus a small
+draw of the target, ``target_seed``, as the real env's target is one draw of the seeds'
+chaos), jittered a little per seed state so evaluation noise is real: ``reset(options={"seed_state": id})``
 pins the state, an id of the ``seed_states`` split as in the real env; otherwise one
 is drawn from ``np_random``). The window's similarity
 for action a is exp(-|a - t_w|^2 / d), d the action dimension, computed
@@ -37,14 +38,17 @@ class ContractEnv(gym.Env):
     metadata: ClassVar[dict] = {"render_modes": []}
 
     def __init__(self, n_windows: int = 5, action_dim: int = 3, jitter: float = 0.05,
-                 target_seed: int = 1234, unstable_above: float = np.inf, seed_states: str = "train"):
+                 piece_seed: int = 1234, target_seed: int = 0, target_jitter: float = 0.03,
+                 unstable_above: float = np.inf, seed_states: str = "train"):
         self.n_windows = int(n_windows)
         self.action_dim = int(action_dim)
         self.jitter = float(jitter)
         self.unstable_above = float(unstable_above)
         self.seed_states = seed_states
-        rng = np.random.default_rng(target_seed)
-        self.targets = rng.uniform(-0.7, 0.7, size=(self.n_windows, self.action_dim))
+        piece = np.random.default_rng(piece_seed).uniform(-0.7, 0.7, size=(self.n_windows, self.action_dim))
+        # one draw of the target, as the real env's mean of a few chaotic renders
+        draw = np.random.default_rng(target_seed).normal(0.0, target_jitter, size=piece.shape)
+        self.targets = np.clip(piece + draw, -1.0, 1.0)
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(self.action_dim,), dtype=np.float32)
         self.observation_space = gym.spaces.Box(0.0, 1.0, shape=(self.n_windows,), dtype=np.float32)
         self.max_episode_steps = self.n_windows

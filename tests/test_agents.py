@@ -31,6 +31,8 @@ import common
 import evaluate
 import train_ppo
 
+from percussion_gym.envs.seed_states import evaluation_target_seeds
+
 agent_contract_env.register_envs()
 agent_contract_env.register_envs()  # double registration is a no-op
 
@@ -219,6 +221,27 @@ def test_evaluate_trained_model_json(trained, capsys):
     assert "exploration_std" not in pol["zero"]
 
 
+def test_evaluate_spreads_states_over_fresh_target_draws(trained):
+    out, *_ = trained
+    args = ["--model", str(out), "--episodes", "6", "--seed", "2", "--policies", "zero,ppo"]
+    result = evaluate.main(args + ["--targets", "3"])
+    draws = result["target_seeds"]
+    assert len(set(draws)) == 3 and 0 not in draws  # fresh draws, not the trained target
+    assert result["policies"]["ppo"]["interval"] == "target draws, then states within each"
+    same = evaluate.main(args + ["--same-target"])
+    assert "target_seeds" not in same and same["policies"]["ppo"]["interval"] == "states"
+    assert same["seed_states"] == result["seed_states"]
+    # the same states against other target draws: other scores
+    assert same["policies"]["zero"]["similarity"] != result["policies"]["zero"]["similarity"]
+    assert evaluate.main(args[:4] + ["--episodes", "2"])["target_seeds"] == evaluation_target_seeds(2, 0)
+    with pytest.raises(SystemExit, match="more target draws"):
+        evaluate.main(args + ["--targets", "7"])
+    with pytest.raises(SystemExit, match="--same-target"):
+        evaluate.main(args + ["--env-kwargs", "target_seed=5"])
+    fixed = evaluate.main(args + ["--env-kwargs", "target_seed=5", "--same-target"])
+    assert fixed["env_kwargs"]["target_seed"] == 5
+
+
 def test_evaluate_zip_and_policy_selection(trained, capsys):
     out, *_ = trained
     result = evaluate.main(["--env-id", WINDOW, "--env-kwargs", "jitter=0.05", "--episodes", "1",
@@ -276,6 +299,22 @@ def test_cmaes_beats_random_search_more_often_than_not(tmp_path):
     assert wins >= 2
 
 
+def test_cmaes_methods_run_alone_with_the_same_numbers(tmp_path):
+    both = _cmaes(tmp_path / "both", seed=1)["policies"]
+    alone = cmaes.main(["--env-id", ONE_STEP, "--env-kwargs", "action_dim=8", "--budget", "120", "--seed", "1",
+                        "--eval-episodes", "5", "--methods", "random_search", "--out", str(tmp_path / "rs")])
+    assert set(alone["policies"]) == {"zero", "random_search"}
+    assert alone["policies"]["random_search"]["similarity"] == both["random_search"]["similarity"]
+    assert alone["search"]["methods"] == ["random_search"]
+    assert not (tmp_path / "rs" / "best_action.npy").exists()
+    assert (tmp_path / "rs" / "random_best_action.npy").is_file()
+    with pytest.raises(SystemExit, match="--methods: unknown"):
+        cmaes.main(["--env-id", ONE_STEP, "--methods", "cmaes,grid", "--out", str(tmp_path / "x")])
+    with pytest.raises(SystemExit, match="no method"):
+        cmaes.main(["--env-id", ONE_STEP, "--methods", "random_search", "--no-random-search",
+                    "--out", str(tmp_path / "x")])
+
+
 def test_cmaes_refuses_multi_step_env(tmp_path):
     with pytest.raises(SystemExit, match="more than one step"):
         cmaes.main(["--env-id", WINDOW, "--budget", "10", "--out", str(tmp_path)])
@@ -326,6 +365,40 @@ def test_paired_gap_closure_keeps_each_states_scores_together():
     assert common.paired_gap_closure([0.6], [0.5], [0.5]) == (None, None)  # nothing to close
     with pytest.raises(ValueError, match="same states"):
         common.paired_gap_closure([0.6, 0.7], [0.5], [1.0])
+
+
+def test_two_level_bootstrap_resamples_draws_then_states_within_them():
+    groups = np.repeat([10, 20, 30, 40], 4)
+    for i in common.bootstrap_indices(16, seed=0, groups=groups)[:50]:
+        assert i.size == 16
+        drawn = groups[i].reshape(4, 4)  # four blocks, each from one drawn group
+        assert all(len(set(block)) == 1 for block in drawn)
+    one = common.bootstrap_indices(16, seed=3, groups=np.zeros(16))
+    assert all((a == b).all() for a, b in zip(one, common.bootstrap_indices(16, seed=3)))  # one draw: plain
+
+
+def test_interval_over_target_draws_covers_a_shift_the_states_alone_miss():
+    """Each target draw shifts every state's gain by the same amount (what another
+    machine's draw does): resampling the states alone gives an interval much narrower
+    than the spread of the draws; the two-level interval is as wide as that spread."""
+    rng = np.random.default_rng(1)
+    draws = np.repeat(np.arange(4), 8)
+    zero = 0.6 + 0.02 * rng.standard_normal(32)
+    policy = zero + 0.1 + np.array([-0.03, 0.03, -0.01, 0.01])[draws] + 0.005 * rng.standard_normal(32)
+    ceiling = zero + 0.2
+    _, (lo1, hi1) = common.paired_gap_closure(policy, zero, ceiling, seed=0)
+    _, (lo2, hi2) = common.paired_gap_closure(policy, zero, ceiling, seed=0, groups=draws)
+    assert hi2 - lo2 > 2 * (hi1 - lo1)
+    assert lo2 < 0.45 and hi2 > 0.55  # the draws' G span 0.35 ... 0.65
+    records = [dict(_record(p, k), target_seed=int(d)) for k, (p, d) in enumerate(zip(policy, draws))]
+    zeros = [dict(_record(z, k), target_seed=int(d)) for k, (z, d) in enumerate(zip(zero, draws))]
+    for r, c in zip(records, ceiling):
+        r["ceiling_similarity"] = c
+    entry = common.paired_summary(records, zeros)
+    assert entry["interval"] == "target draws, then states within each"
+    assert entry["gap_closure_ci95"] == pytest.approx([lo2, hi2])
+    with pytest.raises(ValueError, match="target draws"):
+        common.paired_summary(records, [dict(z, target_seed=0) for z in zeros])
 
 
 def _record(sim, state, saturated=0.0):

@@ -6,11 +6,13 @@ import numpy as np
 import pytest
 
 from percussion_gym.envs.seed_states import (
+    TARGET_TEST_RANGE,
     TEST_RANGE,
     TRAIN_RANGE,
     check_state,
     draw_state,
     evaluation_states,
+    evaluation_target_seeds,
     reference_states,
 )
 
@@ -57,3 +59,13 @@ def test_unknown_split_and_bad_counts():
     with pytest.raises(ValueError, match="'train' or 'test'"):
         evaluation_states(4, 0, "pool")
     assert check_state(np.int64(TEST_RANGE[0]), "test") == TEST_RANGE[0]
+
+
+def test_evaluation_target_seeds_are_fresh_distinct_and_seeded():
+    seeds = evaluation_target_seeds(6, 0)
+    assert seeds == evaluation_target_seeds(6, 0) and len(set(seeds)) == 6
+    assert all(TARGET_TEST_RANGE[0] <= t < TARGET_TEST_RANGE[1] for t in seeds)  # never an env default (0)
+    assert evaluation_target_seeds(6, 1) != seeds
+    assert evaluation_target_seeds(2, 0) == seeds[:2]  # more draws extend, never reshuffle
+    with pytest.raises(ValueError, match="at least one target"):
+        evaluation_target_seeds(0, 0)

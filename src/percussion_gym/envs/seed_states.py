@@ -13,6 +13,13 @@ An id seeds the settling of the seeds (``numpy.random.default_rng([id, 0x5EED])`
 The first ids of the train range are the ``pool`` of the v0–v4 envs (``n_seed_states``
 states, ids 0 … n−1) and the reference states whose mean zero-action sound the v5
 observation reports (:func:`reference_states`).
+
+The target sound is chaotic too: it is the mean of a few renders of the human's motion,
+each on its own seed state, so it is one draw of that chaos (``target_seed``). Another
+CPU or BLAS thread count rounds differently and so hears another draw. An evaluation
+that should hold on another machine spreads its states over several fresh target draws
+(:func:`evaluation_target_seeds`, ids in ``TARGET_TEST_RANGE``, which no env default
+and no training run uses).
 """
 
 from __future__ import annotations
@@ -22,6 +29,8 @@ import numpy as np
 TRAIN_RANGE = (0, 2**62)  # [low, high) of the train ids
 TEST_RANGE = (2**62, 2**63)  # [low, high) of the test ids: never drawn in training
 SPLITS = ("train", "test", "pool")
+TARGET_TEST_RANGE = (2**32, 2**33)  # [low, high) of the target_seed values evaluation draws
+TARGET_STREAM = 0x7A26E7  # keeps the target draws' stream apart from the states' stream
 
 
 def draw_state(rng: np.random.Generator, split: str, n_pool: int = 8) -> int:
@@ -57,6 +66,22 @@ def evaluation_states(n: int, seed: int, split: str = "test") -> list[int]:
         if state not in ids:
             ids.append(state)
     return ids
+
+
+def evaluation_target_seeds(n: int, seed: int) -> list[int]:
+    """``n`` distinct ``target_seed`` values from ``TARGET_TEST_RANGE``, drawn from
+    ``default_rng([seed, TARGET_STREAM])``: the target draws one evaluation spreads its
+    states over (independent of :func:`evaluation_states` with the same ``seed``)."""
+    if n < 1:
+        raise ValueError(f"need at least one target draw, got n={n}")
+    rng = np.random.default_rng([int(seed), TARGET_STREAM])
+    low, high = TARGET_TEST_RANGE
+    seeds: list[int] = []
+    while len(seeds) < n:
+        value = low + int(rng.integers(0, high - low))
+        if value not in seeds:
+            seeds.append(value)
+    return seeds
 
 
 def reference_states(n: int) -> list[int]:
