@@ -307,6 +307,12 @@ def paired_summary(episodes: Sequence[dict[str, float]], zero: Sequence[dict[str
     entry.update(baseline_similarity=float(np.mean([e["similarity"] for e in zero])), gap_closure=g,
                  gap_closure_ci95=ci, paired_with="zero",
                  interval="target draws, then states within each" if groups else "states")
+    if groups:  # how far one target draw alone would have put G
+        entry["gap_closure_by_target"] = {
+            str(t): paired_gap_closure([e["similarity"] for e in episodes if e["target_seed"] == t],
+                                       [e["similarity"] for e in zero if e["target_seed"] == t],
+                                       [e["ceiling_similarity"] for e in episodes if e["target_seed"] == t])[0]
+            for t in dict.fromkeys(targets)}
     if g is not None:
         entry.pop("gap_closure_note", None)
     if all(key in e for e in list(episodes) + list(zero) for key in CLIP_KEYS):

@@ -397,6 +397,8 @@ def test_interval_over_target_draws_covers_a_shift_the_states_alone_miss():
     entry = common.paired_summary(records, zeros)
     assert entry["interval"] == "target draws, then states within each"
     assert entry["gap_closure_ci95"] == pytest.approx([lo2, hi2])
+    assert [round(v, 6) for v in entry["gap_closure_by_target"].values()] == pytest.approx(
+        [0.35, 0.65, 0.45, 0.55], abs=0.05)  # each draw's own G: its shift of ±0.03 or ±0.01 over 0.2
     with pytest.raises(ValueError, match="target draws"):
         common.paired_summary(records, [dict(z, target_seed=0) for z in zeros])
 
