@@ -23,7 +23,9 @@ and a policy that saturates the motors more often than the zero action is flagge
 ``.zip`` (its VecNormalize stats are looked up beside it); observations are
 normalised with the saved stats (training=False). ``--pretrained [NAME]`` is
 ``--model agents/pretrained/NAME`` (default ``ppo_samba``). When ``--env-id`` is
-omitted it is read from the model's ``run.json``.
+omitted it is read from the model's ``run.json``. ``--action FILE.npy`` (repeatable) also plays
+a fixed action every step, e.g. a CMA-ES answer (``cmaes.py``'s ``best_action.npy``) on a
+full-mode env, under the same protocol as the policies.
 
 Usage::
 
@@ -40,7 +42,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from common import (
+    constant_policy,
     emit,
     make_env,
     paired_summary,
@@ -131,6 +135,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--same-target", action="store_true",
                    help="hear every state against the env's own target (its configured target_seed)")
     p.add_argument("--policies", help=f"comma list of {','.join(KNOWN_POLICIES)}; default: all available")
+    p.add_argument("--action", type=Path, action="append", default=[], metavar="FILE.npy",
+                   help="also play this fixed action every step (e.g. a CMA-ES answer for a full-mode "
+                        "env), named by the file's stem; repeatable")
     p.add_argument("--device", default="cpu")
     p.add_argument("--json", action="store_true", help="print the JSON report (table to stderr)")
     return p
@@ -148,6 +155,33 @@ def choose_policies(text: str | None, have_model: bool) -> list[str]:
     if "ppo" in names and not have_model:
         raise SystemExit("--policies ppo needs --model DIR_or_zip or --pretrained")
     return ["zero", *[n for n in dict.fromkeys(names) if n != "zero"]]
+
+
+def load_actions(paths: list[Path], taken: list[str]) -> dict[str, tuple[Path, np.ndarray]]:
+    """``--action`` files by name (the file's stem), refusing unreadable files and clashing names."""
+    actions: dict[str, tuple[Path, np.ndarray]] = {}
+    for path in paths:
+        name = path.stem
+        if name in taken or name in actions or name in KNOWN_POLICIES:
+            raise SystemExit(f"--action {path}: the name {name!r} is taken; rename the file")
+        try:
+            action = np.load(path, allow_pickle=False)
+        except (OSError, ValueError) as exc:
+            raise SystemExit(f"--action {path}: cannot read a NumPy array ({exc})") from None
+        actions[name] = (path, np.asarray(action, dtype=np.float32))
+    return actions
+
+
+def action_policy(path: Path, action: np.ndarray):
+    """A maker for a fixed action, checked against the env's action space."""
+    def make(env):
+        if action.shape != env.action_space.shape:
+            raise SystemExit(f"--action {path}: shape {action.shape} does not match the env's action space "
+                             f"{env.action_space.shape}")
+        policy = constant_policy(action)
+        policy.report = {"action_file": str(path)}
+        return policy
+    return make
 
 
 def evaluate_policies(env_id: str, env_kwargs: dict, makers: dict, names: list[str], states: list[int],
@@ -205,6 +239,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             raise SystemExit(f"--pretrained {args.pretrained}: {model_path} not found "
                              "(train one with agents/train_ppo.py or pass --model)")
     names = choose_policies(args.policies, model_path is not None)
+    actions = load_actions(args.action, names)
+    names += list(actions)
 
     zip_path = stats = run_info = None
     if model_path is not None:
@@ -229,6 +265,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "zero": zero_policy,
         "random": lambda env: random_policy(env, args.seed),
         "ppo": lambda env: ppo_policy(env, zip_path, stats, args.device),
+        **{name: action_policy(path, action) for name, (path, action) in actions.items()},
     }
     results = evaluate_policies(env_id, env_kwargs, makers, names, states, args.seed, target_seeds)
     result = report(env_id, env_kwargs, args.episodes, results, split=args.split, seed_states=states,

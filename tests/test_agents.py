@@ -242,6 +242,25 @@ def test_evaluate_spreads_states_over_fresh_target_draws(trained):
     assert fixed["env_kwargs"]["target_seed"] == 5
 
 
+def test_evaluate_plays_fixed_actions_under_the_protocol(tmp_path):
+    np.save(tmp_path / "half.npy", np.full(8, 0.5, dtype=np.float32))
+    args = ["--env-id", ONE_STEP, "--env-kwargs", "action_dim=8", "--episodes", "4", "--policies", "zero"]
+    result = evaluate.main(args + ["--action", str(tmp_path / "half.npy")])
+    assert list(result["policies"]) == ["zero", "half"]
+    half = result["policies"]["half"]
+    assert half["action_file"] == str(tmp_path / "half.npy") and half["similarity"] != result["policies"]["zero"]["similarity"]
+    assert half["interval"] == "target draws, then states within each"
+    np.save(tmp_path / "wrong.npy", np.zeros(3))
+    with pytest.raises(SystemExit, match=r"shape \(3,\)"):
+        evaluate.main(args + ["--action", str(tmp_path / "wrong.npy")])
+    np.save(tmp_path / "zero.npy", np.zeros(8))
+    with pytest.raises(SystemExit, match="taken"):
+        evaluate.main(args + ["--action", str(tmp_path / "zero.npy")])
+    (tmp_path / "junk.npy").write_text("not an array")
+    with pytest.raises(SystemExit, match="cannot read"):
+        evaluate.main(args + ["--action", str(tmp_path / "junk.npy")])
+
+
 def test_evaluate_zip_and_policy_selection(trained, capsys):
     out, *_ = trained
     result = evaluate.main(["--env-id", WINDOW, "--env-kwargs", "jitter=0.05", "--episodes", "1",
