@@ -548,9 +548,11 @@ def test_pretrained_policy_loads_and_listens(tmp_path, monkeypatch):
     monkeypatch.syspath_prepend(str(root / "agents"))  # the scripts import each other lazily
     import listen_policy
 
-    result = listen_policy.main(["--model", str(pretrained), "--seed", "0", "--out", str(tmp_path)])
+    # 2 target renders and 2 reference states instead of 8 + 8 (a minute less); the same spaces
+    result = listen_policy.main(["--model", str(pretrained), "--seed", "0", "--out", str(tmp_path), "--env-kwargs",
+                                 "demo=builtin:samba", "n_target_renders=2", "n_reference_states=2"])
     assert result["refined"]["similarity"] > result["baseline"]["similarity"]
-    # the target's first render against the target (v5: the mean of 8 renders): near, not at, 1
+    # the target's first render against the target (the mean of 2 renders): near, not at, 1
     assert 0.95 < result["clip_similarity"]["target"] <= 1.0
     assert result["split"] == "test" and len(result["seed_states"]) == 1
     assert set(result["clip_terms"]) == {"baseline", "refined"}
