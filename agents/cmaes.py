@@ -60,6 +60,10 @@ from percussion_gym.envs import FULL_ID
 from percussion_gym.envs.seed_states import evaluation_states
 
 METHODS = ("cmaes", "random_search")
+ANSWERS = {  # what each method's answer (the action evaluated on the test states) is
+    "cmaes": "CMA-ES distribution mean (xfavorite)",
+    "random_search": "the best action found (one noisy evaluation each)",
+}
 
 
 class Evaluator:
@@ -252,7 +256,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     result = report(args.env_id, env_kwargs, args.eval_episodes, policies, split="test", seed_states=states)
     result["search"] = {
         "methods": list(methods), "budget": args.budget, "sigma0": args.sigma0, "popsize": popsize, "seed": args.seed,
-        "eval_seed": args.eval_seed, "split": "train", "answer": "CMA-ES distribution mean (xfavorite)",
+        "eval_seed": args.eval_seed, "split": "train", "answers": {name: ANSWERS[name] for name in methods},
         "bounds": "cma BoundTransform [-1, 1] + clip", "wall_time_s": round(wall, 3),
     }
     (out / "result.json").write_text(json.dumps(result, indent=2))

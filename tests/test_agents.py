@@ -325,6 +325,7 @@ def test_cmaes_methods_run_alone_with_the_same_numbers(tmp_path):
     assert set(alone["policies"]) == {"zero", "random_search"}
     assert alone["policies"]["random_search"]["similarity"] == both["random_search"]["similarity"]
     assert alone["search"]["methods"] == ["random_search"]
+    assert list(alone["search"]["answers"]) == ["random_search"]  # no CMA-ES answer claimed
     assert not (tmp_path / "rs" / "best_action.npy").exists()
     assert (tmp_path / "rs" / "random_best_action.npy").is_file()
     with pytest.raises(SystemExit, match="--methods: unknown"):

@@ -413,6 +413,25 @@ def test_a_list_of_demos_draws_one_per_episode():
         CaxixiRefineEnv(demo=[])
 
 
+def test_a_list_of_target_seeds_draws_one_target_per_episode():
+    pool = CaxixiRefineEnv(demo=SHORT, target_seed=[3, 4], n_reference_states=1, n_target_renders=1)
+    drawn = [pool.reset(seed=s)[1]["target_seed"] for s in range(8)]
+    assert set(drawn) == {3, 4} and pool.target_seed == 3
+    assert drawn == [pool.reset(seed=s)[1]["target_seed"] for s in range(8)]  # seeded
+    single = CaxixiRefineEnv(demo=SHORT, target_seed=4, n_reference_states=1, n_target_renders=1)
+    obs_single, info = single.reset(seed=0, options={"seed_state": 7})
+    assert info["target_seed"] == 4
+    heard = {}
+    for s in range(8):  # a pool member is that draw, and the observation shows which target plays
+        obs, info = pool.reset(seed=s, options={"seed_state": 7})
+        heard.setdefault(info["target_seed"], obs)
+    np.testing.assert_array_equal(heard[4], obs_single)
+    assert not np.allclose(heard[3][:31], heard[4][:31])  # the window's target sound differs per draw
+    for bad, match in (([], "non-empty"), ([1, 1], "twice"), ([0, -1], r"target_seed\[1\]"), (True, "target_seed must")):
+        with pytest.raises(ValueError, match=match):
+            CaxixiRefineEnv(demo=SHORT, target_seed=bad)
+
+
 def test_vector_envs():
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import SubprocVecEnv

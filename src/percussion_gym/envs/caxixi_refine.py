@@ -41,6 +41,20 @@ N_REFERENCE_STATES = 8  # fixed train states whose mean zero-action sound the ob
 N_TARGET_RENDERS = 8
 
 
+def _target_seeds(target_seed) -> list[int]:
+    """``target_seed`` (one draw, or a non-empty list: a pool drawn from per episode) as a list of ints >= 0."""
+    choices = list(target_seed) if isinstance(target_seed, (list, tuple)) else [target_seed]
+    if not choices:
+        raise ValueError("target_seed must be an integer >= 0 or a non-empty list of them, got []")
+    for k, value in enumerate(choices):
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < 0:
+            where = "" if len(choices) == 1 and not isinstance(target_seed, (list, tuple)) else f"[{k}]"
+            raise ValueError(f"target_seed{where} must be an integer >= 0, got {value!r}")
+    if len({int(v) for v in choices}) < len(choices):
+        raise ValueError(f"target_seed lists a draw twice: {list(choices)!r}")
+    return [int(v) for v in choices]
+
+
 class CaxixiRefineEnv(gym.Env, EzPickle):
     """
     ## Description
@@ -130,7 +144,9 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     with ``np_random`` at every reset, to train on several performances; they must
     give the same spaces; ``reset(options={"demo": ...})`` switches for that episode), ``mode`` ("window" or "full"), ``window_s`` (1.0), ``dofs``
     ("position"), ``action_scale`` ((0.0005 m, 0.0025 rad)), ``n_seeds`` (6),
-    ``n_seed_states`` (8), ``target_seed`` (0), ``limit_weight`` (0.1),
+    ``n_seed_states`` (8), ``target_seed`` (0: which draw of the target's renders; a
+    list is a pool, one drawn with ``np_random`` at every reset, to train against
+    several draws rather than one draw's chaos), ``limit_weight`` (0.1),
     ``unreachable_weight`` (0.5), ``action_weight`` (0.01), ``lead_in_s`` (0.05 s of
     the previous window's impacts ringing into each window's audio),
     ``observe_errors`` (True: the two error slices), ``accel_limit_scale`` (1.5: the
@@ -218,7 +234,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         action_scale: tuple[float, float] = ACTION_SCALE,
         n_seeds: int = DEFAULT_N_SEEDS,
         n_seed_states: int = 8,
-        target_seed: int = 0,
+        target_seed: int | list[int] = 0,
         limit_weight: float = 0.1,
         unreachable_weight: float = 0.5,
         action_weight: float = 0.01,
@@ -263,7 +279,8 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
             raise ValueError(f"action_scale must be (m, rad) >= 0, got {action_scale!r}")
         self.mode, self.window_s, self.dofs = mode, float(window_s), dofs
         self.action_scale = np.concatenate([np.full(3, scale[0]), np.full(3, scale[1])])[DOFS[dofs]]
-        self.n_seeds, self.n_seed_states, self.target_seed = int(n_seeds), int(n_seed_states), int(target_seed)
+        self._target_choices = _target_seeds(target_seed)
+        self.n_seeds, self.n_seed_states, self.target_seed = int(n_seeds), int(n_seed_states), self._target_choices[0]
         self.weights = {"limit": float(limit_weight), "unreachable": float(unreachable_weight), "action": float(action_weight)}
         if not (np.isfinite(lead_in_s) and lead_in_s >= 0):
             raise ValueError(f"lead_in_s must be a number >= 0 (s), got {lead_in_s!r}")
@@ -289,21 +306,25 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         if not self._demo_choices:
             raise ValueError("demo must be a demonstration or a non-empty list of them")
         self._loaded: dict[str, Demonstration] = {}
+        self._prepared: dict[tuple[int, int], dict[str, Any]] = {}  # (demo choice, target draw) -> _prepare's
         self._default = self._prepare(self._demo_choices[0])
+        self._prepared[(0, self.target_seed)] = self._default
         self._apply(self._default)
         self._performance: Performance | None = None
 
     # ------------------------------------------------------------ setup
-    def _prepare(self, demo) -> dict[str, Any]:
-        """Everything a demonstration sets in the env (context, spaces, target slices),
-        without changing the env: a demo that fails or does not fit raises and leaves it as it was."""
+    def _prepare(self, demo, target_seed: int | None = None) -> dict[str, Any]:
+        """Everything a demonstration (heard against the target draw ``target_seed``,
+        default the first) sets in the env (context, spaces, target slices), without
+        changing the env: a demo that fails or does not fit raises and leaves it as it was."""
         from percussion_gym.demo.loading import load_demonstration
 
         if not isinstance(demo, Demonstration):
             if str(demo) not in self._loaded:
                 self._loaded[str(demo)] = load_demonstration(demo)
             demo = self._loaded[str(demo)]
-        context = demo_context(demo, window_s=self.window_s, n_seeds=self.n_seeds, target_seed=self.target_seed,
+        target_seed = self.target_seed if target_seed is None else target_seed
+        context = demo_context(demo, window_s=self.window_s, n_seeds=self.n_seeds, target_seed=target_seed,
                                inducing_dt_s=self.inducing_dt_s, target_fit=self.target_fit,
                                window_rhythm_lag_s=self.window_rhythm_lag_s, n_target_renders=self.n_target_renders)
         n_dofs = len(range(6)[DOFS[self.dofs]])
@@ -315,10 +336,12 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         if getattr(self, "observation_space", None) is not None and self.observation_space.shape != (n_obs,):
             raise ValueError(f"demo {demo.name!r} needs observations of shape {(n_obs,)}, this env has {self.observation_space.shape}")
         onset_max = max(float(context.target.features.onset.max()), 1e-9)
-        return {"demo": demo, "context": context, "action_shape": shape, "n_obs": n_obs, "onset_max": onset_max}
+        return {"demo": demo, "context": context, "action_shape": shape, "n_obs": n_obs, "onset_max": onset_max,
+                "target_seed": int(target_seed)}
 
     def _apply(self, prepared: dict[str, Any]) -> None:
         self.demo, self.context = prepared["demo"], prepared["context"]
+        self.episode_target_seed = prepared["target_seed"]  # the target draw this episode is heard against
         self.action_space = spaces.Box(-1.0, 1.0, prepared["action_shape"], dtype=np.float32)
         self.observation_space = spaces.Box(-np.inf, np.inf, (prepared["n_obs"],), dtype=np.float32)
         self._onset_max = prepared["onset_max"]
@@ -355,8 +378,8 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         if "seed_state" in options:
             pinned = states.check_state(options["seed_state"], self.seed_states, self.n_seed_states)
         super().reset(seed=seed)
-        if prepared is None and len(self._demo_choices) > 1:  # one of several performances, drawn per episode
-            prepared = self._prepare(self._demo_choices[int(self.np_random.integers(len(self._demo_choices)))])
+        if prepared is None and (len(self._demo_choices) > 1 or len(self._target_choices) > 1):
+            prepared = self._drawn_choice()  # one of several performances or target draws, per episode
         prepared = prepared or self._default
         if prepared["context"] is not self.context or prepared["demo"] is not self.demo:
             self._apply(prepared)
@@ -371,8 +394,19 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         self._episode_audio: list[np.ndarray] = []
         self._baseline = self._zero_action_baseline()
         info = {"seed_state": self.state_index, "split": self.seed_states,
-                "n_windows": self.n_steps, "demo": self.demo.name}
+                "n_windows": self.n_steps, "demo": self.demo.name, "target_seed": self.episode_target_seed}
         return self._observation(), info
+
+    def _drawn_choice(self) -> dict[str, Any]:
+        """A performance and a target draw from ``np_random`` (each only when there are
+        several), prepared once per pair and kept, so that a pool never rebuilds a target."""
+        demo_index = int(self.np_random.integers(len(self._demo_choices))) if len(self._demo_choices) > 1 else 0
+        target = self._target_choices[int(self.np_random.integers(len(self._target_choices)))] \
+            if len(self._target_choices) > 1 else self.target_seed
+        key = (demo_index, target)
+        if key not in self._prepared:
+            self._prepared[key] = self._prepare(self._demo_choices[demo_index], target)
+        return self._prepared[key]
 
     def _zero_action_baseline(self) -> dict[str, Any]:
         """What the zero action plays, per window (full mode: for the clip): its similarity
