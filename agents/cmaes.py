@@ -18,6 +18,15 @@ generation is evaluated but not told). A one-step probe with the zero action,
 used to check the episode length, is not counted in the budget. ``--snapshots``
 keeps CMA-ES's mean at smaller budgets too, for curves at equal simulated windows.
 
+A long search resumes: after every CMA-ES generation and random-search batch the
+search's whole state (the optimiser, every random stream, the curve, the snapshots)
+goes to ``DIR/search_state.pkl``. ``--resume`` continues from it, up to a ``--budget``
+that may be larger than the first run's, with the numbers an uninterrupted run would
+give; the other arguments must be the first run's. A partial last generation or batch
+is evaluated but not saved, so a resumed run replays it in full. (On the full-mode
+samba env the state is about 95 MB, mostly CMA-ES's 2,403² covariance and its
+eigenbasis; it is written every generation, a fraction of a second.)
+
 Writes ``DIR/curve.csv`` (method, env_steps, best_similarity, mean_similarity:
 best so far and mean of the latest batch of ``popsize`` evaluations),
 ``DIR/best_action.npy`` (CMA-ES's mean), ``DIR/cmaes_mean_<N>.npy`` (snapshots),
@@ -39,6 +48,8 @@ import argparse
 import csv
 import json
 import math
+import os
+import pickle
 import time
 from pathlib import Path
 from typing import Any
@@ -84,6 +95,40 @@ class Evaluator:
         return sim if math.isfinite(sim) else 0.0
 
 
+class SearchState:
+    """The resumable state of a search in ``path``: per method, what its loop needs to go on.
+
+    ``config`` (every argument but the budget) must match the saved run's on resume.
+    Writes are atomic (a temporary file, then ``os.replace``), so a process killed
+    mid-write leaves the previous state."""
+
+    def __init__(self, path: Path, config: dict[str, Any], resume: bool):
+        self.path, self.config, self.methods = path, config, {}
+        if resume:
+            if not path.is_file():
+                raise SystemExit(f"--resume: no search state {path} (a run writes it after its first generation)")
+            with path.open("rb") as fh:
+                saved = pickle.load(fh)
+            if saved["config"] != config:
+                changed = sorted(k for k in config if saved["config"].get(k) != config[k])
+                raise SystemExit(f"--resume: {path} was saved with other arguments ({', '.join(changed)}); "
+                                 "only --budget, --snapshots and the evaluation's may change")
+            self.methods = saved["methods"]
+
+    def get(self, method: str) -> dict[str, Any] | None:
+        return pickle.loads(self.methods[method]) if method in self.methods else None
+
+    def save(self, method: str, state: dict[str, Any]) -> None:
+        # pickled now: the loop goes on mutating the optimiser and the curve, and a later
+        # save of the other method must not store their state after a partial generation
+        self.methods[method] = pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.path.with_suffix(".tmp")
+        with tmp.open("wb") as fh:
+            pickle.dump({"config": self.config, "methods": self.methods}, fh, protocol=pickle.HIGHEST_PROTOCOL)
+        os.replace(tmp, self.path)
+
+
 def check_one_step(env, env_id: str, seed: int) -> None:
     """Refuse envs whose episodes last more than one step (window mode)."""
     env.reset(seed=seed)
@@ -97,18 +142,27 @@ def check_one_step(env, env_id: str, seed: int) -> None:
 
 
 def run_cmaes(evaluate: Evaluator, dim: int, budget: int, sigma0: float, popsize: int | None, seed: int,
-              snapshots: tuple[int, ...] = ()) -> tuple[np.ndarray, float, list[tuple], int, dict[int, np.ndarray]]:
+              snapshots: tuple[int, ...] = (), state: SearchState | None = None,
+              ) -> tuple[np.ndarray, float, list[tuple], int, dict[int, np.ndarray]]:
     """CMA-ES from the zero action until ``budget`` evaluations; returns its final mean,
     the best single evaluation's similarity, the curve, the popsize and the means at
-    the first generation boundary at or past each of ``snapshots`` (env steps)."""
+    the first generation boundary at or past each of ``snapshots`` (env steps).
+    With ``state``, it goes on from the saved generation and saves after each one
+    (cma samples from numpy's global generator, so that is saved too)."""
     import cma
 
-    opts = {"bounds": [-1.0, 1.0], "seed": seed + 1, "verbose": -9, "CMA_diagonal": False}
-    if popsize:
-        opts["popsize"] = popsize
-    es = cma.CMAEvolutionStrategy(np.zeros(dim), sigma0, opts)
-    best_sim, curve, kept = -np.inf, [], {}
-    pending = sorted(int(n) for n in snapshots if 0 < int(n) < budget)
+    saved = state.get("cmaes") if state else None
+    if saved is None:
+        opts = {"bounds": [-1.0, 1.0], "seed": seed + 1, "verbose": -9, "CMA_diagonal": False}
+        if popsize:
+            opts["popsize"] = popsize
+        es = cma.CMAEvolutionStrategy(np.zeros(dim), sigma0, opts)
+        best_sim, curve, kept = -np.inf, [], {}
+    else:
+        es, best_sim, curve, kept = saved["es"], saved["best_sim"], saved["curve"], saved["kept"]
+        evaluate.rng.bit_generator.state, evaluate.steps = saved["rng"], saved["steps"]
+        np.random.set_state(saved["np_random"])
+    pending = sorted(int(n) for n in snapshots if evaluate.steps < int(n) < budget and int(n) not in kept)
     while evaluate.steps < budget:
         xs = es.ask()
         xs = xs[: budget - evaluate.steps]
@@ -119,13 +173,23 @@ def run_cmaes(evaluate: Evaluator, dim: int, budget: int, sigma0: float, popsize
             es.tell(xs, [-s for s in sims])
         while pending and evaluate.steps >= pending[0]:
             kept[pending.pop(0)] = np.array(es.result.xfavorite, dtype=float)
+        if state and len(xs) == es.popsize:
+            state.save("cmaes", {"es": es, "best_sim": best_sim, "curve": curve, "kept": kept, "steps": evaluate.steps,
+                                 "rng": evaluate.rng.bit_generator.state, "np_random": np.random.get_state()})
     return np.array(es.result.xfavorite, dtype=float), best_sim, curve, es.popsize, kept
 
 
-def run_random_search(evaluate: Evaluator, space, budget: int,
-                      batch: int) -> tuple[np.ndarray, float, list[tuple]]:
-    """Uniform random actions until ``budget``; best kept; curve logged every ``batch`` steps."""
-    best_x, best_sim, curve = np.zeros(space.shape), -np.inf, []
+def run_random_search(evaluate: Evaluator, space, budget: int, batch: int,
+                      state: SearchState | None = None) -> tuple[np.ndarray, float, list[tuple]]:
+    """Uniform random actions until ``budget``; best kept; curve logged every ``batch``
+    steps. With ``state``, it goes on from the saved batch and saves after each one."""
+    saved = state.get("random_search") if state else None
+    if saved is None:
+        best_x, best_sim, curve = np.zeros(space.shape), -np.inf, []
+    else:
+        best_x, best_sim, curve = saved["best_x"], saved["best_sim"], saved["curve"]
+        evaluate.rng.bit_generator.state, evaluate.steps = saved["rng"], saved["steps"]
+        space.np_random.bit_generator.state = saved["space_rng"]
     while evaluate.steps < budget:
         n = min(batch, budget - evaluate.steps)
         xs = [space.sample() for _ in range(n)]
@@ -134,6 +198,10 @@ def run_random_search(evaluate: Evaluator, space, budget: int,
         if sims[i] > best_sim:
             best_x, best_sim = np.asarray(xs[i], dtype=float), sims[i]
         curve.append(("random_search", evaluate.steps, best_sim, float(np.mean(sims))))
+        if state and n == batch:
+            state.save("random_search", {"best_x": best_x, "best_sim": best_sim, "curve": curve, "steps": evaluate.steps,
+                                         "rng": evaluate.rng.bit_generator.state,
+                                         "space_rng": space.np_random.bit_generator.state})
     return best_x, best_sim, curve
 
 
@@ -180,6 +248,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="comma list of cmaes, random_search (each gets the whole --budget)")
     p.add_argument("--no-random-search", action="store_true", help="same as --methods cmaes")
     p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--resume", action="store_true",
+                   help="continue from DIR/search_state.pkl (saved after every generation / batch) up to --budget")
     p.add_argument("--json", action="store_true", help="print the JSON report (table to stderr)")
     return p
 
@@ -205,6 +275,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     test_env = make_env(args.env_id, {**env_kwargs, "seed_states": "test"})
     states = evaluation_states(args.eval_episodes, args.eval_seed, "test")
     out: Path = args.out
+    config = {"env_id": args.env_id, "env_kwargs": env_kwargs, "sigma0": args.sigma0, "popsize": args.popsize,
+              "seed": args.seed, "methods": list(methods)}
+    state = SearchState(out / "search_state.pkl", config, args.resume)
     try:
         check_one_step(env, args.env_id, args.seed)
         dim = int(np.prod(env.action_space.shape))
@@ -214,14 +287,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         if "cmaes" in methods:
             cma_eval = Evaluator(env, args.seed)
             cma_x, cma_sim, cma_curve, popsize, kept = run_cmaes(cma_eval, dim, args.budget, args.sigma0,
-                                                                 args.popsize, args.seed, snapshots)
+                                                                 args.popsize, args.seed, snapshots, state)
         rs_x, rs_curve, rs_eval = None, [], None
         if "random_search" in methods:
             space = env.action_space.__class__(env.action_space.low, env.action_space.high,
                                                dtype=env.action_space.dtype)
             space.seed(args.seed)
             rs_eval = Evaluator(env, args.seed)  # same fitness seed stream as CMA-ES
-            rs_x, rs_sim, rs_curve = run_random_search(rs_eval, space, args.budget, popsize)
+            rs_x, rs_sim, rs_curve = run_random_search(rs_eval, space, args.budget, popsize, state)
         wall = time.time() - start
 
         shape = env.action_space.shape
@@ -257,7 +330,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     result["search"] = {
         "methods": list(methods), "budget": args.budget, "sigma0": args.sigma0, "popsize": popsize, "seed": args.seed,
         "eval_seed": args.eval_seed, "split": "train", "answers": {name: ANSWERS[name] for name in methods},
-        "bounds": "cma BoundTransform [-1, 1] + clip", "wall_time_s": round(wall, 3),
+        "bounds": "cma BoundTransform [-1, 1] + clip", "wall_time_s": round(wall, 3), "resumed": bool(args.resume),
     }
     (out / "result.json").write_text(json.dumps(result, indent=2))
     emit(result, args.json)

@@ -335,6 +335,27 @@ def test_cmaes_methods_run_alone_with_the_same_numbers(tmp_path):
                     "--out", str(tmp_path / "x")])
 
 
+def test_cmaes_resumes_with_the_numbers_of_an_uninterrupted_run(tmp_path):
+    def run(out, budget, *extra):
+        return cmaes.main(["--env-id", ONE_STEP, "--env-kwargs", "action_dim=8", "--budget", str(budget), "--seed", "2",
+                           "--eval-episodes", "3", "--snapshots", "40,90", "--out", str(tmp_path / out), *extra])
+
+    straight = run("straight", 120)
+    first = run("resumed", 65)  # popsize 10: 6 generations saved, the 7th (5 evaluations) replayed on resume
+    assert first["search"]["resumed"] is False and "cmaes@90" not in first["policies"]
+    resumed = run("resumed", 120, "--resume")
+    assert resumed["search"]["resumed"] is True
+    assert set(resumed["policies"]) == set(straight["policies"])
+    for name, summary in straight["policies"].items():
+        assert resumed["policies"][name]["similarity"] == summary["similarity"], name
+    for f in ("curve.csv", "best_action.npy", "cmaes_mean_90.npy", "random_best_action.npy"):
+        assert (tmp_path / "resumed" / f).read_bytes() == (tmp_path / "straight" / f).read_bytes(), f
+    with pytest.raises(SystemExit, match=r"other arguments \(sigma0\)"):
+        run("resumed", 130, "--resume", "--sigma0", "0.5")
+    with pytest.raises(SystemExit, match="no search state"):
+        run("empty", 20, "--resume")
+
+
 def test_cmaes_refuses_multi_step_env(tmp_path):
     with pytest.raises(SystemExit, match="more than one step"):
         cmaes.main(["--env-id", WINDOW, "--budget", "10", "--out", str(tmp_path)])
