@@ -36,8 +36,12 @@ def test_target_render_is_deterministic_and_stable(demo):
 
 
 def test_render_target_is_the_free_caxixi_along_the_fitted_poses(demo):
-    fitted = render_poses(*target_poses(demo, fit=TARGET_FIT_MATERN), np.random.default_rng(3))
+    poses = target_poses(demo, fit=TARGET_FIT_MATERN)
+    fitted = render_poses(*poses, np.random.default_rng(3))
     assert np.array_equal(render_target(demo, np.random.default_rng(3), fit=TARGET_FIT_MATERN).audio, fitted.audio)
+    # poses fitted beforehand (a target's many renders fit the GP once) play the same sound
+    given = render_target(demo, np.random.default_rng(3), fit=TARGET_FIT_MATERN, poses=poses)
+    assert np.array_equal(given.audio, fitted.audio)
 
 
 @pytest.mark.parametrize("kernel, dt, match", [("cubic", 0.025, "kernel"), ("se", 0.0, "inducing_dt_s"),

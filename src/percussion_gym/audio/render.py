@@ -120,11 +120,13 @@ def render_target(
     model=None,
     random_motion: bool = False,
     fit: TargetFit = TARGET_FIT_SE,
+    poses: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Render:
     """The target sound: the caxixi carried along the human's motion as ``fit``
     estimates it (or, with ``random_motion``, along a random motion as large: the
-    chance level)."""
-    t, poses = target_poses(demo, fit=fit)
+    chance level). ``poses``: ``target_poses(demo, fit=fit)`` computed beforehand,
+    so that many renders of one demonstration fit its GP once (it has no randomness)."""
+    t, poses = target_poses(demo, fit=fit) if poses is None else poses
     if random_motion:
         poses = random_motion_poses(t, poses, rng)
     return render_poses(t, poses, rng, n_seeds=n_seeds, sound=sound, model=model)

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from percussion_gym.audio.features import AudioFeatures, compute_features, mean_features
-from percussion_gym.audio.render import TARGET_FIT_SE, Render, TargetFit, render_random_motion, render_target
+from percussion_gym.audio.render import TARGET_FIT_SE, Render, TargetFit, render_random_motion, render_target, target_poses
 from percussion_gym.audio.similarity import RHYTHM_MAX_LAG_S, Normaliser, fit_normaliser, similarity
 from percussion_gym.audio.synthesis import RATE, ShakerSoundParams
 from percussion_gym.demo.demonstration import Demonstration
@@ -128,9 +128,10 @@ class TargetSound:
         if isinstance(n_renders, bool) or not isinstance(n_renders, (int, np.integer)) or n_renders < 1:
             raise AudioError(f"n_renders must be an integer >= 1, got {n_renders!r}")
         model = target_scene(n_seeds=n_seeds)
-        target, second, third = (render_target(demo, rng, sound=sound, model=model, fit=fit) for _ in range(3))
-        random = render_random_motion(demo, rng, sound=sound, model=model, fit=fit)
-        renders = (target, *(render_target(demo, rng, sound=sound, model=model, fit=fit) for _ in range(n_renders - 1)))
+        options = {"sound": sound, "model": model, "fit": fit, "poses": target_poses(demo, fit=fit)}  # one GP fit
+        target, second, third = (render_target(demo, rng, **options) for _ in range(3))
+        random = render_random_motion(demo, rng, **options)
+        renders = (target, *(render_target(demo, rng, **options) for _ in range(n_renders - 1)))
         duration = target.duration_s
         silence = np.zeros_like(target.audio)
 
