@@ -80,6 +80,8 @@ def main(argv: list[str] | None = None) -> dict:
     env_id = args.env_id or run.get("env_id", WINDOW_ID)
     kwargs = parse_env_kwargs(args.env_kwargs) if args.env_kwargs is not None else run.get("env_kwargs", {})
     kwargs = {**kwargs, "seed_states": "test"}
+    if isinstance(kwargs.get("target_seed"), list):  # a run trained against a pool of target draws:
+        kwargs["target_seed"] = kwargs["target_seed"][0]  # listen against one of them, as every clip is scored
     env = make_env(env_id, kwargs)
     policy = ppo_policy(env, zip_path, stats, "cpu")
     zero = np.zeros(env.action_space.shape, np.float32)

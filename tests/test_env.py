@@ -567,9 +567,11 @@ def test_pretrained_policy_loads_and_listens(tmp_path, monkeypatch):
     monkeypatch.syspath_prepend(str(root / "agents"))  # the scripts import each other lazily
     import listen_policy
 
-    # 2 target renders and 2 reference states instead of 8 + 8 (a minute less); the same spaces
+    # 2 target renders and 2 reference states instead of 8 + 8 (a minute less); the same spaces.
+    # A pool of target draws (as a run trained against several) is heard against its first.
     result = listen_policy.main(["--model", str(pretrained), "--seed", "0", "--out", str(tmp_path), "--env-kwargs",
-                                 "demo=builtin:samba", "n_target_renders=2", "n_reference_states=2"])
+                                 "demo=builtin:samba", "n_target_renders=2", "n_reference_states=2", "target_seed=[0,1]"])
+    assert result["env_kwargs"]["target_seed"] == 0
     assert result["refined"]["similarity"] > result["baseline"]["similarity"]
     # the target's first render against the target (the mean of 2 renders): near, not at, 1
     assert 0.95 < result["clip_similarity"]["target"] <= 1.0
