@@ -227,8 +227,11 @@ def build_callbacks(args, out: Path, eval_env, n_envs: int):
         def _on_training_start(self) -> None:
             self.sims, self.bases = [], []
             self.path = out / "curve.csv"
-            if not self.path.exists():
-                self.path.write_text("env_steps,similarity,baseline_similarity,n\n")
+            rows = self.path.read_text().splitlines()[1:] if self.path.exists() else []
+            # the curve goes on from the model's step count (0 for a new run): rows past it
+            # (logged after the checkpoint a run resumes from) are not this model's history
+            kept = [r for r in rows if r.strip() and int(r.split(",")[0]) <= self.num_timesteps]
+            self.path.write_text("env_steps,similarity,baseline_similarity,n\n" + "".join(r + "\n" for r in kept))
 
         def _on_step(self) -> bool:
             for info in self.locals.get("infos", []):

@@ -148,6 +148,8 @@ def trained(tmp_path_factory):
                    "--checkpoint-freq", "128", "--eval-freq", "256", "--eval-episodes", "2", "--no-progress"]
     first = train_ppo.main([*common_args, "--hyperparams", str(hp), "--timesteps", "768"])
     files_after_first = sorted(p.name for p in (out / "checkpoints").iterdir())
+    with (out / "curve.csv").open("a") as f:  # as if the run had gone on past the model it resumes from
+        f.write("900,0.5,0.5,64\n")
     second = train_ppo.main([*common_args, "--hyperparams", str(hp_resume), "--timesteps", "256",
                              "--n-envs", "1", "--resume"])
     return out, first, second, files_after_first
@@ -173,6 +175,13 @@ def test_resume_continues_step_count(trained):
     assert (out / "checkpoints" / "ppo_1024_steps.zip").is_file()
     _, steps = train_ppo.latest_model(out)
     assert steps == 1024
+
+
+def test_resume_curve_goes_on_from_the_models_steps(trained):
+    out, first, _, _ = trained
+    steps = [int(line.split(",")[0]) for line in (out / "curve.csv").read_text().splitlines()[1:]]
+    assert steps == sorted(set(steps)) and 900 not in steps  # the row past the resumed model is gone
+    assert first["num_timesteps"] in steps and steps[-1] == 1024
 
 
 def test_resume_applies_the_files_hyperparameters(trained):
