@@ -94,6 +94,13 @@ class Evaluator:
         sim = float(contract_value(info, "similarity"))
         return sim if math.isfinite(sim) else 0.0
 
+    def state(self) -> dict[str, Any]:
+        """Where the fitness stream is (for a resumable search)."""
+        return {"steps": self.steps, "rng": self.rng.bit_generator.state}
+
+    def restore(self, saved: dict[str, Any]) -> None:
+        self.steps, self.rng.bit_generator.state = saved["steps"], saved["rng"]
+
 
 class SearchState:
     """The resumable state of a search in ``path``: per method, what its loop needs to go on.
@@ -160,7 +167,7 @@ def run_cmaes(evaluate: Evaluator, dim: int, budget: int, sigma0: float, popsize
         best_sim, curve, kept = -np.inf, [], {}
     else:
         es, best_sim, curve, kept = saved["es"], saved["best_sim"], saved["curve"], saved["kept"]
-        evaluate.rng.bit_generator.state, evaluate.steps = saved["rng"], saved["steps"]
+        evaluate.restore(saved)
         np.random.set_state(saved["np_random"])
     pending = sorted(int(n) for n in snapshots if evaluate.steps < int(n) < budget and int(n) not in kept)
     while evaluate.steps < budget:
@@ -174,8 +181,8 @@ def run_cmaes(evaluate: Evaluator, dim: int, budget: int, sigma0: float, popsize
         while pending and evaluate.steps >= pending[0]:
             kept[pending.pop(0)] = np.array(es.result.xfavorite, dtype=float)
         if state and len(xs) == es.popsize:
-            state.save("cmaes", {"es": es, "best_sim": best_sim, "curve": curve, "kept": kept, "steps": evaluate.steps,
-                                 "rng": evaluate.rng.bit_generator.state, "np_random": np.random.get_state()})
+            state.save("cmaes", {**evaluate.state(), "es": es, "best_sim": best_sim, "curve": curve, "kept": kept,
+                                 "np_random": np.random.get_state()})
     return np.array(es.result.xfavorite, dtype=float), best_sim, curve, es.popsize, kept
 
 
@@ -188,7 +195,7 @@ def run_random_search(evaluate: Evaluator, space, budget: int, batch: int,
         best_x, best_sim, curve = np.zeros(space.shape), -np.inf, []
     else:
         best_x, best_sim, curve = saved["best_x"], saved["best_sim"], saved["curve"]
-        evaluate.rng.bit_generator.state, evaluate.steps = saved["rng"], saved["steps"]
+        evaluate.restore(saved)
         space.np_random.bit_generator.state = saved["space_rng"]
     while evaluate.steps < budget:
         n = min(batch, budget - evaluate.steps)
@@ -199,8 +206,7 @@ def run_random_search(evaluate: Evaluator, space, budget: int, batch: int,
             best_x, best_sim = np.asarray(xs[i], dtype=float), sims[i]
         curve.append(("random_search", evaluate.steps, best_sim, float(np.mean(sims))))
         if state and n == batch:
-            state.save("random_search", {"best_x": best_x, "best_sim": best_sim, "curve": curve, "steps": evaluate.steps,
-                                         "rng": evaluate.rng.bit_generator.state,
+            state.save("random_search", {**evaluate.state(), "best_x": best_x, "best_sim": best_sim, "curve": curve,
                                          "space_rng": space.np_random.bit_generator.state})
     return best_x, best_sim, curve
 

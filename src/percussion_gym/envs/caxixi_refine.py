@@ -41,15 +41,20 @@ N_REFERENCE_STATES = 8  # fixed train states whose mean zero-action sound the ob
 N_TARGET_RENDERS = 8
 
 
+def _is_integer(value) -> bool:
+    """An int or numpy integer, not a bool (which Python counts as an int)."""
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+
+
 def _target_seeds(target_seed) -> list[int]:
     """``target_seed`` (one draw, or a non-empty list: a pool drawn from per episode) as a list of ints >= 0."""
-    choices = list(target_seed) if isinstance(target_seed, (list, tuple)) else [target_seed]
+    pool = isinstance(target_seed, (list, tuple))
+    choices = list(target_seed) if pool else [target_seed]
     if not choices:
         raise ValueError("target_seed must be an integer >= 0 or a non-empty list of them, got []")
     for k, value in enumerate(choices):
-        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < 0:
-            where = "" if len(choices) == 1 and not isinstance(target_seed, (list, tuple)) else f"[{k}]"
-            raise ValueError(f"target_seed{where} must be an integer >= 0, got {value!r}")
+        if not _is_integer(value) or value < 0:
+            raise ValueError(f"target_seed{f'[{k}]' if pool else ''} must be an integer >= 0, got {value!r}")
     if len({int(v) for v in choices}) < len(choices):
         raise ValueError(f"target_seed lists a draw twice: {list(choices)!r}")
     return [int(v) for v in choices]
@@ -271,7 +276,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
             raise ValueError(f"n_reference_states must be >= 1, got {n_reference_states!r}")
         self.seed_states, self.baseline_source = str(seed_states), str(baseline)
         self.n_reference_states = int(n_reference_states)
-        if isinstance(n_target_renders, bool) or not isinstance(n_target_renders, (int, np.integer)) or n_target_renders < 1:
+        if not _is_integer(n_target_renders) or n_target_renders < 1:
             raise ValueError(f"n_target_renders must be an integer >= 1, got {n_target_renders!r}")
         self.n_target_renders = int(n_target_renders)
         scale = np.broadcast_to(np.asarray(action_scale, dtype=np.float64), (2,))
