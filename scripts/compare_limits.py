@@ -24,7 +24,7 @@ import numpy as np  # noqa: E402
 
 from percussion_gym.demo.loading import load_demonstration  # noqa: E402
 from percussion_gym.demo.synthetic import BUILTIN_STYLES  # noqa: E402
-from percussion_gym.pipeline import ReproductionConfig, reproduce, track_reproduction  # noqa: E402
+from percussion_gym.reproduction import ReproductionConfig, reproduce, track_reproduction  # noqa: E402
 from percussion_gym.robot import ur3  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -35,7 +35,7 @@ def torque_limited_accelerations(q: np.ndarray) -> np.ndarray:
     reach alone from rest at that pose in the MuJoCo UR3 (no payload), rad/s²."""
     import mujoco
 
-    from percussion_gym.robot.model import load_ur3, torque_limits_nm
+    from percussion_gym.sim.ur3_model import load_ur3, torque_limits_nm
 
     model = load_ur3()
     data = mujoco.MjData(model)

@@ -10,8 +10,8 @@ import pytest
 mujoco = pytest.importorskip("mujoco")
 
 from percussion_gym.errors import PercussionGymError
-from percussion_gym.robot import tracking
-from percussion_gym.robot.model import (
+from percussion_gym.sim import tracking
+from percussion_gym.sim.ur3_model import (
     ARM_JOINTS,
     dof_indices,
     flange_pose,
@@ -21,7 +21,7 @@ from percussion_gym.robot.model import (
     qpos_indices,
     velocity_actuator_ids,
 )
-from percussion_gym.robot.tracking import track
+from percussion_gym.sim.tracking import track
 
 # UR3 (CB3) tables, written out here so the test does not lean on the package's constants.
 DH_D = [0.1519, 0.0, 0.0, 0.11235, 0.08535, 0.0819]
@@ -266,7 +266,7 @@ def test_malformed_reference_raises(model):
 
 
 def test_torque_use_reports_peak_ratio_and_saturated_steps():
-    from percussion_gym.robot.tracking import torque_use
+    from percussion_gym.sim.tracking import torque_use
 
     limits = np.array([10.0, 10.0, 5.0, 2.0, 2.0, np.inf])
     torque = np.zeros((4, 6))

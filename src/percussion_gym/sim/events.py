@@ -37,21 +37,21 @@ class ImpactEvents:
         return int(np.shape(self.time_s)[0])
 
     @classmethod
-    def empty(cls) -> "ImpactEvents":
+    def empty(cls) -> ImpactEvents:
         z = np.zeros(0)
         return cls(z, z, z, np.zeros(0, dtype=int), np.zeros(0, dtype=int))
 
-    def shifted(self, offset_s: float) -> "ImpactEvents":
+    def shifted(self, offset_s: float) -> ImpactEvents:
         """The same events ``offset_s`` later (for concatenating windows)."""
         return ImpactEvents(self.time_s + offset_s, self.impulse_ns, self.normal_speed_m_s, self.surface, self.seed)
 
-    def since(self, start_s: float) -> "ImpactEvents":
+    def since(self, start_s: float) -> ImpactEvents:
         """The events at or after ``start_s``."""
         keep = self.time_s >= start_s
         return ImpactEvents(*(getattr(self, f)[keep] for f in ("time_s", "impulse_ns", "normal_speed_m_s", "surface", "seed")))
 
     @staticmethod
-    def concatenate(parts: list["ImpactEvents"]) -> "ImpactEvents":
+    def concatenate(parts: list[ImpactEvents]) -> ImpactEvents:
         if not parts:
             return ImpactEvents.empty()
         fields = [np.concatenate([getattr(p, f) for p in parts]) for f in ("time_s", "impulse_ns", "normal_speed_m_s", "surface", "seed")]

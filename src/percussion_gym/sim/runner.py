@@ -15,7 +15,7 @@ Time convention
     same controls as the whole.
 
 How the references reach the physics
-    Robot scene: ctrl = [q_ref, qd_ref] (the UR3's servos, see robot.tracking); qd_ref
+    Robot scene: ctrl = [q_ref, qd_ref] (the UR3's servos, see sim.tracking); qd_ref
     defaults to the slope of q_ref between its samples. Target scene: the mocap body
     ``caxixi_target`` follows the pose reference, played ``scene.weld_lead_s()`` ahead
     (extrapolated on the current sample interval) to cancel the weld's velocity lag; the
@@ -41,7 +41,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from percussion_gym.errors import TrajectoryError
-from percussion_gym.robot.model import (
+from percussion_gym.sim.rollout import rollout_steps
+from percussion_gym.sim.scene import scene_info, weld_lead_s
+from percussion_gym.sim.tracking import sensor_columns, torque_use
+from percussion_gym.sim.ur3_model import (
     TORQUE_SENSORS,
     import_mujoco,
     position_actuator_ids,
@@ -49,8 +52,6 @@ from percussion_gym.robot.model import (
     torque_limits_nm,
     velocity_actuator_ids,
 )
-from percussion_gym.robot.tracking import sensor_columns, torque_use
-from percussion_gym.sim.scene import scene_info, weld_lead_s
 
 ESCAPE_MARGIN_M = 0.005
 _INSTABILITY_WARNINGS = ("mjWARN_BADQACC", "mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADCTRL")
@@ -148,18 +149,6 @@ def joint_controls(t_query: np.ndarray, t: np.ndarray, q: np.ndarray, qd: np.nda
     else:
         qd_steps = qd[lo] + u * (qd[hi] - qd[lo])
     return q_steps, qd_steps
-
-
-def rollout_steps(model, data, state0: np.ndarray, control: np.ndarray, control_spec, warmstart: np.ndarray | None):
-    """``mujoco.rollout`` of one trajectory; returns (states, sensordata, final warm start)."""
-    import_mujoco()  # a clear error when MuJoCo is missing
-    from mujoco import rollout
-
-    kwargs = {}
-    if warmstart is not None:
-        kwargs["initial_warmstart"] = warmstart[None]
-    states, sensordata = rollout.rollout(model, data, state0[None], control[None], control_spec=int(control_spec), **kwargs)
-    return states[0], sensordata[0], np.array(data.qacc_warmstart, copy=True)
 
 
 class ShakerSim:

@@ -34,8 +34,9 @@ import numpy as np
 
 from percussion_gym.assets import asset_path
 from percussion_gym.errors import PercussionGymError
-from percussion_gym.robot.model import import_mujoco
 from percussion_gym.sim.events import BOTTOM, SEED, TOP, WALL
+from percussion_gym.sim.rollout import rollout_steps
+from percussion_gym.sim.ur3_model import import_mujoco
 
 CAXIXI_XML = "caxixi.xml"
 PREFIX = "caxixi_"
@@ -399,7 +400,6 @@ def initial_seed_state(model, rng: np.random.Generator, *, start_q=None, start_p
     basket there). Deterministic for a given generator state. The returned state's
     time is 0. ``data`` (optional) is used as scratch and left at the settled state."""
     mujoco = import_mujoco()
-    from percussion_gym.sim.runner import rollout_steps
 
     info = scene_info(model)
     if data is None:
@@ -407,7 +407,7 @@ def initial_seed_state(model, rng: np.random.Generator, *, start_q=None, start_p
     mujoco.mj_resetData(model, data)
     S = mujoco.mjtState
     if info.kind == "robot":
-        from percussion_gym.robot.model import (
+        from percussion_gym.sim.ur3_model import (
             position_actuator_ids,
             qpos_indices,
             velocity_actuator_ids,

@@ -42,7 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from percussion_gym.errors import TrajectoryError
-from percussion_gym.robot.model import (
+from percussion_gym.sim.ur3_model import (
     ARM_JOINTS,
     CONTACT_SENSOR,
     TORQUE_SENSORS,
