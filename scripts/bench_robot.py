@@ -38,11 +38,10 @@ import platform
 import numpy as np
 from scripts_common import median_time, write_section
 
+from percussion_gym.robot.joint_path import _carry_branches, solve_trajectory
 from percussion_gym.robot.kinematics import (
-    _carry_branches,
     fk,
     ik_all,
-    solve_trajectory,
     wrap_angle,
 )
 
@@ -116,7 +115,7 @@ def limits_rows(repeat: int) -> dict[str, float]:
     """QP limit enforcement on the samba IK solution (6000 × 6) at the playing limits
     and at the drivers' 5 rad/s²."""
     from percussion_gym.demo.loading import load_demonstration
-    from percussion_gym.pipeline import ReproductionConfig, reproduce
+    from percussion_gym.reproduction import ReproductionConfig, reproduce
     from percussion_gym.robot import ur3
     from percussion_gym.robot.limits import enforce_limits_qp, time_scale
 

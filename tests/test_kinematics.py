@@ -12,6 +12,7 @@ import pytest
 
 from percussion_gym.errors import PercussionGymError, UnreachablePoseError
 from percussion_gym.robot import ur3
+from percussion_gym.robot.joint_path import solve_trajectory
 from percussion_gym.robot.kinematics import (
     BRANCH_NAMES,
     KinematicsError,
@@ -22,7 +23,6 @@ from percussion_gym.robot.kinematics import (
     jacobian,
     manipulability,
     reach_margin,
-    solve_trajectory,
     wrap_angle,
 )
 

@@ -13,8 +13,8 @@ of the tool transform (flange → instrument).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -105,7 +105,8 @@ def flange_targets(position_m: np.ndarray, rotation: Rotation, placement: Placem
 
 def reachability(position_m, rotation, placement: Placement, *, step: int = 1):
     """IK of the (sub-sampled) performance under ``placement``: (IKResult, margin dict)."""
-    from percussion_gym.robot.kinematics import reach_margin, solve_trajectory
+    from percussion_gym.robot.joint_path import solve_trajectory
+    from percussion_gym.robot.kinematics import reach_margin
 
     targets = flange_targets(position_m[::step], rotation[::step], placement)
     result = solve_trajectory(targets)

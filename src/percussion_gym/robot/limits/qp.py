@@ -1,0 +1,589 @@
+"""Our limit stage: the least-squares closest trajectory on the same time grid that meets
+the velocity and acceleration limits, one banded QP per joint (interior point, finished
+by an exact active-set solve)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.linalg import LinAlgError
+from scipy.linalg.lapack import dpbtrf, dpbtrs
+
+from percussion_gym.errors import KinematicsError, PercussionGymError
+from percussion_gym.robot.limits.arrays import _as_joints, _as_limit, _as_times, _float_array, _uniform_dt
+from percussion_gym.robot.ur3 import (
+    DEFAULT_MAX_JOINT_ACCEL_RAD_S2,
+    MAX_JOINT_SPEED_RAD_S,
+)
+
+QP_MAX_ITERATIONS = 200  # interior-point iterations before giving up on the exact finish
+QP_FEASIBILITY_RTOL = 1e-12  # largest violation of a constraint accepted, relative to its limit
+_CROSSOVER_MU_RTOL = 1e-9  # try the exact finish once complementarity fell by this factor
+_IPM_MU_RTOL = 1e-15  # the interior point alone stops at this complementarity (relative)
+_STEP_FRACTION = 0.995  # fraction of the step to the boundary taken
+_MAX_WEIGHT = 1e250  # barrier weights λ/s are capped here (no overflow; far beyond any effect)
+_PRIMAL_GUESS_TOLERANCES = (1e-6, 1e-4)  # last resort: active set = rows within this of their limit
+
+
+# --------------------------------------------------------------------------- the QP (ours)
+
+
+@dataclass
+class QPInfo:
+    """How :func:`enforce_limits_qp` solved each joint (arrays are per joint).
+
+    ``exact[j]``: the returned joint trajectory is the QP optimum, verified by the KKT
+    conditions on its active set (to rounding); otherwise it is the interior-point
+    iterate (degenerate optima), within ``error_bound_rad[j]`` of the optimum in the
+    2-norm over samples (certified: for this 1-strongly convex problem and a feasible q,
+    ‖q − q*‖² ≤ 2·(primal − dual objective) = ‖r_d‖² + 2 λᵀs; the bound is loose — on
+    fuzzed degenerate cases the iterate was within 5e-8 rad of SLSQP's optimum). ``n_active``: rows at a
+    limit; ``max_violation_rel``: the largest ratio − 1 over all rows of the returned
+    trajectory (≤ 0: every limit met); ``iterations``: interior-point iterations.
+    """
+
+    iterations: int
+    exact: np.ndarray
+    n_active: np.ndarray
+    error_bound_rad: np.ndarray
+    max_violation_rel: np.ndarray
+    dt_s: float
+    notes: list[str] = field(default_factory=list)
+
+
+def _g_rows(p: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """Scaled constraint rows of padded trajectories p (…, P), interleaved by position:
+    row 2i = (p_{i+1} − p_i)/c1, row 2i+1 = (p_i − 2p_{i+1} + p_{i+2})/c2."""
+    out = np.empty(p.shape[:-1] + (2 * p.shape[-1] - 3,))
+    out[..., 0::2] = np.diff(p, axis=-1)
+    out[..., 1::2] = np.diff(p, n=2, axis=-1)
+    return out / scale
+
+
+def _gt_rows(lam: np.ndarray, scale: np.ndarray, k: int) -> np.ndarray:
+    """Transpose of :func:`_g_rows` applied to row values, restricted to the variables."""
+    v = lam / scale
+    v1, v2 = v[..., 0::2], v[..., 1::2]
+    out = np.zeros(v.shape[:-1] + (v1.shape[-1] + 1,))
+    out[..., 1:] += v1
+    out[..., :-1] -= v1
+    out[..., 2:] += v2
+    out[..., 1:-1] -= 2.0 * v2
+    out[..., :-2] += v2
+    return out[..., k:]
+
+
+_BAND = 4  # bandwidth of G0 G0ᵀ with the rows interleaved by position
+
+
+def _row_noise(big: float, scale: np.ndarray) -> np.ndarray:
+    """Rounding level of computed rows (relative to their limits) for values up to
+    ``big`` in magnitude: each value carries up to an ulp, and a row sums its stencil
+    (|coefficients| 2 for a first, 4 for a second difference), doubled for safety."""
+    stencil = np.empty(scale.shape[-1])
+    stencil[0::2], stencil[1::2] = 4.0, 8.0
+    return 1e-14 + stencil * np.finfo(float).eps * max(big, 1e-300) / scale
+
+
+def _shrink_into_limits(p: np.ndarray, scale: np.ndarray, centre: float) -> np.ndarray:
+    """Exact feasibility repair of one padded joint trajectory ``p``: when the largest
+    limit ratio ρ = max|G0 p| exceeds 1, shrink the motion about the constant
+    ``centre`` (the start pose when one is fixed, so the prefix stays put): the constant
+    meets every row with zero and the rows are linear, so the shrunk motion has every
+    ratio (old ratio)/ρ ≤ 1; the move is (1 − 1/ρ)·|p − centre|, rounding-sized when
+    the violations are. An extra shrink of the rounding level absorbs the rounding of
+    the shrink itself (doubled if that was not enough)."""
+    noise = _row_noise(float(np.abs(p).max()), scale)
+    boost = 1.0
+    for _ in range(60):
+        ratios = np.abs(_g_rows(p, scale))
+        ratio = ratios.max()
+        if ratio <= 1.0:
+            return p
+        # only rows that can end within their own rounding of the limit need a margin
+        if not np.isfinite(ratio):
+            break
+        near = ratios / ratio + noise >= 1.0
+        margin = float(noise[near].max() if near.any() else noise.max()) * boost
+        p = centre + (p - centre) * ((1.0 / ratio) * (1.0 - margin))
+        boost *= 2.0
+    return np.full_like(p, centre)  # pragma: no cover - the constant meets every limit
+
+
+def _band_cholesky(ab_lower: np.ndarray) -> np.ndarray:
+    """LAPACK dpbtrf on lower band storage (ab[d, i] = A[i + d, i])."""
+    factor, status = dpbtrf(ab_lower, lower=1)
+    if status != 0:
+        raise LinAlgError(f"banded matrix not positive definite (dpbtrf info {status})")
+    return factor
+
+
+def _band_solve(factor: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    x, status = dpbtrs(factor, rhs, lower=1)
+    if status != 0:  # pragma: no cover - only for malformed arguments
+        raise LinAlgError(f"dpbtrs info {status}")
+    return x
+
+
+class _BandedQP:
+    """min ½‖y − r‖² s.t. −1 ≤ G0 p ≤ 1 per joint, p = [prefix, y].
+
+    ``G0`` stacks the first differences (÷ v·dt) and second differences (÷ a·dt²) of the
+    padded vector ``p`` (length P = k + n), interleaved by position so that ``G0 G0ᵀ``
+    is banded (bandwidth 4). All joints are solved together: arrays are (J, ·) and the
+    Newton systems of all joints form one block-diagonal banded matrix.
+    """
+
+    def __init__(self, r: np.ndarray, prefix: np.ndarray, c1: np.ndarray, c2: np.ndarray):
+        self.r = r  # (J, n)
+        self.prefix = prefix  # (J, k)
+        self.J, self.n = r.shape
+        self.k = prefix.shape[1]
+        self.P = self.n + self.k
+        self.mm = 2 * self.P - 3
+        self.scale = np.empty((self.J, self.mm))
+        self.scale[:, 0::2] = c1[:, None]
+        self.scale[:, 1::2] = c2[:, None]
+        self.ggt = self._ggt_band()
+
+    def full(self, y: np.ndarray) -> np.ndarray:
+        return np.concatenate([self.prefix, y], axis=1) if self.k else y
+
+    def g(self, p: np.ndarray) -> np.ndarray:
+        return _g_rows(p, self.scale)
+
+    def g_dir(self, dy: np.ndarray) -> np.ndarray:
+        """G0 applied to a direction (zero on the fixed prefix)."""
+        if self.k:
+            dy = np.concatenate([np.zeros((self.J, self.k)), dy], axis=1)
+        return self.g(dy)
+
+    def gt(self, lam: np.ndarray) -> np.ndarray:
+        return _gt_rows(lam, self.scale, self.k)
+
+    def g_joint(self, j: int, y: np.ndarray) -> np.ndarray:
+        p = np.concatenate([self.prefix[j], y]) if self.k else y
+        return _g_rows(p, self.scale[j])
+
+    def _ggt_band(self) -> np.ndarray:
+        """Lower band storage (5, J·mm) of the block-diagonal G0 G0ᵀ (variables only):
+        ``ab[d, i] = M[i + d, i]``, zero across joint blocks."""
+        i = np.arange(self.P - 2)
+        ab = np.zeros((_BAND + 1, self.J * self.mm))
+        for j in range(self.J):
+            rows = np.concatenate([2 * np.arange(self.P - 1)] * 2 + [2 * i + 1] * 3)
+            pidx = np.concatenate([np.arange(self.P - 1), np.arange(1, self.P), i, i + 1, i + 2])
+            vals = np.concatenate(
+                [np.full(self.P - 1, -1.0), np.full(self.P - 1, 1.0), np.ones(i.size), np.full(i.size, -2.0), np.ones(i.size)]
+            ) / self.scale[j, rows]
+            use = pidx >= self.k
+            G = sp.csr_matrix((vals[use], (rows[use], pidx[use] - self.k)), shape=(self.mm, self.n))
+            M = (G @ G.T).todia()
+            block = ab[:, j * self.mm : (j + 1) * self.mm]
+            for off, diag in zip(M.offsets, M.data):
+                if 0 <= off <= _BAND:
+                    # dia storage: data[., col] = M[col − off, col]; lower band: ab[off, i] = M[i + off, i]
+                    block[off, : self.mm - off] = diag[off:]
+                elif off > _BAND and np.any(diag):  # pragma: no cover - structural invariant
+                    raise AssertionError("G0 G0ᵀ wider than its band")
+        return ab
+
+    def strictly_feasible_start(self) -> np.ndarray:
+        """The reference shrunk about its first sample (or the start pose) until every
+        scaled constraint is at most 0.9 in magnitude: strictly inside the limits."""
+        if self.k:
+            p_ref = np.concatenate([self.r[:, :1], self.r[:, :1], self.r], axis=1)  # at rest before sample 1
+            base = self.prefix[:, :1]
+        else:
+            p_ref = self.r
+            base = self.r[:, :1]
+        worst = np.abs(self.g(p_ref)).max(axis=1, keepdims=True)
+        theta = np.minimum(0.99, 0.9 / np.maximum(worst, 1e-300))
+        p0 = base + theta * (p_ref - p_ref[:, :1])
+        return p0[:, self.k :] if self.k else p0
+
+    # ------------------------------------------------------------------ exact finish
+    def equality_solve(self, j: int, sign: np.ndarray):
+        """Minimise ½‖y − r‖² with the rows where ``sign`` ≠ 0 held at their limit
+        (``sign_i · (G0 p)_i = 1``): ``y = r − G_Aᵀν`` with ``(G_A G_Aᵀ) ν = G_A r − b``,
+        a banded Cholesky (the active rows' principal submatrix of the banded G0 G0ᵀ),
+        plus two steps of iterative refinement. Returns ``(y, rows, ν)`` or None if
+        ``G_A G_Aᵀ`` is numerically singular (linearly dependent active rows)."""
+        ii = np.flatnonzero(sign)
+        if ii.size == 0:
+            return self.r[j].copy(), ii, np.zeros(0)
+        sg = sign[ii]
+        band = self.ggt[:, j * self.mm : (j + 1) * self.mm]
+        na = ii.size
+        ab = np.zeros((_BAND + 1, na))
+        ab[0] = band[0, ii]
+        for d in range(1, min(_BAND, na - 1) + 1):
+            gap = ii[d:] - ii[:-d]
+            near = gap <= _BAND
+            vals = np.zeros(na - d)
+            vals[near] = band[gap[near], ii[:-d][near]] * sg[d:][near] * sg[:-d][near]
+            ab[d, : na - d] = vals
+        steps = 3  # solve, then refine twice on the constraint residual
+        try:
+            factor = _band_cholesky(ab)
+        except LinAlgError:
+            # dependent active rows (degenerate vertex, more active rows than the motion
+            # has freedom): the system is singular but consistent. Iterated Tikhonov — the
+            # ridged factor with refinement on the residual — converges to a solution.
+            ab[0] += 1e-12 * ab[0].max()
+            steps = 12
+            try:
+                factor = _band_cholesky(ab)
+            except LinAlgError:  # pragma: no cover - ridged matrix is positive definite
+                return None
+        lam = np.zeros(self.mm)
+        y = self.r[j]
+        nu = np.zeros(na)
+        noise = self.row_noise(j, self.r[j])[ii]
+        for step in range(steps):
+            residual = sg * self.g_joint(j, y)[ii] - 1.0
+            if step > 0 and np.all(np.abs(residual) <= noise):
+                break
+            nu = nu + _band_solve(factor, residual)
+            lam[ii] = sg * nu
+            y = self.r[j] - _gt_rows(lam, self.scale[j], self.k)
+        if not (np.all(np.isfinite(y)) and np.all(np.isfinite(nu))):
+            return None
+        return y, ii, nu
+
+    def row_noise(self, j: int, y: np.ndarray) -> np.ndarray:
+        big = max(np.abs(y).max(), np.abs(self.prefix[j]).max() if self.k else 0.0)
+        return _row_noise(big, self.scale[j])
+
+    def active_set_finish(self, j: int, sign: np.ndarray, max_iter: int = 25):
+        """Primal–dual active-set (block pivoting) iterations from a guessed active set:
+        solve the equality problem, then keep the rows with ν ≥ 0 and add the violated
+        rows, until the set repeats. It stops only when the KKT conditions hold — every
+        ν ≥ −1e-12·max ν and every row within its limit to rounding (:meth:`row_noise`)
+        — which for this strictly convex QP identifies the unique optimum.
+        Returns (y or None, n_active)."""
+        n_act = int(np.count_nonzero(sign))
+        changes = []  # rows changed per iteration: a guess that is not close diverges
+        for _ in range(max_iter):
+            solved = self.equality_solve(j, sign)
+            if solved is None:
+                return None, n_act
+            y, ii, nu = solved
+            n_act = int(ii.size)
+            g = self.g_joint(j, y)
+            tol = self.row_noise(j, y)
+            tol_nu = 1e-12 * (np.abs(nu).max() if nu.size else 0.0)
+            new = np.zeros_like(sign)
+            keep = nu >= -tol_nu
+            new[ii[keep]] = sign[ii[keep]]
+            new[g > 1.0 + tol] = 1.0
+            new[g < -1.0 - tol] = -1.0
+            if np.array_equal(new, sign):
+                return y, n_act
+            changes.append(int(np.count_nonzero(new != sign)))
+            if len(changes) >= 3 and changes[-1] >= changes[-2] >= changes[-3]:
+                return None, n_act
+            sign = new
+        return None, n_act
+
+    def repair(self, j: int, y: np.ndarray) -> np.ndarray:
+        """:func:`_shrink_into_limits` on this joint (about the start pose or the mean)."""
+        if self.k:
+            p = _shrink_into_limits(np.concatenate([self.prefix[j], y]), self.scale[j], float(self.prefix[j, 0]))
+            return p[self.k :]
+        return _shrink_into_limits(y, self.scale[j], float(np.mean(y)))
+
+    # ------------------------------------------------------------------ interior point
+    def newton_factor(self, w_inv: np.ndarray):
+        """Banded Cholesky of G0 G0ᵀ + diag(W⁻¹) (the constraint-space normal matrix).
+        Unlike I + G0ᵀ W G0 it stays well conditioned as W → ∞ on active rows (W⁻¹ → 0
+        there; huge W⁻¹ on inactive rows only decouples them, and Cholesky is
+        insensitive to diagonal scaling)."""
+        ab = self.ggt.copy()
+        ab[0] += w_inv.ravel()
+        try:
+            return _band_cholesky(ab)
+        except LinAlgError:
+            pass
+        # Degenerate optimum (dependent active rows: G_A G_Aᵀ singular while W⁻¹ → 0 on
+        # them): a small dual regularisation W⁻¹ + δ, per joint block, keeps the step
+        # defined; it only damps the multiplier change along the dependent directions.
+        diag = ab[0].reshape(self.J, self.mm)
+        ridge = 1e-13 * diag.max(axis=1, keepdims=True)
+        for _ in range(6):
+            trial = ab.copy()
+            trial[0] = (diag + ridge).ravel()
+            try:
+                return _band_cholesky(trial)
+            except LinAlgError:
+                ridge *= 100.0
+        return _band_cholesky(trial)  # raises: handled by the caller
+
+    def direction(self, factor, r_d, w_p, w_m, w_inv, r_pp, rho, e):
+        """Newton step of the primal–dual system with independent slacks.
+
+        With W = W⁺ + W⁻ (W± = λ±/s±), e = r_c⁺/s⁺ − r_c⁻/s⁻, the primal residual
+        r_p⁺ = G0 p + s⁺ − 1 and ρ = s⁺ + s⁻ − 2 (= r_p⁺ + r_p⁻):
+        (G0 G0ᵀ + W⁻¹) δ = −G0 r_d − W⁻¹ e + (W⁺/W) r_p⁺ − (W⁻/W) r_p⁻,  dy = −r_d − G0ᵀ δ,
+        then the slack and multiplier steps in forms without cancellation of the large
+        weights (each term is bounded by the step sizes)."""
+        r_pm = rho - r_pp
+        rhs = -self.g_dir(r_d) - w_inv * e + (w_p * w_inv) * r_pp - (w_m * w_inv) * r_pm
+        delta = _band_solve(factor, rhs.ravel()).reshape(self.J, self.mm)
+        dy = -r_d - self.gt(delta)
+        base = delta + e
+        ds_p = -w_inv * (base + w_m * rho)
+        ds_m = w_inv * (base - w_p * rho)
+        return dy, ds_p, ds_m
+
+    def solve(self) -> tuple[np.ndarray, QPInfo]:
+        J = self.J
+        r = self.r
+        done = np.zeros(J, dtype=bool)  # exact optimum found (KKT verified)
+        result = self.strictly_feasible_start()
+        n_active = np.zeros(J, dtype=np.int64)
+        notes: list[str] = []
+        # a reference already within its limits is its own optimum
+        inside = np.abs(self.g(self.full(r))).max(axis=1) <= 1.0
+        result[inside] = r[inside]
+        done |= inside
+        y = result.copy()
+        g = self.g(self.full(y))
+        s_p, s_m = 1.0 - g, 1.0 + g
+        lam0 = (np.abs(r - y).max(axis=1, keepdims=True) + 1e-3 * self.scale[:, 1:2]) * self.scale
+        lam_p = lam0 / s_p * np.mean(s_p, axis=1, keepdims=True)
+        lam_m = lam0 / s_m * np.mean(s_m, axis=1, keepdims=True)
+        m = 2 * self.mm
+        mu0 = (np.sum(s_p * lam_p, axis=1) + np.sum(s_m * lam_m, axis=1)) / m
+        stopped = np.zeros(J, dtype=bool)  # interior point converged (or stalled) without a verified finish
+        last_try = np.full(J, np.inf)
+        mu_hist = np.full((J, 10), np.inf)  # progress measure of the last ten iterations
+        r_scale = 1.0 + np.abs(r).max(axis=1)
+        it = 0
+
+        def try_finish(joints, max_iter=8, primal_guesses=()):
+            for j in joints:
+                guesses = [(s_p[j] < lam_p[j]).astype(np.float64) - (s_m[j] < lam_m[j])]
+                gj = self.g_joint(j, y[j])
+                guesses += [np.where(np.abs(gj) > 1.0 - tau, np.sign(gj), 0.0) for tau in primal_guesses]
+                for sign in guesses:
+                    y_exact, n_active[j] = self.active_set_finish(j, sign, max_iter)
+                    if y_exact is not None:
+                        result[j] = y_exact
+                        done[j] = True
+                        break
+
+        for it in range(1, QP_MAX_ITERATIONS + 1):
+            active = ~(done | stopped)
+            if not active.any():
+                break
+            mu = (np.sum(s_p * lam_p, axis=1) + np.sum(s_m * lam_m, axis=1)) / m
+            want = active & (mu <= _CROSSOVER_MU_RTOL * mu0) & (mu < 1e-3 * last_try)
+            if want.any():
+                idx = np.flatnonzero(want)
+                last_try[idx] = mu[idx]
+                try_finish(idx)
+                active &= ~done
+            g = self.g(self.full(y))
+            r_d = (y - r) + self.gt(lam_p - lam_m)
+            r_pp = g + s_p - 1.0
+            rho = s_p + s_m - 2.0
+            # progress measure: complementarity and both residuals, relative
+            phi = mu / mu0 + np.abs(r_d).max(axis=1) / r_scale + np.abs(r_pp).max(axis=1) + np.abs(rho).max(axis=1)
+            # stalled: no halving in three iterations once small, or (late) no tenfold drop in ten
+            stall = (phi <= _CROSSOVER_MU_RTOL) & (phi > 0.5 * mu_hist[:, -3])
+            if it > 40:
+                stall |= phi > 0.1 * mu_hist[:, 0]
+            mu_hist = np.concatenate([mu_hist[:, 1:], phi[:, None]], axis=1)
+            conv = active & ((phi <= _IPM_MU_RTOL) | stall)
+            stopped |= conv
+            active &= ~conv
+            if not active.any():
+                break
+            with np.errstate(over="ignore"):
+                w_p, w_m = lam_p / s_p, lam_m / s_m
+            w_p, w_m = np.minimum(w_p, _MAX_WEIGHT), np.minimum(w_m, _MAX_WEIGHT)
+            w_inv = 1.0 / (w_p + w_m)
+            try:
+                factor = self.newton_factor(w_inv)
+            except LinAlgError:  # pragma: no cover - positive definite by construction
+                notes.append(f"iteration {it}: Newton matrix not positive definite; stopped")
+                break
+            # predictor (affine scaling): r_c = s·λ
+            dy, ds_p, ds_m = self.direction(factor, r_d, w_p, w_m, w_inv, r_pp, rho, lam_p - lam_m)
+            dl_p, dl_m = -lam_p - w_p * ds_p, -lam_m - w_m * ds_m
+            a = np.minimum(1.0, np.minimum(self._max_step(s_p, ds_p, s_m, ds_m), self._max_step(lam_p, dl_p, lam_m, dl_m)))[:, None]
+            mu_aff = (np.sum((s_p + a * ds_p) * (lam_p + a * dl_p), axis=1) + np.sum((s_m + a * ds_m) * (lam_m + a * dl_m), axis=1)) / m
+            sigma = np.minimum(1.0, mu_aff / np.maximum(mu, 1e-300)) ** 3
+            # corrector (Mehrotra)
+            rc_p = s_p * lam_p + ds_p * dl_p - (sigma * mu)[:, None]
+            rc_m = s_m * lam_m + ds_m * dl_m - (sigma * mu)[:, None]
+            e_p, e_m = rc_p / s_p, rc_m / s_m
+            dy, ds_p, ds_m = self.direction(factor, r_d, w_p, w_m, w_inv, r_pp, rho, e_p - e_m)
+            dl_p, dl_m = -e_p - w_p * ds_p, -e_m - w_m * ds_m
+            alpha = np.minimum(1.0, _STEP_FRACTION * np.minimum(self._max_step(s_p, ds_p, s_m, ds_m), self._max_step(lam_p, dl_p, lam_m, dl_m)))
+            alpha[~active] = 0.0
+            a = alpha[:, None]
+            new = (y + a * dy, s_p + a * ds_p, s_m + a * ds_m, lam_p + a * dl_p, lam_m + a * dl_m)
+            # a joint whose step broke down numerically (degenerate limits, overflow) keeps
+            # its last iterate and stops
+            broken = ~np.all([np.all(np.isfinite(z), axis=1) for z in new], axis=0)
+            broken |= ~np.all([np.all(z > 0, axis=1) for z in new[1:]], axis=0)
+            if broken.any():
+                for z_new, z_old in zip(new, (y, s_p, s_m, lam_p, lam_m)):
+                    z_new[broken] = z_old[broken]
+                stopped |= broken & active
+            y, s_p, s_m, lam_p, lam_m = new
+        else:
+            notes.append(f"interior point stopped after {QP_MAX_ITERATIONS} iterations")
+        left = np.flatnonzero(~done)
+        result[left] = y[left]
+        try_finish(left, 15, _PRIMAL_GUESS_TOLERANCES)
+        for j in np.flatnonzero(~done):
+            notes.append(f"joint {j}: active-set finish not verified; interior-point iterate returned")
+        for j in range(J):
+            result[j] = self.repair(j, result[j])
+        # certificate for the joints left with the interior iterate (now feasible after the
+        # repair): ‖y − y*‖² ≤ 2 (f(y) − dual(λ)) = ‖r_d‖² + 2 λᵀs, with r_d and s of y itself
+        g = self.g(self.full(result))
+        r_d = (result - r) + self.gt(lam_p - lam_m)
+        gap = np.sum(r_d**2, axis=1) + 2.0 * (np.sum((1.0 - g) * lam_p, axis=1) + np.sum((1.0 + g) * lam_m, axis=1))
+        info = QPInfo(
+            iterations=it,
+            exact=done.copy(),
+            n_active=n_active,
+            error_bound_rad=np.where(done, 0.0, np.sqrt(np.maximum(gap, 0.0))),
+            max_violation_rel=np.zeros(J),
+            dt_s=float("nan"),
+            notes=notes,
+        )
+        return result, info
+
+    @staticmethod
+    def _max_step(a_p, da_p, a_m, da_m) -> np.ndarray:
+        """Largest α ≤ ∞ keeping a + α·da ≥ 0 (both halves), per joint."""
+        out = np.full(a_p.shape[0], np.inf)
+        for a, da in ((a_p, da_p), (a_m, da_m)):
+            ratio = np.full(a.shape, np.inf)
+            with np.errstate(over="ignore"):
+                np.divide(a, -da, out=ratio, where=da < 0)
+            out = np.minimum(out, ratio.min(axis=1))
+        return out
+
+
+def enforce_limits_qp(
+    t_s,
+    q_ref,
+    v_max=MAX_JOINT_SPEED_RAD_S,
+    a_max=DEFAULT_MAX_JOINT_ACCEL_RAD_S2,
+    *,
+    q_start=None,
+    return_info: bool = False,
+):
+    """Joint trajectory closest to ``q_ref`` (least squares) that meets the velocity and
+    acceleration limits *at the original times* (ours; the paper removes waypoints).
+
+    Per joint ``j``, with ``dt`` the (uniform) time step::
+
+        minimise   Σ_k (x_k − r_k)²
+        subject to |x_{k+1} − x_k| ≤ v_max_j·dt           (k = 0 … N−2)
+                   |x_{k+1} − 2x_k + x_{k−1}| ≤ a_max_j·dt²  (k = 1 … N−2)
+
+    ``q_start`` (J,) optionally fixes the start: ``x_0 = q_start`` with the robot at rest
+    there before ``t_s[0]`` (a virtual ``x_{−1} = q_start``, so also
+    ``|x_1 − q_start| ≤ a_max·dt²``). Every such start is reachable (staying at rest is
+    feasible), so only a malformed ``q_start`` is an error.
+
+    Time grid: ``t_s`` must be uniform to ``UNIFORM_DT_RTOL`` (1e-6 relative; arange or
+    linspace rounding passes); otherwise a :class:`KinematicsError` asks to resample
+    (:func:`resample_trajectory`) — resampling here would silently change the output grid.
+
+    Method (exact, O(N) per iteration, all joints at once):
+
+    1. *Interior point.* Mehrotra predictor–corrector primal–dual method with the rows
+       scaled to ``−1 ≤ G0 p ≤ 1`` and interleaved by position. Its Newton systems are
+       solved in constraint space, ``(G0 G0ᵀ + W⁻¹) δ = …`` (W = λ/s): ``G0 G0ᵀ`` is
+       banded (bandwidth 4) and constant, so each iteration is one LAPACK banded
+       Cholesky (``dpbtrf``) of the block-diagonal band of all joints. Unlike the primal
+       form ``I + G0ᵀ W G0``, this matrix stays well conditioned as the active rows'
+       weights W → ∞ (W⁻¹ → 0 there; a huge W⁻¹ on an inactive row only decouples it).
+       Typically 15–25 iterations, from a strictly feasible start (the reference shrunk
+       towards its first sample); a reference already within its limits is returned
+       as is (it is its own optimum).
+    2. *Exact finish.* Once complementarity is small the active set is read off
+       (``s < λ``) and the equality-constrained least-squares problem on it is solved
+       directly: ``x = r − Aᵀν``, ``(A Aᵀ) ν = A r − b``, a banded Cholesky of the active
+       rows' submatrix of ``G0 G0ᵀ`` with iterative refinement. Primal–dual active-set
+       (block-pivoting) iterations then drop rows with ν < 0 and add violated rows until
+       the set repeats; the result is accepted only when the KKT conditions of this
+       strictly convex QP hold — every ν ≥ 0 (to 1e-12 of the largest) and every row
+       within its limit to rounding — so it *is* the optimum, to floating-point rounding.
+       Degenerate optima (dependent active rows, e.g. white noise hundreds of times over
+       the limits on a short trajectory) may fail the check; the joint then keeps the
+       interior-point iterate (``QPInfo.exact`` False, with a certified distance bound).
+    3. *Feasibility repair* (proof): if any computed row still exceeds its limit by
+       rounding, the joint's motion is shrunk about a constant trajectory (the start
+       pose, else the mean) by the largest ratio ρ: the constant meets every row with
+       zero and the rows are linear in q, so every ratio becomes (old ratio)/ρ ≤ 1; the
+       move is (1 − 1/ρ)·|q − constant|, rounding-sized. It runs on the returned numbers
+       themselves, so the guarantee holds for the caller's ``np.diff``: every
+       ``|Δq|/(v·dt)`` and ``|Δ²q|/(a·dt²)`` is ≤ 1 (checked before returning; at worst
+       1 + ``QP_FEASIBILITY_RTOL``, else an internal error is raised).
+
+    Measured (one core): 6000 samples × 6 joints of a 3 Hz shake over the limits in
+    ≈ 0.4–0.6 s; see ``scripts/bench_limits.py``.
+
+    Returns ``q`` (N, J) on the same times, or ``(q, info)`` with ``return_info``.
+    """
+    t = _as_times(t_s, min_samples=3)
+    x = _as_joints(q_ref, t.size, "q_ref")
+    n_j = x.shape[1]
+    v = _as_limit(v_max, n_j, "v_max", "rad/s")
+    a = _as_limit(a_max, n_j, "a_max", "rad/s²")
+    dt = _uniform_dt(t)
+    if q_start is not None:
+        qs = _float_array(q_start, "q_start")
+        if qs.shape != (n_j,):
+            raise KinematicsError(f"q_start must have one angle per joint, shape ({n_j},), got {qs.shape}")
+        bad = np.flatnonzero(~np.isfinite(qs))
+        if bad.size:
+            raise KinematicsError(f"q_start[{bad[0]}] is {qs[bad[0]]}: joint angles must be finite")
+        prefix = np.stack([qs, qs], axis=1)
+        r = x[1:].T.copy()
+    else:
+        prefix = np.zeros((n_j, 0))
+        r = x.T.copy()
+    c1, c2 = v * dt, a * dt * dt
+    if not (np.all(c2 > 0) and np.all(np.isfinite(c2))):
+        raise KinematicsError(f"a_max·dt² underflows or overflows for dt = {dt!r} s: rescale the time axis")
+    # offsets about the first reference sample keep the numbers small (the QP is shift-invariant)
+    offset = x[0][:, None]
+    qp = _BandedQP(r - offset, prefix - offset, c1, c2)
+    y, info = qp.solve()
+    out = np.empty_like(x)
+    if q_start is not None:
+        out[0] = q_start
+        out[1:] = (y + offset).T
+    else:
+        out[:] = (y + offset).T
+    # the offset's rounding can tip a row at its limit over by an ulp: repair again in the
+    # caller's units, and count the move in the certificate
+    scale = qp.scale
+    viol = np.empty(n_j)
+    for j in range(n_j):
+        p = np.concatenate([[qs[j], qs[j]], out[1:, j]]) if q_start is not None else out[:, j].copy()
+        centre = float(qs[j]) if q_start is not None else float(np.mean(p))
+        fixed = _shrink_into_limits(p, scale[j], centre)
+        moved = float(np.abs(fixed - p).max())
+        if moved > 0.0:
+            out[:, j] = np.concatenate([[qs[j]], fixed[2:]]) if q_start is not None else fixed
+            info.error_bound_rad[j] += moved * np.sqrt(p.size)
+        viol[j] = np.abs(_g_rows(fixed, scale[j])).max() - 1.0
+    info.max_violation_rel = viol
+    info.dt_s = dt
+    if viol.max() > QP_FEASIBILITY_RTOL:  # pragma: no cover - would be a bug
+        j = int(np.argmax(viol))
+        raise PercussionGymError(f"internal error: joint {j} misses its limits by {viol[j]:.3g} (relative) after the QP")
+    return (out, info) if return_info else out
