@@ -19,12 +19,8 @@ from scipy.spatial.transform import Rotation
 from mutations import damaged_text
 from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.demo.readers import vicon
-from percussion_gym.demo.readers.vicon import (
-    read_vicon_nexus_csv,
-    read_vicon_object_csv,
-    write_vicon_nexus_csv,
-    write_vicon_object_csv,
-)
+from percussion_gym.demo.readers.vicon import read_vicon_nexus_csv, read_vicon_object_csv
+from percussion_gym.demo.readers.vicon_write import write_vicon_nexus_csv, write_vicon_object_csv
 from percussion_gym.errors import DemonstrationError
 
 RATE_HZ = 300.0

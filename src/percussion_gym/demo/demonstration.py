@@ -9,8 +9,9 @@ because scipy's ``Rotation`` cannot hold NaN).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -250,7 +251,7 @@ class Demonstration:
         )
 
     # ------------------------------------------------------------ derivation
-    def replace(self, **changes: Any) -> "Demonstration":
+    def replace(self, **changes: Any) -> Demonstration:
         """A copy with some constructor arguments changed (validated again)."""
         args: dict[str, Any] = dict(
             t_s=self.t,
@@ -266,7 +267,7 @@ class Demonstration:
         args.update(changes)
         return Demonstration(**args)
 
-    def take(self, index: np.ndarray, **changes: Any) -> "Demonstration":
+    def take(self, index: np.ndarray, **changes: Any) -> Demonstration:
         """The samples at ``index`` (an integer array or boolean mask), re-zeroed in time."""
         index = np.asarray(index)
         streams = {
@@ -287,7 +288,7 @@ class Demonstration:
             **changes,
         )
 
-    def slice_time(self, start_s: float, end_s: float) -> "Demonstration":
+    def slice_time(self, start_s: float, end_s: float) -> Demonstration:
         """Samples with ``start_s <= t <= end_s`` as a new demonstration starting at 0."""
         if not end_s > start_s:
             raise DemonstrationError(f"{self.name}: slice end {end_s} s must be after start {start_s} s")
@@ -300,7 +301,7 @@ class Demonstration:
 
         return find_gaps(self)
 
-    def resample(self, rate_hz: float, method: str = "linear") -> "Demonstration":
+    def resample(self, rate_hz: float, method: str = "linear") -> Demonstration:
         """The demonstration on a regular grid at ``rate_hz`` (positions linear or cubic,
         rotations by SLERP). Grid samples inside a gap stay missing."""
         from percussion_gym.demo.resample import resample_demonstration

@@ -19,7 +19,7 @@ DEFAULT_MAX_FILL_S = 0.05
 LONG_GAP_POLICIES = ("keep", "split", "error")
 
 
-def find_gaps(demo: "Demonstration") -> list["Gap"]:
+def find_gaps(demo: Demonstration) -> list[Gap]:
     """Runs of consecutive missing samples. ``duration_s`` spans the bounding valid
     samples, or the recording's edge for a run at the start or end."""
     from percussion_gym.demo.demonstration import Gap
@@ -57,8 +57,8 @@ class GapReport:
 
 
 def fill_short_gaps(
-    demo: "Demonstration", max_fill_s: float = DEFAULT_MAX_FILL_S, method: str = "cubic"
-) -> tuple["Demonstration", list["Gap"]]:
+    demo: Demonstration, max_fill_s: float = DEFAULT_MAX_FILL_S, method: str = "cubic"
+) -> tuple[Demonstration, list[Gap]]:
     """Interpolate interior gaps whose bridged duration is at most ``max_fill_s``
     (positions ``cubic``/``linear`` over the valid samples, rotations by SLERP or a
     rotation spline). Returns the new demonstration and the gaps filled."""
@@ -87,11 +87,11 @@ def fill_short_gaps(
 
 
 def handle_gaps(
-    demo: "Demonstration",
+    demo: Demonstration,
     max_fill_s: float = DEFAULT_MAX_FILL_S,
     long_gaps: str = "keep",
     method: str = "cubic",
-) -> tuple[list["Demonstration"], GapReport]:
+) -> tuple[list[Demonstration], GapReport]:
     """Fill short gaps, trim missing samples at the edges, then treat the long gaps:
     ``keep`` them missing (one demonstration), ``split`` at them (segments shorter
     than 1 s are dropped and reported) or raise (``error``)."""

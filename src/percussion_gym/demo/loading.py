@@ -10,8 +10,9 @@ or refused (``"error"``). What was done is in ``metadata["gap_report"]``.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.demo.gaps import DEFAULT_MAX_FILL_S, handle_gaps

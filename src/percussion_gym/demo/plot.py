@@ -14,7 +14,7 @@ if TYPE_CHECKING:
     from percussion_gym.demo.demonstration import Demonstration
 
 
-def relative_rotation_vectors(demo: "Demonstration") -> np.ndarray:
+def relative_rotation_vectors(demo: Demonstration) -> np.ndarray:
     """Rotation vectors (rad) relative to the first valid sample; NaN where missing."""
     rotation = demo.rotation
     first = int(np.flatnonzero(demo.valid)[0])
@@ -23,7 +23,7 @@ def relative_rotation_vectors(demo: "Demonstration") -> np.ndarray:
     return rotvec
 
 
-def plot_demonstration(demo: "Demonstration", path: str | os.PathLike) -> Path:
+def plot_demonstration(demo: Demonstration, path: str | os.PathLike) -> Path:
     """Write a PNG summarising ``demo`` (missing samples leave visible breaks)."""
     import matplotlib
 

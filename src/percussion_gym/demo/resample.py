@@ -49,7 +49,7 @@ def interpolate_pose_on(
     return position_out, quat_out, ~ok
 
 
-def resample_demonstration(demo: "Demonstration", rate_hz: float, method: str = "linear") -> "Demonstration":
+def resample_demonstration(demo: Demonstration, rate_hz: float, method: str = "linear") -> Demonstration:
     """The demonstration (and its extra streams) on a regular grid at ``rate_hz``."""
     t_new = regular_grid(demo.duration_s, rate_hz)
     max_step = 1.5 / demo.rate_hz  # bridge one ordinary sample step, never a gap

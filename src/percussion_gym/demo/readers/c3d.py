@@ -34,8 +34,8 @@ from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.demo.frames import relative_pose
 from percussion_gym.demo.rigid_body import MIN_MARKERS, fit_rigid_body
 from percussion_gym.demo.units import length_factor
-from percussion_gym.fileio import temporary_beside
 from percussion_gym.errors import DemonstrationError
+from percussion_gym.fileio import temporary_beside
 
 BLOCK_BYTES = 512
 PROCESSORS = {84: "Intel", 85: "DEC"}  # 86 (MIPS) is not supported by ezc3d

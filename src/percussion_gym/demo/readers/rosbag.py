@@ -27,8 +27,8 @@ from scipy.spatial.transform import Rotation
 from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.demo.frames import relative_pose
 from percussion_gym.demo.resample import interpolate_pose_on, regular_grid
-from percussion_gym.fileio import temporary_beside
 from percussion_gym.errors import DemonstrationError
+from percussion_gym.fileio import temporary_beside
 
 TRANSFORM = "geometry_msgs/msg/TransformStamped"
 POSE = "geometry_msgs/msg/PoseStamped"
