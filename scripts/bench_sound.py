@@ -26,7 +26,7 @@ from percussion_gym.audio.features import compute_features  # noqa: E402
 from percussion_gym.audio.render import render_target  # noqa: E402
 from percussion_gym.audio.synthesis import RATE, synthesize  # noqa: E402
 from percussion_gym.demo.loading import load_demonstration  # noqa: E402
-from percussion_gym.pipeline import SOUND_BASELINE, reproduce  # noqa: E402
+from percussion_gym.reproduction import SOUND_BASELINE, reproduce  # noqa: E402
 from percussion_gym.sim.impacts import impacts_of_window  # noqa: E402
 from percussion_gym.sim.runner import ShakerSim, joint_controls  # noqa: E402
 from percussion_gym.sim.scene import DEFAULT_N_SEEDS, robot_scene  # noqa: E402

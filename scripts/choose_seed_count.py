@@ -32,7 +32,7 @@ from percussion_gym.audio.render import render_robot, render_target  # noqa: E40
 from percussion_gym.audio.similarity import raw_terms  # noqa: E402
 from percussion_gym.audio.synthesis import RATE  # noqa: E402
 from percussion_gym.demo.loading import load_demonstration  # noqa: E402
-from percussion_gym.pipeline import reproduce  # noqa: E402
+from percussion_gym.reproduction import reproduce  # noqa: E402
 from percussion_gym.sim.scene import DEFAULT_N_SEEDS, robot_scene, target_scene  # noqa: E402
 
 STYLES = ("samba", "tilt")

@@ -18,7 +18,7 @@ from scripts_common import write_document  # noqa: E402
 from percussion_gym.audio.render import render_robot  # noqa: E402
 from percussion_gym.audio.target import TargetSound  # noqa: E402
 from percussion_gym.demo.loading import load_demonstration  # noqa: E402
-from percussion_gym.pipeline import ReproductionConfig, reproduce  # noqa: E402
+from percussion_gym.reproduction import ReproductionConfig, reproduce  # noqa: E402
 
 STYLES = ("samba", "eighths", "tilt")
 CONFIGS = [(0.1, "se"), (0.1, "matern52"), (0.05, "se"), (0.05, "matern52")]

@@ -29,8 +29,7 @@ from percussion_gym.audio.render import TARGET_FIT_MATERN, TARGET_FIT_SE, Target
 from percussion_gym.audio.target import TargetSound  # noqa: E402
 from percussion_gym.demo.demonstration import Demonstration  # noqa: E402
 from percussion_gym.demo.synthetic import load_builtin  # noqa: E402
-from percussion_gym.pipeline import SOUND_BASELINE  # noqa: E402
-from percussion_gym.trajectory.gp import GPTrajectory  # noqa: E402
+from percussion_gym.reproduction import SOUND_BASELINE  # noqa: E402
 
 TARGETS = ("v1 target (SE 1/30 s)", "v2 target (Matérn 0.025 s)", "true motion's sound")
 FREE_FITS = {  # free caxixi rows: the recording through these fits
@@ -47,21 +46,19 @@ def robot_rows(demo: Demonstration, inducing_dt_s: float, rng_seed: int) -> dict
     """The UR3's audio playing the recording's Matérn GP at ``inducing_dt_s``: IK only,
     then the limit QP at 2× and 1× the playing acceleration limits."""
     from percussion_gym.audio.render import render_robot
-    from percussion_gym.envs.refine_core import enforce_limits
-    from percussion_gym.pipeline import bridge_unreachable
-    from percussion_gym.robot.kinematics import solve_trajectory
-    from percussion_gym.robot.retarget import Placement, flange_targets
+    from percussion_gym.reproduction.chain import bridge_unreachable, fit_gp, limit_joints_over, solve_joints
+    from percussion_gym.robot.retarget import Placement
     from percussion_gym.sim.scene import robot_scene
 
     config = replace(SOUND_BASELINE, inducing_dt_s=inducing_dt_s)
-    gp = GPTrajectory(config.inducing_dt_s, config.lengthscale_s, kernel=config.kernel).fit(demo)
+    gp = fit_gp(demo, config)
     position, rotation = gp.predict(demo.t)
-    ik = solve_trajectory(flange_targets(position, rotation, Placement()))
+    _, ik = solve_joints(position, rotation, Placement())
     q = bridge_unreachable(demo.t, ik.q, ik.reachable)
     model = robot_scene()
     references = {"IK only": q,
-                  "limit QP at 2× the playing limits": enforce_limits(demo.t, q, 2 * config.accel_limits),
-                  "limit QP at the playing limits": enforce_limits(demo.t, q)}
+                  "limit QP at 2× the playing limits": limit_joints_over(demo.t, q, 2 * config.accel_limits),
+                  "limit QP at the playing limits": limit_joints_over(demo.t, q, config.accel_limits)}
     return {label: render_robot(demo.t, q_ref, np.random.default_rng(rng_seed), model=model).audio
             for label, q_ref in references.items()}
 

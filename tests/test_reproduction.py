@@ -9,7 +9,7 @@ from scipy.spatial.transform import Rotation
 from percussion_gym.cli import main
 from percussion_gym.demo.loading import load_demonstration
 from percussion_gym.errors import PercussionGymError, UnreachablePoseError
-from percussion_gym.pipeline import ReproductionConfig, reproduce
+from percussion_gym.reproduction import ReproductionConfig, reproduce
 from percussion_gym.robot import ur3
 from percussion_gym.robot.export import resample_for_controller, urscript, write_joint_csv
 from percussion_gym.robot.kinematics import fk
@@ -113,3 +113,20 @@ def test_reproduce_command_json(tmp_path, capsys):
     assert report["tracking_rms_rad"] <= 0.010
     for path in report["files"].values():
         assert (tmp_path / path.split("/")[-1]).exists()
+
+
+def test_limit_stage_on_violating_joints_equals_the_full_qp():
+    """The window stage solves only the joints over a limit: the same as the QP on all six."""
+    from percussion_gym.demo.synthetic import perform
+    from percussion_gym.reproduction import SOUND_BASELINE, reproduce
+    from percussion_gym.reproduction.chain import limit_joints_over
+    from percussion_gym.robot import limits, ur3
+
+    short = perform("samba", 0, duration_s=3.0).measured
+
+    reproduction = reproduce(short, SOUND_BASELINE)
+    t, q = reproduction.t_s[150:570], reproduction.q_ik[150:570]
+    full = limits.enforce_limits_qp(t, q, ur3.MAX_JOINT_SPEED_RAD_S, SOUND_BASELINE.accel_limits)
+    ours = limit_joints_over(t, q, SOUND_BASELINE.accel_limits)
+    assert not np.allclose(full, q)  # the stretch does need the limit stage
+    np.testing.assert_allclose(ours, full, rtol=0, atol=1e-9)

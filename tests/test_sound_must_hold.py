@@ -17,7 +17,7 @@ from percussion_gym.audio.render import render_robot, render_target  # noqa: E40
 from percussion_gym.audio.target import TargetSound, window_edges  # noqa: E402
 from percussion_gym.demo.synthetic import BUILTIN_STYLES, perform  # noqa: E402
 from percussion_gym.errors import AudioError  # noqa: E402
-from percussion_gym.pipeline import SOUND_BASELINE, reproduce  # noqa: E402
+from percussion_gym.reproduction import SOUND_BASELINE, reproduce  # noqa: E402
 from percussion_gym.sim.events import BOTTOM  # noqa: E402
 
 SECONDS = 8.0

@@ -15,8 +15,9 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 from percussion_gym.errors import PercussionGymError
 
@@ -185,7 +186,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """fit → retarget → IK → filter → limits → tracking check → export."""
-    from percussion_gym.pipeline import ReproductionConfig, export_reproduction, reproduce, track_reproduction
+    from percussion_gym.reproduction import ReproductionConfig, export_reproduction, reproduce, track_reproduction
     from percussion_gym.robot.retarget import Placement
 
     (demo,) = _load(args, args.demo)
@@ -250,7 +251,7 @@ def listen_to(demo, out: Path, *, seed: int = 0, n_seeds: int | None = None, say
     from percussion_gym.audio.similarity import raw_terms
     from percussion_gym.audio.synthesis import RATE, write_wav
     from percussion_gym.audio.target import TargetSound
-    from percussion_gym.pipeline import SOUND_BASELINE, reproduce
+    from percussion_gym.reproduction import SOUND_BASELINE, reproduce
     from percussion_gym.sim.scene import DEFAULT_N_SEEDS
 
     n_seeds = DEFAULT_N_SEEDS if n_seeds is None else n_seeds
@@ -314,7 +315,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     start = time.perf_counter()
     from percussion_gym.demo.plot import plot_demonstration
-    from percussion_gym.pipeline import ReproductionConfig, export_reproduction, reproduce, track_reproduction
+    from percussion_gym.reproduction import ReproductionConfig, export_reproduction, reproduce, track_reproduction
     from percussion_gym.trajectory.compare import compare_models
     from percussion_gym.trajectory.plot import plot_fit
 
