@@ -32,7 +32,7 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-WALL_CLOCK_KEYS = ("realtime", "_s_per_", "seconds", "elapsed", "wall_time")
+WALL_CLOCK_KEYS = ("realtime", "_s_per_", "seconds", "elapsed", "wall_time", "fit_time")
 N_ACTIONS = 4  # more than the short demo's 3 windows: the episode ends on its own
 
 
@@ -155,7 +155,12 @@ def cli_outputs() -> dict[str, str]:
         for path in sorted(Path(tmp).rglob("*")):
             if path.is_file() and path.suffix in (".csv", ".json", ".script", ".wav"):
                 data = path.read_bytes().replace(tmp.encode(), b"OUT")
-                if path.suffix == ".json":
+                if path.suffix == ".wav":  # the samples: libsndfile stamps float WAVs' PEAK chunk with the time
+                    from percussion_gym.audio.synthesis import read_wav
+
+                    audio, rate = read_wav(path)
+                    data = f"{rate}".encode() + audio.tobytes()
+                elif path.suffix == ".json":
                     data = json.dumps(_without_wall_clock(json.loads(data)), sort_keys=True).encode()
                 out[f"file {path.relative_to(tmp)}"] = hashlib.sha256(data).hexdigest()
     return out

@@ -24,7 +24,7 @@ from common import make_env, parse_env_kwargs  # noqa: E402
 from scripts_common import write_document  # noqa: E402
 
 from percussion_gym.envs import WINDOW_ID  # noqa: E402
-from percussion_gym.envs.refine_core import baseline  # noqa: E402
+from percussion_gym.envs.performance import baseline  # noqa: E402
 
 DISCOUNTS = ((0.0, 0.9), (0.5, 0.9), (0.93, 0.9), (0.99, 0.95))  # (gamma, gae_lambda); 0.93/0.9 is v2's
 

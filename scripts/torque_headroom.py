@@ -26,7 +26,7 @@ from common import make_env  # noqa: E402
 from scripts_common import write_document  # noqa: E402
 
 from percussion_gym.envs import WINDOW_ID  # noqa: E402
-from percussion_gym.envs.refine_core import baseline  # noqa: E402
+from percussion_gym.envs.performance import baseline  # noqa: E402
 
 DEMOS = ("builtin:samba", "builtin:eighths", "builtin:tilt")
 SCALES = (1.0, 1.25, 1.5, 1.75, 2.0)

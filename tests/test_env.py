@@ -12,12 +12,25 @@ pytest.importorskip("mujoco")
 
 from percussion_gym.audio.synthesis import RATE  # noqa: E402
 from percussion_gym.demo.synthetic import perform  # noqa: E402
-from percussion_gym.envs import (FULL_ID, FULL_ID_V0, FULL_ID_V1, FULL_ID_V2, FULL_ID_V3, FULL_ID_V4,  # noqa: E402
-                                 WINDOW_ID, WINDOW_ID_V0, WINDOW_ID_V1, WINDOW_ID_V2, WINDOW_ID_V3, WINDOW_ID_V4)
-from percussion_gym.envs.seed_states import TEST_RANGE, TRAIN_RANGE  # noqa: E402
-from percussion_gym.errors import PercussionGymError  # noqa: E402
+from percussion_gym.envs import (  # noqa: E402
+    FULL_ID,
+    FULL_ID_V0,
+    FULL_ID_V1,
+    FULL_ID_V2,
+    FULL_ID_V3,
+    FULL_ID_V4,
+    WINDOW_ID,
+    WINDOW_ID_V0,
+    WINDOW_ID_V1,
+    WINDOW_ID_V2,
+    WINDOW_ID_V3,
+    WINDOW_ID_V4,
+)
 from percussion_gym.envs.caxixi_refine import CaxixiRefineEnv  # noqa: E402
+from percussion_gym.envs.seed_states import TEST_RANGE, TRAIN_RANGE  # noqa: E402
+from percussion_gym.envs.versions import V5  # noqa: E402
 from percussion_gym.envs.wrappers import EpisodeAudioRecorder  # noqa: E402
+from percussion_gym.errors import PercussionGymError  # noqa: E402
 
 SHORT = perform("samba", 0, duration_s=3.0).measured  # 3 windows of 1 s
 N_OBS = 31 + 6 * 40 + 18 + 62  # v2, v3: 40 inducing points per 1 s window
@@ -200,13 +213,14 @@ def test_lead_in_keeps_resonance_across_window_starts():
     """v0 synthesised each window alone, so resonance stopped dead at window starts
     (digital silence until the window's first impact). The lead-in lets the previous
     window's last impacts ring on; the physics is the same."""
-    from percussion_gym.envs.refine_core import Performance, demo_context
+    from percussion_gym.envs.performance import Performance
+    from percussion_gym.envs.versions import V4
 
-    context = demo_context(SHORT, window_s=1.0)
-    model = make().model
+    env = make(**V4.changes_from(V5))
+    context, model = env.context, env.model
 
     def leading_silence(lead_in_s):
-        perf = Performance(context, model, 0, lead_in_s=lead_in_s)
+        perf = Performance(context, model, 0, lead_in_s=lead_in_s, accel_limit_scale=V4.accel_limit_scale)
         played = [perf.play_window(i, context.gp) for i in range(context.n_windows)]
         return [int(np.flatnonzero(r.audio)[0]) for r in played[1:]], [r.n_events for r in played]
 
@@ -540,19 +554,6 @@ def test_short_ppo_run_saves_and_loads(tmp_path):
     report = json.loads(buffer.getvalue())
     assert report["policies"]["zero"]["gap_closure"] == pytest.approx(0.0, abs=1e-12)
     assert 0.0 <= report["policies"]["ppo"]["similarity"] <= 1.0
-
-
-def test_limit_stage_on_violating_joints_equals_the_full_qp():
-    from percussion_gym.envs.refine_core import enforce_limits
-    from percussion_gym.pipeline import SOUND_BASELINE, reproduce
-    from percussion_gym.robot import limits, ur3
-
-    reproduction = reproduce(SHORT, SOUND_BASELINE)
-    t, q = reproduction.t_s[150:570], reproduction.q_ik[150:570]
-    full = limits.enforce_limits_qp(t, q, ur3.MAX_JOINT_SPEED_RAD_S, SOUND_BASELINE.accel_limits)
-    ours = enforce_limits(t, q)
-    assert not np.allclose(full, q)  # the stretch does need the limit stage
-    np.testing.assert_allclose(ours, full, rtol=0, atol=1e-9)
 
 
 def test_pretrained_policy_loads_and_listens(tmp_path, monkeypatch):

@@ -6,8 +6,8 @@
   hundreds of m/s²). Staying within ~1 mm of the true motion is not enough for the
   sound. On the synthetic built-ins, whose noise-free motion is known, the caxixi along
   the true motion scores only 0.58 / 0.46 / 0.46 (samba / tilt / eighths) against the
-  SE fit at 1/30 s (``TARGET_FIT_SE``: the v0/v1 envs' target), and 0.91 / 0.86 / 0.84
-  against the Matérn 5/2 fit at 0.025 s (``TARGET_FIT_MATERN``: the v2 envs'); the
+  SE fit at 1/30 s (``TARGET_FIT_SE``), and 0.91 / 0.86 / 0.84 against the Matérn 5/2
+  fit at 0.025 s (``TARGET_FIT_MATERN``); the
   two fits' acceleration errors have about the same RMS (docs/results/sound_gap.md).
 * robot: the UR3 holding the caxixi plays a joint reference (the reproduction).
 """
@@ -47,8 +47,8 @@ class TargetFit:
             raise AudioError(f"target fit inducing_dt_s must be a number > 0 (s), got {self.inducing_dt_s!r}")
 
 
-TARGET_FIT_SE = TargetFit("se", 1.0 / 30.0)  # v0/v1 envs and the listen job
-TARGET_FIT_MATERN = TargetFit("matern52", 0.025)  # v2 envs: the closest to the true motion's sound
+TARGET_FIT_SE = TargetFit("se", 1.0 / 30.0)  # the paper's kernel at the mocap rate; the listen job
+TARGET_FIT_MATERN = TargetFit("matern52", 0.025)  # the closest to the true motion's sound
 
 
 @dataclass(frozen=True)

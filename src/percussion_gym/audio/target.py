@@ -20,7 +20,7 @@ users (the ``listen`` command, the refinement environment). It holds:
 
 The whole clip's rhythm term searches lags within +-50 ms (one offset for the whole
 clip); a window's rhythm term searches +-``window_rhythm_lag_s`` (50 ms by default;
-0 in the v3 envs, so that windows cannot each be aligned on their own).
+0 compares the same instants, so that windows cannot each be aligned on their own).
 
 Windows are ``n = max(1, round(duration / window_s))`` equal slices of the clip (a 20 s
 demonstration with ``window_s=1`` gives twenty 1 s windows); window ``i`` covers

@@ -9,36 +9,16 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
-from percussion_gym.audio.render import TARGET_FIT_MATERN, TargetFit
+from percussion_gym.audio.render import TargetFit
 from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.envs import seed_states as states
-from percussion_gym.envs.refine_core import (
-    DOFS,
-    LEAD_IN_S,
-    Performance,
-    baseline,
-    demo_context,
-)
+from percussion_gym.envs.performance import Performance, baseline, demo_context
+from percussion_gym.envs.task import N_SOUND_FEATURES, TERMS, RefineTask, encode_sound
+from percussion_gym.envs.versions import V5
 from percussion_gym.errors import AudioError
-from percussion_gym.sim.scene import DEFAULT_N_SEEDS, robot_scene
+from percussion_gym.sim.scene import robot_scene
 
-TERMS = ("rhythm", "tempo", "timbre", "loudness")
-N_ONSET_BINS = 20
-N_MEL_BINS = 10
-N_SOUND_FEATURES = N_ONSET_BINS + N_MEL_BINS + 1  # one window's sound in the observation
-POSITION_SCALE_M = 0.05  # observation scale of inducing position deviations
-# (m, rad) per unit action: v1's 2 mm / 0.01 rad at 0.05 s spacing, scaled by the
-# spacing squared so that a unit action changes the acceleration as much at 0.025 s
-ACTION_SCALE = (0.0005, 0.0025)
-ROTATION_SCALE_RAD = 0.5  # ... and of rotation-vector deviations
-# the windows' rhythm term compares onsets at the same instants (v2: best lag within
-# +-50 ms per window, which PPO used to align each window on its own)
-WINDOW_RHYTHM_LAG_S = 0.0
 BASELINES = ("reference", "state")
-N_REFERENCE_STATES = 8  # fixed train states whose mean zero-action sound the observation reports
-# the target is the mean of this many renders of the human's motion (v0-v4: one render,
-# one chaotic sample, which a policy learned to match: docs/results/refinement.md)
-N_TARGET_RENDERS = 8
 
 
 def _is_integer(value) -> bool:
@@ -234,27 +214,27 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         self,
         demo: str | Demonstration | list = "builtin:samba",
         mode: str = "window",
-        window_s: float = 1.0,
-        dofs: str = "position",
-        action_scale: tuple[float, float] = ACTION_SCALE,
-        n_seeds: int = DEFAULT_N_SEEDS,
-        n_seed_states: int = 8,
-        target_seed: int | list[int] = 0,
-        limit_weight: float = 0.1,
-        unreachable_weight: float = 0.5,
-        action_weight: float = 0.01,
+        window_s: float = V5.window_s,
+        dofs: str = V5.dofs,
+        action_scale: tuple[float, float] = V5.action_scale,
+        n_seeds: int = V5.n_seeds,
+        n_seed_states: int = V5.n_seed_states,
+        target_seed: int | list[int] = V5.target_seed,
+        limit_weight: float = V5.limit_weight,
+        unreachable_weight: float = V5.unreachable_weight,
+        action_weight: float = V5.action_weight,
         render_mode: str | None = None,
-        lead_in_s: float = LEAD_IN_S,
-        observe_errors: bool = True,
-        accel_limit_scale: float = 1.5,
-        inducing_dt_s: float = TARGET_FIT_MATERN.inducing_dt_s,
-        target_kernel: str = TARGET_FIT_MATERN.kernel,
-        target_inducing_dt_s: float = TARGET_FIT_MATERN.inducing_dt_s,
-        window_rhythm_lag_s: float = WINDOW_RHYTHM_LAG_S,
-        seed_states: str = "train",
-        baseline: str = "reference",
-        n_reference_states: int = N_REFERENCE_STATES,
-        n_target_renders: int = N_TARGET_RENDERS,
+        lead_in_s: float = V5.lead_in_s,
+        observe_errors: bool = V5.observe_errors,
+        accel_limit_scale: float = V5.accel_limit_scale,
+        inducing_dt_s: float = V5.inducing_dt_s,
+        target_kernel: str = V5.target_kernel,
+        target_inducing_dt_s: float = V5.target_inducing_dt_s,
+        window_rhythm_lag_s: float = V5.window_rhythm_lag_s,
+        seed_states: str = V5.seed_states,
+        baseline: str = V5.baseline,
+        n_reference_states: int = V5.n_reference_states,
+        n_target_renders: int = V5.n_target_renders,
     ):
         EzPickle.__init__(self, demo, mode, window_s, dofs, action_scale, n_seeds, n_seed_states, target_seed,
                           limit_weight, unreachable_weight, action_weight, render_mode, lead_in_s, observe_errors,
@@ -262,8 +242,6 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
                           seed_states, baseline, n_reference_states, n_target_renders)
         if mode not in ("window", "full"):
             raise ValueError(f"mode must be 'window' or 'full', got {mode!r}")
-        if dofs not in DOFS:
-            raise ValueError(f"dofs must be one of {sorted(DOFS)}, got {dofs!r}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if int(n_seed_states) < 1:
@@ -279,14 +257,14 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         if not _is_integer(n_target_renders) or n_target_renders < 1:
             raise ValueError(f"n_target_renders must be an integer >= 1, got {n_target_renders!r}")
         self.n_target_renders = int(n_target_renders)
-        scale = np.broadcast_to(np.asarray(action_scale, dtype=np.float64), (2,))
-        if not np.all(np.isfinite(scale)) or np.any(scale < 0):
-            raise ValueError(f"action_scale must be (m, rad) >= 0, got {action_scale!r}")
+        self.task = RefineTask(dofs=dofs, action_scale=action_scale, limit_weight=limit_weight,
+                               unreachable_weight=unreachable_weight, action_weight=action_weight,
+                               observe_errors=observe_errors)
         self.mode, self.window_s, self.dofs = mode, float(window_s), dofs
-        self.action_scale = np.concatenate([np.full(3, scale[0]), np.full(3, scale[1])])[DOFS[dofs]]
+        self.action_scale = self.task.action_scale
         self._target_choices = _target_seeds(target_seed)
         self.n_seeds, self.n_seed_states, self.target_seed = int(n_seeds), int(n_seed_states), self._target_choices[0]
-        self.weights = {"limit": float(limit_weight), "unreachable": float(unreachable_weight), "action": float(action_weight)}
+        self.weights = self.task.weights
         if not (np.isfinite(lead_in_s) and lead_in_s >= 0):
             raise ValueError(f"lead_in_s must be a number >= 0 (s), got {lead_in_s!r}")
         self.lead_in_s, self.observe_errors = float(lead_in_s), bool(observe_errors)
@@ -332,12 +310,11 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         context = demo_context(demo, window_s=self.window_s, n_seeds=self.n_seeds, target_seed=target_seed,
                                inducing_dt_s=self.inducing_dt_s, target_fit=self.target_fit,
                                window_rhythm_lag_s=self.window_rhythm_lag_s, n_target_renders=self.n_target_renders)
-        n_dofs = len(range(6)[DOFS[self.dofs]])
         per_step = context.gp.inducing_times_.size if self.mode == "full" else context.per_window
-        shape = (per_step * n_dofs,)
+        shape = self.task.action_shape(per_step)
         if getattr(self, "action_space", None) is not None and self.action_space.shape != shape:
             raise ValueError(f"demo {demo.name!r} needs actions of shape {shape}, this env has {self.action_space.shape}")
-        n_obs = N_SOUND_FEATURES + 6 * context.per_window + 18 + (2 * N_SOUND_FEATURES if self.observe_errors else 0)
+        n_obs = self.task.n_obs(context.per_window)
         if getattr(self, "observation_space", None) is not None and self.observation_space.shape != (n_obs,):
             raise ValueError(f"demo {demo.name!r} needs observations of shape {(n_obs,)}, this env has {self.observation_space.shape}")
         onset_max = max(float(context.target.features.onset.max()), 1e-9)
@@ -358,11 +335,8 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         self.metadata = {**type(self).metadata, "render_fps": 1.0 / step_s}
 
     def _sound_features(self, features) -> np.ndarray:
-        """One window's (or the clip's) sound as 31 observation numbers."""
-        onset_max = self._onset_max
-        onset = np.array([b.mean() if b.size else 0.0 for b in np.array_split(features.onset, N_ONSET_BINS)]) / onset_max
-        mel = np.array([b.mean() for b in np.array_split(features.mel_db, N_MEL_BINS)])
-        return np.concatenate([onset, (mel - mel.mean()) / 20.0, [(features.rms_db + 60.0) / 60.0]])
+        """One window's (or the clip's) sound as the observation encodes it."""
+        return encode_sound(features, self._onset_max)
 
     @property
     def n_steps(self) -> int:
@@ -436,18 +410,11 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     def step(self, action):
         if self._performance is None:
             raise RuntimeError("call reset() before step()")
-        a = np.asarray(action, dtype=np.float64).reshape(-1)
-        if a.shape != self.action_space.shape:
-            raise ValueError(f"action must have shape {self.action_space.shape}, got {np.shape(action)}")
-        bad = np.flatnonzero(~np.isfinite(a))
-        if bad.size:
-            raise ValueError(f"action[{bad[0]}] is {a[bad[0]]}: actions must be finite")
-        a = np.clip(a, -1.0, 1.0)
+        a = self.task.checked_action(action, self.action_space.shape)
         perf = self._performance
         window = perf.window
         rows = np.arange(self._gamma.shape[0]) if self.mode == "full" else self.context.window_inducing[window]
-        delta = a.reshape(-1, self.action_scale.size)[: rows.size] * self.action_scale
-        self._gamma[rows, DOFS[self.dofs]] += delta
+        self.task.perturb(self._gamma, rows, a)
         gp = self.context.gp.with_values(self._gamma, keep_prior_mean=True)
         windows = range(self.context.n_windows) if self.mode == "full" else [window]
         results = []
@@ -468,12 +435,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
             ceiling = self.context.target.windows[window].ceiling_similarity
         deviation = float(np.mean([r.limit_deviation_rad for r in results]))
         unreachable = float(np.mean([r.unreachable_fraction for r in results]))
-        reward_terms = {
-            "reward_similarity": float(similarity),
-            "reward_limit": -self.weights["limit"] * min(deviation, 1.0),
-            "reward_unreachable": -self.weights["unreachable"] * unreachable,
-            "reward_action": -self.weights["action"] * float(np.mean(a**2)),
-        }
+        reward_terms = self.task.reward_terms(similarity, deviation, unreachable, a)
         reward = float(sum(reward_terms.values()))
         self._last_terms = np.array([terms[t] for t in TERMS] + [similarity])
         if self.mode == "window":
@@ -507,21 +469,24 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     def _observation(self) -> np.ndarray:
         perf = self._performance
         i = min(perf.window, self.context.n_windows - 1)
-        target = self._whole_obs if self.mode == "full" else self._target_obs[i]
         rows = self.context.window_inducing[i]
-        values = np.zeros((self.context.per_window, 6))
-        values[: rows.size] = self._gamma[rows] - self.context.gp.prior_mean_
-        values[:, :3] /= POSITION_SCALE_M
-        values[:, 3:] /= ROTATION_SCALE_RAD
         state = perf.sim.state()
         qpos = state[1 : 1 + self.model.nq]
         qvel = state[1 + self.model.nq : 1 + self.model.nq + self.model.nv]
         joints = perf.sim._qadr
-        progress = perf.window / self.context.n_windows
-        parts = [target, values.reshape(-1), qpos[joints] / np.pi, qvel[joints] / np.pi, [progress], self._last_terms]
+        parts = {
+            "target_sound": self._whole_obs if self.mode == "full" else self._target_obs[i],
+            "inducing_values": self.task.encode_inducing(self._gamma[rows] - self.context.gp.prior_mean_, self.context.per_window),
+            "joint_angles": qpos[joints] / np.pi,
+            "joint_velocities": qvel[joints] / np.pi,
+            "progress": perf.window / self.context.n_windows,
+            "last_terms": self._last_terms[:4],
+            "last_similarity": self._last_terms[4],
+        }
         if self.observe_errors:
-            parts += [self._baseline["errors"][0 if self.mode == "full" else i], self._last_error]
-        return np.concatenate(parts).astype(np.float32)
+            parts["zero_action_error"] = self._baseline["errors"][0 if self.mode == "full" else i]
+            parts["last_error"] = self._last_error
+        return self.task.observation(self.context.per_window, parts)
 
     def render(self):
         if self.render_mode != "rgb_array":

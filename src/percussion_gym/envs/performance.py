@@ -1,9 +1,10 @@
-"""What the refinement environment computes, without the Gymnasium wrapping.
+"""The robot's performance, window by window: what the refinement env plays.
 
 :class:`DemoContext` is everything fixed per demonstration (built once, cached by
-:func:`demo_context`): the GP fit (Matérn 5/2, inducing values every 0.025 s in the
-v2 envs, 0.05 s before: see ``pipeline.SOUND_BASELINE``), the placement, the target sound with its per-window
-normalisers, the windows and their inducing indices.
+:func:`demo_context`): the robot's GP fit (the sound baseline's Matérn 5/2 at the
+env's inducing spacing), the placement, the target sound with its per-window
+normalisers, the windows and their inducing indices. The env's version
+(:mod:`percussion_gym.envs.versions`) sets every argument.
 
 :class:`Performance` plays one performance window by window on the robot scene:
 ``play_window(i, gamma)`` re-predicts the instrument poses from inducing values
@@ -24,23 +25,20 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from percussion_gym.audio.features import compute_features
-from percussion_gym.audio.render import TARGET_FIT_SE, TargetFit
-from percussion_gym.audio.similarity import RHYTHM_MAX_LAG_S
+from percussion_gym.audio.render import TargetFit
 from percussion_gym.audio.synthesis import RATE, synthesize
 from percussion_gym.audio.target import TargetSound, audio_slice
 from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.errors import PercussionGymError
-from percussion_gym.pipeline import SOUND_BASELINE, bridge_unreachable
-from percussion_gym.robot import limits, ur3
-from percussion_gym.robot.kinematics import solve_trajectory
-from percussion_gym.robot.retarget import Placement, flange_targets
+from percussion_gym.reproduction.chain import bridge_unreachable, fit_gp, hermite_join, limit_joints_over, solve_joints
+from percussion_gym.reproduction.config import SOUND_BASELINE
+from percussion_gym.robot.retarget import Placement
 from percussion_gym.sim.events import ImpactEvents
 from percussion_gym.sim.impacts import impacts_of_window
 from percussion_gym.sim.runner import ShakerSim
 from percussion_gym.sim.scene import DEFAULT_N_SEEDS
 from percussion_gym.trajectory.gp import GPTrajectory
 
-DOFS = {"position": slice(0, 3), "orientation": slice(3, 6), "all": slice(0, 6)}
 # IK/limit stretch around the window: before it, the joints already played (the join
 # overrides them, IK needs them for branch continuity); after it, enough look-ahead for
 # the QP to slow down in time (stopping from pi rad/s at 40 rad/s² takes 0.08 s). The
@@ -48,11 +46,6 @@ DOFS = {"position": slice(0, 3), "orientation": slice(3, 6), "all": slice(0, 6)}
 CONTEXT_BEFORE_S = 0.1
 CONTEXT_AFTER_S = 0.3
 BLEND_S = 0.1  # join onto the joints already played over this time
-# Each window's audio is synthesised with the previous window's last impacts, so that
-# their resonance (time constants up to ~1.5 ms, audible for ~10 ms) rings on into the
-# window as it does in the one-piece target render. Without it (v0 envs: 0) a window
-# that starts without an impact starts with up to ~10 ms of digital silence.
-LEAD_IN_S = 0.05
 CACHE_SIZE = 8  # demonstrations kept per process (a training set of several fits)
 # zero-action baselines kept per demonstration: the reference states, and with
 # baseline="state" the latest episodes' own states (every episode draws a new one)
@@ -92,9 +85,9 @@ class DemoContext:
 _CACHE: OrderedDict = OrderedDict()
 
 
-def demo_context(demo: Demonstration, *, window_s: float, n_seeds: int = DEFAULT_N_SEEDS, target_seed: int = 0,
-                 inducing_dt_s: float = SOUND_BASELINE.inducing_dt_s, target_fit: TargetFit = TARGET_FIT_SE,
-                 window_rhythm_lag_s: float = RHYTHM_MAX_LAG_S, n_target_renders: int = 1) -> DemoContext:
+def demo_context(demo: Demonstration, *, window_s: float, inducing_dt_s: float, target_fit: TargetFit,
+                 window_rhythm_lag_s: float, n_target_renders: int, n_seeds: int = DEFAULT_N_SEEDS,
+                 target_seed: int = 0) -> DemoContext:
     """The cached :class:`DemoContext` of ``demo`` (built on first use, a few seconds
     per target render): the robot's GP has inducing values every ``inducing_dt_s`` (the
     sound baseline's kernel), the target's motion is estimated by ``target_fit``, its
@@ -106,7 +99,7 @@ def demo_context(demo: Demonstration, *, window_s: float, n_seeds: int = DEFAULT
         _CACHE.move_to_end(key)
         return _CACHE[key]
     config = replace(SOUND_BASELINE, inducing_dt_s=float(inducing_dt_s))
-    gp = GPTrajectory(config.inducing_dt_s, config.lengthscale_s, kernel=config.kernel).fit(demo)
+    gp = fit_gp(demo, config)
     target = TargetSound.build(demo, np.random.default_rng(target_seed), window_s=window_s, n_seeds=n_seeds,
                                fit=target_fit, window_rhythm_lag_s=window_rhythm_lag_s, n_renders=int(n_target_renders))
     z = gp.inducing_times_
@@ -120,33 +113,6 @@ def demo_context(demo: Demonstration, *, window_s: float, n_seeds: int = DEFAULT
     while len(_CACHE) > CACHE_SIZE:
         _CACHE.popitem(last=False)
     return context
-
-
-def enforce_limits(t: np.ndarray, q: np.ndarray, accel_limits_rad_s2: np.ndarray | None = None) -> np.ndarray:
-    """The QP limit stage on the joints that need it: the joints are independent and a
-    joint already within its limits is its own optimum, so only the others are solved
-    (usually the shoulder and the elbow; half the QP's time on samba's windows).
-    Acceleration limits default to the sound baseline's (``ur3.PLAYING_ACCEL_LIMIT_RAD_S2``)."""
-    v = np.asarray(ur3.MAX_JOINT_SPEED_RAD_S, dtype=np.float64)
-    a = SOUND_BASELINE.accel_limits if accel_limits_rad_s2 is None else np.asarray(accel_limits_rad_s2, dtype=np.float64)
-    dt = float(t[1] - t[0])
-    over = (np.abs(np.diff(q, axis=0)) > v * dt).any(axis=0) | (np.abs(np.diff(q, 2, axis=0)) > a * dt * dt).any(axis=0)
-    out = q.copy()
-    if over.any():
-        out[:, over] = limits.enforce_limits_qp(t, q[:, over], v[over], a[over])
-    return out
-
-
-def _hermite_join(t: np.ndarray, q: np.ndarray, t0: float, q0: np.ndarray, qd0: np.ndarray, blend_s: float) -> np.ndarray:
-    """``q`` (N, 6) on ``t`` changed over [t0, t0 + blend_s] so that it starts at (q0, qd0)
-    at t0 with continuous position and velocity, unchanged after the blend."""
-    u = np.clip((t - t0) / blend_s, 0.0, 1.0)[:, None]
-    dq = q0 - np.array([np.interp(t0, t, q[:, j]) for j in range(6)])
-    qd_new = np.array([np.interp(t0, t, np.gradient(q[:, j], t)) for j in range(6)])
-    dqd = qd0 - qd_new
-    h00 = 2 * u**3 - 3 * u**2 + 1
-    h10 = u**3 - 2 * u**2 + u
-    return q + h00 * dq + h10 * blend_s * dqd
 
 
 @dataclass
@@ -169,8 +135,8 @@ class WindowResult:
 class Performance:
     """One performance on the robot scene, played window by window."""
 
-    def __init__(self, context: DemoContext, model, state_index: int, *, blend_s: float = BLEND_S,
-                 lead_in_s: float = LEAD_IN_S, accel_limit_scale: float = 1.0):
+    def __init__(self, context: DemoContext, model, state_index: int, *, lead_in_s: float, accel_limit_scale: float,
+                 blend_s: float = BLEND_S):
         self.context = context
         self.timings_s: dict[str, float] = defaultdict(float)  # wall time per stage, summed over windows
         self.sim = ShakerSim(model)
@@ -199,7 +165,7 @@ class Performance:
         clock = time.perf_counter()
         position, rotation = gp.predict(t)
         clock = self._tick("prediction", clock)
-        ik = solve_trajectory(flange_targets(position, rotation, self.context.placement), q_start=q_start)
+        _, ik = solve_joints(position, rotation, self.context.placement, q_start)
         self._tick("ik", clock)
         reachable = ik.reachable
         if not reachable.any():
@@ -216,9 +182,9 @@ class Performance:
         q_start = self.q_played[a] if i > 0 and np.all(np.isfinite(self.q_played[a])) else None
         t, q_ik, unreachable = self._solve(gp, a, b, q_start)
         clock = time.perf_counter()
-        q_lim = enforce_limits(t, q_ik, self.accel_limits_rad_s2)
+        q_lim = limit_joints_over(t, q_ik, self.accel_limits_rad_s2)
         if i > 0:  # continue from the joints already played
-            q_lim = _hermite_join(t, q_lim, self.t[w0], self.q_played[w0], self.qd_played[w0], self.blend_s)
+            q_lim = hermite_join(t, q_lim, self.t[w0], self.q_played[w0], self.qd_played[w0], self.blend_s)
         inside = slice(w0 - a, w1 - a)
         deviation = float(np.sqrt(np.mean((q_lim[inside] - q_ik[inside]) ** 2)))
         qd = np.gradient(q_lim, t, axis=0)
@@ -257,7 +223,7 @@ class Performance:
 
     def _synthesize(self, i: int, events, start: float, duration: float) -> np.ndarray:
         """The window's audio from ``start``, with ``lead_in_s`` of the previous
-        window's impacts ringing into it (see ``LEAD_IN_S``)."""
+        window's impacts ringing into it (``EnvConfig.lead_in_s``)."""
         audio_rng = np.random.default_rng([self.state_index, 0xA0D10, i])
         skip = int(round(self.lead_in_s * RATE)) if self._last_events is not None else 0
         lead = skip / RATE
@@ -288,8 +254,7 @@ def model_fingerprint(model) -> str:
     return hashlib.sha1(buffer).hexdigest()
 
 
-def baseline(context: DemoContext, model, state_index: int, *, lead_in_s: float = LEAD_IN_S,
-             accel_limit_scale: float = 1.0) -> Baseline:
+def baseline(context: DemoContext, model, state_index: int, *, lead_in_s: float, accel_limit_scale: float) -> Baseline:
     """The zero-action performance for a seed state (computed once per model, cached in the context)."""
     key = (int(state_index), float(lead_in_s), float(accel_limit_scale), model_fingerprint(model))
     if key not in context.baselines:

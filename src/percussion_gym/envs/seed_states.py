@@ -9,7 +9,7 @@ heard. So every episode draws a fresh state id, from one of two disjoint ranges:
 * ``test`` ids in [2**62, 2**63): what evaluation uses; no training ever draws one.
 
 An id seeds the settling of the seeds (``numpy.random.default_rng([id, 0x5EED])`` in
-:class:`~percussion_gym.envs.refine_core.Performance`) and the synthesis texture noise.
+:class:`~percussion_gym.envs.performance.Performance`) and the synthesis texture noise.
 The first ids of the train range are the ``pool`` of the v0–v4 envs (``n_seed_states``
 states, ids 0 … n−1) and the reference states whose mean zero-action sound the v5
 observation reports (:func:`reference_states`).

@@ -5,8 +5,9 @@ for synthetic demonstrations, against the ground truth."""
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any
 
 from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.trajectory.gmm import GMMTrajectory

@@ -7,8 +7,8 @@ demonstrations (already aligned to one clock) are pooled by concatenation.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 from scipy.spatial.transform import Rotation

@@ -60,7 +60,8 @@ GP with 201 × 6 = 1206 inducing values compares with K = 33 (1188 scalars).
 from __future__ import annotations
 
 import numbers
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -321,7 +322,7 @@ class GMMTrajectory:
         return budget // PARAMS_PER_COMPONENT
 
     # ------------------------------------------------------------------- fit
-    def fit(self, demos: Demonstration | Sequence[Demonstration]) -> "GMMTrajectory":
+    def fit(self, demos: Demonstration | Sequence[Demonstration]) -> GMMTrajectory:
         """Fit the mixture to the pooled valid samples of ``demos`` (one
         Demonstration or a list already aligned in time). Returns ``self``."""
         self._check_hyperparameters()
@@ -334,7 +335,7 @@ class GMMTrajectory:
         max_iter = _check_int("max_iter", self.max_iter, 1)
         return k, max_iter, _check_nonneg("tol", self.tol), _check_nonneg("reg_covar", self.reg_covar)
 
-    def fit_samples(self, samples: PoseSamples) -> "GMMTrajectory":
+    def fit_samples(self, samples: PoseSamples) -> GMMTrajectory:
         """Fit to already extracted :class:`PoseSamples` (times, six values, reference
         rotation; times need not be sorted). :meth:`fit` is ``fit_samples(pose_samples(demos))``."""
         k, max_iter, tol, reg = self._check_hyperparameters()

@@ -28,8 +28,8 @@ from __future__ import annotations
 import json
 import os
 from collections import OrderedDict
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 from scipy import sparse
@@ -167,7 +167,7 @@ class GPTrajectory:
         if not (self.noise_var >= 0 and self.prior_weight >= 0):
             raise TrajectoryError("noise_var and prior_weight must be >= 0")
 
-    def fit(self, demos: Demonstration | Sequence[Demonstration], reference: Rotation | None = None) -> "GPTrajectory":
+    def fit(self, demos: Demonstration | Sequence[Demonstration], reference: Rotation | None = None) -> GPTrajectory:
         """Fit the inducing values to one demonstration, or to several already on one
         clock (pooled least squares). Missing samples are skipped. ``reference``:
         the rotation the rotation vectors are relative to (default: the mean)."""
@@ -260,7 +260,7 @@ class GPTrajectory:
         return rates[:, :3], angular_velocity(values[:, 3:], rates[:, 3:], self.reference_)
 
     # ------------------------------------------------------------ perturb
-    def with_values(self, gamma, *, keep_prior_mean: bool = False) -> "GPTrajectory":
+    def with_values(self, gamma, *, keep_prior_mean: bool = False) -> GPTrajectory:
         """A trajectory with inducing values ``gamma`` (M × 6) and the same
         hyperparameters, reference and cache: no refit. ``keep_prior_mean``: keep this
         model's constant prior mean γ̄ instead of the mean of ``gamma``, so that changing
@@ -309,7 +309,7 @@ class GPTrajectory:
         return path
 
     @classmethod
-    def load(cls, path: str | os.PathLike) -> "GPTrajectory":
+    def load(cls, path: str | os.PathLike) -> GPTrajectory:
         """Read a model written by :meth:`save`."""
         try:
             with np.load(path, allow_pickle=False) as archive:

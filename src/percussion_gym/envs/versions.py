@@ -1,0 +1,84 @@
+"""Every env version's settings in one place: a frozen :class:`EnvConfig` per version,
+each written as the changes from the next one (Gymnasium's Version History lists why;
+the measured numbers are in docs/results/refinement.md).
+
+:class:`~percussion_gym.envs.caxixi_refine.CaxixiRefineEnv`'s defaults are the newest
+version's; an older id passes what differs as kwargs (``gymnasium.spec(id).kwargs``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, replace
+
+import numpy as np
+
+# (this module is imported on ``import percussion_gym`` to register the ids: numpy only)
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """The settings that define an env version (the env's kwargs other than ``demo``,
+    ``mode`` and ``render_mode``; see the env's docstring for each)."""
+
+    window_s: float = 1.0
+    dofs: str = "position"
+    # (m, rad) per unit action: v1's 2 mm / 0.01 rad at 0.05 s spacing, scaled by the
+    # spacing squared so that a unit action changes the acceleration as much at 0.025 s
+    action_scale: tuple[float, float] = (0.0005, 0.0025)
+    n_seeds: int = 6  # simulated seeds in the caxixi (sim.scene.DEFAULT_N_SEEDS)
+    n_seed_states: int = 8
+    target_seed: int = 0
+    limit_weight: float = 0.1
+    unreachable_weight: float = 0.5
+    action_weight: float = 0.01
+    # s of the previous window's impacts ringing into each window's audio, so that their
+    # resonance (time constants up to ~1.5 ms, audible for ~10 ms) goes on as in the
+    # one-piece target render; at 0 (v0) a window without an impact starts with silence
+    lead_in_s: float = 0.05
+    observe_errors: bool = True
+    # the limit stage's acceleration limits, x ur3.PLAYING_ACCEL_LIMIT_RAD_S2
+    accel_limit_scale: float = 1.5
+    inducing_dt_s: float = 0.025  # s, the robot's GP (Matérn 5/2): the target's fit
+    # the GP that estimates the human's motion for the target (audio.render.TARGET_FIT_MATERN)
+    target_kernel: str = "matern52"
+    target_inducing_dt_s: float = 0.025
+    # the windows' rhythm term compares onsets at the same instants (v2: best lag within
+    # +-50 ms per window, which PPO used to align each window on its own)
+    window_rhythm_lag_s: float = 0.0
+    seed_states: str = "train"
+    baseline: str = "reference"
+    n_reference_states: int = 8  # fixed train states whose mean zero-action sound the observation reports
+    # the target is the mean of this many renders of the human's motion (v0-v4: one
+    # render, one chaotic sample, which a policy learned to match)
+    n_target_renders: int = 8
+
+    def changes_from(self, other: EnvConfig) -> dict:
+        """The settings that differ from ``other``'s, as env kwargs."""
+        mine, theirs = asdict(self), asdict(other)
+        return {name: value for name, value in mine.items() if value != theirs[name]}
+
+    @property
+    def accel_limits_rad_s2(self) -> np.ndarray:
+        """The limit stage's joint acceleration limits (6,), rad/s²."""
+        from percussion_gym.robot import ur3
+
+        return self.accel_limit_scale * np.asarray(ur3.PLAYING_ACCEL_LIMIT_RAD_S2)
+
+
+# v5: fresh seed states from the train/test splits, the observation's zero-action error
+# from fixed reference states, the target the mean of 8 renders
+V5 = EnvConfig()
+# v4: a pool of n_seed_states train states; the zero action's error (and info's
+# baseline) from the episode's own state; the target one render
+V4 = replace(V5, seed_states="pool", baseline="state", n_target_renders=1)
+# v3: the limit stage at the playing acceleration limits themselves (v4: 1.5x)
+V3 = replace(V4, accel_limit_scale=1.0)
+# v2: each window's rhythm term searched lags within +-50 ms
+V2 = replace(V3, window_rhythm_lag_s=0.05)
+# v1: the robot's GP every 0.05 s, the target's motion from the SE fit at 1/30 s, 2 mm actions
+V1 = replace(V2, inducing_dt_s=0.05, target_kernel="se", target_inducing_dt_s=1.0 / 30.0, action_scale=(0.002, 0.01))
+# v0: no lead-in, no error slices in the observation, 1 cm actions
+V0 = replace(V1, lead_in_s=0.0, observe_errors=False, action_scale=(0.01, 0.05))
+
+VERSIONS: dict[int, EnvConfig] = {0: V0, 1: V1, 2: V2, 3: V3, 4: V4, 5: V5}
+LATEST = max(VERSIONS)
