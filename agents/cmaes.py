@@ -55,7 +55,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from common import (
+
+from agents.common import (
     constant_policy,
     contract_value,
     emit,
@@ -66,7 +67,6 @@ from common import (
     run_episodes,
     zero_policy,
 )
-
 from percussion_gym.envs import FULL_ID
 from percussion_gym.envs.seed_states import evaluation_states
 

@@ -7,9 +7,9 @@ and ``sim_unstable``. This module turns those into episode scores
 G = (S_policy - S_baseline) / (S_ceiling - S_baseline), and a shared
 table / JSON report.
 
-Usage (from another script in this folder)::
+Usage::
 
-    from common import make_env, parse_env_kwargs, run_episodes, summarise
+    from agents.common import make_env, parse_env_kwargs, run_episodes, summarise
     env = make_env("PercussionGym/CaxixiRefine-v4", parse_env_kwargs(["demo=builtin:samba"]))
     episodes = run_episodes(env, lambda obs: env.action_space.sample() * 0, episodes=3, seed=0)
     print(summarise(episodes))

@@ -43,7 +43,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from common import (
+
+from agents.common import (
     constant_policy,
     emit,
     make_env,
@@ -54,7 +55,6 @@ from common import (
     run_episode,
     zero_policy,
 )
-
 from percussion_gym.envs.seed_states import evaluation_states, evaluation_target_seeds
 
 HERE = Path(__file__).resolve().parent
@@ -76,7 +76,7 @@ def resolve_model(path: Path) -> tuple[Path, Path | None, Path | None]:
         zip_path = path if path.is_file() else path.with_suffix(".zip")
     else:
         raise SystemExit(f"--model {path}: no such file or directory")
-    from train_ppo import vecnormalize_for
+    from agents.train_ppo import vecnormalize_for
 
     stats = vecnormalize_for(zip_path)
     run_json = next((p / "run.json" for p in (zip_path.parent, zip_path.parent.parent)

@@ -23,9 +23,9 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from common import make_env, paired_difference, parse_env_kwargs
-from evaluate import ppo_policy, resolve_model
 
+from agents.common import make_env, paired_difference, parse_env_kwargs
+from agents.evaluate import ppo_policy, resolve_model
 from percussion_gym.envs import WINDOW_ID
 from percussion_gym.envs.seed_states import evaluation_states
 

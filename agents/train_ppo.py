@@ -40,7 +40,8 @@ from typing import Any
 
 import numpy as np
 import yaml
-from common import env_factory, lookup_id, parse_env_kwargs
+
+from agents.common import env_factory, lookup_id, parse_env_kwargs
 
 HERE = Path(__file__).resolve().parent
 DEFAULT_HYPERPARAMS = HERE / "hyperparams" / "ppo.yml"

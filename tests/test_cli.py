@@ -46,6 +46,7 @@ def test_inspect_plot_and_split(tmp_path, capsys):
 
 def test_reader_options_pass_through(tmp_path, capsys):
     from conftest import make_demo
+
     from percussion_gym.demo.readers.native import write_csv
 
     path = write_csv(make_demo(), tmp_path / "d.csv")

@@ -36,11 +36,9 @@ def test_wheel_contains_assets_and_entry_point(wheel):
 def test_installed_wheel_finds_its_own_assets(wheel, tmp_path):
     site = tmp_path / "site"
     zipfile.ZipFile(wheel).extractall(site)
-    code = (
-        "import sys; sys.path.insert(0, sys.argv[1]);"
-        "from percussion_gym.assets import asset_path; print(asset_path('ur3_mjcf', 'README.md'))"
-    )
-    found = subprocess.run([sys.executable, "-c", code, str(site)], check=True, capture_output=True, text=True, cwd=tmp_path)
+    code = "from percussion_gym.assets import asset_path; print(asset_path('ur3_mjcf', 'README.md'))"
+    # python -c puts its working folder first on the path: the unpacked wheel, ahead of the checkout's editable install
+    found = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True, cwd=site)
     assert Path(found.stdout.strip()).resolve().is_relative_to(site.resolve())
 
 

@@ -1,0 +1,54 @@
+"""One config per env version: the registered ids, the class defaults and the lower
+layers' constants agree with envs/versions.py."""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+
+import numpy as np
+import pytest
+
+gym = pytest.importorskip("gymnasium")
+pytest.importorskip("mujoco")
+
+from percussion_gym.envs.versions import LATEST, V2, V3, V4, V5, VERSIONS, EnvConfig  # noqa: E402
+
+
+def test_the_class_defaults_are_the_newest_version():
+    from percussion_gym.envs.caxixi_refine import CaxixiRefineEnv
+
+    params = inspect.signature(CaxixiRefineEnv.__init__).parameters
+    for field in dataclasses.fields(EnvConfig):
+        assert params[field.name].default == getattr(VERSIONS[LATEST], field.name), field.name
+
+
+def test_every_id_registers_its_version_as_the_changes_from_the_newest():
+    import percussion_gym  # noqa: F401
+
+    for version, config in VERSIONS.items():
+        for name, mode in (("CaxixiRefine", "window"), ("CaxixiRefineFull", "full")):
+            kwargs = gym.spec(f"PercussionGym/{name}-v{version}").kwargs
+            assert kwargs == {"mode": mode, **config.changes_from(V5)}
+            assert dataclasses.replace(V5, **{k: v for k, v in kwargs.items() if k != "mode"}) == config
+
+
+def test_each_version_is_the_next_one_changed():
+    assert V4.changes_from(V5) == {"seed_states": "pool", "baseline": "state", "n_target_renders": 1}
+    assert V3.changes_from(V4) == {"accel_limit_scale": 1.0}
+    assert V2.changes_from(V3) == {"window_rhythm_lag_s": 0.05}
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        V5.lead_in_s = 0.0
+
+
+def test_the_newest_version_uses_the_lower_layers_fits_and_limits():
+    """versions.py spells the values out (it is imported to register the ids, numpy only): they must stay the
+    lower layers' named fits and limits."""
+    from percussion_gym.audio.render import TARGET_FIT_MATERN
+    from percussion_gym.robot import ur3
+    from percussion_gym.sim.scene import DEFAULT_N_SEEDS
+
+    assert (V5.target_kernel, V5.target_inducing_dt_s) == (TARGET_FIT_MATERN.kernel, TARGET_FIT_MATERN.inducing_dt_s)
+    assert V5.inducing_dt_s == TARGET_FIT_MATERN.inducing_dt_s and V5.n_seeds == DEFAULT_N_SEEDS
+    np.testing.assert_array_equal(V3.accel_limits_rad_s2, ur3.PLAYING_ACCEL_LIMIT_RAD_S2)
+    np.testing.assert_array_equal(V5.accel_limits_rad_s2, 1.5 * np.asarray(ur3.PLAYING_ACCEL_LIMIT_RAD_S2))
