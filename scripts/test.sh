@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
-# Quick start 2/2: set up .venv if needed, then run the whole test suite
-# on every core (extra arguments pass to pytest, e.g. -m "not slow" or -n 0).
+# Quick start 2/2: set up .venv if needed, lint src/, then run the test suite on every
+# core. Tests marked slow (a PPO run, the shipped policy's listening check, the listen
+# command, the reward-noise probe: several minutes together) run with --all; other
+# arguments pass to pytest (e.g. -k env, -n 0).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 bash scripts/setup_env.sh
@@ -8,4 +10,10 @@ bash scripts/setup_env.sh
 # tests, so that a few long ones do not end the run serially), each with single-threaded
 # BLAS so that the workers do not oversubscribe the cores.
 export OPENBLAS_NUM_THREADS=${OPENBLAS_NUM_THREADS:-1} OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
-exec .venv/bin/python -m pytest -n auto --dist worksteal "$@"
+.venv/bin/ruff check src  # the project's lint settings: pyproject.toml [tool.ruff]
+select=(-m "not slow")
+if [ "${1:-}" = "--all" ]; then
+    select=()
+    shift
+fi
+exec .venv/bin/python -m pytest -n auto --dist worksteal "${select[@]}" "$@"

@@ -5,7 +5,7 @@ random surfaces, impulses log-uniform in 1e-5..1e-4 N s. Prints the median wall
 time of ``synthesize`` (sequential and with 2 threads), ``compute_features`` and
 one ``similarity`` evaluation. Target: synthesis + features <= 100 ms.
 
-Run:  .venv/bin/python scripts/bench_audio.py [--repeat 7] [--seconds 20] [--events 3000]
+Run:  .venv/bin/python scripts/benchmarks/bench_audio.py [--repeat 7] [--seconds 20] [--events 3000]
 """
 
 from __future__ import annotations
@@ -17,12 +17,12 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import argparse
 
 import numpy as np
-from scripts_common import median_time
 
 from percussion_gym.audio.features import compute_features
 from percussion_gym.audio.similarity import similarity
 from percussion_gym.audio.synthesis import RATE, synthesize
 from percussion_gym.sim.events import ImpactEvents
+from scripts.common import median_time
 
 
 def stroke_events(seconds: float, n_events: int, rng: np.random.Generator) -> ImpactEvents:

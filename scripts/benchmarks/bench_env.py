@@ -1,9 +1,9 @@
 """Benchmark the refinement env: steps per second in window mode (default config, one
 process) and each stage's share of a step; optionally a soak that checks memory growth.
 
-Run:  .venv/bin/python scripts/bench_env.py --episodes 3 --out docs/benchmarks.md
-      .venv/bin/python scripts/bench_env.py --soak 2000     (memory growth over 2000 steps)
-      .venv/bin/python scripts/bench_env.py --baselines --episodes 4 --out docs/benchmarks.md
+Run:  .venv/bin/python scripts/benchmarks/bench_env.py --episodes 3 --out docs/benchmarks.md
+      .venv/bin/python scripts/benchmarks/bench_env.py --soak 2000     (memory growth over 2000 steps)
+      .venv/bin/python scripts/benchmarks/bench_env.py --baselines --episodes 4 --out docs/benchmarks.md
                         (the zero-action baseline from the reference states vs each episode's own
                          state: steps/s with resets, the two envs alternating episode by episode)
 """
@@ -19,9 +19,9 @@ import time  # noqa: E402
 from collections import defaultdict  # noqa: E402
 
 import numpy as np  # noqa: E402
-from scripts_common import write_section  # noqa: E402
 
 from percussion_gym.envs.caxixi_refine import CaxixiRefineEnv  # noqa: E402
+from scripts.common import write_section  # noqa: E402
 
 STAGES = ("prediction", "ik", "limits", "simulation", "impacts", "synthesis", "features")
 
@@ -60,8 +60,8 @@ def main() -> None:
                 env.reset()
             if k % 100 == 0:
                 rss.append(rss_mb())
-        text = (f"## Refinement env soak (`scripts/bench_env.py --soak`)\n\n"
-                f"Command: `.venv/bin/python scripts/bench_env.py --soak {args.soak} --out docs/benchmarks.md`: "
+        text = (f"## Refinement env soak (`scripts/benchmarks/bench_env.py --soak`)\n\n"
+                f"Command: `.venv/bin/python scripts/benchmarks/bench_env.py --soak {args.soak} --out docs/benchmarks.md`: "
                 f"{args.soak} random-action steps on `{args.demo}` with resets (8 seed states). "
                 f"RSS {rss[0]:.0f} MB after the first step, {rss[-1]:.0f} MB at the end "
                 f"(growth {rss[-1] - rss[0]:.1f} MB; target < 50 MB); every 100 steps: {[round(r) for r in rss]} MB.\n")
@@ -84,9 +84,9 @@ def main() -> None:
             stage_s[stage] += value - before.get(stage, 0.0)
     per_step = step_s / steps
     lines = [
-        "## Refinement env (`scripts/bench_env.py`)",
+        "## Refinement env (`scripts/benchmarks/bench_env.py`)",
         "",
-        f"Command: `.venv/bin/python scripts/bench_env.py --episodes {args.episodes} --out docs/benchmarks.md` "
+        f"Command: `.venv/bin/python scripts/benchmarks/bench_env.py --episodes {args.episodes} --out docs/benchmarks.md` "
         f"(one process, one BLAS thread); `CaxixiRefineEnv(demo=\"{args.demo}\")`, window mode, default config "
         f"(6 seeds, 1 s windows), random actions.",
         "",
@@ -128,9 +128,9 @@ def compare_baselines(args) -> None:
             wall[name] += time.perf_counter() - t0
     rate = {name: steps[name] / wall[name] for name in envs}
     text = "\n".join([
-        "## Zero-action baseline: reference states vs each episode's own state (`scripts/bench_env.py --baselines`)",
+        "## Zero-action baseline: reference states vs each episode's own state (`scripts/benchmarks/bench_env.py --baselines`)",
         "",
-        f"Command: `.venv/bin/python scripts/bench_env.py --baselines --episodes {args.episodes} --out docs/benchmarks.md` "
+        f"Command: `.venv/bin/python scripts/benchmarks/bench_env.py --baselines --episodes {args.episodes} --out docs/benchmarks.md` "
         f"(one process, one BLAS thread, `{args.demo}`, random actions, a fresh train seed state every episode, "
         f"resets counted, the two envs alternating episode by episode).",
         "",

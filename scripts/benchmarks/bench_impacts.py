@@ -6,7 +6,7 @@ least 5 ms apart, 1e-6 m/s velocity noise, a basket that translates and spins. P
 are random points inside the basket (the timing does not depend on them). Prints the
 median wall time of ``extract_impacts`` and the number of events found.
 
-Run:  .venv/bin/python scripts/bench_impacts.py [--repeat 5] [--seeds 20] [--seconds 20]
+Run:  .venv/bin/python scripts/benchmarks/bench_impacts.py [--repeat 5] [--seeds 20] [--seconds 20]
 """
 
 from __future__ import annotations
@@ -18,9 +18,9 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import argparse
 
 import numpy as np
-from scripts_common import median_time
 
 from percussion_gym.sim.impacts import BasketGeometry, extract_impacts
+from scripts.common import median_time
 
 
 def synthetic(seconds: float, dt: float, n_seeds: int, hits_per_seed: int, rng: np.random.Generator):

@@ -20,7 +20,7 @@ Two tables:
   RMS deviation from the reference on the reference's clock, and how far the beats
   (stroke reversals of the dominant joint) move.
 
-Run:  .venv/bin/python scripts/bench_limits.py [--repeat 5] [--over 1.5] [--accel 5] [--out FILE]
+Run:  .venv/bin/python scripts/benchmarks/bench_limits.py [--repeat 5] [--over 1.5] [--accel 5] [--out FILE]
 """
 
 from __future__ import annotations
@@ -33,7 +33,6 @@ import argparse
 import platform
 
 import numpy as np
-from scripts_common import median_time, write_section
 
 from percussion_gym.robot.limits import (
     enforce_limits_qp,
@@ -49,6 +48,7 @@ from percussion_gym.robot.ur3 import (
     DEFAULT_MAX_JOINT_ACCEL_RAD_S2,
     MAX_JOINT_SPEED_RAD_S,
 )
+from scripts.common import median_time, write_section
 
 RATE_HZ = 300.0
 N_SAMPLES = 6000
@@ -84,10 +84,10 @@ def main() -> None:
     inside = q[0] + 0.01 * np.sin(2 * np.pi * 0.5 * t)[:, None]  # far within both limits
 
     lines = [
-        "## Joint limits (`scripts/bench_limits.py`)",
+        "## Joint limits (`scripts/benchmarks/bench_limits.py`)",
         "",
         (
-            f"Command: `.venv/bin/python scripts/bench_limits.py --over {args.over:g} --accel {args.accel:g}` "
+            f"Command: `.venv/bin/python scripts/benchmarks/bench_limits.py --over {args.over:g} --accel {args.accel:g}` "
             f"({platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
             f"BLAS threads: {os.environ['OPENBLAS_NUM_THREADS']}); medians of {args.repeat} runs."
         ),

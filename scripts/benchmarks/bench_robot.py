@@ -19,7 +19,7 @@ The peer's solutions are compared with ours pose by pose: same count of valid
 solutions, and the largest joint difference of each peer solution to the nearest of
 ours (mod 2π).
 
-Run:  .venv/bin/python scripts/bench_robot.py [--repeat 20] [--out docs/benchmarks.md]
+Run:  .venv/bin/python scripts/benchmarks/bench_robot.py [--repeat 20] [--out docs/benchmarks.md]
 Figures are medians of repeated runs on one core; ratios are measured side by side.
 """
 
@@ -36,7 +36,6 @@ import math
 import platform
 
 import numpy as np
-from scripts_common import median_time, write_section
 
 from percussion_gym.robot.joint_path import _carry_branches, solve_trajectory
 from percussion_gym.robot.kinematics import (
@@ -44,6 +43,7 @@ from percussion_gym.robot.kinematics import (
     ik_all,
     wrap_angle,
 )
+from scripts.common import median_time, write_section
 
 N_POSES = 6000
 
@@ -172,7 +172,7 @@ def report(args) -> None:
     base = rows["ik_all (vectorised, ours)"]
     limit_rows = limits_rows(args.repeat)
     print(f"## UR3 IK and limits, {N_POSES} poses\n")
-    print(f"`.venv/bin/python scripts/bench_robot.py --out docs/benchmarks.md` — Python {platform.python_version()}, "
+    print(f"`.venv/bin/python scripts/benchmarks/bench_robot.py --out docs/benchmarks.md` — Python {platform.python_version()}, "
           f"numpy {np.__version__}, {platform.machine()}, one thread; medians.\n")
     print("| step | time (ms) | µs / pose | × ik_all |")
     print("|---|---:|---:|---:|")

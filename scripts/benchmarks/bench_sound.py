@@ -7,7 +7,7 @@
 * synthesis + features for 20 s of audio from the target render of builtin:samba
   (target ≤ 100 ms).
 
-Run:  .venv/bin/python scripts/bench_sound.py --out docs/benchmarks.md
+Run:  .venv/bin/python scripts/benchmarks/bench_sound.py --out docs/benchmarks.md
 """
 
 from __future__ import annotations
@@ -20,7 +20,6 @@ import argparse  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
-from scripts_common import median_time, write_section  # noqa: E402
 
 from percussion_gym.audio.features import compute_features  # noqa: E402
 from percussion_gym.audio.render import render_target  # noqa: E402
@@ -30,6 +29,7 @@ from percussion_gym.reproduction import SOUND_BASELINE, reproduce  # noqa: E402
 from percussion_gym.sim.impacts import impacts_of_window  # noqa: E402
 from percussion_gym.sim.runner import ShakerSim, joint_controls  # noqa: E402
 from percussion_gym.sim.scene import DEFAULT_N_SEEDS, robot_scene  # noqa: E402
+from scripts.common import median_time, write_section  # noqa: E402
 
 WINDOW_S = 5.0
 
@@ -82,9 +82,9 @@ def main() -> None:
     features_s = median_time(lambda: compute_features(audio, RATE), 5)
 
     lines = [
-        "## Shaker simulation and sound (`scripts/bench_sound.py`)",
+        "## Shaker simulation and sound (`scripts/benchmarks/bench_sound.py`)",
         "",
-        "Command: `.venv/bin/python scripts/bench_sound.py --out docs/benchmarks.md` (one BLAS thread); "
+        "Command: `.venv/bin/python scripts/benchmarks/bench_sound.py --out docs/benchmarks.md` (one BLAS thread); "
         f"robot scene with {DEFAULT_N_SEEDS} seeds, {simulated_s:.1f} s of builtin:samba's reproduction, "
         f"timestep {1e3 * model.opt.timestep:g} ms; medians of 3 interleaved runs.",
         "",

@@ -4,7 +4,7 @@ then renders 2 … K) each refitting the demonstration's GP (as before) against 
 fit shared by all renders (ours). The fit has no randomness, so both give the same
 bytes (checked here too).
 
-Run:  .venv/bin/python scripts/bench_target.py --out docs/benchmarks.md
+Run:  .venv/bin/python scripts/benchmarks/bench_target.py --out docs/benchmarks.md
 """
 
 from __future__ import annotations
@@ -17,11 +17,11 @@ import argparse  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
-from scripts_common import median_time, write_section  # noqa: E402
 
 from percussion_gym.audio.render import TARGET_FIT_MATERN, render_random_motion, render_target, target_poses  # noqa: E402
 from percussion_gym.demo.loading import load_demonstration  # noqa: E402
 from percussion_gym.sim.scene import target_scene  # noqa: E402
+from scripts.common import median_time, write_section  # noqa: E402
 
 HEADING = "## Target build"
 
@@ -51,6 +51,7 @@ def main() -> None:
     demo = demo.slice_time(float(demo.t[0]), float(demo.t[0]) + args.seconds)
     fit_s = median_time(lambda: target_poses(demo, fit=TARGET_FIT_MATERN), args.repeat)
     times = {True: [], False: []}
+    reference = None  # the per-render fits' audio, which the shared fit must reproduce
     for _ in range(args.repeat):  # alternate, so that a busy spell on this shared machine hits both
         for shared in (False, True):
             seconds, audio = renders(demo, args.renders, shared)
@@ -61,8 +62,8 @@ def main() -> None:
                 reference = audio
     naive, ours = min(times[False]), min(times[True])
     n = 3 + args.renders
-    text = (f"{HEADING} (`scripts/bench_target.py`)\n\n"
-            f"Command: `.venv/bin/python scripts/bench_target.py --out docs/benchmarks.md` (one BLAS thread; "
+    text = (f"{HEADING} (`scripts/benchmarks/bench_target.py`)\n\n"
+            f"Command: `.venv/bin/python scripts/benchmarks/bench_target.py --out docs/benchmarks.md` (one BLAS thread; "
             f"best of {args.repeat}, alternating). The {n} renders of one {args.renders}-render target of "
             f"{args.demo}'s first {args.seconds:g} s (what `TargetSound.build` plays):\n\n"
             "| method | time (s) | vs ours |\n|---|---:|---:|\n"

@@ -6,7 +6,7 @@ ways in one run, plus the fit time.
   sklearn  : scikit-learn GaussianProcessRegressor.predict with the same kernel,
              conditioned on the inducing values (the peer), if installed
 
-Run:  .venv/bin/python scripts/bench_trajectory.py [--out docs/benchmarks.md]
+Run:  .venv/bin/python scripts/benchmarks/bench_trajectory.py [--out docs/benchmarks.md]
 Figures are medians of repeated runs; ratios are measured side by side.
 """
 
@@ -20,12 +20,12 @@ import argparse
 import platform
 
 import numpy as np
-from scripts_common import median_time, write_section
 from scipy.linalg import cho_factor, cho_solve
 
 from percussion_gym.demo.loading import load_demonstration
 from percussion_gym.trajectory.gp import GPTrajectory
 from percussion_gym.trajectory.kernels import kernel_matrix
+from scripts.common import median_time, write_section
 
 N_QUERY = 6000
 
@@ -78,9 +78,9 @@ def main() -> None:
 
     cached = results["cached (ours)"]
     lines = [
-        "## GP trajectory (`scripts/bench_trajectory.py`)",
+        "## GP trajectory (`scripts/benchmarks/bench_trajectory.py`)",
         "",
-        f"Command: `.venv/bin/python scripts/bench_trajectory.py --out docs/benchmarks.md` "
+        f"Command: `.venv/bin/python scripts/benchmarks/bench_trajectory.py --out docs/benchmarks.md` "
         f"({platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
         f"BLAS threads: {os.environ['OPENBLAS_NUM_THREADS']}); medians.",
         "",

@@ -7,7 +7,7 @@ timing-preserving QP, and uniform time scaling — each with the drivers' conser
 deviation from the IK solution, instrument deviation (m, rad), max |q̇|/limit, max
 |q̈|/limit, how far the beats move, and the MuJoCo tracking error.
 
-Run:  .venv/bin/python scripts/compare_limits.py
+Run:  .venv/bin/python scripts/experiments/limits/compare_limits.py
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from percussion_gym.demo.synthetic import BUILTIN_STYLES  # noqa: E402
 from percussion_gym.reproduction import ReproductionConfig, reproduce, track_reproduction  # noqa: E402
 from percussion_gym.robot import ur3  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 def torque_limited_accelerations(q: np.ndarray) -> np.ndarray:
@@ -142,7 +142,7 @@ def main() -> None:
     lines = [
         "# Joint limits: the paper's filter, our QP, time scaling",
         "",
-        "Command: `.venv/bin/python scripts/compare_limits.py`. UR3 speed limits π rad/s (base, shoulder, elbow) "
+        "Command: `.venv/bin/python scripts/experiments/limits/compare_limits.py`. UR3 speed limits π rad/s (base, shoulder, elbow) "
         "and 2π rad/s (wrists). Deviations are against the unfiltered IK solution of the GP trajectory; "
         "'beats moved' compares the stroke reversals of the dominant joint; tracking is the MuJoCo UR3 "
         "following the reference.",

@@ -11,7 +11,7 @@ For each seed count, on the first ``--seconds`` of each built-in:
 * speed: the real-time factor of the robot scene on the baseline reproduction and of
   the target scene (one core).
 
-Run:  .venv/bin/python scripts/choose_seed_count.py --out docs/results/seed_count.md
+Run:  .venv/bin/python scripts/experiments/seed_count/choose_seed_count.py --out docs/results/seed_count.md
 (rewrites the table; the "Choice" paragraph below it in that file is written by hand)
 """
 
@@ -25,7 +25,6 @@ import argparse  # noqa: E402
 import platform  # noqa: E402
 
 import numpy as np  # noqa: E402
-from scripts_common import write_document  # noqa: E402
 
 from percussion_gym.audio.features import compute_features  # noqa: E402
 from percussion_gym.audio.render import render_robot, render_target  # noqa: E402
@@ -34,6 +33,7 @@ from percussion_gym.audio.synthesis import RATE  # noqa: E402
 from percussion_gym.demo.loading import load_demonstration  # noqa: E402
 from percussion_gym.reproduction import reproduce  # noqa: E402
 from percussion_gym.sim.scene import DEFAULT_N_SEEDS, robot_scene, target_scene  # noqa: E402
+from scripts.common import write_document  # noqa: E402
 
 STYLES = ("samba", "tilt")
 
@@ -69,7 +69,7 @@ def main() -> None:
     lines = [
         "# Seed count: sound quality against speed",
         "",
-        f"Command: `.venv/bin/python scripts/choose_seed_count.py --out docs/results/seed_count.md` "
+        f"Command: `.venv/bin/python scripts/experiments/seed_count/choose_seed_count.py --out docs/results/seed_count.md` "
         f"(Python {platform.python_version()}, {platform.machine()}, one BLAS thread). "
         f"Means over builtin:{' and builtin:'.join(STYLES)}, first {args.seconds:g} s. "
         f"Default now: {DEFAULT_N_SEEDS} seeds.",

@@ -1,7 +1,7 @@
 """Which GP makes the robot's sound baseline? Robot similarity to the human's sound for
 inducing spacings and kernels, on the whole built-ins, against a random shake.
 
-Run:  .venv/bin/python scripts/compare_sound_baselines.py --out docs/results/sound_baselines.md
+Run:  .venv/bin/python scripts/experiments/sound_baselines/compare_sound_baselines.py --out docs/results/sound_baselines.md
 """
 
 from __future__ import annotations
@@ -13,12 +13,12 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import argparse  # noqa: E402
 
 import numpy as np  # noqa: E402
-from scripts_common import write_document  # noqa: E402
 
 from percussion_gym.audio.render import render_robot  # noqa: E402
 from percussion_gym.audio.target import TargetSound  # noqa: E402
 from percussion_gym.demo.loading import load_demonstration  # noqa: E402
 from percussion_gym.reproduction import ReproductionConfig, reproduce  # noqa: E402
+from scripts.common import write_document  # noqa: E402
 
 STYLES = ("samba", "eighths", "tilt")
 CONFIGS = [(0.1, "se"), (0.1, "matern52"), (0.05, "se"), (0.05, "matern52")]
@@ -44,7 +44,7 @@ def main() -> None:
     lines = [
         "# Sound baseline: GP spacing and kernel",
         "",
-        "Command: `.venv/bin/python scripts/compare_sound_baselines.py --out docs/results/sound_baselines.md`. "
+        "Command: `.venv/bin/python scripts/experiments/sound_baselines/compare_sound_baselines.py --out docs/results/sound_baselines.md`. "
         "Whole 20 s built-ins, 6 seeds; robot similarity to the target / robot impacts per second.",
         "",
         "| GP | " + " | ".join(STYLES) + " |",

@@ -9,7 +9,7 @@ UR3 playing the v1 and v2 robot GPs with IK only (no limit stage), with the limi
 twice and at once the playing acceleration limits. Every render is scored against all
 three targets; the seeds' chaos makes about ±0.01–0.02 per render.
 
-    .venv/bin/python scripts/diagnose_sound_gap.py --out docs/results/sound_gap.md
+    .venv/bin/python scripts/experiments/sound_gap/diagnose_sound_gap.py --out docs/results/sound_gap.md
 """
 
 from __future__ import annotations
@@ -22,14 +22,12 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from scripts_common import write_document  # noqa: E402
-
 from percussion_gym.audio.render import TARGET_FIT_MATERN, TARGET_FIT_SE, TargetFit, render_poses, target_poses  # noqa: E402
 from percussion_gym.audio.target import TargetSound  # noqa: E402
 from percussion_gym.demo.demonstration import Demonstration  # noqa: E402
 from percussion_gym.demo.synthetic import load_builtin  # noqa: E402
 from percussion_gym.reproduction import SOUND_BASELINE  # noqa: E402
+from scripts.common import write_document  # noqa: E402
 
 TARGETS = ("v1 target (SE 1/30 s)", "v2 target (Matérn 0.025 s)", "true motion's sound")
 FREE_FITS = {  # free caxixi rows: the recording through these fits
@@ -110,7 +108,7 @@ def main(argv=None) -> int:
         "joint-limit QP at twice and at once the playing acceleration limits "
         "(`ur3.PLAYING_ACCEL_LIMIT_RAD_S2`).",
         *sections,
-        f"Command: `.venv/bin/python scripts/diagnose_sound_gap.py --out {args.out or 'docs/results/sound_gap.md'}` "
+        f"Command: `.venv/bin/python scripts/experiments/sound_gap/diagnose_sound_gap.py --out {args.out or 'docs/results/sound_gap.md'}` "
         f"({time.perf_counter() - start:.0f} s).",
     ]) + "\n")
     return 0

@@ -4,7 +4,7 @@ measure: errors against the ground truth, the GMM's initialisation, an equal
 parameter budget, the inducing spacing, kernel locality and a multi-demonstration
 fit. Writes docs/results/table1.md and docs/results/figure5.png.
 
-Run:  .venv/bin/python scripts/reproduce_table1.py
+Run:  .venv/bin/python scripts/experiments/table1/reproduce_table1.py
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from percussion_gym.trajectory.gp import GPTrajectory, _Basis, inducing_times
 from percussion_gym.trajectory.metrics import model_errors
 from percussion_gym.trajectory.plot import plot_fit
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 PAPER = {  # Table 1 of the paper: three recordings
     "gp_position_m": (0.006, 0.006, 0.007),
     "gmm_position_m": (0.0384, 0.083, 0.034),
@@ -174,7 +174,7 @@ def main() -> None:
     lines = [
         "# Table 1 and Figure 5, reproduced",
         "",
-        "Command: `.venv/bin/python scripts/reproduce_table1.py` (writes this file and `figure5.png`). "
+        "Command: `.venv/bin/python scripts/experiments/table1/reproduce_table1.py` (writes this file and `figure5.png`). "
         "The paper's recordings are not public; ours are the three built-in synthetic performances "
         "(`percussion-gym inspect --list`), 20 s at 300 Hz with mocap-like noise and occlusion gaps.",
         "",
