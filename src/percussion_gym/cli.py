@@ -379,7 +379,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_job_arguments(rep)
     rep.add_argument("--limits", choices=("qp", "paper", "timescale"), default="qp", help="limit handling (default qp)")
     rep.add_argument("--auto-place", action="store_true", help="choose the shoulder placement with the most reach margin")
-    rep.add_argument("--shoulder", type=float, nargs=3, metavar=("X", "Y", "Z"), help="shoulder position in the robot base frame (m)")
+    rep.add_argument("--shoulder", type=float, nargs=3, metavar=("X", "Y", "Z"),
+                     help="shoulder position in the robot base frame (m)")
     rep.add_argument("--scale", type=float, default=1.0, help="uniform scaling of the motion (default 1)")
     rep.add_argument("--accel-limit", type=float, default=None, metavar="RAD_S2",
                      help="joint acceleration limit (default: the measured playing limits; drivers use 5)")

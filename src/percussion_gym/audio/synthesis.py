@@ -67,7 +67,8 @@ class SurfaceSound:
         n = len(self.frequencies_hz)
         if n == 0 or len(self.pole_radii) != n or len(self.gains) != n:
             raise AudioError(
-                f"SurfaceSound needs as many pole radii and gains as frequencies (got {n}, {len(self.pole_radii)}, {len(self.gains)})"
+                "SurfaceSound needs as many pole radii and gains as frequencies "
+                f"(got {n}, {len(self.pole_radii)}, {len(self.gains)})"
             )
         if not all(0.0 < r < 1.0 for r in self.pole_radii):
             raise AudioError(f"pole radii must be in (0, 1), got {self.pole_radii}")

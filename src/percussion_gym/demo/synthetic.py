@@ -206,7 +206,8 @@ BUILTIN_STYLES: dict[str, Style] = {
         ),
         Style(
             name="tilt",
-            description="sixteenths at 108 bpm (3.6 Hz shake), alternating each bar between wall (upright) and bottom (tilted 60°) hits",
+            description="sixteenths at 108 bpm (3.6 Hz shake), alternating each bar between wall (upright) "
+            "and bottom (tilted 60°) hits",
             tempo_bpm=108.0,
             strokes_per_beat=4,
             accent_pattern="X...x...X...x...",
@@ -477,7 +478,8 @@ def mocap_noise(position: np.ndarray, rotation: Rotation, rng: np.random.Generat
     return noisy_position, rotation * Rotation.from_rotvec(rng.normal(0.0, sigma_r, position.shape))
 
 
-def retake(truth: Demonstration, seed: int, *, noise: bool = True, max_warp_s: float = 0.15, max_tempo_change: float = 0.02) -> Demonstration:
+def retake(truth: Demonstration, seed: int, *, noise: bool = True, max_warp_s: float = 0.15,
+           max_tempo_change: float = 0.02) -> Demonstration:
     """Another take of the same performance on its own clock: ``truth`` played with
     a smooth random time warp (tempo change up to ±``max_tempo_change`` plus a slow
     sinusoidal drift of up to ``max_warp_s``), measured with mocap noise. For

@@ -13,7 +13,7 @@ from percussion_gym.audio.render import TargetFit
 from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.envs import seed_states as states
 from percussion_gym.envs.performance import Performance, baseline, demo_context
-from percussion_gym.envs.task import N_SOUND_FEATURES, TERMS, RefineTask, encode_sound
+from percussion_gym.envs.task import N_SOUND_FEATURES, TERMS, RefineTask, encode_sound, observation_slices
 from percussion_gym.envs.versions import V5
 from percussion_gym.errors import AudioError
 from percussion_gym.sim.scene import robot_scene
@@ -66,19 +66,24 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     window (full mode: the whole clip's target features, the first window's inducing
     values). With B = 31 + 6K:
 
-    | slice | what |
-    |---|---|
-    | 0:20 | target onset envelope, 20 bins, / the clip's onset maximum |
-    | 20:30 | target long-term mel spectrum, 10 bands, dB minus its mean, / 20 |
-    | 30 | target RMS level, (dB + 60) / 60 |
-    | 31:B | the window's current inducing values minus the prior mean, K points × 6 (x y z m / 0.05, rotation vector rad / 0.5) |
-    | B:B+6 | robot joint angles at the window start, rad / π |
-    | B+6:B+12 | robot joint velocities, rad/s / π |
-    | B+12 | progress: windows played / windows |
-    | B+13:B+17 | last window's similarity terms (rhythm, tempo, timbre, loudness; 0 at reset) |
-    | B+17 | last window's similarity |
-    | B+18:B+49 | the error the zero action makes on the upcoming window (this seed state's baseline): its sound features, encoded like 0:31, minus the target's |
-    | B+49:B+80 | the error the robot made on the last window: its sound features minus the target's (0 at reset) |
+    | slice | name | what |
+    |---|---|---|
+    | 0:31 | ``target_sound`` | the target window's sound (see below) |
+    | 31:B | ``inducing_values`` | the inducing values minus the prior mean, K × 6 (x y z m / 0.05, rotvec rad / 0.5) |
+    | B:B+6 | ``joint_angles`` | robot joint angles at the window start, rad / π |
+    | B+6:B+12 | ``joint_velocities`` | robot joint velocities, rad/s / π |
+    | B+12 | ``progress`` | windows played / windows |
+    | B+13:B+17 | ``last_terms`` | last window's similarity terms (rhythm, tempo, timbre, loudness; 0 at reset) |
+    | B+17 | ``last_similarity`` | last window's similarity |
+    | B+18:B+49 | ``zero_action_error`` | the zero action's sound on the upcoming window minus the target's |
+    | B+49:B+80 | ``last_error`` | the robot's error on the last window, encoded the same way (0 at reset) |
+
+    A sound is 31 numbers: the onset envelope in 20 bins (/ the clip's onset maximum),
+    the long-term mel spectrum in 10 bands (dB minus its mean, / 20) and the RMS level
+    ((dB + 60) / 60). The zero action's error is its mean over the reference states
+    (``baseline="reference"``) or this episode's state (``"state"``).
+    ``env.unwrapped.observation_slices`` maps each name to its slice
+    (:func:`percussion_gym.envs.task.observation_slices`).
 
     The two error slices tell the agent what is wrong with the sound where, in the
     units of the target slice, so that a policy can learn corrections that carry over
@@ -127,7 +132,8 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     ## Arguments
     ``demo`` ("builtin:NAME", a path, or a Demonstration; a list of them: one is drawn
     with ``np_random`` at every reset, to train on several performances; they must
-    give the same spaces; ``reset(options={"demo": ...})`` switches for that episode), ``mode`` ("window" or "full"), ``window_s`` (1.0), ``dofs``
+    give the same spaces; ``reset(options={"demo": ...})`` switches for that episode),
+    ``mode`` ("window" or "full"), ``window_s`` (1.0), ``dofs``
     ("position"), ``action_scale`` ((0.0005 m, 0.0025 rad)), ``n_seeds`` (6),
     ``n_seed_states`` (8), ``target_seed`` (0: which draw of the target's renders; a
     list is a pool, one drawn with ``np_random`` at every reset, to train against
@@ -151,59 +157,33 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     version's.
 
     ## Version History
-    * v5: fresh seed states every episode, from the train or test split
-      (``seed_states="train"``; v4: a pool of 8); the zero-action error in the
-      observation and ``info["baseline_similarity"]`` come from the reference states
-      (``baseline="reference"``), so the observation no longer tells which state plays.
-      With a pool of 8 and the per-state error, a policy could memorise per-state
-      corrections and was evaluated on the states it trained on. The target is the mean
-      of 8 renders of the human's motion (``n_target_renders``; v4: one render, a single
-      chaotic sample: the v4 policy closed window G 0.67 of the gap against the render it
-      trained with and 0.32-0.36 against another render or with 2 BLAS threads, as on
-      another machine; docs/results/refinement.md). Spaces unchanged. In
-      all versions: an unstable simulation terminates the episode (it truncated), the
-      full-mode ids end with ``truncated=False``, a similarity term whose ceiling is not
-      above chance scores 0 for a sound below chance (it scored 1 at the ceiling), and
-      a baseline is recomputed when the model changes.
+    Settings per version: :mod:`percussion_gym.envs.versions`; measured results:
+    docs/results/refinement.md and refinement_history.md.
+
+    * v5: a fresh seed state every episode from the ``"train"`` or ``"test"`` split
+      (v4: a pool of 8 train states); the observation's zero-action error and
+      ``info["baseline_similarity"]`` from fixed reference states (``baseline="reference"``),
+      so that the observation does not tell the state; the target is the mean of 8
+      renders (``n_target_renders``; v4: one render, a single chaotic sample a policy
+      could fit). Spaces unchanged. In all versions since: an unstable simulation
+      terminates the episode, the full-mode ids end with ``truncated=False``, a
+      similarity term whose ceiling is not above chance scores 0 for a sound below
+      chance, and a baseline is recomputed when the model changes.
     * v4: the limit stage allows 1.5 × the playing acceleration limits
-      (``accel_limit_scale``; v3: 1.0). At 1× it cost samba most of its sound while the
-      motors used at most 0.78 of their torque; at 1.5× the zero action scores window
-      0.681 / whole clip 0.791 on samba against v3's 0.541 / 0.620 (3 seed states), and
-      no joint reaches its torque limit on samba or eighths (peak 0.88, 0.96; tilt
-      clamps on 0.07 % of the steps, 0.03 % at 1×; scripts/torque_headroom.py). Spaces
-      unchanged; ``info`` now reports ``max_torque_ratio`` and
-      ``torque_saturated_fraction`` (all versions). Measured (samba, seed 0, PPO with
-      agents/hyperparams/ppo.yml): window G 0.62, whole-clip G 0.42 at 100k steps
-      (v3: 0.33 / 0.27 at 110k); against the performer's true sound the zero action
-      scores 0.790 (v3: 0.647), the policy 0.806 (docs/results/refinement.md).
+      (``accel_limit_scale``; v3: 1.0); ``info`` reports ``max_torque_ratio`` and
+      ``torque_saturated_fraction`` (all versions). Spaces unchanged.
     * v3: a window's rhythm term compares the onsets at lag 0 (``window_rhythm_lag_s``;
-      v2 searched ±50 ms in every window, the normalisers fitted the same way). PPO on
-      v2 used that search to align each window on its own: on the v2 policy's clip the
-      window-mean rhythm gain was 0.134 with the lag search, 0.078 at lag 0, and the
-      whole clip's (one offset for the clip) 0.057 (scripts/window_vs_clip_terms.py).
-      Spaces unchanged; full mode scores the clip and is unchanged. Measured (samba,
-      seed 0, PPO with γ 0, agents/hyperparams/ppo.yml): whole-clip G 0.14 at 25k steps
-      and 0.27 at 110k, where v2 had 0.04 and 0.15 (at 90k); against the performer's
-      true sound 0.647 → 0.731 (v2's policy 0.688; docs/results/refinement.md).
-    * v2: the target and the robot both play the Matérn 5/2 GP at 0.025 s
-      (``inducing_dt_s``, ``target_inducing_dt_s``, ``target_kernel``). v1's target
-      came from an SE fit of the recording at 1/30 s, which sounds unlike the
-      performer's true (noise-free) motion: the true motion scored 0.58 against it on
-      samba, 0.91 against the v2 target (docs/results/sound_gap.md). So v1 rewarded
-      imitating an artefact of the fit: the v1 policy's refined clip came closer to the
-      v1 target (0.696 → 0.775) but not to the true motion's sound (0.471 → 0.474;
-      docs/results/listen_refined_v1).
-      The action doubles (60 → 120 per window) and the observation grows (231 → 351).
-      ``action_scale`` (0.002 m, 0.01 rad) → (0.0005 m, 0.0025 rad): at half the
-      spacing the same offset makes four times the acceleration; random actions cost
-      0.18 similarity at 2 mm, 0.04 at 0.5 mm (samba, 3 episodes). PPO at 2 mm
-      learned the window reward faster (window G 0.24 against 0.15 at 25k steps) but
-      not the whole clip (clip G 0.01 against 0.04).
-    * v1: the error slices in the observation (169 → 231); each window's audio
-      includes the previous window's last 50 ms of impacts (v0 cut their resonance at
-      window starts); ``action_scale`` (0.01 m, 0.05 rad) → (0.002 m, 0.01 rad),
-      because a random ±2 mm per inducing value already costs 0.08 similarity and
-      PPO's exploration at ±1 cm destroyed the rhythm (docs/results/refinement.md).
+      v2 searched ±50 ms in every window, which let a policy align each window on its
+      own). Spaces unchanged.
+    * v2: the robot and the target both play the Matérn 5/2 GP at 0.025 s
+      (``inducing_dt_s``, ``target_kernel``, ``target_inducing_dt_s``; v1's target came
+      from an SE fit at 1/30 s that sounds unlike the performer's true motion). The
+      action doubles (60 → 120 per window), the observation grows (231 → 351);
+      ``action_scale`` (0.002 m, 0.01 rad) → (0.0005 m, 0.0025 rad), the same
+      acceleration change per unit action at half the spacing.
+    * v1: the error slices in the observation (169 → 231); each window's audio includes
+      the previous window's last 50 ms of impacts (``lead_in_s``; v0 cut their
+      resonance at window starts); ``action_scale`` (0.01 m, 0.05 rad) → (0.002 m, 0.01 rad).
     * v0: initial version (``lead_in_s=0``, ``observe_errors=False``,
       ``action_scale=(0.01, 0.05)``).
     """
@@ -275,7 +255,8 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
             raise ValueError(f"inducing_dt_s must be a number in (0, window_s = {self.window_s}] (s), got {inducing_dt_s!r}")
         self.inducing_dt_s = float(inducing_dt_s)
         if not (np.isfinite(window_rhythm_lag_s) and 0 <= window_rhythm_lag_s < self.window_s):
-            raise ValueError(f"window_rhythm_lag_s must be a number in [0, window_s = {self.window_s}) (s), got {window_rhythm_lag_s!r}")
+            raise ValueError(f"window_rhythm_lag_s must be a number in [0, window_s = {self.window_s}) (s), "
+                             f"got {window_rhythm_lag_s!r}")
         self.window_rhythm_lag_s = float(window_rhythm_lag_s)
         try:
             self.target_fit = TargetFit(str(target_kernel), float(target_inducing_dt_s))
@@ -316,7 +297,8 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
             raise ValueError(f"demo {demo.name!r} needs actions of shape {shape}, this env has {self.action_space.shape}")
         n_obs = self.task.n_obs(context.per_window)
         if getattr(self, "observation_space", None) is not None and self.observation_space.shape != (n_obs,):
-            raise ValueError(f"demo {demo.name!r} needs observations of shape {(n_obs,)}, this env has {self.observation_space.shape}")
+            raise ValueError(f"demo {demo.name!r} needs observations of shape {(n_obs,)}, "
+                             f"this env has {self.observation_space.shape}")
         onset_max = max(float(context.target.features.onset.max()), 1e-9)
         return {"demo": demo, "context": context, "action_shape": shape, "n_obs": n_obs, "onset_max": onset_max,
                 "target_seed": int(target_seed)}
@@ -334,9 +316,18 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         step_s = self.context.target.duration_s if self.mode == "full" else self.window_s
         self.metadata = {**type(self).metadata, "render_fps": 1.0 / step_s}
 
+    def _error_of(self, features, target: np.ndarray) -> np.ndarray:
+        """A sound's observation numbers minus the target's (zeros if it was not heard: unstable)."""
+        return np.zeros(N_SOUND_FEATURES) if features is None else self._sound_features(features) - target
+
     def _sound_features(self, features) -> np.ndarray:
         """One window's (or the clip's) sound as the observation encodes it."""
         return encode_sound(features, self._onset_max)
+
+    @property
+    def observation_slices(self) -> dict[str, slice]:
+        """Name -> slice of the observation (the table in the class docstring)."""
+        return observation_slices(self.context.per_window, self.observe_errors)
 
     @property
     def n_steps(self) -> int:
@@ -399,8 +390,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         if self.mode == "full":
             errors = [[self._sound_features(r.clip_features) - self._whole_obs] for r in runs]
         else:
-            errors = [[np.zeros(N_SOUND_FEATURES) if w.features is None else self._sound_features(w.features) - self._target_obs[k]
-                       for k, w in enumerate(r.windows)] for r in runs]
+            errors = [[self._error_of(w.features, self._target_obs[k]) for k, w in enumerate(r.windows)] for r in runs]
         return {
             "windows": np.mean([[w.similarity for w in r.windows] for r in runs], axis=0),
             "clip": float(np.mean([r.clip_similarity for r in runs])),
@@ -440,7 +430,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         self._last_terms = np.array([terms[t] for t in TERMS] + [similarity])
         if self.mode == "window":
             played = results[0].features
-            self._last_error = np.zeros(N_SOUND_FEATURES) if played is None else self._sound_features(played) - self._target_obs[window]
+            self._last_error = self._error_of(played, self._target_obs[window])
         finished = (not unstable) and perf.window >= self.context.n_windows
         terminated = finished or unstable  # an unstable simulation cannot go on: the episode failed
         info = {
@@ -474,9 +464,10 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         qpos = state[1 : 1 + self.model.nq]
         qvel = state[1 + self.model.nq : 1 + self.model.nq + self.model.nv]
         joints = perf.sim._qadr
+        per_window = self.context.per_window
         parts = {
             "target_sound": self._whole_obs if self.mode == "full" else self._target_obs[i],
-            "inducing_values": self.task.encode_inducing(self._gamma[rows] - self.context.gp.prior_mean_, self.context.per_window),
+            "inducing_values": self.task.encode_inducing(self._gamma[rows] - self.context.gp.prior_mean_, per_window),
             "joint_angles": qpos[joints] / np.pi,
             "joint_velocities": qvel[joints] / np.pi,
             "progress": perf.window / self.context.n_windows,
@@ -486,7 +477,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         if self.observe_errors:
             parts["zero_action_error"] = self._baseline["errors"][0 if self.mode == "full" else i]
             parts["last_error"] = self._last_error
-        return self.task.observation(self.context.per_window, parts)
+        return self.task.observation(per_window, parts)
 
     def render(self):
         if self.render_mode != "rgb_array":

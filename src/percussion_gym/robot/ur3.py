@@ -38,7 +38,7 @@ JOINT_RANGES_RAD = _frozen([[-2 * math.pi, 2 * math.pi]] * N_JOINTS)  # (6, 2) [
 MAX_JOINT_SPEED_RAD_S = _frozen([math.pi, math.pi, math.pi, 2 * math.pi, 2 * math.pi, 2 * math.pi])  # rad/s
 DEFAULT_MAX_JOINT_ACCEL_RAD_S2 = _frozen([5.0] * N_JOINTS)  # rad/s², drivers' conservative default
 # rad/s²: about half the torque-limited acceleration measured in our MuJoCo UR3 at the
-# built-ins' playing poses (scripts/compare_limits.py, docs/results/limits.md); a shake
+# built-ins' playing poses (scripts/experiments/limits/compare_limits.py, docs/results/limits.md); a shake
 # at 2-5 Hz needs 20-200 rad/s², so the drivers' 5 rad/s² cannot play it.
 PLAYING_ACCEL_LIMIT_RAD_S2 = _frozen([50.0, 40.0, 50.0, 150.0, 250.0, 250.0])
 MAX_JOINT_TORQUE_NM = _frozen([56.0, 56.0, 28.0, 12.0, 12.0, 12.0])  # N·m, technical specification

@@ -54,6 +54,7 @@ class ImpactEvents:
     def concatenate(parts: list[ImpactEvents]) -> ImpactEvents:
         if not parts:
             return ImpactEvents.empty()
-        fields = [np.concatenate([getattr(p, f) for p in parts]) for f in ("time_s", "impulse_ns", "normal_speed_m_s", "surface", "seed")]
+        names = ("time_s", "impulse_ns", "normal_speed_m_s", "surface", "seed")
+        fields = [np.concatenate([getattr(p, f) for p in parts]) for f in names]
         order = np.argsort(fields[0], kind="stable")
         return ImpactEvents(*(f[order] for f in fields))

@@ -11,7 +11,8 @@ a few steps, so the extraction groups steps into impacts:
    the threshold) still count towards its impulse; free-flight steps add ~0.
 2. **grouping**, per seed: consecutive active steps form one impact; two runs of the
    same seed separated by a gap of inactive steps shorter than ``merge_s`` (default
-   1 ms) are merged (the gap is counted after the widening of step 1). Done on the flattened ``(S, K-1)`` mask: a new group starts where
+   1 ms) are merged (the gap is counted after the widening of step 1). Done on the
+   flattened ``(S, K-1)`` mask: a new group starts where
    the seed changes or the gap ``(k_i - k_{i-1} - 1)·dt`` reaches ``merge_s``; group ids
    are the ``cumsum`` of those starts and sums are ``np.bincount`` over them.
 3. per impact:
@@ -201,7 +202,10 @@ def extract_impacts(
         raise ValueError(f"extract_impacts: dt_s must be positive, got {dt_s}")
     if angular_velocity_frame not in ("world", "body"):
         raise ValueError(f"extract_impacts: angular_velocity_frame must be 'world' or 'body', got {angular_velocity_frame!r}")
-    mass = np.broadcast_to(np.asarray(seed_mass_kg, dtype=float), (S,)) if np.ndim(seed_mass_kg) == 0 else _check("seed_mass_kg", seed_mass_kg, (S,))
+    if np.ndim(seed_mass_kg) == 0:
+        mass = np.broadcast_to(np.asarray(seed_mass_kg, dtype=float), (S,))
+    else:
+        mass = _check("seed_mass_kg", seed_mass_kg, (S,))
     if S and np.any(mass <= 0):
         raise ValueError("extract_impacts: seed_mass_kg must be positive")
     gvec = _check("gravity_m_s2", gravity_m_s2, (3,))

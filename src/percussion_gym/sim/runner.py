@@ -254,7 +254,8 @@ class ShakerSim:
     def _run(self, control: np.ndarray, t_steps: np.ndarray) -> WindowRecord:
         mujoco = import_mujoco()
         model, data, info = self.model, self.data, self.info
-        before = {name: int(data.warning[int(getattr(mujoco.mjtWarning, name))].number) for name in dir(mujoco.mjtWarning) if name.startswith("mjWARN_")}
+        warnings = [name for name in dir(mujoco.mjtWarning) if name.startswith("mjWARN_")]
+        before = {name: int(data.warning[int(getattr(mujoco.mjtWarning, name))].number) for name in warnings}
         messages: list[str] = []
         previous = mujoco.get_mju_user_warning()
         mujoco.set_mju_user_warning(messages.append)
@@ -314,12 +315,14 @@ class ShakerSim:
         )
 
 
-def outside_basket(info, seed_pos: np.ndarray, bpos: np.ndarray, bquat: np.ndarray, margin_m: float = ESCAPE_MARGIN_M) -> np.ndarray:
+def outside_basket(info, seed_pos: np.ndarray, bpos: np.ndarray, bquat: np.ndarray,
+                   margin_m: float = ESCAPE_MARGIN_M) -> np.ndarray:
     """(n, S) bool: seed centres (n, S, 3) outside the basket's bounding cylinder + margin
     (or not finite), given the instrument frame pose per step (``info``: scene.SceneInfo)."""
     rot = _quat_to_matrix(np.asarray(bquat, dtype=np.float64))  # (n, 3, 3) instrument -> world
     local = np.einsum("nji,nsj->nsi", rot, np.asarray(seed_pos) - np.asarray(bpos)[:, None, :])
     with np.errstate(invalid="ignore"):
         r = np.hypot(local[..., 0], local[..., 1])
-        out = (r > info.bound_radius_m + margin_m) | (local[..., 2] < info.bound_z_m[0] - margin_m) | (local[..., 2] > info.bound_z_m[1] + margin_m)
+        z = local[..., 2]
+        out = (r > info.bound_radius_m + margin_m) | (z < info.bound_z_m[0] - margin_m) | (z > info.bound_z_m[1] + margin_m)
     return out | ~np.isfinite(local).all(axis=-1)

@@ -115,7 +115,8 @@ def _add_seeds(spec, template_geom, n_seeds: int, seed_collisions: bool, seed_jo
             for axis, suffix in (((1, 0, 0), ""), ((0, 1, 0), "_y"), ((0, 0, 1), "_z")):
                 body.add_joint(name=f"seed{i:02d}{suffix}", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=list(axis))
         geom = body.add_geom(name=f"seed{i:02d}")
-        for attr in ("type", "size", "mass", "condim", "friction", "solref", "solimp", "solmix", "priority", "rgba", "margin", "gap"):
+        for attr in ("type", "size", "mass", "condim", "friction", "solref", "solimp", "solmix", "priority", "rgba",
+                     "margin", "gap"):
             setattr(geom, attr, getattr(template_geom, attr))
         geom.contype = SEED_CONTYPE
         geom.conaffinity = BASKET_BIT | (SEED_SEED_BIT if seed_collisions else 0)
@@ -203,7 +204,8 @@ def _add_view(spec) -> None:
     spec.worldbody.add_camera(name="front", pos=[1.1, -0.75, 0.7], xyaxes=[0.6078, 0.7941, 0, -0.2982, 0.2282, 0.9268], fovy=55)
 
 
-def target_scene(n_seeds: int = DEFAULT_N_SEEDS, seed_collisions: bool = False, timestep_s: float = DEFAULT_TIMESTEP_S, seed_joint: str = DEFAULT_SEED_JOINT):
+def target_scene(n_seeds: int = DEFAULT_N_SEEDS, seed_collisions: bool = False, timestep_s: float = DEFAULT_TIMESTEP_S,
+                 seed_joint: str = DEFAULT_SEED_JOINT):
     """Free caxixi welded to the mocap body ``caxixi_target``, ``n_seeds`` seeds
     (``seed_joint`` as in :func:`robot_scene`). Returns a compiled ``MjModel``."""
     mujoco = import_mujoco()
@@ -215,7 +217,8 @@ def target_scene(n_seeds: int = DEFAULT_N_SEEDS, seed_collisions: bool = False, 
     basket = _compose(spec, n_seeds, seed_collisions, timestep_s, frame, seed_joint)
     basket.add_freejoint(name="caxixi_free")
     spec.worldbody.add_body(name=TARGET_BODY, mocap=True)
-    eq = spec.add_equality(name=WELD_NAME, type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_BODY, name1=TARGET_BODY, name2=BASKET_BODY)
+    eq = spec.add_equality(name=WELD_NAME, type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_BODY,
+                           name1=TARGET_BODY, name2=BASKET_BODY)
     data = np.zeros(12)
     data[6] = 1.0  # relative pose: identity
     data[10] = 1.0  # torquescale
@@ -333,7 +336,8 @@ def scene_info(model) -> SceneInfo:
         floor_z_m=floor_z,
         ceiling_z_m=ceiling_z,
         bound_radius_m=float(model.geom_size[bottom, 0]),
-        bound_z_m=(float(model.geom_pos[bottom, 2] - model.geom_size[bottom, 1]), float(model.geom_pos[top, 2] + model.geom_size[top, 1])),
+        bound_z_m=(float(model.geom_pos[bottom, 2] - model.geom_size[bottom, 1]),
+                   float(model.geom_pos[top, 2] + model.geom_size[top, 1])),
         sensor_seed_pos=np.array([_sensor_cols(model, f"rec_seed{i:02d}_pos") for i in range(n)], dtype=np.intp).reshape(n, 3),
         sensor_seed_vel=np.array([_sensor_cols(model, f"rec_seed{i:02d}_vel") for i in range(n)], dtype=np.intp).reshape(n, 3),
         sensor_basket_pos=_sensor_cols(model, "rec_caxixi_pos"),
@@ -368,7 +372,8 @@ def _pose_pos_quat(start_pose) -> tuple[np.ndarray, np.ndarray]:
     raise PercussionGymError(f"start_pose must be 4×4 or [x y z qw qx qy qz], got shape {p.shape}")
 
 
-def sample_seed_positions(info: SceneInfo, rng: np.random.Generator, clearance_m: float = 0.001, fill: float = 0.5, max_tries: int = 100000) -> np.ndarray:
+def sample_seed_positions(info: SceneInfo, rng: np.random.Generator, clearance_m: float = 0.001, fill: float = 0.5,
+                          max_tries: int = 100000) -> np.ndarray:
     """Random, non-overlapping seed centres (S, 3) in the instrument frame, inside the
     basket's inner cylinder (radius of the narrow top, lower ``fill`` of the height), by
     rejection sampling."""
@@ -392,7 +397,8 @@ def sample_seed_positions(info: SceneInfo, rng: np.random.Generator, clearance_m
     return out
 
 
-def initial_seed_state(model, rng: np.random.Generator, *, start_q=None, start_pose=None, settle_s: float = 0.3, data=None) -> SettledState:
+def initial_seed_state(model, rng: np.random.Generator, *, start_q=None, start_pose=None, settle_s: float = 0.3,
+                       data=None) -> SettledState:
     """Seeds placed at random inside the basket (``rng``: a numpy Generator) and
     settled for ``settle_s`` of simulation with the basket at rest: robot scene at
     joint angles ``start_q`` (default the ``home`` keyframe, servos holding it), target

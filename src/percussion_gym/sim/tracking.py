@@ -81,7 +81,8 @@ class TrackingResult:
     max_flange_position_error_m: float
     rms_flange_rotation_error_rad: float
     max_flange_rotation_error_rad: float
-    torque_nm: np.ndarray  # (n_steps, 6) total actuator torque per joint during each physics step, N·m (NaN if the model has no torque sensors)
+    # (n_steps, 6) total actuator torque per joint during each physics step, N·m (NaN if the model has no torque sensors)
+    torque_nm: np.ndarray
     max_force_ratio: float  # max |tau| / torque limit over steps and joints (1 = at the limit)
     max_force_ratio_per_joint: np.ndarray  # (6,)
     saturated: bool  # some joint hit its torque limit

@@ -366,7 +366,7 @@ class GMMTrajectory:
         history = [log_lik]
         converged = False
         n_iter = 0
-        for n_iter in range(1, max_iter + 1):
+        for n_iter in range(1, max_iter + 1):  # noqa: B007  (n_iter is reported after the loop)
             weights, means, cov = _m_step(moments, reg)
             new_log_lik, moments = _e_step(features, weights, means, cov, reg)
             history.append(new_log_lik)

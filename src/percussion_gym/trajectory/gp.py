@@ -82,7 +82,8 @@ class _Basis:
                 self._cache.popitem(last=False)
         return k
 
-    def predict(self, t_s: np.ndarray, gamma: np.ndarray, order: int = 0, cache: bool = True, mean: np.ndarray | None = None) -> np.ndarray:
+    def predict(self, t_s: np.ndarray, gamma: np.ndarray, order: int = 0, cache: bool = True,
+                mean: np.ndarray | None = None) -> np.ndarray:
         """p⁽ᵒ⁾(t) = ∂ᵒk(t, Z) · W (γ − γ̄) (+ γ̄ for order 0): the M × M product is
         tiny, the banded one costs O(N · band). γ̄: ``mean`` or the mean of γ."""
         mean = gamma.mean(axis=0) if mean is None else mean

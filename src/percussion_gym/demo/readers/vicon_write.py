@@ -181,7 +181,10 @@ def _object_block(
         raise _error(f"{what}: object {name!r} must be (position_m, rotation)")
     position = _as_array(value[0], (3,), f"{what}: object {name!r} position")
     rotation = value[1]
-    quat = rotation.as_quat().reshape(-1, 4) if isinstance(rotation, Rotation) else _as_array(rotation, (4,), f"{what}: object {name!r} rotation")
+    if isinstance(rotation, Rotation):
+        quat = rotation.as_quat().reshape(-1, 4)
+    else:
+        quat = _as_array(rotation, (4,), f"{what}: object {name!r} rotation")
     if quat.shape[0] != position.shape[0]:
         raise _error(f"{what}: object {name!r} has {position.shape[0]} positions but {quat.shape[0]} rotations")
     occluded = np.isnan(position).any(axis=1) | np.isnan(quat).any(axis=1)

@@ -414,8 +414,10 @@ class _BandedQP:
             # predictor (affine scaling): r_c = s·λ
             dy, ds_p, ds_m = self.direction(factor, r_d, w_p, w_m, w_inv, r_pp, rho, lam_p - lam_m)
             dl_p, dl_m = -lam_p - w_p * ds_p, -lam_m - w_m * ds_m
-            a = np.minimum(1.0, np.minimum(self._max_step(s_p, ds_p, s_m, ds_m), self._max_step(lam_p, dl_p, lam_m, dl_m)))[:, None]
-            mu_aff = (np.sum((s_p + a * ds_p) * (lam_p + a * dl_p), axis=1) + np.sum((s_m + a * ds_m) * (lam_m + a * dl_m), axis=1)) / m
+            longest = np.minimum(self._max_step(s_p, ds_p, s_m, ds_m), self._max_step(lam_p, dl_p, lam_m, dl_m))
+            a = np.minimum(1.0, longest)[:, None]
+            mu_aff = (np.sum((s_p + a * ds_p) * (lam_p + a * dl_p), axis=1)
+                      + np.sum((s_m + a * ds_m) * (lam_m + a * dl_m), axis=1)) / m
             sigma = np.minimum(1.0, mu_aff / np.maximum(mu, 1e-300)) ** 3
             # corrector (Mehrotra)
             rc_p = s_p * lam_p + ds_p * dl_p - (sigma * mu)[:, None]
@@ -423,7 +425,8 @@ class _BandedQP:
             e_p, e_m = rc_p / s_p, rc_m / s_m
             dy, ds_p, ds_m = self.direction(factor, r_d, w_p, w_m, w_inv, r_pp, rho, e_p - e_m)
             dl_p, dl_m = -e_p - w_p * ds_p, -e_m - w_m * ds_m
-            alpha = np.minimum(1.0, _STEP_FRACTION * np.minimum(self._max_step(s_p, ds_p, s_m, ds_m), self._max_step(lam_p, dl_p, lam_m, dl_m)))
+            longest = np.minimum(self._max_step(s_p, ds_p, s_m, ds_m), self._max_step(lam_p, dl_p, lam_m, dl_m))
+            alpha = np.minimum(1.0, _STEP_FRACTION * longest)
             alpha[~active] = 0.0
             a = alpha[:, None]
             new = (y + a * dy, s_p + a * ds_p, s_m + a * ds_m, lam_p + a * dl_p, lam_m + a * dl_m)
@@ -533,7 +536,7 @@ def enforce_limits_qp(
        1 + ``QP_FEASIBILITY_RTOL``, else an internal error is raised).
 
     Measured (one core): 6000 samples × 6 joints of a 3 Hz shake over the limits in
-    ≈ 0.4–0.6 s; see ``scripts/bench_limits.py``.
+    ≈ 0.4–0.6 s; see ``scripts/benchmarks/bench_limits.py``.
 
     Returns ``q`` (N, J) on the same times, or ``(q, info)`` with ``return_info``.
     """
