@@ -482,17 +482,11 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     def render(self):
         if self.render_mode != "rgb_array":
             return None
-        import mujoco
+        from percussion_gym.sim.camera import SceneCamera
 
         if self._renderer is None:
-            self._renderer = mujoco.Renderer(self.model, 240, 320)
-        data = self._performance.sim.data if self._performance else mujoco.MjData(self.model)
-        if self._performance:
-            mujoco.mj_setState(self.model, data, self._performance.sim.state(), mujoco.mjtState.mjSTATE_FULLPHYSICS)
-            mujoco.mj_forward(self.model, data)
-        camera = "front" if any(self.model.camera(i).name == "front" for i in range(self.model.ncam)) else -1
-        self._renderer.update_scene(data, camera=camera)
-        return self._renderer.render()
+            self._renderer = SceneCamera(self.model)
+        return self._renderer.frame(self._performance.sim.state() if self._performance else None)
 
     def close(self):
         if self._renderer is not None:

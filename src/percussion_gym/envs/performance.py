@@ -33,6 +33,7 @@ from percussion_gym.errors import PercussionGymError
 from percussion_gym.reproduction.chain import bridge_unreachable, fit_gp, hermite_join, limit_joints_over, solve_joints
 from percussion_gym.reproduction.config import SOUND_BASELINE
 from percussion_gym.robot.retarget import Placement
+from percussion_gym.sim.camera import model_fingerprint
 from percussion_gym.sim.events import ImpactEvents
 from percussion_gym.sim.impacts import impacts_of_window
 from percussion_gym.sim.runner import ShakerSim
@@ -241,17 +242,6 @@ class Baseline:
     windows: list
     clip_similarity: float
     clip_features: object = None  # AudioFeatures of the whole clip
-
-
-def model_fingerprint(model) -> str:
-    """A hash of the whole compiled model (its binary MJB form, about 0.1 ms): a baseline
-    played on one model must not be reused after the model changed (gravity, torque
-    limits, masses ...)."""
-    import mujoco
-
-    buffer = np.zeros(mujoco.mj_sizeModel(model), dtype=np.uint8)
-    mujoco.mj_saveModel(model, None, buffer)
-    return hashlib.sha1(buffer).hexdigest()
 
 
 def baseline(context: DemoContext, model, state_index: int, *, lead_in_s: float, accel_limit_scale: float) -> Baseline:
