@@ -49,7 +49,8 @@ def bottom_share(render) -> float:
     return float(impulse[render.events.surface == BOTTOM].sum() / impulse.sum())
 
 
-@pytest.mark.parametrize("style", ["samba", "tilt", "eighths"])
+@pytest.mark.parametrize("style", ["samba", pytest.param("tilt", marks=pytest.mark.slow),
+                                   pytest.param("eighths", marks=pytest.mark.slow)])
 def test_ordering_second_render_robot_silence_random(style, samba_target, samba_robot):
     if style == "samba":
         target, robot = samba_target, samba_robot

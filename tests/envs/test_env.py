@@ -596,6 +596,7 @@ def test_reward_noise_probe(tmp_path, monkeypatch):
         reward_noise.main(["--env-id", FULL_ID, "--env-kwargs", "demo=builtin:eighths", "n_seed_states=1"])
 
 
+@pytest.mark.slow
 def test_torque_headroom_report(tmp_path, monkeypatch):
     """scripts/experiments/torque_headroom/torque_headroom.py: looser acceleration limits change the joints less and
     work the motors harder; the table has one row per (built-in, scale)."""
