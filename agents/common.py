@@ -19,7 +19,11 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import platform
+import subprocess
 import sys
+from pathlib import Path
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
@@ -327,11 +331,40 @@ def paired_summary(episodes: Sequence[dict[str, float]], zero: Sequence[dict[str
     return entry
 
 
+def provenance() -> dict[str, Any]:
+    """What a chaotic figure depends on besides its seeds: the checkout's commit (with
+    ``+dirty`` for uncommitted changes; None outside a git checkout), the BLAS/OpenMP
+    thread settings (None: the library's default, all cores), the library versions
+    and the platform, so that a rerun can say whether it ran the same float path."""
+    import mujoco
+    import scipy
+
+    def git(*args: str) -> str | None:
+        try:
+            done = subprocess.run(["git", *args], cwd=Path(__file__).resolve().parent, capture_output=True, text=True,
+                                  timeout=10)
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return done.stdout.strip() if done.returncode == 0 else None
+
+    commit = git("rev-parse", "--short", "HEAD")
+    if commit and git("status", "--porcelain", "--untracked-files=no"):
+        commit += "+dirty"
+    return {
+        "commit": commit,
+        "blas_threads": {name: os.environ.get(name) for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")},
+        "versions": {"python": sys.version.split()[0], "numpy": np.__version__, "scipy": scipy.__version__,
+                     "mujoco": mujoco.__version__, "gymnasium": gym.__version__},
+        "platform": platform.platform(),
+    }
+
+
 def report(env_id: str, env_kwargs: dict[str, Any], episodes: int, policies: dict[str, dict],
            split: str | None = None, seed_states: Sequence[int] | None = None,
            target_seeds: Sequence[int] | None = None) -> dict:
     """The JSON shape shared by evaluate.py and cmaes.py (``target_seeds``: the target
-    draws the states were spread over; absent when every state heard the env's own)."""
+    draws the states were spread over; absent when every state heard the env's own;
+    ``provenance``: :func:`provenance`)."""
     out = {"env_id": env_id, "env_kwargs": env_kwargs, "episodes": episodes}
     if split is not None:
         out["split"] = split
@@ -340,6 +373,7 @@ def report(env_id: str, env_kwargs: dict[str, Any], episodes: int, policies: dic
     if target_seeds is not None:
         out["target_seeds"] = [int(t) for t in target_seeds]
     out["policies"] = policies
+    out["provenance"] = provenance()
     return out
 
 

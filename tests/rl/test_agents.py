@@ -305,8 +305,20 @@ def test_cmaes_improves_on_zero_and_writes_outputs(tmp_path, capsys):
     assert int(cm[-1]["env_steps"]) == 120
     bests = [float(r["best_similarity"]) for r in cm]
     assert bests == sorted(bests)  # best-so-far never decreases
-    assert json.loads((tmp_path / "result.json").read_text())["policies"].keys() == pol.keys()
+    saved = json.loads((tmp_path / "result.json").read_text())
+    assert saved["policies"].keys() == pol.keys()
     assert "cmaes" in capsys.readouterr().out
+
+
+def test_reports_record_the_float_path(monkeypatch):
+    """A chaotic figure names what it ran on: the commit, the BLAS thread settings, the versions."""
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "3")
+    monkeypatch.delenv("MKL_NUM_THREADS", raising=False)
+    record = common.report("env", {}, 1, {})["provenance"]
+    assert record["blas_threads"]["OPENBLAS_NUM_THREADS"] == "3" and record["blas_threads"]["MKL_NUM_THREADS"] is None
+    assert record["versions"]["numpy"] == np.__version__
+    commit = record["commit"]
+    assert commit is None or len(commit.removesuffix("+dirty")) >= 7  # None outside a git checkout
 
 
 def test_cmaes_beats_random_search_more_often_than_not(tmp_path):
