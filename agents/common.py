@@ -23,8 +23,8 @@ import os
 import platform
 import subprocess
 import sys
-from pathlib import Path
 from collections.abc import Callable, Iterable, Sequence
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
