@@ -442,16 +442,14 @@ def test_joint_ranges_respected_by_a_2pi_shift_or_a_reported_wrap():
     assert res.max_position_error_m <= POS_TOL_M
 
 
-def test_trajectory_on_6000_poses_is_fast_enough():
-    import time
-
+def test_trajectory_on_6000_poses_is_continuous_and_exact():
+    """A whole 20 s piece at 300 Hz (its speed: scripts/benchmarks/bench_robot.py)."""
     t = np.linspace(0.0, 20.0, 6000)
     rng = np.random.default_rng(12)
     T = fk(smooth_path(t, rng, [0.3, 0.2, 0.2, 0.4, 0.2, 1.8], [0.3, -1.2, 1.5, -0.8, 1.3, 0.2]))
-    solve_trajectory(T)
-    start = time.perf_counter()
-    solve_trajectory(T)
-    assert time.perf_counter() - start < 0.5  # ≈ 20 ms on one core; generous for CI
+    result = solve_trajectory(T)
+    assert result.all_reachable and result.max_position_error_m < 1e-9
+    assert result.max_joint_step_rad.max() < 0.05  # one branch, no jump
 
 
 # ------------------------------------------------------------------------------ margins

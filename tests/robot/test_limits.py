@@ -3,7 +3,6 @@ removal, our timing-preserving QP, uniform time scaling, and the comparison metr
 
 from __future__ import annotations
 
-import time
 
 import numpy as np
 import pytest
@@ -315,15 +314,13 @@ def test_qp_start_state_is_at_rest_at_q_start():
     assert np.abs(q[300:] - free[300:]).max() < 0.05
 
 
-def test_qp_time_for_6000_samples_by_6_joints():
+def test_qp_solves_6000_samples_by_6_joints_exactly():
+    """A whole 20 s piece at 300 Hz (its speed: scripts/benchmarks/bench_limits.py)."""
     t = grid(6000)
     q_ref = shake(t, over=1.5) + 0.001 * np.random.default_rng(0).standard_normal((6000, 6))
-    start = time.perf_counter()
     q, info = enforce_limits_qp(t, q_ref, V_UR3, A_UR3, return_info=True)
-    elapsed = time.perf_counter() - start
     assert info.exact.all()
     assert_within_limits(t, q, V_UR3, A_UR3)
-    assert elapsed < 5.0  # ≈ 0.4–0.6 s on one core (scripts/benchmarks/bench_limits.py); loose against noisy machines
 
 
 def test_qp_rejects_non_uniform_times_and_bad_start():
