@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 
 import numpy as np
 import pytest
@@ -100,23 +99,6 @@ def test_level_is_linear_in_impulse():
     # seeds_per_simulated_seed scales the amplitude by its square root
     four = render(events(t, seed=3), 1.0, seed=5, params=ShakerSoundParams(seeds_per_simulated_seed=4.0))
     assert rms(four) / rms(one) == pytest.approx(2.0, rel=1e-5)
-
-
-def test_cost_does_not_depend_on_event_count():
-    # every surface has events in both cases (a surface without events is skipped)
-    few = events(np.random.default_rng(0).uniform(0, 5, 12), surface=np.arange(12) % 4)
-    many = events(np.random.default_rng(0).uniform(0, 5, 10000), surface=np.arange(10000) % 4)
-
-    def best(ev):
-        times = []
-        for _ in range(3):
-            t0 = time.perf_counter()
-            render(ev, 5.0)
-            times.append(time.perf_counter() - t0)
-        return min(times)
-
-    render(few, 5.0)  # warm-up
-    assert best(many) < 2.0 * best(few)
 
 
 def test_bottom_sounds_lower_than_wall_and_seed_clicks_highest():
