@@ -6,6 +6,8 @@ bookkeeping around it: episodes, seed states, performances, ``info``.
 
 from __future__ import annotations
 
+from functools import cache
+
 import numpy as np
 
 TERMS = ("rhythm", "tempo", "timbre", "loudness")
@@ -19,6 +21,12 @@ DOFS = {"position": slice(0, 3), "orientation": slice(3, 6), "all": slice(0, 6)}
 
 def observation_slices(per_window: int, observe_errors: bool = True) -> dict[str, slice]:
     """Name -> slice of the observation vector (the table in the env's docstring)."""
+    return dict(_layout(int(per_window), bool(observe_errors)))
+
+
+@cache
+def _layout(per_window: int, observe_errors: bool) -> dict[str, slice]:
+    """The layout, built once per shape: the env reads it at every step (callers must not mutate it)."""
     sizes = [
         ("target_sound", N_SOUND_FEATURES),  # the upcoming window's target (full mode: the clip's)
         ("inducing_values", 6 * per_window),  # minus the prior mean, scaled
@@ -87,7 +95,7 @@ class RefineTask:
 
     # ------------------------------------------------------------ observation
     def n_obs(self, per_window: int) -> int:
-        return list(observation_slices(per_window, self.observe_errors).values())[-1].stop
+        return list(_layout(per_window, self.observe_errors).values())[-1].stop
 
     @staticmethod
     def encode_inducing(values: np.ndarray, per_window: int) -> np.ndarray:
@@ -101,8 +109,8 @@ class RefineTask:
 
     def observation(self, per_window: int, parts: dict[str, np.ndarray]) -> np.ndarray:
         """The float32 observation from its named parts (see :func:`observation_slices`)."""
-        layout = observation_slices(per_window, self.observe_errors)
-        if set(parts) != set(layout):
+        layout = _layout(per_window, self.observe_errors)
+        if parts.keys() != layout.keys():
             raise ValueError(f"observation parts {sorted(parts)} do not match the layout {sorted(layout)}")
         pieces = [np.atleast_1d(np.asarray(parts[name], dtype=np.float64)) for name in layout]
         return np.concatenate(pieces).astype(np.float32)
