@@ -11,16 +11,26 @@ from pathlib import Path
 from typing import BinaryIO
 
 
+def current_umask() -> int:
+    """The process's umask (read by setting it and setting it back)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 @contextlib.contextmanager
 def atomic_output(path: str | os.PathLike) -> Iterator[BinaryIO]:
     """Open a temporary file beside ``path`` for binary writing; on success it is
-    renamed onto ``path``, on any error it is removed and ``path`` is untouched."""
+    renamed onto ``path`` with the mode an ordinary ``open`` would give (0666 less the
+    umask, e.g. 0644; ``mkstemp`` makes it 0600), on any error it is removed and ``path``
+    is untouched."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as handle:
             yield handle
+        os.chmod(tmp, 0o666 & ~current_umask())
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
@@ -40,3 +50,28 @@ def temporary_beside(path: str | os.PathLike, filename: str | None = None) -> It
         yield folder / (filename or path.name)
     finally:
         shutil.rmtree(folder, ignore_errors=True)
+
+
+def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` through :func:`atomic_output`; returns the path."""
+    path = Path(path)
+    with atomic_output(path) as handle:
+        handle.write(text.encode())
+    return path
+
+
+def prepare_out_dir(path: str | os.PathLike, flag: str = "--out") -> Path:
+    """The output folder ``path``, created if absent; a clear error before any work when
+    it is an existing file or cannot be written to."""
+    from percussion_gym.errors import PercussionGymError
+
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise PercussionGymError(f"{flag} {path}: is an existing file, not a folder; choose another path")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise PercussionGymError(f"{flag} {path}: cannot create the folder ({exc.strerror})") from None
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise PercussionGymError(f"{flag} {path}: the folder is not writable")
+    return path
