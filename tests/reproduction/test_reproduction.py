@@ -82,6 +82,17 @@ def test_auto_placement_is_reachable_with_margin(short_demo):
     assert result.report["reachable_fraction"] == 1.0
 
 
+def test_csv_keeps_the_velocities_a_reference_was_played_with(tmp_path):
+    t = np.arange(0, 1.0, 1 / 300)
+    q = np.stack([0.1 * np.sin(2 * np.pi * t + k) for k in range(6)], axis=1)
+    qd = np.full_like(q, 0.25)  # not q's derivative: the CSV must keep what it is given
+    csv, _ = write_joint_csv(tmp_path / "traj.csv", t, q, sidecar={}, qd=qd)
+    np.testing.assert_allclose(np.loadtxt(csv, delimiter=",", skiprows=1)[:, 7:], qd)
+    with pytest.raises(PercussionGymError, match="qd"):
+        write_joint_csv(tmp_path / "bad.csv", t, q, sidecar={}, qd=qd[:-1])
+    assert not (tmp_path / "bad.csv").exists()
+
+
 def test_csv_sidecar_and_urscript(tmp_path):
     t = np.arange(0, 2.0, 1 / 300)
     q = np.stack([0.1 * np.sin(2 * np.pi * t + k) for k in range(6)], axis=1)

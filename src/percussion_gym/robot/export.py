@@ -45,11 +45,17 @@ def joint_velocities(t_s: np.ndarray, q: np.ndarray) -> np.ndarray:
     return np.gradient(q, t_s, axis=0)
 
 
-def write_joint_csv(path: str | os.PathLike, t_s, q, *, sidecar: Mapping[str, Any]) -> tuple[Path, Path]:
-    """Write the CSV and its ``.json`` sidecar (atomically); returns both paths."""
+def write_joint_csv(path: str | os.PathLike, t_s, q, *, sidecar: Mapping[str, Any], qd=None) -> tuple[Path, Path]:
+    """Write the CSV and its ``.json`` sidecar (atomically); returns both paths. ``qd``:
+    the velocities the reference was played with (default: :func:`joint_velocities`)."""
     t_s, q = np.asarray(t_s, dtype=np.float64), np.asarray(q, dtype=np.float64)
     _check(t_s, q)
-    qd = joint_velocities(t_s, q)
+    if qd is None:
+        qd = joint_velocities(t_s, q)
+    else:
+        qd = np.asarray(qd, dtype=np.float64)
+        if qd.shape != q.shape or not np.isfinite(qd).all():
+            raise PercussionGymError(f"qd must be finite and shaped like q {q.shape}, got {qd.shape}")
     path = Path(path)
     text = io.StringIO()
     text.write("t_s," + ",".join(f"q{i}_rad" for i in range(1, 7)) + "," + ",".join(f"qd{i}_rad_s" for i in range(1, 7)) + "\n")
