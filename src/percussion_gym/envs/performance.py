@@ -150,6 +150,7 @@ class Performance:
         self.t = demo.t
         self.q_played = np.full((self.t.size, 6), np.nan)
         self.qd_played = np.full((self.t.size, 6), np.nan)
+        self.window_ends: list[tuple[int, np.ndarray, np.ndarray]] = []  # (index, q, qd) of each played window's last sample
         # the start: the baseline's first joints, at rest; seeds from the state index
         q0 = self._solve(context.gp, 0, min(self.t.size, 2))[1][0]
         self.sim.reset(np.random.default_rng([self.state_index, 0x5EED]), start_q=q0)
@@ -200,6 +201,9 @@ class Performance:
         w0 = int(np.searchsorted(self.t, t[0] - 1e-9))
         self.q_played[w0 : w0 + t.size] = q
         self.qd_played[w0 : w0 + t.size] = qd
+        # a window's last sample is the next one's first, which the next window's join
+        # overwrites (to the ulp in q, by its own difference in qd): kept for an exact replay
+        self.window_ends.append((w0 + t.size - 1, q[-1].copy(), qd[-1].copy()))
         clock = time.perf_counter()
         record = self.sim.run_window(t, q_ref=q, qd_ref=qd)
         clock = self._tick("simulation", clock)

@@ -57,6 +57,33 @@ class EnvConfig:
         mine, theirs = asdict(self), asdict(other)
         return {name: value for name, value in mine.items() if value != theirs[name]}
 
+    def context_kwargs(self) -> dict:
+        """The :func:`~percussion_gym.envs.performance.demo_context` arguments of this
+        version (the target's fit and renders, the robot's GP spacing, the windows): the
+        one place ``listen``, ``demo`` and ``refine`` take the env's sound settings from."""
+        from percussion_gym.audio.render import TargetFit
+
+        return {"window_s": self.window_s, "inducing_dt_s": self.inducing_dt_s,
+                "target_fit": TargetFit(self.target_kernel, self.target_inducing_dt_s),
+                "window_rhythm_lag_s": self.window_rhythm_lag_s, "n_target_renders": self.n_target_renders,
+                "n_seeds": self.n_seeds, "target_seed": self.target_seed}
+
+    def reproduction_config(self):
+        """The whole-piece :class:`~percussion_gym.reproduction.ReproductionConfig` with this
+        version's robot GP (Matérn 5/2 at ``inducing_dt_s``) and limits (``accel_limit_scale``)."""
+        from percussion_gym.reproduction import SOUND_BASELINE
+
+        return replace(SOUND_BASELINE, inducing_dt_s=self.inducing_dt_s,
+                       accel_limit_rad_s2=tuple(float(a) for a in self.accel_limits_rad_s2))
+
+    def describe(self) -> dict:
+        """The sound settings as a report names them (``listen``, ``demo``, ``refine``)."""
+        return {"target_fit": {"kernel": self.target_kernel, "inducing_dt_s": self.target_inducing_dt_s},
+                "target_renders": self.n_target_renders,
+                "robot_gp": {"kernel": "matern52", "inducing_dt_s": self.inducing_dt_s},
+                "accel_limits_rad_s2": [float(a) for a in self.accel_limits_rad_s2],
+                "accel_limit_scale": self.accel_limit_scale, "window_s": self.window_s, "n_seeds": self.n_seeds}
+
     @property
     def accel_limits_rad_s2(self) -> np.ndarray:
         """The limit stage's joint acceleration limits (6,), rad/s²."""
