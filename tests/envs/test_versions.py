@@ -12,7 +12,7 @@ import pytest
 gym = pytest.importorskip("gymnasium")
 pytest.importorskip("mujoco")
 
-from percussion_gym.envs.versions import LATEST, V2, V3, V4, V5, VERSIONS, EnvConfig  # noqa: E402
+from percussion_gym.envs.versions import LATEST, V1, V2, V3, V4, V5, VERSIONS, EnvConfig  # noqa: E402
 
 
 def test_the_class_defaults_are_the_newest_version():
@@ -52,3 +52,21 @@ def test_the_newest_version_uses_the_lower_layers_fits_and_limits():
     assert V5.inducing_dt_s == TARGET_FIT_MATERN.inducing_dt_s and V5.n_seeds == DEFAULT_N_SEEDS
     np.testing.assert_array_equal(V3.accel_limits_rad_s2, ur3.PLAYING_ACCEL_LIMIT_RAD_S2)
     np.testing.assert_array_equal(V5.accel_limits_rad_s2, 1.5 * np.asarray(ur3.PLAYING_ACCEL_LIMIT_RAD_S2))
+
+
+def test_a_version_names_its_sound_settings_for_the_commands():
+    """listen, demo and refine take the env's settings from here: the same values the env uses."""
+    from percussion_gym.audio.render import TargetFit
+    from percussion_gym.envs.caxixi_refine import CaxixiRefineEnv
+
+    kwargs = V5.context_kwargs()
+    assert kwargs["target_fit"] == TargetFit("matern52", 0.025) and kwargs["n_target_renders"] == 8
+    config = V5.reproduction_config()
+    assert (config.kernel, config.inducing_dt_s) == ("matern52", 0.025)
+    np.testing.assert_array_equal(config.accel_limits, V5.accel_limits_rad_s2)
+    assert V1.context_kwargs()["target_fit"] == TargetFit("se", 1.0 / 30.0)
+    described = V5.describe()
+    assert described["accel_limit_scale"] == 1.5 and described["robot_gp"]["inducing_dt_s"] == 0.025
+    defaults = {name: p.default for name, p in inspect.signature(CaxixiRefineEnv).parameters.items()}
+    assert {k: defaults[k] for k in ("window_s", "inducing_dt_s", "n_target_renders", "target_seed")} == \
+        {k: kwargs[k] for k in ("window_s", "inducing_dt_s", "n_target_renders", "target_seed")}
