@@ -58,7 +58,6 @@ import numpy as np
 
 from agents.common import (
     constant_policy,
-    contract_value,
     emit,
     make_env,
     paired_summary,
@@ -67,6 +66,7 @@ from agents.common import (
     run_episodes,
     zero_policy,
 )
+from agents.parallel import one_step_similarity
 from percussion_gym.envs import FULL_ID
 from percussion_gym.envs.seed_states import evaluation_states
 
@@ -78,21 +78,29 @@ ANSWERS = {  # what each method's answer (the action evaluated on the test state
 
 
 class Evaluator:
-    """Counts env steps; each call is one fresh-seeded reset + step returning the similarity."""
+    """Counts env steps; each evaluation is one fresh-seeded reset + step returning the
+    similarity. With a ``pool`` (:class:`agents.parallel.EnvPool`) a batch runs over its
+    workers; the reset seeds are drawn here, in order, so the numbers do not depend on it."""
 
-    def __init__(self, env, seed: int):
+    def __init__(self, env, seed: int, pool=None):
         self.env = env
         self.rng = np.random.default_rng(seed)
         self.steps = 0
+        self.pool = pool
         low, high = env.action_space.low, env.action_space.high
         self.clip = lambda x: np.clip(np.asarray(x, dtype=np.float32), low, high)
 
     def __call__(self, action: np.ndarray) -> float:
-        self.env.reset(seed=int(self.rng.integers(2**31 - 1)))
-        info = self.env.step(self.clip(action))[4]
-        self.steps += 1
-        sim = float(contract_value(info, "similarity"))
-        return sim if math.isfinite(sim) else 0.0
+        return self.many([action])[0]
+
+    def many(self, actions) -> list[float]:
+        """The similarities of a batch of actions, each on its own fresh seed."""
+        seeds = [int(self.rng.integers(2**31 - 1)) for _ in actions]
+        clipped = [self.clip(a) for a in actions]
+        self.steps += len(clipped)
+        if self.pool is None:
+            return [one_step_similarity(self.env, s, a) for s, a in zip(seeds, clipped)]
+        return self.pool.map(seeds, clipped)
 
     def state(self) -> dict[str, Any]:
         """Where the fitness stream is (for a resumable search)."""
@@ -149,13 +157,14 @@ def check_one_step(env, env_id: str, seed: int) -> None:
 
 
 def run_cmaes(evaluate: Evaluator, dim: int, budget: int, sigma0: float, popsize: int | None, seed: int,
-              snapshots: tuple[int, ...] = (), state: SearchState | None = None,
+              snapshots: tuple[int, ...] = (), state: SearchState | None = None, on_generation=None,
               ) -> tuple[np.ndarray, float, list[tuple], int, dict[int, np.ndarray]]:
     """CMA-ES from the zero action until ``budget`` evaluations; returns its final mean,
     the best single evaluation's similarity, the curve, the popsize and the means at
     the first generation boundary at or past each of ``snapshots`` (env steps).
     With ``state``, it goes on from the saved generation and saves after each one
-    (cma samples from numpy's global generator, so that is saved too)."""
+    (cma samples from numpy's global generator, so that is saved too). ``on_generation(steps,
+    mean similarity)`` is called after each generation (progress)."""
     import cma
 
     saved = state.get("cmaes") if state else None
@@ -173,9 +182,11 @@ def run_cmaes(evaluate: Evaluator, dim: int, budget: int, sigma0: float, popsize
     while evaluate.steps < budget:
         xs = es.ask()
         xs = xs[: budget - evaluate.steps]
-        sims = [evaluate(x) for x in xs]
+        sims = evaluate.many(xs)
         best_sim = max(best_sim, max(sims))
         curve.append(("cmaes", evaluate.steps, best_sim, float(np.mean(sims))))
+        if on_generation is not None:
+            on_generation(evaluate.steps, float(np.mean(sims)))
         if len(xs) == es.popsize:
             es.tell(xs, [-s for s in sims])
         while pending and evaluate.steps >= pending[0]:
@@ -200,7 +211,7 @@ def run_random_search(evaluate: Evaluator, space, budget: int, batch: int,
     while evaluate.steps < budget:
         n = min(batch, budget - evaluate.steps)
         xs = [space.sample() for _ in range(n)]
-        sims = [evaluate(x) for x in xs]
+        sims = evaluate.many(xs)
         i = int(np.argmax(sims))
         if sims[i] > best_sim:
             best_x, best_sim = np.asarray(xs[i], dtype=float), sims[i]
