@@ -1,11 +1,14 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
+import numpy as np
 import pytest
 
 from percussion_gym.cli import main
 from percussion_gym.demo.synthetic import BUILTIN_STYLES
+from percussion_gym.robot import ur3
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -64,12 +67,21 @@ def test_bad_input_gives_a_clear_message_and_exit_code_2(tmp_path, capsys):
     assert main(["inspect", "builtin:samba", "-o", "novalue"]) == 2
 
 
+@pytest.mark.parametrize("command", ["reproduce", "listen", "refine"])
+def test_out_that_is_a_file_is_a_clear_error_before_any_work(tmp_path, capsys, command):
+    taken = tmp_path / "taken"
+    taken.write_text("x")
+    assert main([command, "no_such_demo.csv", "--out", str(taken)]) == 2  # the demo is not even read
+    err = capsys.readouterr().err
+    assert "--out" in err and "existing file" in err and "Traceback" not in err and taken.read_text() == "x"
+
+
 def test_demo_writes_plot_and_report(tmp_path):
     out = tmp_path / "demo"
     result = subprocess.run(
         [sys.executable, "-m", "percussion_gym.cli", "demo", "--out", str(out)], capture_output=True, text=True, check=True
     )
-    assert "[5/5]" in result.stdout and "similarity of the robot to the target" in result.stdout
+    assert "[6/6]" in result.stdout and "similarity of the robot to the target" in result.stdout
     for png in ("demonstration.png", "fit.png", "comparison.png"):
         assert (out / png).read_bytes()[:8] == PNG_MAGIC
     report = json.loads((out / "report.json").read_text())
@@ -81,3 +93,17 @@ def test_demo_writes_plot_and_report(tmp_path):
     sound = report["sound"]
     assert sound["random_motion_similarity"] < sound["similarity"] < sound["ceiling_similarity"]
     assert (out / "target.wav").stat().st_size > 44100 * 4 * 19 and (out / "robot.wav").stat().st_size > 44100 * 4 * 19
+    assert "PercussionGym/CaxixiRefine-v5" in result.stdout and sound["settings"]["target_fit"]["kernel"] == "matern52"
+    refine = report["refine"]  # the shipped policy, heard on held-out seed states
+    assert refine["method"] == "policy" and refine["similarity_after"] > refine["similarity_before"]
+    assert refine["gap_closure_ci95"][0] > 0 and refine["warnings"] == []
+    for key in ("trajectory_csv", "baseline_csv", "urscript", "refined_wav", "baseline_wav"):
+        path = Path(refine["files"][key])
+        assert path.parent == out / "refine" and path.stat().st_mode & 0o044 == 0o044  # readable by others
+    refined = np.loadtxt(refine["files"]["trajectory_csv"], delimiter=",", skiprows=1)
+    baseline = np.loadtxt(refine["files"]["baseline_csv"], delimiter=",", skiprows=1)
+    assert refined.shape == baseline.shape and not np.allclose(refined[:, 1:7], baseline[:, 1:7])
+    assert (np.abs(refined[:, 7:]) <= ur3.MAX_JOINT_SPEED_RAD_S * 1.001).all()  # the UR3's joint speed limits
+    assert refine["checks"]["refined"]["max_velocity_ratio"] <= 1.001
+    # the listen stage hears the baseline as the env plays it: the same scale as the refine stage's "before"
+    assert abs(sound["similarity"] - refine["similarity_before"]) < 0.05

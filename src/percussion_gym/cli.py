@@ -6,6 +6,7 @@
     percussion-gym fit DEMO [DEMO ...] [--plot PNG] [--json]   GP vs GMM (Table 1)
     percussion-gym reproduce DEMO --out DIR [--limits qp|paper|timescale] [--json]
     percussion-gym listen DEMO --out DIR [--json]   target vs robot sound, similarity
+    percussion-gym refine DEMO --out DIR [--method policy|cmaes|ppo] [--json]   a refined robot program
 
 DEMO is a recording (NPZ, CSV, Vicon CSV, C3D, ROS bag) or ``builtin:NAME[/SEED]``.
 """
@@ -20,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from percussion_gym.errors import PercussionGymError
+from percussion_gym.fileio import prepare_out_dir, write_text_atomic
 
 DEFAULT_DEMO = "builtin:samba"
 
@@ -189,6 +191,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     from percussion_gym.reproduction import ReproductionConfig, export_reproduction, reproduce, track_reproduction
     from percussion_gym.robot.retarget import Placement
 
+    out = prepare_out_dir(args.out)
     (demo,) = _load(args, args.demo)
     placement = Placement(scale=args.scale) if args.shoulder is None else Placement(tuple(args.shoulder), scale=args.scale)
     config = ReproductionConfig(
@@ -198,8 +201,6 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         allow_partial=args.partial,
         accel_limit_rad_s2=args.accel_limit,
     )
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     if not args.json:
         print(f"[1/3] reproducing {demo.name} (limits: {args.limits})", flush=True)
     result = reproduce(demo, config)
@@ -210,7 +211,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     if not args.json:
         print("[3/3] exporting", flush=True)
     report = {**result.report, "files": export_reproduction(result, out, controller=args.controller)}
-    (out / "reproduction.json").write_text(json.dumps(report, indent=2))
+    write_text_atomic(out / "reproduction.json", json.dumps(report, indent=2))
     if args.json:
         print(json.dumps(report, indent=2))
     else:
@@ -237,38 +238,54 @@ def _format_reproduction(r: dict) -> str:
     return "\n".join(lines)
 
 
+def sound_settings(n_seeds: int | None = None):
+    """The env's newest version's settings (target fit and renders, robot GP, limits): the
+    one set ``listen``, ``demo`` and ``refine`` use (:mod:`percussion_gym.envs.versions`)."""
+    from dataclasses import replace
+
+    from percussion_gym.envs.versions import LATEST, VERSIONS
+
+    config = VERSIONS[LATEST]
+    return config if n_seeds is None else replace(config, n_seeds=int(n_seeds))
+
+
 def listen_to(demo, out: Path, *, seed: int = 0, n_seeds: int | None = None, say=print) -> dict:
-    """Render the target (human motion, three seed states and a random shake) and the
-    robot's baseline, write target.wav, robot.wav, comparison.png and listen.json into
+    """Render the target and the robot's baseline program as the refinement env plays it
+    (its newest version's settings, :func:`sound_settings`) from a test-split seed state
+    drawn from ``seed``; write target.wav, robot.wav, comparison.png and listen.json into
     ``out``, and return the report."""
     import time
 
-    import numpy as np
-
     from percussion_gym.audio.compare_plot import plot_comparison
     from percussion_gym.audio.features import compute_features
-    from percussion_gym.audio.render import render_robot
     from percussion_gym.audio.similarity import raw_terms
     from percussion_gym.audio.synthesis import RATE, write_wav
-    from percussion_gym.audio.target import TargetSound
-    from percussion_gym.reproduction import SOUND_BASELINE, reproduce
-    from percussion_gym.sim.scene import DEFAULT_N_SEEDS
+    from percussion_gym.envs import WINDOW_ID
+    from percussion_gym.envs.performance import demo_context
+    from percussion_gym.envs.program import play
+    from percussion_gym.envs.seed_states import evaluation_states
+    from percussion_gym.sim.scene import robot_scene
 
-    n_seeds = DEFAULT_N_SEEDS if n_seeds is None else n_seeds
-    out.mkdir(parents=True, exist_ok=True)
+    config = sound_settings(n_seeds)
+    settings = {"env_id": WINDOW_ID, **config.describe()}
+    out = prepare_out_dir(out)
     start = time.perf_counter()
-    say(f"  target: the caxixi along {demo.name} (three seed states, and a random shake for the chance level)")
-    target = TargetSound.build(demo, np.random.default_rng(seed), n_seeds=n_seeds)
-    say("  robot: the baseline reproduction on the UR3 (0.05 s inducing spacing, Matérn 5/2)")
-    reproduction = reproduce(demo, SOUND_BASELINE)
-    robot = render_robot(reproduction.t_ref_s, reproduction.q_ref, np.random.default_rng(seed), n_seeds=n_seeds)
+    say(f"  target: the mean of {config.n_target_renders} renders of the caxixi along {demo.name} "
+        f"({config.target_kernel} GP every {config.target_inducing_dt_s} s: the settings of {WINDOW_ID})")
+    context = demo_context(demo, **config.context_kwargs())
+    target = context.target
+    state = evaluation_states(1, seed, "test")[0]
+    say(f"  robot: the baseline program as {WINDOW_ID} plays it (Matérn 5/2 GP every {config.inducing_dt_s} s, "
+        f"{config.accel_limit_scale}x the playing acceleration limits), test seed state {state}")
+    _, robot = play(context, robot_scene(n_seeds=config.n_seeds), context.gp, state, lead_in_s=config.lead_in_s,
+                    accel_limit_scale=config.accel_limit_scale)
     total, terms = target.score(robot.audio)
     robot_features = compute_features(robot.audio, RATE)
     write_wav(out / "target.wav", target.target.audio, RATE)
     write_wav(out / "robot.wav", robot.audio, RATE)
     plot_comparison({"target (human motion)": (target.target.audio, target.features), "robot": (robot.audio, robot_features)},
                     out / "comparison.png")
-    renders = (target.target, target.second, target.third, target.random, robot)
+    renders = (*target.renders, target.second, target.third, target.random)
     report = {
         "demo": demo.name,
         "similarity": total,
@@ -276,14 +293,16 @@ def listen_to(demo, out: Path, *, seed: int = 0, n_seeds: int | None = None, say
         "raw_terms": raw_terms(target.features, robot_features),
         "ceiling_similarity": target.ceiling_similarity,
         "random_motion_similarity": target.score(target.random.audio)[0],
-        "events_per_s": {"target": target.target.events_per_s, "robot": robot.events_per_s},
-        "realtime_factor": sum(r.duration_s for r in renders) / (time.perf_counter() - start),
-        "sim_realtime_factor": {"target": target.target.realtime_factor, "robot": robot.realtime_factor},
-        "sim_unstable": any(r.unstable for r in renders),
-        "n_seeds": n_seeds,
+        "events_per_s": {"target": target.target.events_per_s, "robot": robot.n_events / target.duration_s},
+        "realtime_factor": (sum(r.duration_s for r in renders) + target.duration_s) / (time.perf_counter() - start),
+        "sim_realtime_factor": {"target": target.target.realtime_factor},
+        "sim_unstable": bool(robot.unstable or any(r.unstable for r in renders)),
+        "n_seeds": config.n_seeds,
+        "seed_state": int(state),
+        "settings": settings,
         "files": {name: str(out / name) for name in ("target.wav", "robot.wav", "comparison.png")},
     }
-    (out / "listen.json").write_text(json.dumps(report, indent=2))
+    write_text_atomic(out / "listen.json", json.dumps(report, indent=2))
     return report
 
 
@@ -300,50 +319,90 @@ def _format_listen(report: dict) -> str:
 
 def cmd_listen(args: argparse.Namespace) -> int:
     """Render the target (human motion) and the robot's baseline, compare them."""
+    out = prepare_out_dir(args.out)
     (demo,) = _load(args, args.demo)
     say = (lambda text: None) if args.json else (lambda text: print(text, flush=True))
-    report = listen_to(demo, Path(args.out), seed=args.seed, n_seeds=args.n_seeds, say=say)
+    report = listen_to(demo, out, seed=args.seed, n_seeds=args.n_seeds, say=say)
     print(json.dumps(report, indent=2) if args.json else _format_listen(report))
+    return 0
+
+
+DEMO_REFINE_STATES = 8  # held-out seed states the demo job hears the refinement on (refine's default: 16)
+
+
+def run_refine(demo, out: Path, *, say, **options) -> dict:
+    """:func:`agents.refine.refine` (needs the ``rl`` extra: the policy and the searches)."""
+    try:
+        from agents.refine import refine
+    except ImportError as exc:
+        raise PercussionGymError(f"refine needs the rl extra (pip install 'percussion-gym[rl]'): {exc}") from None
+    return refine(demo, out, say=say, **options)
+
+
+def cmd_refine(args: argparse.Namespace) -> int:
+    """Refine a demonstration, export the refined and the baseline programs, hear both."""
+    from agents.refine import format_report
+
+    out = prepare_out_dir(args.out)
+    (demo,) = _load(args, args.demo)
+    say = (lambda text: print(text, file=sys.stderr, flush=True)) if args.json else (lambda text: print(text, flush=True))
+    report = run_refine(demo, out, say=say, demo_source=args.demo if not args.option else None, method=args.method,
+                        policy=args.policy, budget=args.budget, workers=args.workers, seed=args.seed,
+                        n_states=args.states, strict=args.strict, track=not args.no_track, meet_limits=args.meet_limits)
+    print(json.dumps(report, indent=2) if args.json else format_report(report))
+    if args.strict and report["warnings"]:
+        print("percussion-gym: error: --strict: " + "; ".join(report["warnings"]) + " (--meet-limits limits it)",
+              file=sys.stderr)
+        return 1
     return 0
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
     """The main job on the built-in demo: inspect, fit (GP vs GMM), reproduce on the
-    UR3 with the MuJoCo tracking check and export, then render the human's and the
-    robot's sound and score the baseline similarity."""
+    UR3 with the MuJoCo tracking check and export, render the human's and the robot's
+    sound and score the baseline similarity, then refine it with the shipped policy."""
     import time
 
     start = time.perf_counter()
     from percussion_gym.demo.plot import plot_demonstration
-    from percussion_gym.reproduction import ReproductionConfig, export_reproduction, reproduce, track_reproduction
+    from percussion_gym.reproduction import export_reproduction, reproduce, track_reproduction
     from percussion_gym.trajectory.compare import compare_models
     from percussion_gym.trajectory.plot import plot_fit
 
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    print(f"[1/5] loading {args.demo}", flush=True)
+    out = prepare_out_dir(args.out)
+    settings = sound_settings()
+    print(f"[1/6] loading {args.demo}", flush=True)
     (demo,) = _load(args, args.demo)
     summary = demo.summary()
     print(_format_summary(summary))
     plot_demonstration(demo, out / "demonstration.png")
-    print("[2/5] fitting the GP (and the GMM baseline)", flush=True)
+    print("[2/6] fitting the GP (and the GMM baseline): the paper's comparison (SE kernel, inducing every 0.1 s)", flush=True)
     comparison = compare_models([demo], truth=_truth_of(demo))
     comparison.report["name"] = demo.name
     print(_format_fit(comparison.report))
     plot_fit(demo, {"GP": comparison.gp, "GMM (K = M, k-means)": comparison.gmms["gmm"]}, out / "fit.png")
-    print("[3/5] reproducing on the UR3 (IK, QP limits, MuJoCo tracking check)", flush=True)
-    reproduction = reproduce(demo, ReproductionConfig(), gp=comparison.gp)
+    print(f"[3/6] reproducing on the UR3 with the env's robot GP (Matérn 5/2 every {settings.inducing_dt_s} s) and "
+          f"limits ({settings.accel_limit_scale}x the playing acceleration limits): IK, QP, MuJoCo tracking check", flush=True)
+    reproduction = reproduce(demo, settings.reproduction_config())
     track_reproduction(reproduction)
     files = {k: str(out / k) for k in ("demonstration.png", "fit.png")}
     reproduction.report["files"] = {**files, **export_reproduction(reproduction, out)}
     print(_format_reproduction(reproduction.report))
-    print("[4/5] sound: the caxixi along the human's motion and on the robot", flush=True)
-    sound = listen_to(demo, out, say=lambda text: print(text, flush=True))
+    print("[4/6] sound: the caxixi along the human's motion and on the robot", flush=True)
+    say = lambda text: print(text, flush=True)  # noqa: E731
+    sound = listen_to(demo, out, say=say)
     print(_format_listen(sound))
-    print("[5/5] report", flush=True)
+    print("[5/6] refining with the shipped policy, exporting the refined program (limited once more after the "
+          "window joins: refine --meet-limits), hearing it on held-out seed states", flush=True)
+    from agents.refine import format_report
+
+    refined = run_refine(demo, out / "refine", say=say, demo_source=args.demo if not args.option else None,
+                         method="policy", n_states=DEMO_REFINE_STATES, meet_limits=True)
+    print(format_report(refined))
+    print("[6/6] report", flush=True)
     report = {"demonstration": summary, "fit": comparison.report, "reproduction": reproduction.report, "sound": sound,
-              "wall_time_s": time.perf_counter() - start}
-    (out / "report.json").write_text(json.dumps(report, indent=2))
+              "refine": refined, "settings": sound["settings"], "wall_time_s": time.perf_counter() - start}
+    write_text_atomic(out / "report.json", json.dumps(report, indent=2))
     print(f"wrote {out / 'report.json'} in {report['wall_time_s']:.0f} s")
     return 0
 
@@ -396,6 +455,24 @@ def build_parser() -> argparse.ArgumentParser:
     listen.add_argument("--seed", type=int, default=0, help="random seed of the seeds' initial state")
     _add_demo_arguments(listen)
     listen.set_defaults(func=cmd_listen)
+
+    ref = sub.add_parser("refine", help="refine the robot's sound, export the refined program, hear it on held-out states")
+    _add_job_arguments(ref)
+    ref.add_argument("--method", choices=("policy", "cmaes", "ppo"), default=None,
+                     help="policy: one episode of a trained policy (default when it fits); cmaes: a black-box search "
+                          "within --budget windows; ppo: train --budget steps, then act")
+    ref.add_argument("--policy", metavar="NAME_or_PATH", help="a pretrained name or a run folder / model zip "
+                                                               "(default: agents/pretrained/ppo_samba)")
+    ref.add_argument("--budget", type=int, help="cmaes: simulated windows (default 6000); ppo: training steps (default 20000)")
+    ref.add_argument("--workers", type=int, default=1, help="cmaes: processes evaluating a population (default 1)")
+    ref.add_argument("--seed", type=int, default=0, help="draws the train seed state played and the test states heard")
+    ref.add_argument("--states", type=int, default=16, help="held-out test seed states to hear both programs on (default 16)")
+    ref.add_argument("--strict", action="store_true", help="exit 1 if the refined program exceeds a limit the baseline meets")
+    ref.add_argument("--meet-limits", action="store_true",
+                     help="limit the played program once more (the window joins may exceed the acceleration limit)")
+    ref.add_argument("--no-track", action="store_true", help="skip the MuJoCo tracking check of the programs")
+    _add_demo_arguments(ref)
+    ref.set_defaults(func=cmd_refine)
 
     demo = sub.add_parser("demo", help="run the main job on a built-in demonstration")
     demo.add_argument("--demo", default=DEFAULT_DEMO, help=f"demonstration to use (default {DEFAULT_DEMO})")

@@ -1,0 +1,390 @@
+"""``percussion-gym refine``: a refined UR3 program for a demonstration, checked and heard.
+
+1. **Refine** on the newest window env (``--method``): ``policy`` plays one deterministic
+   episode of a trained policy (default the shipped ``agents/pretrained/ppo_samba``) on a
+   train-split seed state drawn from ``--seed``; ``cmaes`` searches the full-mode env for
+   ``--budget`` simulated windows (populations over ``--workers`` processes) and plays its
+   answer; ``ppo`` trains a policy for ``--budget`` steps (resumable: ``DIR/ppo``), then
+   acts as ``policy``. The baseline is the zero action on the same state.
+2. **Export** both programs exactly as the env played them (window joins included):
+   ``refined_trajectory.csv`` / ``baseline_trajectory.csv`` (``t_s, q1..q6, qd1..qd6``)
+   with JSON sidecars, URScript (``servoj``), and ``refined_inducing.npz``, the refined
+   inducing values as a :class:`~percussion_gym.trajectory.gp.GPTrajectory`.
+3. **Check** each program on the MuJoCo UR3 from rest (tracking, torque) and against the
+   joint limits the env uses; a limit the refined program exceeds and the baseline meets
+   is a warning (with ``--strict`` an error, exit 1).
+4. **Hear** both programs from ``--states`` test-split seed states (never used in
+   training or in the search), the same states for both: the whole clip's similarity to
+   the target before and after, its terms, and the gap closure
+   G = (mean S_after − mean S_before) / (ceiling − mean S_before) with a paired 95 %
+   bootstrap interval; ``target.wav``, ``baseline.wav``, ``refined.wav`` (the first
+   test state) and ``comparison.png``.
+
+Everything is written into ``--out``; ``report.json`` holds the report.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from percussion_gym.errors import PercussionGymError
+from percussion_gym.fileio import prepare_out_dir, write_text_atomic
+from percussion_gym.progress import progress
+
+METHODS = ("policy", "cmaes", "ppo")
+HERE = Path(__file__).resolve().parent
+DEFAULT_POLICY = HERE / "pretrained" / "ppo_samba"
+DEFAULT_STATES = 16  # held-out seed states the before/after is heard on
+DEFAULT_BUDGET = {"cmaes": 6000, "ppo": 20000}  # simulated windows / training steps
+LIMIT_TOLERANCE = 1e-3  # a ratio to its limit above 1 + this is over the limit (the QP meets it to ~1e-5)
+
+
+def _policy_dir(policy: str | Path | None) -> Path:
+    """A policy by name (``agents/pretrained/NAME``) or path; the shipped one by default."""
+    if policy is None:
+        return DEFAULT_POLICY
+    path = Path(policy)
+    if not path.exists() and (HERE / "pretrained" / str(policy)).exists():
+        path = HERE / "pretrained" / str(policy)
+    if not path.exists():
+        raise PercussionGymError(f"--policy {policy}: no such file, folder or pretrained policy "
+                                 f"(pretrained: {', '.join(sorted(p.name for p in (HERE / 'pretrained').iterdir()))})")
+    return path
+
+
+def _load_policy(env, policy: str | Path | None):
+    """A deterministic policy for ``env``, or a PercussionGymError saying why it does not fit."""
+    from agents.evaluate import ppo_policy, resolve_model
+    from percussion_gym.envs import WINDOW_ID
+
+    try:
+        zip_path, stats, run_json = resolve_model(_policy_dir(policy))
+    except SystemExit as exc:
+        raise PercussionGymError(str(exc)) from None
+    run = json.loads(run_json.read_text()) if run_json else {}
+    if run.get("env_id", WINDOW_ID) != WINDOW_ID:
+        raise PercussionGymError(f"--policy {zip_path}: trained on {run['env_id']}; refine plays {WINDOW_ID}")
+    try:
+        act = ppo_policy(env, zip_path, stats, "cpu")
+    except SystemExit as exc:
+        raise PercussionGymError(str(exc)) from None
+    trained_on = run.get("env_kwargs", {}).get("demo")
+    return act, {"policy": str(zip_path), "trained_on": trained_on}
+
+
+def _finish_episode(env, act, seed: int, state: int):
+    """One episode of ``act`` from ``state``: the program it played."""
+    from percussion_gym.envs.program import program_of
+
+    obs, _ = env.reset(seed=seed, options={"seed_state": int(state)})
+    done = False
+    while not done:
+        obs, _, terminated, truncated, info = env.step(act(obs))
+        done = terminated or truncated
+    if info.get("sim_unstable"):
+        raise PercussionGymError(f"the simulation went unstable on seed state {state}; try another --seed")
+    raw = env.unwrapped
+    return program_of(raw._performance, raw._gamma)
+
+
+def _cmaes_program(env_kwargs: dict, budget_windows: int, workers: int, seed: int, state: int, n_windows: int, say):
+    """CMA-ES on the full-mode env within ``budget_windows``; its answer's program from ``state``."""
+    from agents.cmaes import Evaluator, run_cmaes
+    from agents.common import make_env
+    from agents.parallel import EnvPool
+    from percussion_gym.envs import FULL_ID
+
+    episodes = budget_windows // n_windows
+    if episodes < 2:
+        raise PercussionGymError(f"--budget {budget_windows}: CMA-ES needs at least 2 episodes of {n_windows} windows")
+    kwargs = {**env_kwargs, "seed_states": "train"}
+    env = make_env(FULL_ID, kwargs)
+    pool = EnvPool(FULL_ID, kwargs, workers) if workers > 1 else None
+    try:
+        dim = int(np.prod(env.action_space.shape))
+        evaluate = Evaluator(env, seed, pool)
+        started = time.perf_counter()
+
+        def report(steps: int, mean: float) -> None:
+            say(f"  CMA-ES: {steps}/{episodes} episodes ({steps * n_windows} windows), "
+                f"population mean similarity {mean:.3f}, {time.perf_counter() - started:.0f} s")
+
+        answer, _, _, popsize, _ = run_cmaes(evaluate, dim, episodes, 0.3, None, seed, on_generation=report)
+        env.reset(seed=seed, options={"seed_state": int(state)})
+        env.step(np.clip(answer, -1.0, 1.0).astype(np.float32).reshape(env.action_space.shape))
+        from percussion_gym.envs.program import program_of
+
+        program = program_of(env.unwrapped._performance, env.unwrapped._gamma)
+    finally:
+        env.close()
+        if pool is not None:
+            pool.close()
+    return program, {"episodes": episodes, "windows": episodes * n_windows, "popsize": popsize, "workers": workers,
+                     "answer": "CMA-ES distribution mean (xfavorite)"}
+
+
+def _ppo_program(env, env_kwargs: dict, demo_source: str, budget: int, seed: int, state: int, out: Path, say,
+                 show_progress: bool):
+    """PPO trained up to ``budget`` steps in all into ``out/ppo`` (a run there, or its
+    checkpoints, is resumed: only the steps still missing are trained), then one episode."""
+    import sys
+
+    from agents import train_ppo
+    from percussion_gym.envs import WINDOW_ID
+
+    run_dir = out / "ppo"
+    pairs = [f"demo={demo_source}", *(f"{k}={json.dumps(v)}" for k, v in env_kwargs.items() if k != "demo")]
+    try:
+        _, done = train_ppo.latest_model(run_dir)
+    except SystemExit:  # nothing to resume
+        done = None
+    remaining = budget - max(done or 0, 0)
+    if remaining > 0:
+        argv = ["--env-id", WINDOW_ID, "--env-kwargs", *pairs, "--timesteps", str(remaining), "--seed", str(seed),
+                "--out", str(run_dir), "--eval-freq", "0", "--checkpoint-freq", str(max(1000, budget // 4))]
+        argv += ["--resume"] if done is not None else []
+        argv += [] if show_progress and sys.stderr.isatty() else ["--no-progress"]
+        say(f"  PPO: training {remaining} steps into {run_dir}" + (f" (resumed at {done})" if done is not None else ""))
+        train_ppo.main(argv)
+    else:
+        say(f"  PPO: {run_dir} already has {done} steps (budget {budget}); no training")
+    act, details = _load_policy(env, run_dir)
+    return _finish_episode(env, act, seed, state), {**details, "timesteps": budget, "run_dir": str(run_dir),
+                                                    "resumed_at": done}
+
+
+def _limit_check(program, accel_limits: np.ndarray, track: bool) -> dict[str, Any]:
+    """The program's joint speed and acceleration against the limits, and (``track``) its
+    MuJoCo tracking from rest: error, torque use, stability."""
+    from percussion_gym.robot import limits, ur3
+
+    v_ratio, a_ratio = limits.limit_ratios(program.t_s, program.q_rad, ur3.MAX_JOINT_SPEED_RAD_S, accel_limits)
+    out = {"max_velocity_ratio": float(v_ratio), "max_acceleration_ratio": float(a_ratio)}
+    if track:
+        from percussion_gym.sim.tracking import track as simulate
+
+        result = simulate(program.t_s, program.q_rad, program.qd_rad_s)
+        out.update(tracking_rms_rad=result.rms_error_rad, tracking_max_rad=result.max_error_rad,
+                   pose_rms_m=result.rms_flange_position_error_m, max_torque_ratio=result.max_force_ratio,
+                   torque_saturated_fraction=result.saturated_fraction, sim_unstable=bool(result.unstable))
+    return out
+
+
+def limit_warnings(baseline: dict, refined: dict) -> list[str]:
+    """The limits the refined program exceeds and the baseline meets."""
+    checks = (("max_velocity_ratio", "joint speed"), ("max_acceleration_ratio", "joint acceleration"),
+              ("max_torque_ratio", "joint torque"))
+    warnings = []
+    for key, name in checks:
+        if key in refined and refined[key] > 1 + LIMIT_TOLERANCE and baseline.get(key, math.inf) <= 1 + LIMIT_TOLERANCE:
+            warnings.append(f"the refined program reaches {refined[key]:.3f}x the {name} limit; the baseline stays within it")
+    if refined.get("sim_unstable") and not baseline.get("sim_unstable"):
+        warnings.append("the refined program's tracking simulation went unstable; the baseline's did not")
+    return warnings
+
+
+def _export(program, name: str, out: Path, demo_name: str, settings: dict, method: str) -> dict[str, str]:
+    from percussion_gym.robot import ur3
+    from percussion_gym.robot.export import write_joint_csv, write_urscript
+
+    sidecar = {"demo": demo_name, "program": name, "method": method,
+               "limits": {"method": "qp (per window, C1 joins)", "max_speed_rad_s": ur3.MAX_JOINT_SPEED_RAD_S.tolist(),
+                          "max_accel_rad_s2": settings["accel_limits_rad_s2"]},
+               "sound_settings": settings,
+               "start_at_rest_rad": program.q_start_rad.tolist()}
+    csv_path, sidecar_path = write_joint_csv(out / f"{name}_trajectory.csv", program.t_s, program.q_rad,
+                                             qd=program.qd_rad_s, sidecar=sidecar)
+    script = write_urscript(out / f"{name}_trajectory.script", program.t_s, program.q_rad)
+    return {f"{name}_csv": str(csv_path), f"{name}_sidecar": str(sidecar_path), f"{name}_urscript": str(script)}
+
+
+def hear(env, programs: dict, states: list[int], say, show_progress: bool = True) -> dict[str, list]:
+    """Each program replayed from every state (the same states for all): the sounds per program."""
+    from percussion_gym.envs.program import replay
+
+    raw = env.unwrapped
+    heard: dict[str, list] = {name: [] for name in programs}
+    jobs = [(name, state) for state in states for name in programs]
+    for name, state in progress(jobs, len(jobs), "hearing the programs on held-out seed states", enabled=show_progress):
+        heard[name].append(replay(raw.context, raw.model, programs[name], state, lead_in_s=raw.lead_in_s,
+                                  accel_limit_scale=raw.accel_limit_scale))
+    return heard
+
+
+def compare(before: list, after: list, ceiling_clip: float, ceiling_window: float, seed: int) -> dict[str, Any]:
+    """Before/after similarity means, terms and the paired gap closure with its 95 % interval."""
+    from agents.common import paired_gap_closure
+
+    def mean(values):
+        return float(np.mean(values))
+
+    clip_b, clip_a = [s.clip_similarity for s in before], [s.clip_similarity for s in after]
+    g, ci = paired_gap_closure(clip_a, clip_b, [ceiling_clip] * len(clip_a), seed)
+    g_w, ci_w = paired_gap_closure([s.window_similarity for s in after], [s.window_similarity for s in before],
+                                   [ceiling_window] * len(after), seed + 1)
+    terms = sorted({k for s in before + after for k in s.clip_terms})
+    return {
+        "similarity_before": mean(clip_b), "similarity_after": mean(clip_a), "ceiling_similarity": float(ceiling_clip),
+        "gap_closure": g, "gap_closure_ci95": ci,
+        "terms_before": {k: mean([s.clip_terms.get(k, 0.0) for s in before]) for k in terms},
+        "terms_after": {k: mean([s.clip_terms.get(k, 0.0) for s in after]) for k in terms},
+        "window_similarity_before": mean([s.window_similarity for s in before]),
+        "window_similarity_after": mean([s.window_similarity for s in after]),
+        "window_gap_closure": g_w, "window_gap_closure_ci95": ci_w,
+        "after_better_on": int(sum(a > b for a, b in zip(clip_a, clip_b))),
+        "unstable_replays": int(sum(s.unstable for s in before + after)),
+        "similarity_per_state": {"before": clip_b, "after": clip_a},
+    }
+
+
+def refine(demo, out, *, demo_source: str | None = None, method: str | None = None, policy=None,
+           budget: int | None = None, workers: int = 1, seed: int = 0, n_states: int = DEFAULT_STATES,
+           strict: bool = False, track: bool = True, meet_limits: bool = False, env_overrides: dict | None = None, say=print,
+           show_progress: bool = True) -> dict[str, Any]:
+    """Refine ``demo`` (a Demonstration), export and check the programs, hear them; see the module docstring.
+
+    ``demo_source``: how a training subprocess can load the demo again (``ppo``; default
+    a copy written into ``out``); ``env_overrides``: env kwargs changed from the newest
+    version's (tests use fewer target renders); ``track``: run the MuJoCo tracking check;
+    ``meet_limits``: the played program passes the limit QP once more before it is
+    exported and heard (the env's joins between windows can exceed the acceleration limit).
+    """
+    from agents.common import make_env, provenance
+    from percussion_gym.audio.compare_plot import plot_comparison
+    from percussion_gym.audio.features import compute_features
+    from percussion_gym.audio.synthesis import RATE, write_wav
+    from percussion_gym.envs import WINDOW_ID
+    from percussion_gym.envs.seed_states import evaluation_states
+    from percussion_gym.envs.versions import LATEST, VERSIONS
+
+    if method is not None and method not in METHODS:
+        raise PercussionGymError(f"--method must be one of {METHODS}, got {method!r}")
+    if n_states < 2:
+        raise PercussionGymError(f"--states must be >= 2 (a paired interval needs two states), got {n_states}")
+    if workers < 1:
+        raise PercussionGymError(f"--workers must be >= 1, got {workers}")
+    if budget is not None and budget < 1:
+        raise PercussionGymError(f"--budget must be >= 1, got {budget}")
+    out = prepare_out_dir(out)
+    start = time.perf_counter()
+    overrides = dict(env_overrides or {})
+    env_kwargs = {"demo": demo, **overrides}
+    config = VERSIONS[LATEST]
+    settings = {**config.describe(), **{k: v for k, v in overrides.items() if not isinstance(v, (list, dict))},
+                "env_id": WINDOW_ID}
+    say(f"  the target: the mean of {overrides.get('n_target_renders', config.n_target_renders)} renders of "
+        f"the caxixi along {demo.name} (the env's settings: {WINDOW_ID})")
+    env = make_env(WINDOW_ID, {**env_kwargs, "seed_states": "train"})
+    try:
+        raw = env.unwrapped
+        state = int(raw.reset(seed=seed)[1]["seed_state"])  # the train state the refinement plays
+        chosen, details, policy_error = method, {}, None
+        if method in (None, "policy"):
+            try:
+                act, details = _load_policy(env, policy)
+                chosen = "policy"
+            except PercussionGymError as exc:
+                if method == "policy":
+                    raise
+                chosen, policy_error = "cmaes", str(exc)
+                say(f"  the policy does not fit ({exc}); refining with CMA-ES instead")
+        say(f"[refine] method {chosen} on train seed state {state}")
+        if chosen == "policy":
+            if details.get("trained_on") not in (None, demo_source, demo.name):
+                say(f"  note: the policy was trained on {details['trained_on']}; on another performance it may not help")
+            refined = _finish_episode(env, act, seed, state)
+        elif chosen == "cmaes":
+            budget = budget or DEFAULT_BUDGET["cmaes"]
+            refined, details = _cmaes_program(env_kwargs, budget, workers, seed, state, raw.context.n_windows, say)
+        else:
+            budget = budget or DEFAULT_BUDGET["ppo"]
+            if demo_source is None:
+                from percussion_gym.demo.readers.native import write_npz
+
+                demo_source = str(write_npz(demo, out / "demonstration.npz"))
+            refined, details = _ppo_program(env, overrides, demo_source, budget, seed, state, out, say, show_progress)
+        zero = np.zeros(env.action_space.shape, np.float32)
+        baseline = _finish_episode(env, lambda obs: zero, seed, state)
+        if np.array_equal(refined.q_rad, baseline.q_rad):
+            say("  note: the refined program equals the baseline (the refinement changed nothing)")
+
+        accel = raw._performance.accel_limits_rad_s2  # the limits the env's QP met
+        settings["accel_limits_rad_s2"] = accel.tolist()
+        if meet_limits:  # the window joins may exceed the limits the env's QP met inside the windows
+            from percussion_gym.reproduction.chain import limit_joints_over
+
+            limited = refined.with_joints(limit_joints_over(refined.t_s, refined.q_rad, accel))
+            details["meet_limits_rms_change_rad"] = float(np.sqrt(np.mean((limited.q_rad - refined.q_rad) ** 2)))
+            refined = limited
+            say(f"  --meet-limits: the played program limited afterwards (RMS change "
+                f"{details['meet_limits_rms_change_rad']:.2e} rad); what is exported and heard")
+        say("[check] limits and MuJoCo tracking of both programs from rest")
+        checks = {name: _limit_check(p, accel, track) for name, p in (("baseline", baseline), ("refined", refined))}
+        warnings = limit_warnings(checks["baseline"], checks["refined"])
+
+        say("[export] the refined and the baseline programs")
+        files = {}
+        for name, program in (("refined", refined), ("baseline", baseline)):
+            files.update(_export(program, name, out, demo.name, settings, chosen))
+        files["refined_inducing"] = str(refined.gp(raw.context.gp).save(out / "refined_inducing.npz"))
+
+        states = evaluation_states(n_states, seed, "test")
+        say(f"[listen] both programs on {n_states} held-out (test) seed states")
+        heard = hear(env, {"baseline": baseline, "refined": refined}, states, say, show_progress)
+        target = raw.context.target
+        ceiling_window = float(np.mean([w.ceiling_similarity for w in target.windows]))
+        result = compare(heard["baseline"], heard["refined"], target.ceiling_similarity, ceiling_window, seed)
+        target_audio = target.target.audio
+        clips = {"target": target_audio, "baseline": heard["baseline"][0].audio, "refined": heard["refined"][0].audio}
+        for name, audio in clips.items():
+            write_wav(out / f"{name}.wav", audio, RATE)
+            files[f"{name}_wav"] = str(out / f"{name}.wav")
+        plot_comparison({"target (human motion)": (target_audio, target.features),
+                         "baseline (zero action)": (clips["baseline"], compute_features(clips["baseline"], RATE)),
+                         f"refined ({chosen})": (clips["refined"], compute_features(clips["refined"], RATE))},
+                        out / "comparison.png")
+        files["comparison_png"] = str(out / "comparison.png")
+    finally:
+        env.close()
+    files["trajectory_csv"], files["urscript"] = files["refined_csv"], files["refined_urscript"]
+    files["report"] = str(out / "report.json")
+    report = {
+        "demo": demo.name, "method": chosen, **({"policy_not_used": policy_error} if policy_error else {}),
+        "method_details": details, "budget": budget, "seed": seed, "train_seed_state": state,
+        **result, "ceiling_note": "a third render of the target's motion (the seeds' chaos bounds it below 1)",
+        "n_states": n_states, "split": "test", "seed_states": [int(s) for s in states],
+        "interval": "95 % paired bootstrap over the test seed states",
+        "checks": checks, "warnings": warnings, "strict": bool(strict), "meet_limits": bool(meet_limits),
+        "settings": settings, "files": files, "wall_time_s": time.perf_counter() - start, "provenance": provenance(),
+    }
+    write_text_atomic(out / "report.json", json.dumps(report, indent=2))
+    return report
+
+
+def format_report(r: dict) -> str:
+    ci = r["gap_closure_ci95"]
+    interval = f" [{ci[0]:.2f}, {ci[1]:.2f}]" if ci else ""
+    lines = [
+        f"{r['demo']}: refined by {r['method']} (train seed state {r['train_seed_state']})",
+        f"  similarity to the target on {r['n_states']} held-out seed states: before {r['similarity_before']:.3f}, "
+        f"after {r['similarity_after']:.3f} (ceiling {r['ceiling_similarity']:.3f}); gap closure G "
+        f"{r['gap_closure']:.3f}{interval}, better on {r['after_better_on']} of {r['n_states']} states",
+        "  terms before: " + ", ".join(f"{k} {v:.3f}" for k, v in r["terms_before"].items()),
+        "  terms after:  " + ", ".join(f"{k} {v:.3f}" for k, v in r["terms_after"].items()),
+    ]
+    for name in ("baseline", "refined"):
+        c = r["checks"][name]
+        line = f"  {name:8s} max |q̇|/limit {c['max_velocity_ratio']:.3f}, max |q̈|/limit {c['max_acceleration_ratio']:.3f}"
+        if "tracking_rms_rad" in c:
+            line += (f", tracking {1e3 * c['tracking_rms_rad']:.2f} mrad RMS, torque {c['max_torque_ratio']:.2f}x "
+                     "its limit at most")
+        lines.append(line)
+    lines += [f"  warning: {w}" for w in r["warnings"]]
+    lines.append("  files: " + ", ".join(v for k, v in r["files"].items() if k not in ("trajectory_csv", "urscript")))
+    return "\n".join(lines)

@@ -1,0 +1,152 @@
+"""``percussion-gym refine`` (agents/refine.py): the refined program exported, checked and heard."""
+
+from __future__ import annotations
+
+import json
+import os
+import stat
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+pytest.importorskip("cma")
+pytest.importorskip("mujoco")
+
+from agents import refine as refine_module  # noqa: E402
+from agents.cmaes import Evaluator  # noqa: E402
+from agents.common import make_env  # noqa: E402
+from agents.parallel import EnvPool  # noqa: E402
+from percussion_gym.cli import main  # noqa: E402
+from percussion_gym.demo.readers.native import write_npz  # noqa: E402
+from percussion_gym.demo.synthetic import perform  # noqa: E402
+from percussion_gym.envs import FULL_ID  # noqa: E402
+from percussion_gym.errors import PercussionGymError  # noqa: E402
+
+SHORT = perform("samba", 0, duration_s=3.0).measured  # 3 windows of 1 s
+QUICK = {"n_reference_states": 2, "n_target_renders": 2}
+DONE_WHEN_KEYS = ("trajectory_csv", "baseline_csv", "urscript", "refined_wav", "baseline_wav")
+
+
+def quiet(text):
+    pass
+
+
+@pytest.fixture(scope="module")
+def refined(tmp_path_factory):
+    out = tmp_path_factory.mktemp("refined")
+    return out, refine_module.refine(SHORT, out, n_states=3, env_overrides=QUICK, say=quiet, show_progress=False)
+
+
+def test_the_shipped_policy_refines_and_exports_both_programs(refined):
+    out, report = refined
+    assert report["method"] == "policy" and report["method_details"]["trained_on"] == "builtin:samba"
+    for key in ("similarity_before", "similarity_after", "gap_closure", "gap_closure_ci95"):
+        assert key in report
+    assert len(report["similarity_per_state"]["after"]) == 3 == len(set(report["seed_states"]))
+    assert report["seed_states"][0] >= 2**62  # test split: states no training drew
+    refined_csv = np.loadtxt(report["files"]["trajectory_csv"], delimiter=",", skiprows=1)
+    baseline_csv = np.loadtxt(report["files"]["baseline_csv"], delimiter=",", skiprows=1)
+    assert refined_csv.shape == baseline_csv.shape == (SHORT.t.size, 13)  # t_s, q1..q6, qd1..qd6
+    assert not np.allclose(refined_csv[:, 1:7], baseline_csv[:, 1:7])
+    header = (out / "refined_trajectory.csv").read_text().splitlines()[0].split(",")
+    assert header[0] == "t_s" and header[1] == "q1_rad" and header[7] == "qd1_rad_s"
+    assert report["checks"]["refined"]["max_velocity_ratio"] <= 1 + refine_module.LIMIT_TOLERANCE
+    assert report["checks"]["refined"]["tracking_rms_rad"] < 0.01
+    for key in DONE_WHEN_KEYS:
+        assert os.path.isfile(report["files"][key]), key
+    assert (out / "refined_trajectory.script").read_text().startswith("def ")
+    sidecar = json.loads((out / "refined_trajectory.json").read_text())
+    assert sidecar["sound_settings"]["env_id"] == "PercussionGym/CaxixiRefine-v5"
+    assert json.loads((out / "report.json").read_text())["gap_closure"] == report["gap_closure"]
+
+
+def test_the_refined_inducing_values_load_as_a_gp(refined):
+    from percussion_gym.trajectory.gp import GPTrajectory
+
+    _, report = refined
+    gp = GPTrajectory.load(report["files"]["refined_inducing"])
+    position, _ = gp.predict(SHORT.t)
+    assert gp.inducing_values_.shape == (121, 6) and np.isfinite(position).all()
+
+
+def test_written_files_are_readable_by_others(refined):
+    out, _ = refined
+    mask = os.umask(0o022)
+    os.umask(mask)
+    for path in out.iterdir():
+        mode = stat.S_IMODE(path.stat().st_mode)
+        assert mode == 0o666 & ~mask, (path.name, oct(mode))
+
+
+def test_limit_warnings_name_only_what_the_refinement_broke():
+    within, over = {"max_velocity_ratio": 1.0, "max_acceleration_ratio": 0.9}, {"max_velocity_ratio": 1.0,
+                                                                                  "max_acceleration_ratio": 1.2}
+    assert refine_module.limit_warnings(within, within) == []
+    assert "acceleration" in refine_module.limit_warnings(within, over)[0]
+    assert refine_module.limit_warnings(over, over) == []  # the baseline did not meet it either
+    assert "unstable" in refine_module.limit_warnings(within, {**within, "sim_unstable": True})[0]
+
+
+def test_meet_limits_exports_a_program_within_the_acceleration_limit(tmp_path):
+    report = refine_module.refine(SHORT, tmp_path, n_states=2, env_overrides=QUICK, say=quiet, show_progress=False,
+                                  meet_limits=True, track=False)
+    assert report["checks"]["refined"]["max_acceleration_ratio"] <= 1 + refine_module.LIMIT_TOLERANCE
+    assert report["warnings"] == [] and report["method_details"]["meet_limits_rms_change_rad"] < 1e-3
+
+
+def test_a_policy_that_does_not_fit_is_an_error_or_gives_way_to_cmaes(tmp_path):
+    half = {**QUICK, "window_s": 0.5}  # 20 inducing points per window: not the shipped policy's spaces
+    with pytest.raises(PercussionGymError, match="shape"):
+        refine_module.refine(SHORT, tmp_path / "a", method="policy", n_states=2, env_overrides=half, say=quiet,
+                             show_progress=False, track=False)
+    report = refine_module.refine(SHORT, tmp_path / "b", budget=12, n_states=2, env_overrides=half, say=quiet,
+                                  show_progress=False, track=False)
+    assert report["method"] == "cmaes" and "shape" in report["policy_not_used"]
+    assert report["method_details"]["episodes"] == 2
+
+
+def test_pooled_evaluations_equal_serial_ones():
+    kwargs = {"demo": SHORT, **QUICK}
+    env = make_env(FULL_ID, kwargs)
+    rng = np.random.default_rng(0)
+    actions = [rng.uniform(-1, 1, env.action_space.shape).astype(np.float32) for _ in range(3)]
+    serial = Evaluator(env, seed=5).many(actions)
+    with EnvPool(FULL_ID, kwargs, workers=2) as pool:
+        pooled = Evaluator(env, seed=5, pool=pool).many(actions)
+    env.close()
+    assert pooled == serial and len(set(serial)) == 3
+
+
+def test_bad_arguments_are_clear_errors(tmp_path):
+    for kwargs, match in (({"n_states": 1}, "states"), ({"workers": 0}, "workers"), ({"method": "sgd"}, "method"),
+                          ({"budget": 0}, "budget"), ({"policy": "nosuch"}, "nosuch")):
+        with pytest.raises(PercussionGymError, match=match):
+            refine_module.refine(SHORT, tmp_path, say=quiet, env_overrides=QUICK, **{"method": "policy", **kwargs})
+
+
+def test_the_command_prints_the_done_when_keys(tmp_path, capsys):
+    demo = write_npz(SHORT, tmp_path / "short.npz")
+    assert main(["refine", str(demo), "--out", str(tmp_path / "out"), "--states", "2", "--no-track", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["similarity_after"] > 0 and set(DONE_WHEN_KEYS) <= set(report["files"])
+
+
+def test_strict_exits_1_when_the_refined_program_breaks_a_limit(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(refine_module, "limit_warnings", lambda baseline, refined: ["the refined program reaches 2x"])
+    demo = write_npz(SHORT, tmp_path / "short.npz")
+    assert main(["refine", str(demo), "--out", str(tmp_path / "out"), "--states", "2", "--no-track", "--strict"]) == 1
+    assert "--strict" in capsys.readouterr().err
+
+
+def test_ppo_trains_to_its_budget_and_resumes(tmp_path):
+    demo = str(write_npz(SHORT, tmp_path / "short.npz"))
+    options = {"demo_source": demo, "method": "ppo", "n_states": 2, "env_overrides": QUICK, "say": quiet,
+               "show_progress": False, "track": False}
+    first = refine_module.refine(SHORT, tmp_path / "out", budget=128, **options)
+    assert first["method"] == "ppo" and first["method_details"]["resumed_at"] is None
+    assert (tmp_path / "out" / "ppo" / "model.zip").is_file()
+    again = refine_module.refine(SHORT, tmp_path / "out", budget=256, **options)
+    assert again["method_details"]["resumed_at"] == 128
+    run = json.loads((tmp_path / "out" / "ppo" / "run.json").read_text())
+    assert run["num_timesteps"] == 256
