@@ -222,6 +222,16 @@ def run_random_search(evaluate: Evaluator, space, budget: int, batch: int,
     return best_x, best_sim, curve
 
 
+def generation_line(budget: int, start: float):
+    """A progress line per CMA-ES generation on stderr (the JSON report goes to stdout)."""
+    import sys
+
+    def line(steps: int, mean: float) -> None:
+        print(f"  CMA-ES: {steps}/{budget} episodes, population mean similarity {mean:.3f}, "
+              f"{time.time() - start:.0f} s", file=sys.stderr, flush=True)
+    return line
+
+
 def default_popsize(dim: int) -> int:
     """cma's default population size, 4 + floor(3 ln dim); random search logs in batches of it."""
     return 4 + int(3 * math.log(dim))
@@ -304,7 +314,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         if "cmaes" in methods:
             cma_eval = Evaluator(env, args.seed)
             cma_x, cma_sim, cma_curve, popsize, kept = run_cmaes(cma_eval, dim, args.budget, args.sigma0,
-                                                                 args.popsize, args.seed, snapshots, state)
+                                                                 args.popsize, args.seed, snapshots, state,
+                                                                 on_generation=generation_line(args.budget, start))
         rs_x, rs_curve, rs_eval = None, [], None
         if "random_search" in methods:
             space = env.action_space.__class__(env.action_space.low, env.action_space.high,

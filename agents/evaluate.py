@@ -56,6 +56,7 @@ from agents.common import (
     zero_policy,
 )
 from percussion_gym.envs.seed_states import evaluation_states, evaluation_target_seeds
+from percussion_gym.progress import progress
 
 HERE = Path(__file__).resolve().parent
 PRETRAINED_DIR = HERE / "pretrained"
@@ -185,13 +186,14 @@ def action_policy(path: Path, action: np.ndarray):
 
 
 def evaluate_policies(env_id: str, env_kwargs: dict, makers: dict, names: list[str], states: list[int],
-                      seed: int, target_seeds: list[int] | None = None) -> dict[str, dict]:
+                      seed: int, target_seeds: list[int] | None = None,
+                      show_progress: bool = False) -> dict[str, dict]:
     """Every named policy on the same ``states``, each paired with the zero action.
 
     With ``target_seeds``, state i is heard against the target draw
     ``target_seeds[i % len(target_seeds)]`` (one env per draw, the env kwarg
     ``target_seed``); without, every state against the env's own target.
-    ``makers[name](env)`` builds a policy for one env.
+    ``makers[name](env)`` builds a policy for one env; ``show_progress``: a bar (or lines) per policy.
     """
     draws = [None] if target_seeds is None else list(target_seeds)
     runs: dict[str, list] = {name: [None] * len(states) for name in names}
@@ -202,7 +204,8 @@ def evaluate_policies(env_id: str, env_kwargs: dict, makers: dict, names: list[s
         try:
             for name in names:
                 policy = makers[name](env)
-                for i in mine:
+                label = f"{name} on target draw {target}" if target is not None else name
+                for i in progress(list(mine), len(mine), f"evaluating {label}", enabled=show_progress):
                     runs[name][i] = run_episode(env, policy, seed + i, states[i])
                     if target is not None:
                         runs[name][i]["target_seed"] = target
@@ -267,7 +270,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "ppo": lambda env: ppo_policy(env, zip_path, stats, args.device),
         **{name: action_policy(path, action) for name, (path, action) in actions.items()},
     }
-    results = evaluate_policies(env_id, env_kwargs, makers, names, states, args.seed, target_seeds)
+    results = evaluate_policies(env_id, env_kwargs, makers, names, states, args.seed, target_seeds, show_progress=True)
     result = report(env_id, env_kwargs, args.episodes, results, split=args.split, seed_states=states,
                     target_seeds=target_seeds)
     emit(result, args.json)

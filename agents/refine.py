@@ -177,16 +177,36 @@ def _limit_check(program, accel_limits: np.ndarray, track: bool) -> dict[str, An
 
 
 def limit_warnings(baseline: dict, refined: dict) -> list[str]:
-    """The limits the refined program exceeds and the baseline meets."""
+    """The limits the refined program exceeds and the baseline meets, and the UR3's joint
+    speed limit whenever the refined program exceeds it (a hardware limit, not a setting)."""
     checks = (("max_velocity_ratio", "joint speed"), ("max_acceleration_ratio", "joint acceleration"),
               ("max_torque_ratio", "joint torque"))
     warnings = []
     for key, name in checks:
-        if key in refined and refined[key] > 1 + LIMIT_TOLERANCE and baseline.get(key, math.inf) <= 1 + LIMIT_TOLERANCE:
+        over = key in refined and refined[key] > 1 + LIMIT_TOLERANCE
+        if over and baseline.get(key, math.inf) <= 1 + LIMIT_TOLERANCE:
             warnings.append(f"the refined program reaches {refined[key]:.3f}x the {name} limit; the baseline stays within it")
+        elif over and key == "max_velocity_ratio":
+            warnings.append(f"the refined program reaches {refined[key]:.3f}x the UR3's joint speed limit (the baseline "
+                            f"{baseline[key]:.3f}x: the env's joins between windows)")
     if refined.get("sim_unstable") and not baseline.get("sim_unstable"):
         warnings.append("the refined program's tracking simulation went unstable; the baseline's did not")
     return warnings
+
+
+def _limited(program, accel_limits: np.ndarray):
+    """``program`` through the limit QP once more (only the joints over a limit change), and the RMS change (rad)."""
+    from percussion_gym.reproduction.chain import limit_joints_over
+
+    limited = program.with_joints(limit_joints_over(program.t_s, program.q_rad, accel_limits))
+    return limited, float(np.sqrt(np.mean((limited.q_rad - program.q_rad) ** 2)))
+
+
+def verdict(gap_closure: float | None, ci95: list[float] | None) -> str:
+    """``better`` / ``worse`` when the interval is above / below 0, else ``not shown better``."""
+    if gap_closure is None or ci95 is None:
+        return "not shown better"
+    return "better" if ci95[0] > 0 else "worse" if ci95[1] < 0 else "not shown better"
 
 
 def _export(program, name: str, out: Path, demo_name: str, settings: dict, method: str) -> dict[str, str]:
@@ -243,6 +263,20 @@ def compare(before: list, after: list, ceiling_clip: float, ceiling_window: floa
     }
 
 
+def _build_target(demo, config, overrides: dict, show_progress: bool) -> None:
+    """The env's demonstration context built ahead (cached: the env finds it), with a
+    progress bar over the target's renders."""
+    from dataclasses import fields, replace
+
+    from percussion_gym.envs.performance import demo_context
+
+    names = {f.name for f in fields(config)}
+    if isinstance(overrides.get("target_seed"), list):
+        return  # a pool of target draws: the env builds them as it draws them
+    settings = replace(config, **{k: v for k, v in overrides.items() if k in names})
+    demo_context(demo, **settings.context_kwargs(), show_progress=show_progress)
+
+
 def refine(demo, out, *, demo_source: str | None = None, method: str | None = None, policy=None,
            budget: int | None = None, workers: int = 1, seed: int = 0, n_states: int = DEFAULT_STATES,
            strict: bool = False, track: bool = True, meet_limits: bool = False, env_overrides: dict | None = None, say=print,
@@ -280,6 +314,7 @@ def refine(demo, out, *, demo_source: str | None = None, method: str | None = No
                 "env_id": WINDOW_ID}
     say(f"  the target: the mean of {overrides.get('n_target_renders', config.n_target_renders)} renders of "
         f"the caxixi along {demo.name} (the env's settings: {WINDOW_ID})")
+    _build_target(demo, config, overrides, show_progress)
     env = make_env(WINDOW_ID, {**env_kwargs, "seed_states": "train"})
     try:
         raw = env.unwrapped
@@ -317,13 +352,11 @@ def refine(demo, out, *, demo_source: str | None = None, method: str | None = No
         accel = raw._performance.accel_limits_rad_s2  # the limits the env's QP met
         settings["accel_limits_rad_s2"] = accel.tolist()
         if meet_limits:  # the window joins may exceed the limits the env's QP met inside the windows
-            from percussion_gym.reproduction.chain import limit_joints_over
-
-            limited = refined.with_joints(limit_joints_over(refined.t_s, refined.q_rad, accel))
-            details["meet_limits_rms_change_rad"] = float(np.sqrt(np.mean((limited.q_rad - refined.q_rad) ** 2)))
-            refined = limited
-            say(f"  --meet-limits: the played program limited afterwards (RMS change "
-                f"{details['meet_limits_rms_change_rad']:.2e} rad); what is exported and heard")
+            refined, change = _limited(refined, accel)
+            baseline, baseline_change = _limited(baseline, accel)
+            details["meet_limits_rms_change_rad"] = {"refined": change, "baseline": baseline_change}
+            say(f"  --meet-limits: both played programs limited afterwards (RMS change {change:.2e} rad refined, "
+                f"{baseline_change:.2e} rad baseline); what is exported and heard")
         say("[check] limits and MuJoCo tracking of both programs from rest")
         checks = {name: _limit_check(p, accel, track) for name, p in (("baseline", baseline), ("refined", refined))}
         warnings = limit_warnings(checks["baseline"], checks["refined"])
@@ -340,6 +373,12 @@ def refine(demo, out, *, demo_source: str | None = None, method: str | None = No
         target = raw.context.target
         ceiling_window = float(np.mean([w.ceiling_similarity for w in target.windows]))
         result = compare(heard["baseline"], heard["refined"], target.ceiling_similarity, ceiling_window, seed)
+        result["verdict"] = verdict(result["gap_closure"], result["gap_closure_ci95"])
+        if result["verdict"] != "better":
+            say(f"  note: on the held-out states the refined program is {result['verdict']} than the baseline; "
+                + ("the policy was trained on another performance: try --method cmaes"
+                   if chosen == "policy" and details.get("trained_on") not in (None, demo_source) else
+                   "try another method or a larger --budget"))
         target_audio = target.target.audio
         clips = {"target": target_audio, "baseline": heard["baseline"][0].audio, "refined": heard["refined"][0].audio}
         for name, audio in clips.items():
@@ -374,7 +413,8 @@ def format_report(r: dict) -> str:
         f"{r['demo']}: refined by {r['method']} (train seed state {r['train_seed_state']})",
         f"  similarity to the target on {r['n_states']} held-out seed states: before {r['similarity_before']:.3f}, "
         f"after {r['similarity_after']:.3f} (ceiling {r['ceiling_similarity']:.3f}); gap closure G "
-        f"{r['gap_closure']:.3f}{interval}, better on {r['after_better_on']} of {r['n_states']} states",
+        f"{r['gap_closure']:.3f}{interval}, better on {r['after_better_on']} of {r['n_states']} states: "
+        f"{r['verdict'].upper()}",
         "  terms before: " + ", ".join(f"{k} {v:.3f}" for k, v in r["terms_before"].items()),
         "  terms after:  " + ", ".join(f"{k} {v:.3f}" for k, v in r["terms_after"].items()),
     ]

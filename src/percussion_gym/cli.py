@@ -272,7 +272,7 @@ def listen_to(demo, out: Path, *, seed: int = 0, n_seeds: int | None = None, say
     start = time.perf_counter()
     say(f"  target: the mean of {config.n_target_renders} renders of the caxixi along {demo.name} "
         f"({config.target_kernel} GP every {config.target_inducing_dt_s} s: the settings of {WINDOW_ID})")
-    context = demo_context(demo, **config.context_kwargs())
+    context = demo_context(demo, **config.context_kwargs(), show_progress=True)
     target = context.target
     state = evaluation_states(1, seed, "test")[0]
     say(f"  robot: the baseline program as {WINDOW_ID} plays it (Matérn 5/2 GP every {config.inducing_dt_s} s, "

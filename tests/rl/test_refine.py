@@ -86,13 +86,22 @@ def test_limit_warnings_name_only_what_the_refinement_broke():
     assert "acceleration" in refine_module.limit_warnings(within, over)[0]
     assert refine_module.limit_warnings(over, over) == []  # the baseline did not meet it either
     assert "unstable" in refine_module.limit_warnings(within, {**within, "sim_unstable": True})[0]
+    fast = {"max_velocity_ratio": 1.05, "max_acceleration_ratio": 0.9}
+    assert "UR3's joint speed limit" in refine_module.limit_warnings(fast, fast)[0]  # a hardware limit: always
+
+
+def test_the_verdict_needs_the_whole_interval_on_one_side():
+    assert refine_module.verdict(0.4, [0.38, 0.44]) == "better"
+    assert refine_module.verdict(-0.9, [-1.1, -0.8]) == "worse"
+    assert refine_module.verdict(0.01, [-0.01, 0.03]) == "not shown better"
+    assert refine_module.verdict(None, None) == "not shown better"
 
 
 def test_meet_limits_exports_a_program_within_the_acceleration_limit(tmp_path):
     report = refine_module.refine(SHORT, tmp_path, n_states=2, env_overrides=QUICK, say=quiet, show_progress=False,
                                   meet_limits=True, track=False)
     assert report["checks"]["refined"]["max_acceleration_ratio"] <= 1 + refine_module.LIMIT_TOLERANCE
-    assert report["warnings"] == [] and report["method_details"]["meet_limits_rms_change_rad"] < 1e-3
+    assert report["warnings"] == [] and report["method_details"]["meet_limits_rms_change_rad"]["refined"] < 1e-3
 
 
 def test_a_policy_that_does_not_fit_is_an_error_or_gives_way_to_cmaes(tmp_path):

@@ -41,6 +41,7 @@ from percussion_gym.audio.similarity import RHYTHM_MAX_LAG_S, Normaliser, fit_no
 from percussion_gym.audio.synthesis import RATE, ShakerSoundParams
 from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.errors import AudioError
+from percussion_gym.progress import progress
 from percussion_gym.sim.scene import DEFAULT_N_SEEDS, target_scene
 
 
@@ -117,21 +118,26 @@ class TargetSound:
         fit: TargetFit = TARGET_FIT_SE,
         window_rhythm_lag_s: float = RHYTHM_MAX_LAG_S,
         n_renders: int = 1,
+        show_progress: bool = False,
     ) -> TargetSound:
         """Render and analyse the target of ``demo`` (its motion estimated by ``fit``);
         every render draws its seed state (and texture noise) from ``rng``, in a fixed order
         (the first render, second, third, random motion, then renders 2 … K of the target).
         ``window_rhythm_lag_s``: the windows' rhythm lag search (module docstring);
-        ``n_renders``: K, the renders averaged into the target (module docstring)."""
+        ``n_renders``: K, the renders averaged into the target (module docstring);
+        ``show_progress``: a progress bar (or lines) over the renders."""
         if not (np.isfinite(window_rhythm_lag_s) and window_rhythm_lag_s >= 0):
             raise AudioError(f"window_rhythm_lag_s must be a number >= 0 (s), got {window_rhythm_lag_s!r}")
         if isinstance(n_renders, bool) or not isinstance(n_renders, (int, np.integer)) or n_renders < 1:
             raise AudioError(f"n_renders must be an integer >= 1, got {n_renders!r}")
         model = target_scene(n_seeds=n_seeds)
         options = {"sound": sound, "model": model, "fit": fit, "poses": target_poses(demo, fit=fit)}  # one GP fit
-        target, second, third = (render_target(demo, rng, **options) for _ in range(3))
-        random = render_random_motion(demo, rng, **options)
-        renders = (target, *(render_target(demo, rng, **options) for _ in range(n_renders - 1)))
+        # in this order (each draws from rng): three renders, the random shake, renders 2 … K
+        jobs = [render_target] * 3 + [render_random_motion] + [render_target] * (n_renders - 1)
+        done = [job(demo, rng, **options) for job in progress(jobs, len(jobs), f"rendering the target of {demo.name}",
+                                                              enabled=show_progress)]
+        target, second, third, random = done[:4]
+        renders = (target, *done[4:])
         duration = target.duration_s
         silence = np.zeros_like(target.audio)
 

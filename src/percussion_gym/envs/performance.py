@@ -88,12 +88,13 @@ _CACHE: OrderedDict = OrderedDict()
 
 def demo_context(demo: Demonstration, *, window_s: float, inducing_dt_s: float, target_fit: TargetFit,
                  window_rhythm_lag_s: float, n_target_renders: int, n_seeds: int = DEFAULT_N_SEEDS,
-                 target_seed: int = 0) -> DemoContext:
+                 target_seed: int = 0, show_progress: bool = False) -> DemoContext:
     """The cached :class:`DemoContext` of ``demo`` (built on first use, a few seconds
     per target render): the robot's GP has inducing values every ``inducing_dt_s`` (the
     sound baseline's kernel), the target's motion is estimated by ``target_fit``, its
     windows' rhythm term searches lags within +-``window_rhythm_lag_s``, and the target
-    is the mean of ``n_target_renders`` renders (:class:`TargetSound`)."""
+    is the mean of ``n_target_renders`` renders (:class:`TargetSound`; ``show_progress``:
+    a progress bar over them when it is built)."""
     key = (demo_key(demo), float(window_s), int(n_seeds), int(target_seed), float(inducing_dt_s), target_fit,
            float(window_rhythm_lag_s), int(n_target_renders))
     if key in _CACHE:
@@ -102,7 +103,8 @@ def demo_context(demo: Demonstration, *, window_s: float, inducing_dt_s: float, 
     config = replace(SOUND_BASELINE, inducing_dt_s=float(inducing_dt_s))
     gp = fit_gp(demo, config)
     target = TargetSound.build(demo, np.random.default_rng(target_seed), window_s=window_s, n_seeds=n_seeds,
-                               fit=target_fit, window_rhythm_lag_s=window_rhythm_lag_s, n_renders=int(n_target_renders))
+                               fit=target_fit, window_rhythm_lag_s=window_rhythm_lag_s, n_renders=int(n_target_renders),
+                               show_progress=show_progress)
     z = gp.inducing_times_
     per_window = max(1, int(round(window_s / config.inducing_dt_s)))
     windows = []
