@@ -60,6 +60,7 @@ from agents.common import (
     constant_policy,
     emit,
     make_env,
+    out_dir,
     paired_summary,
     parse_env_kwargs,
     report,
@@ -298,10 +299,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     env_kwargs = parse_env_kwargs(args.env_kwargs)
     if env_kwargs.get("seed_states", "train") != "train":
         raise SystemExit("--env-kwargs seed_states: the search runs on the train split (the evaluation on test)")
+    out: Path = out_dir(args.out)
     env = make_env(args.env_id, {**env_kwargs, "seed_states": "train"})
     test_env = make_env(args.env_id, {**env_kwargs, "seed_states": "test"})
     states = evaluation_states(args.eval_episodes, args.eval_seed, "test")
-    out: Path = args.out
     config = {"env_id": args.env_id, "env_kwargs": env_kwargs, "sigma0": args.sigma0, "popsize": args.popsize,
               "seed": args.seed, "methods": list(methods)}
     state = SearchState(out / "search_state.pkl", config, args.resume)

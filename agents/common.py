@@ -64,6 +64,18 @@ def parse_env_kwargs(pairs: Iterable[str] | None, flag: str = "--env-kwargs") ->
     return kwargs
 
 
+def out_dir(path: Path, flag: str = "--out") -> Path:
+    """The scripts' output folder, made now: an existing file or an unwritable folder
+    there stops the script before any work (``percussion_gym.fileio.prepare_out_dir``)."""
+    from percussion_gym.errors import PercussionGymError
+    from percussion_gym.fileio import prepare_out_dir
+
+    try:
+        return prepare_out_dir(path, flag)
+    except PercussionGymError as exc:
+        raise SystemExit(str(exc)) from None
+
+
 # ----------------------------------------------------------------- env making
 def ensure_registered(env_id: str) -> None:
     """Import ``percussion_gym`` so its ids register; required for PercussionGym ids.

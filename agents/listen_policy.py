@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.common import make_env, paired_difference, parse_env_kwargs
+from agents.common import make_env, out_dir, paired_difference, parse_env_kwargs
 from agents.evaluate import ppo_policy, resolve_model
 from percussion_gym.envs import WINDOW_ID
 from percussion_gym.envs.seed_states import evaluation_states
@@ -71,6 +71,7 @@ def main(argv: list[str] | None = None) -> dict:
     args = p.parse_args(argv)
     if args.states < 1:
         raise SystemExit("--states must be >= 1")
+    out_dir(args.out)
     from percussion_gym.audio.compare_plot import plot_comparison
     from percussion_gym.audio.features import compute_features
     from percussion_gym.audio.synthesis import RATE, write_wav

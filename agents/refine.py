@@ -18,7 +18,8 @@
    the target before and after, its terms, and the gap closure
    G = (mean S_after − mean S_before) / (ceiling − mean S_before) with a paired 95 %
    bootstrap interval; ``target.wav``, ``baseline.wav``, ``refined.wav`` (the first
-   test state) and ``comparison.png``.
+   test state), ``comparison.png`` (spectrograms and onsets of the three) and
+   ``before_after.png`` (where the onsets gain most, every state before and after, the terms).
 
 Everything is written into ``--out``; ``report.json`` holds the report.
 """
@@ -290,9 +291,11 @@ def refine(demo, out, *, demo_source: str | None = None, method: str | None = No
     exported and heard (the env's joins between windows can exceed the acceleration limit).
     """
     from agents.common import make_env, provenance
+    from agents.refine_plot import plot_before_after
     from percussion_gym.audio.compare_plot import plot_comparison
     from percussion_gym.audio.features import compute_features
     from percussion_gym.audio.synthesis import RATE, write_wav
+    from percussion_gym.audio.target import audio_slice
     from percussion_gym.envs import WINDOW_ID
     from percussion_gym.envs.seed_states import evaluation_states
     from percussion_gym.envs.versions import LATEST, VERSIONS
@@ -384,11 +387,14 @@ def refine(demo, out, *, demo_source: str | None = None, method: str | None = No
         for name, audio in clips.items():
             write_wav(out / f"{name}.wav", audio, RATE)
             files[f"{name}_wav"] = str(out / f"{name}.wav")
-        plot_comparison({"target (human motion)": (target_audio, target.features),
-                         "baseline (zero action)": (clips["baseline"], compute_features(clips["baseline"], RATE)),
-                         f"refined ({chosen})": (clips["refined"], compute_features(clips["refined"], RATE))},
+        features = {name: compute_features(audio_slice(audio, 0.0, target.duration_s), RATE) for name, audio in clips.items()}
+        plot_comparison({"target (human motion)": (target_audio, features["target"]),
+                         "baseline (zero action)": (clips["baseline"], features["baseline"]),
+                         f"refined ({chosen})": (clips["refined"], features["refined"])},
                         out / "comparison.png")
         files["comparison_png"] = str(out / "comparison.png")
+        onsets = {name: (f.frame_times_s, f.onset) for name, f in features.items()}
+        files["before_after_png"] = str(plot_before_after(result, onsets, out / "before_after.png", chosen))
     finally:
         env.close()
     files["trajectory_csv"], files["urscript"] = files["refined_csv"], files["refined_urscript"]

@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from agents.common import env_factory, lookup_id, parse_env_kwargs
+from agents.common import env_factory, lookup_id, out_dir, parse_env_kwargs
 
 HERE = Path(__file__).resolve().parent
 DEFAULT_HYPERPARAMS = HERE / "hyperparams" / "ppo.yml"
@@ -310,8 +310,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     from stable_baselines3.common.utils import set_random_seed
 
     set_random_seed(args.seed)
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
+    out: Path = out_dir(args.out)
     resumed_from = None
     start = time.time()
     if args.resume:

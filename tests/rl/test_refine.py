@@ -159,3 +159,20 @@ def test_ppo_trains_to_its_budget_and_resumes(tmp_path):
     assert again["method_details"]["resumed_at"] == 128
     run = json.loads((tmp_path / "out" / "ppo" / "run.json").read_text())
     assert run["num_timesteps"] == 256
+
+
+def test_the_figures_are_pngs(refined):
+    out, report = refined
+    for key in ("comparison_png", "before_after_png"):
+        assert open(report["files"][key], "rb").read(8) == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize("script", ["train_ppo", "cmaes"])
+def test_the_agent_scripts_refuse_an_out_that_is_a_file_before_any_work(tmp_path, script):
+    import importlib
+
+    taken = tmp_path / "taken"
+    taken.write_text("x")
+    module = importlib.import_module(f"agents.{script}")
+    with pytest.raises(SystemExit, match="existing file"):
+        module.main(["--env-id", "PercussionGym/NoSuchEnv-v0", "--out", str(taken)])
