@@ -67,7 +67,7 @@ from agents.common import (
     run_episodes,
     zero_policy,
 )
-from agents.parallel import one_step_similarity
+from agents.parallel import make_pool, one_step_similarity
 from percussion_gym.envs import FULL_ID
 from percussion_gym.envs.seed_states import evaluation_states
 
@@ -275,6 +275,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--methods", default="cmaes,random_search",
                    help="comma list of cmaes, random_search (each gets the whole --budget)")
     p.add_argument("--no-random-search", action="store_true", help="same as --methods cmaes")
+    p.add_argument("--backend", choices=("serial", "process", "ray"), default="serial",
+                   help="where a population's episodes run (the numbers are the serial ones for any choice)")
+    p.add_argument("--workers", type=int, default=2, help="--backend process / ray: workers (default 2)")
+    p.add_argument("--address", help="--backend ray: the Ray cluster to join (default: a local Ray)")
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--resume", action="store_true",
                    help="continue from DIR/search_state.pkl (saved after every generation / batch) up to --budget")
@@ -306,6 +310,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     config = {"env_id": args.env_id, "env_kwargs": env_kwargs, "sigma0": args.sigma0, "popsize": args.popsize,
               "seed": args.seed, "methods": list(methods)}
     state = SearchState(out / "search_state.pkl", config, args.resume)
+    pool = make_pool(args.backend, args.env_id, {**env_kwargs, "seed_states": "train"}, args.workers, args.address)
     try:
         check_one_step(env, args.env_id, args.seed)
         dim = int(np.prod(env.action_space.shape))
@@ -313,7 +318,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         cma_x, cma_curve, kept, cma_eval = None, [], {}, None
         popsize = args.popsize or default_popsize(dim)
         if "cmaes" in methods:
-            cma_eval = Evaluator(env, args.seed)
+            cma_eval = Evaluator(env, args.seed, pool)
             cma_x, cma_sim, cma_curve, popsize, kept = run_cmaes(cma_eval, dim, args.budget, args.sigma0,
                                                                  args.popsize, args.seed, snapshots, state,
                                                                  on_generation=generation_line(args.budget, start))
@@ -322,7 +327,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             space = env.action_space.__class__(env.action_space.low, env.action_space.high,
                                                dtype=env.action_space.dtype)
             space.seed(args.seed)
-            rs_eval = Evaluator(env, args.seed)  # same fitness seed stream as CMA-ES
+            rs_eval = Evaluator(env, args.seed, pool)  # same fitness seed stream as CMA-ES
             rs_x, rs_sim, rs_curve = run_random_search(rs_eval, space, args.budget, popsize, state)
         wall = time.time() - start
 
@@ -346,6 +351,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     finally:
         env.close()
         test_env.close()
+        if pool is not None:
+            pool.close()
 
     out.mkdir(parents=True, exist_ok=True)
     write_curve(out / "curve.csv", cma_curve + rs_curve)
@@ -360,6 +367,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "methods": list(methods), "budget": args.budget, "sigma0": args.sigma0, "popsize": popsize, "seed": args.seed,
         "eval_seed": args.eval_seed, "split": "train", "answers": {name: ANSWERS[name] for name in methods},
         "bounds": "cma BoundTransform [-1, 1] + clip", "wall_time_s": round(wall, 3), "resumed": bool(args.resume),
+        "backend": args.backend, "workers": 1 if args.backend == "serial" else args.workers,
     }
     (out / "result.json").write_text(json.dumps(result, indent=2))
     emit(result, args.json)

@@ -1,10 +1,12 @@
-"""One-step episodes (full-mode fitness evaluations) spread over worker processes.
+"""One-step episodes (full-mode fitness evaluations) spread over workers.
 
 Each worker holds its own env, made once; a batch of (reset seed, action) pairs is split
 over the workers and the similarities come back in order, so that a search gets the
-same numbers whatever the worker count (the env is deterministic given the seed). On
-Linux the workers are forked from a process that has already built the env, and so
-inherit its cached demonstration context (the target renders) instead of rebuilding it.
+same numbers whatever the worker count or backend (the env is deterministic given the
+seed). Backends (:func:`make_pool`): ``serial`` (no pool), ``process`` (:class:`EnvPool`:
+on Linux forked from a process that has already built the env, so the workers inherit its
+cached demonstration context instead of rebuilding it) and ``ray`` (:class:`RayEnvPool`:
+Ray actors on this machine or a cluster; each builds its own env).
 """
 
 from __future__ import annotations
@@ -63,3 +65,64 @@ class EnvPool:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+class RayEnvPool:
+    """``workers`` Ray actors, each with ``make_env(env_id, env_kwargs)``; ``map`` keeps the order."""
+
+    def __init__(self, env_id: str, env_kwargs: dict, workers: int, address: str | None = None):
+        import ray
+
+        from agents.ray_vec_env import DEFAULT_TIMEOUT_S, connect
+
+        if workers < 1:
+            raise ValueError(f"workers must be >= 1, got {workers}")
+        connect(address)
+        self.timeout_s = DEFAULT_TIMEOUT_S
+        remote = ray.remote(num_cpus=1)(_RayEvaluator)
+        self._actors = [remote.remote(env_id, dict(env_kwargs)) for _ in range(int(workers))]
+
+    def map(self, seeds: Sequence[int], actions: Sequence[np.ndarray]) -> list[float]:
+        import ray
+
+        jobs = list(zip((int(s) for s in seeds), actions))
+        chunk = max(1, math.ceil(len(jobs) / len(self._actors)))
+        parts = [jobs[k : k + chunk] for k in range(0, len(jobs), chunk)]
+        refs = [actor.evaluate.remote(part) for actor, part in zip(self._actors, parts)]
+        return [value for part in ray.get(refs, timeout=self.timeout_s) for value in part]
+
+    def close(self) -> None:
+        import ray
+
+        for actor in self._actors:
+            ray.kill(actor)
+
+    def __enter__(self) -> RayEnvPool:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class _RayEvaluator:
+    """The remote side of :class:`RayEnvPool`."""
+
+    def __init__(self, env_id: str, env_kwargs: dict):
+        self.env = make_env(env_id, env_kwargs)
+
+    def evaluate(self, jobs: Sequence[tuple[int, np.ndarray]]) -> list[float]:
+        return [one_step_similarity(self.env, seed, action) for seed, action in jobs]
+
+
+POOL_BACKENDS = ("serial", "process", "ray")
+
+
+def make_pool(backend: str, env_id: str, env_kwargs: dict, workers: int, address: str | None = None):
+    """None (serial), an :class:`EnvPool` or a :class:`RayEnvPool` of ``workers``."""
+    if backend not in POOL_BACKENDS:
+        raise ValueError(f"backend must be one of {POOL_BACKENDS}, got {backend!r}")
+    if backend == "serial":
+        return None
+    if backend == "process":
+        return EnvPool(env_id, env_kwargs, workers)
+    return RayEnvPool(env_id, env_kwargs, workers, address)

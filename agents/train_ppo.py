@@ -146,9 +146,15 @@ def resume_kwargs(kwargs: dict[str, Any]) -> dict[str, Any]:
 
 
 # ------------------------------------------------------------ vec envs
+BACKENDS = ("auto", "dummy", "subproc", "ray")
+
+
 def make_vec(env_id: str, env_kwargs: dict, n_envs: int, seed: int, normalize: dict | None,
-             gamma: float, training: bool, stats_path: Path | None = None):
-    """DummyVecEnv (1 env) or SubprocVecEnv, VecMonitor, then VecNormalize (loaded or new)."""
+             gamma: float, training: bool, stats_path: Path | None = None, backend: str = "auto",
+             address: str | None = None):
+    """The envs (``backend``: ``dummy`` in this process, ``subproc`` SubprocVecEnv, ``ray``
+    :class:`agents.ray_vec_env.RayVecEnv` on a local Ray or the cluster at ``address``;
+    ``auto``: dummy for 1 env, else subproc), VecMonitor, then VecNormalize (loaded or new)."""
     from stable_baselines3.common.vec_env import (
         DummyVecEnv,
         SubprocVecEnv,
@@ -156,8 +162,19 @@ def make_vec(env_id: str, env_kwargs: dict, n_envs: int, seed: int, normalize: d
         VecNormalize,
     )
 
+    if backend not in BACKENDS:
+        raise SystemExit(f"--backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     fns = [env_factory(env_id, env_kwargs) for _ in range(n_envs)]
-    venv = SubprocVecEnv(fns) if n_envs > 1 else DummyVecEnv(fns)
+    if backend == "auto":
+        backend = "subproc" if n_envs > 1 else "dummy"
+    if backend == "ray":
+        try:
+            from agents.ray_vec_env import RayVecEnv
+        except ImportError as exc:
+            raise SystemExit(f"--backend ray needs the ray extra (pip install 'percussion-gym[ray]'): {exc}") from None
+        venv = RayVecEnv(fns, address=address)
+    else:
+        venv = SubprocVecEnv(fns) if backend == "subproc" else DummyVecEnv(fns)
     venv.seed(seed)  # env i is reset with seed + i on its first reset
     venv = VecMonitor(venv)
     if stats_path is not None:
@@ -278,8 +295,13 @@ def build_parser() -> argparse.ArgumentParser:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--env-id", required=True)
     p.add_argument("--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE")
-    p.add_argument("--timesteps", type=int, help="steps to train (more steps with --resume); default: YAML n_timesteps")
+    p.add_argument("--timesteps", "--n-timesteps", dest="timesteps", type=int,
+                   help="steps to train (more steps with --resume); default: YAML n_timesteps")
     p.add_argument("--n-envs", type=int, help="parallel envs (SubprocVecEnv if > 1); default: YAML n_envs")
+    p.add_argument("--backend", choices=BACKENDS, default="auto",
+                   help="where the envs run: auto (dummy for 1 env, else subproc), dummy, subproc, ray")
+    p.add_argument("--address", help="--backend ray: the Ray cluster to join (ray start --head prints it); "
+                                     "default: a local Ray")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, required=True, help="run directory")
     p.add_argument("--resume", action="store_true", help="continue the newest model in --out")
@@ -318,7 +340,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         stats = vecnormalize_for(model_path)
         if normalize is not None and stats is None:
             raise SystemExit(f"--resume: {model_path} has no VecNormalize stats beside it")
-        env = make_vec(args.env_id, env_kwargs, n_envs, args.seed, normalize, gamma, True, stats)
+        env = make_vec(args.env_id, env_kwargs, n_envs, args.seed, normalize, gamma, True, stats, args.backend,
+                       args.address)
         model = PPO.load(str(model_path), env=env, device=args.device,
                          tensorboard_log=str(out / "tb"), **resume_kwargs(kwargs))
         model.set_random_seed(args.seed)
@@ -326,7 +349,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         if (out / "run.json").is_file():
             resumed_from["previous_run"] = json.loads((out / "run.json").read_text())
     else:
-        env = make_vec(args.env_id, env_kwargs, n_envs, args.seed, normalize, gamma, True)
+        env = make_vec(args.env_id, env_kwargs, n_envs, args.seed, normalize, gamma, True, backend=args.backend,
+                       address=args.address)
         model = PPO(policy, env, seed=args.seed, device=args.device,
                     tensorboard_log=str(out / "tb"), verbose=0, **kwargs)
 
