@@ -21,8 +21,8 @@ def plot_comparison(
     import matplotlib.pyplot as plt
 
     figure, axes = plt.subplots(len(clips) + 1, 1, figsize=(13, 2.6 * (len(clips) + 1)), constrained_layout=True)
-    cmap = plt.get_cmap("magma").copy()
-    cmap.set_bad("black")  # silent stretches have zero power: -inf dB, drawn black (not left blank)
+    # silent stretches have zero power: -inf dB, drawn black (not left blank)
+    cmap = plt.get_cmap("magma").with_extremes(bad="black")
     for ax, (label, (audio, _)) in zip(axes, clips.items()):
         with np.errstate(divide="ignore"):
             ax.specgram(audio.astype(np.float64), NFFT=1024, Fs=rate, noverlap=512, cmap=cmap, vmin=-160)
