@@ -139,6 +139,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--action", type=Path, action="append", default=[], metavar="FILE.npy",
                    help="also play this fixed action every step (e.g. a CMA-ES answer for a full-mode "
                         "env), named by the file's stem; repeatable")
+    p.add_argument("--backend", choices=("serial", "process", "ray"), default="serial",
+                   help="play the target draws (and parts of them) in parallel: spawned processes or Ray tasks")
+    p.add_argument("--workers", type=int, default=2, help="--backend process / ray: parallel jobs (default 2)")
+    p.add_argument("--address", help="--backend ray: the Ray cluster to join (default: a local Ray)")
     p.add_argument("--device", default="cpu")
     p.add_argument("--json", action="store_true", help="print the JSON report (table to stderr)")
     return p
@@ -185,34 +189,90 @@ def action_policy(path: Path, action: np.ndarray):
     return make
 
 
+def play_job(env_id: str, env_kwargs: dict, makers: dict, names: list[str], jobs: list[tuple[int, int, int]],
+             target: int | None, show_progress: bool = False) -> tuple[dict[str, dict[int, dict]], dict[str, dict]]:
+    """One env (heard against ``target``), every named policy on ``jobs`` (index, reset seed,
+    seed state): the episode records by policy and index, and each policy's report."""
+    env = make_env(env_id, env_kwargs if target is None else {**env_kwargs, "target_seed": target})
+    records: dict[str, dict[int, dict]] = {name: {} for name in names}
+    extras: dict[str, dict] = {}
+    try:
+        for name in names:
+            policy = makers[name](env)
+            label = f"{name} on target draw {target}" if target is not None else name
+            for i, reset_seed, state in progress(jobs, len(jobs), f"evaluating {label}", enabled=show_progress):
+                records[name][i] = run_episode(env, policy, reset_seed, state)
+                if target is not None:
+                    records[name][i]["target_seed"] = target
+            extras[name] = getattr(policy, "report", {})
+    finally:
+        env.close()
+    return records, extras
+
+
+def _play_pickled(job: bytes):
+    """:func:`play_job` from a cloudpickled argument tuple (the makers are closures)."""
+    import cloudpickle
+
+    return play_job(*cloudpickle.loads(job))
+
+
 def evaluate_policies(env_id: str, env_kwargs: dict, makers: dict, names: list[str], states: list[int],
                       seed: int, target_seeds: list[int] | None = None,
-                      show_progress: bool = False) -> dict[str, dict]:
+                      show_progress: bool = False, backend: str = "serial", workers: int = 1,
+                      address: str | None = None) -> dict[str, dict]:
     """Every named policy on the same ``states``, each paired with the zero action.
 
     With ``target_seeds``, state i is heard against the target draw
     ``target_seeds[i % len(target_seeds)]`` (one env per draw, the env kwarg
     ``target_seed``); without, every state against the env's own target.
     ``makers[name](env)`` builds a policy for one env; ``show_progress``: a bar (or lines) per policy.
+
+    ``backend`` ``process`` (spawned processes) or ``ray`` (Ray tasks, ``address``: a cluster)
+    plays the target draws in parallel over ``workers``, each draw's states split into more jobs
+    when there are more workers than draws. The numbers are the serial ones, except the
+    ``random`` policy's when a draw is split: its stream then restarts in each job.
     """
     draws = [None] if target_seeds is None else list(target_seeds)
+    jobs = []
+    for w, target in enumerate(draws):
+        mine = [(i, seed + i, states[i]) for i in range(w, len(states), len(draws))]
+        split = 1 if backend == "serial" else max(1, min(len(mine), workers // len(draws)))
+        jobs += [(target, mine[k::split]) for k in range(split)]
+    if backend == "serial":
+        results = [play_job(env_id, env_kwargs, makers, names, part, target, show_progress) for target, part in jobs]
+    else:
+        results = _run_parallel(backend, workers, address,
+                                [(env_id, env_kwargs, makers, names, part, target) for target, part in jobs])
     runs: dict[str, list] = {name: [None] * len(states) for name in names}
     extras: dict[str, dict] = {}
-    for w, target in enumerate(draws):
-        mine = range(w, len(states), len(draws))
-        env = make_env(env_id, env_kwargs if target is None else {**env_kwargs, "target_seed": target})
-        try:
-            for name in names:
-                policy = makers[name](env)
-                label = f"{name} on target draw {target}" if target is not None else name
-                for i in progress(list(mine), len(mine), f"evaluating {label}", enabled=show_progress):
-                    runs[name][i] = run_episode(env, policy, seed + i, states[i])
-                    if target is not None:
-                        runs[name][i]["target_seed"] = target
-                extras[name] = getattr(policy, "report", {})
-        finally:
-            env.close()
+    for records, reports in results:
+        for name in names:
+            for i, record in records[name].items():
+                runs[name][i] = record
+            extras[name] = reports[name]
     return {name: paired_summary(runs[name], runs["zero"], seed, **extras[name]) for name in names}
+
+
+def _run_parallel(backend: str, workers: int, address: str | None, job_args: list[tuple]) -> list:
+    """:func:`play_job` over ``job_args`` on spawned processes or Ray tasks, in order."""
+    import cloudpickle
+
+    if backend == "process":
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+            return list(pool.map(_play_pickled, [cloudpickle.dumps(a) for a in job_args]))
+    if backend != "ray":
+        raise SystemExit(f"--backend must be serial, process or ray, got {backend!r}")
+    import ray
+
+    from agents.ray_vec_env import DEFAULT_TIMEOUT_S, connect
+
+    connect(address)
+    task = ray.remote(num_cpus=1)(play_job)
+    return ray.get([task.remote(*a) for a in job_args], timeout=DEFAULT_TIMEOUT_S * max(1, len(job_args)))
 
 
 def choose_target_seeds(args, env_kwargs: dict, explicit_kwargs: bool) -> list[int] | None:
@@ -270,7 +330,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "ppo": lambda env: ppo_policy(env, zip_path, stats, args.device),
         **{name: action_policy(path, action) for name, (path, action) in actions.items()},
     }
-    results = evaluate_policies(env_id, env_kwargs, makers, names, states, args.seed, target_seeds, show_progress=True)
+    if args.workers < 1:
+        raise SystemExit("--workers must be >= 1")
+    results = evaluate_policies(env_id, env_kwargs, makers, names, states, args.seed, target_seeds,
+                                show_progress=args.backend == "serial", backend=args.backend, workers=args.workers,
+                                address=args.address)
     result = report(env_id, env_kwargs, args.episodes, results, split=args.split, seed_states=states,
                     target_seeds=target_seeds)
     emit(result, args.json)

@@ -42,6 +42,7 @@ import numpy as np
 import yaml
 
 from agents.common import env_factory, lookup_id, out_dir, parse_env_kwargs
+from percussion_gym.envs import WINDOW_ID
 
 HERE = Path(__file__).resolve().parent
 DEFAULT_HYPERPARAMS = HERE / "hyperparams" / "ppo.yml"
@@ -293,7 +294,7 @@ def library_versions() -> dict[str, str]:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--env-id", required=True)
+    p.add_argument("--env-id", default=WINDOW_ID, help=f"default {WINDOW_ID}")
     p.add_argument("--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE")
     p.add_argument("--timesteps", "--n-timesteps", dest="timesteps", type=int,
                    help="steps to train (more steps with --resume); default: YAML n_timesteps")

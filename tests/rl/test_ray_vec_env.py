@@ -178,3 +178,17 @@ def test_the_scaling_benchmark_prints_the_done_when_shape(tmp_path, capsys):
     report = json.loads(capsys.readouterr().out)
     assert report["backend"] == "ray" and set(report["steps_per_s"]) == {"1", "2"}
     assert all(v > 0 for v in report["steps_per_s"].values()) and report["ratio_2_over_1"] > 0
+
+
+@pytest.mark.parametrize("backend", ["process", "ray"])
+def test_evaluations_in_parallel_give_the_serial_report(tmp_path, backend):
+    from agents import evaluate
+    from percussion_gym.demo.readers.native import write_npz
+    from percussion_gym.demo.synthetic import perform
+
+    demo = write_npz(perform("samba", 0, duration_s=2.0).measured, tmp_path / "short.npz")
+    common = ["--env-id", "PercussionGym/CaxixiRefine-v5", "--env-kwargs", f"demo={demo}", "n_target_renders=1",
+              "n_reference_states=1", "--episodes", "4", "--targets", "2", "--policies", "zero,random", "--seed", "3"]
+    serial = evaluate.main(common)["policies"]
+    parallel = evaluate.main([*common, "--backend", backend, "--workers", "2"])["policies"]
+    assert parallel == serial and serial["random"]["gap_closure"] is not None
