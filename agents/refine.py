@@ -81,8 +81,6 @@ def _load_policy(env, policy: str | Path | None):
 
 def _finish_episode(env, act, seed: int, state: int):
     """One episode of ``act`` from ``state``: the program it played."""
-    from percussion_gym.envs.program import program_of
-
     obs, _ = env.reset(seed=seed, options={"seed_state": int(state)})
     done = False
     while not done:
@@ -90,15 +88,14 @@ def _finish_episode(env, act, seed: int, state: int):
         done = terminated or truncated
     if info.get("sim_unstable"):
         raise PercussionGymError(f"the simulation went unstable on seed state {state}; try another --seed")
-    raw = env.unwrapped
-    return program_of(raw._performance, raw._gamma)
+    return env.unwrapped.played_program()
 
 
 def _cmaes_program(env_kwargs: dict, budget_windows: int, workers: int, seed: int, state: int, n_windows: int, say):
     """CMA-ES on the full-mode env within ``budget_windows``; its answer's program from ``state``."""
     from agents.cmaes import Evaluator, run_cmaes
     from agents.common import make_env
-    from agents.parallel import EnvPool
+    from agents.parallel import make_pool
     from percussion_gym.envs import FULL_ID
 
     episodes = budget_windows // n_windows
@@ -106,7 +103,7 @@ def _cmaes_program(env_kwargs: dict, budget_windows: int, workers: int, seed: in
         raise PercussionGymError(f"--budget {budget_windows}: CMA-ES needs at least 2 episodes of {n_windows} windows")
     kwargs = {**env_kwargs, "seed_states": "train"}
     env = make_env(FULL_ID, kwargs)
-    pool = EnvPool(FULL_ID, kwargs, workers) if workers > 1 else None
+    pool = make_pool("process" if workers > 1 else "serial", FULL_ID, kwargs, workers)
     try:
         dim = int(np.prod(env.action_space.shape))
         evaluate = Evaluator(env, seed, pool)
@@ -119,9 +116,7 @@ def _cmaes_program(env_kwargs: dict, budget_windows: int, workers: int, seed: in
         answer, _, _, popsize, _ = run_cmaes(evaluate, dim, episodes, 0.3, None, seed, on_generation=report)
         env.reset(seed=seed, options={"seed_state": int(state)})
         env.step(np.clip(answer, -1.0, 1.0).astype(np.float32).reshape(env.action_space.shape))
-        from percussion_gym.envs.program import program_of
-
-        program = program_of(env.unwrapped._performance, env.unwrapped._gamma)
+        program = env.unwrapped.played_program()
     finally:
         env.close()
         if pool is not None:

@@ -28,7 +28,6 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from agents.common import env_factory  # noqa: E402
 from percussion_gym.envs import WINDOW_ID  # noqa: E402
 from scripts.common import replace_section  # noqa: E402
 
@@ -36,17 +35,12 @@ BACKENDS = ("inprocess", "subproc", "ray")
 WARMUP_STEPS = 3
 
 
-def make_vec(backend: str, n: int, env_kwargs: dict):
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+def make_vec(backend: str, n: int, env_kwargs: dict, seed: int):
+    """train_ppo's vec env of ``n`` envs on ``backend`` (in-process: DummyVecEnv), without normalisation."""
+    from agents.train_ppo import make_vec as training_vec
 
-    fns = [env_factory(WINDOW_ID, env_kwargs) for _ in range(n)]
-    if backend == "inprocess":
-        return DummyVecEnv(fns)
-    if backend == "subproc":
-        return SubprocVecEnv(fns)
-    from agents.ray_vec_env import RayVecEnv
-
-    return RayVecEnv(fns)
+    return training_vec(WINDOW_ID, env_kwargs, n, seed, None, 0.0, True,
+                        backend="dummy" if backend == "inprocess" else backend)
 
 
 class Stepper:
@@ -54,8 +48,7 @@ class Stepper:
 
     def __init__(self, backend: str, n: int, env_kwargs: dict, seed: int):
         self.backend, self.n = backend, n
-        self.venv = make_vec(backend, n, env_kwargs)
-        self.venv.seed(seed)
+        self.venv = make_vec(backend, n, env_kwargs, seed)  # seeded: env i resets with seed + i
         self.venv.reset()
         space = self.venv.action_space
         self.rng = np.random.default_rng(seed)

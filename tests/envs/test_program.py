@@ -101,3 +101,11 @@ def test_with_joints_moves_the_seams_with_the_joints(env):
     shifted = program.with_joints(program.q_rad + 0.01)
     np.testing.assert_allclose(shifted.window_end_q_rad, program.q_rad[program.window_end_index] + 0.01)
     np.testing.assert_allclose(shifted.qd_rad_s, np.gradient(program.q_rad, program.t_s, axis=0), atol=1e-9)
+
+
+def test_the_env_hands_out_the_program_it_played(env):
+    zero = np.zeros(env.action_space.shape, np.float32)
+    _, program = episode(env, [zero] * 3, 11)
+    np.testing.assert_array_equal(env.played_program().q_rad, program.q_rad)
+    with pytest.raises(RuntimeError, match="reset"):
+        CaxixiRefineEnv(demo=SHORT, **KWARGS).played_program()

@@ -329,6 +329,15 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         """Name -> slice of the observation (the table in the class docstring)."""
         return observation_slices(self.context.per_window, self.observe_errors)
 
+    def played_program(self):
+        """The robot program the finished episode played (:func:`percussion_gym.envs.program.program_of`):
+        the joints as simulated, window joins included, and the inducing values they came from."""
+        from percussion_gym.envs.program import program_of
+
+        if self._performance is None:
+            raise RuntimeError("call reset() and play an episode before played_program()")
+        return program_of(self._performance, self._gamma)
+
     @property
     def n_steps(self) -> int:
         return 1 if self.mode == "full" else self.context.n_windows
