@@ -10,7 +10,8 @@ outputs and exported files on the built-in demo, as SHA-256 digests of their exa
 ``--check`` exits 1 and names every entry that differs. Digests depend on the machine's
 floating-point path (BLAS kernels, CPU), so compare on one machine with the same thread
 count (the script pins BLAS to one thread). Wall-clock fields (``*realtime*``, ``*_s_per_*``)
-are left out of the JSON digests.
+and the commit stamp are left out of the JSON digests; the output folder and the repo's
+own path are replaced by ``OUT`` and ``REPO``, so that a worktree of another commit compares.
 """
 
 from __future__ import annotations
@@ -33,6 +34,8 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 WALL_CLOCK_KEYS = ("realtime", "_s_per_", "seconds", "elapsed", "wall_time", "fit_time")
+PROVENANCE_KEYS = ("commit",)  # the code's version stamp, which a change changes by definition
+REPO = str(Path(__file__).resolve().parents[1])  # where the code runs from, replaced by "REPO"
 N_ACTIONS = 4  # more than the short demo's 3 windows: the episode ends on its own
 
 
@@ -72,7 +75,8 @@ def digest(value) -> str:
 
 def _without_wall_clock(value):
     if isinstance(value, dict):
-        return {k: _without_wall_clock(v) for k, v in value.items() if not any(w in str(k) for w in WALL_CLOCK_KEYS)}
+        return {k: _without_wall_clock(v) for k, v in value.items()
+                if not any(w in str(k) for w in WALL_CLOCK_KEYS) and str(k) not in PROVENANCE_KEYS}
     if isinstance(value, list):
         return [_without_wall_clock(v) for v in value]
     return value
@@ -129,7 +133,7 @@ def _replace_paths(value, root: str):
         return {k: _replace_paths(v, root) for k, v in value.items()}
     if isinstance(value, list):
         return [_replace_paths(v, root) for v in value]
-    return value.replace(root, "OUT") if isinstance(value, str) else value
+    return value.replace(root, "OUT").replace(REPO, "REPO") if isinstance(value, str) else value
 
 
 def cli_outputs() -> dict[str, str]:
@@ -154,7 +158,7 @@ def cli_outputs() -> dict[str, str]:
                 raise SystemExit("percussion-gym demo failed")
         for path in sorted(Path(tmp).rglob("*")):
             if path.is_file() and path.suffix in (".csv", ".json", ".script", ".wav"):
-                data = path.read_bytes().replace(tmp.encode(), b"OUT")
+                data = path.read_bytes().replace(tmp.encode(), b"OUT").replace(REPO.encode(), b"REPO")
                 if path.suffix == ".wav":  # the samples: libsndfile stamps float WAVs' PEAK chunk with the time
                     from percussion_gym.audio.synthesis import read_wav
 

@@ -10,6 +10,8 @@ bash scripts/setup_env.sh
 # tests, so that a few long ones do not end the run serially), each with single-threaded
 # BLAS so that the workers do not oversubscribe the cores.
 export OPENBLAS_NUM_THREADS=${OPENBLAS_NUM_THREADS:-1} OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
+# and no forked helpers of their own (percussion_gym.parallel; the tests of it ask for them)
+export PERCUSSION_GYM_WORKERS=${PERCUSSION_GYM_WORKERS:-1}
 .venv/bin/ruff check src  # the project's lint settings: pyproject.toml [tool.ruff]
 select=(-m "not slow")
 if [ "${1:-}" = "--all" ]; then

@@ -72,3 +72,49 @@ def test_listen_command(tmp_path, capsys):
     assert report["realtime_factor"] > 1.0 and not report["sim_unstable"]
     for name in ("target.wav", "robot.wav", "comparison.png"):
         assert (tmp_path / name).stat().st_size > 1000
+
+
+@pytest.mark.parametrize("random_motion", [False, True])
+def test_skipping_a_render_draws_what_the_render_draws(demo, random_motion):
+    # a parallel target build starts render k + 1 where this leaves the generator
+    from percussion_gym.audio.render import skip_render_draws
+    from percussion_gym.sim.scene import target_scene
+
+    model, poses = target_scene(), target_poses(demo, fit=TARGET_FIT_MATERN)
+    rendered, skipped = np.random.default_rng(5), np.random.default_rng(5)
+    render = render_target(demo, rendered, model=model, fit=TARGET_FIT_MATERN, poses=poses, random_motion=random_motion)
+    sounding = set(np.unique(np.asarray(render.events.surface)).tolist())
+    skip_render_draws(skipped, poses[0], model=model, sounding=sounding, random_motion=random_motion)
+    assert skipped.bit_generator.state == rendered.bit_generator.state
+    other = np.random.default_rng(5)  # a wrong guess of the classes leaves it elsewhere
+    skip_render_draws(other, poses[0], model=model, sounding=sounding ^ {3}, random_motion=random_motion)
+    assert other.bit_generator.state != rendered.bit_generator.state
+
+
+@pytest.mark.parametrize("first_guess", ["usual", "wrong"])
+def test_a_target_built_in_parallel_is_the_serial_build(demo, monkeypatch, first_guess):
+    # the same renders, features, normalisers and generator state afterwards, whether the
+    # guess of the sounding surfaces holds or every render must be redone from the true state
+    import percussion_gym.audio.target as target_module
+    from percussion_gym.audio.target import TargetSound
+    from percussion_gym.parallel import fork_map
+
+    if first_guess == "wrong":
+        monkeypatch.setattr(target_module, "_FIRST_GUESS", {False: frozenset({0, 1, 2, 3}), True: frozenset()})
+    maps = []
+    monkeypatch.setattr(target_module, "fork_map", lambda task, n, workers: maps.append(n) or fork_map(task, n, workers))
+    built = {}
+    for workers in (1, 2):
+        rng = np.random.default_rng(11)
+        built[workers] = TargetSound.build(demo, rng, fit=TARGET_FIT_MATERN, n_renders=3, workers=workers), \
+            rng.bit_generator.state
+    (serial, serial_end), (forked, forked_end) = built[1], built[2]
+    assert forked_end == serial_end
+    for a, b in zip((*serial.renders, serial.second, serial.third, serial.random),
+                    (*forked.renders, forked.second, forked.third, forked.random)):
+        assert np.array_equal(a.audio, b.audio)
+    assert forked.ceiling_similarity == serial.ceiling_similarity
+    # all six renders at once; a wrong guess for render 0 re-renders the five after it
+    assert maps[0] == 6 and (first_guess == "usual" or maps[1] == 5)
+    assert [w.ceiling_similarity for w in forked.windows] == [w.ceiling_similarity for w in serial.windows]
+    assert np.array_equal(forked.features.onset, serial.features.onset)

@@ -410,6 +410,24 @@ def test_the_baseline_is_replayed_when_the_model_changes():
     assert len(e.unwrapped.context.baselines) >= 2 and float(e.unwrapped._baseline["clip"]) != before
 
 
+def test_reference_baselines_played_in_parallel_are_the_serial_ones(env):
+    from percussion_gym.envs.performance import baselines
+
+    raw = env.unwrapped
+    raw.reset(seed=0)
+    context, ids = raw.context, [3, 1, 3, 4]  # a state asked twice is played once
+    settings = {"lead_in_s": raw.lead_in_s, "accel_limit_scale": raw.accel_limit_scale}
+    forked = baselines(context, raw.model, ids, workers=2, **settings)
+    for key in [k for k in context.baselines if k[0] in ids]:
+        del context.baselines[key]
+    serial = baselines(context, raw.model, ids, workers=1, **settings)
+    assert forked[0] is forked[2] and len({id(b) for b in forked}) == 3
+    for a, b in zip(forked, serial):
+        assert a.clip_similarity == b.clip_similarity
+        assert [w.similarity for w in a.windows] == [w.similarity for w in b.windows]
+        assert np.array_equal(a.clip_features.onset, b.clip_features.onset)
+
+
 def test_render_fps_is_one_frame_per_step():
     assert make().metadata["render_fps"] == pytest.approx(1.0)
     assert make(window_s=1.5).metadata["render_fps"] == pytest.approx(1 / 1.5)

@@ -192,3 +192,21 @@ def test_evaluations_in_parallel_give_the_serial_report(tmp_path, backend):
     serial = evaluate.main(common)["policies"]
     parallel = evaluate.main([*common, "--backend", backend, "--workers", "2"])["policies"]
     assert parallel == serial and serial["random"]["gap_closure"] is not None
+
+
+def _forked_workers_here() -> int:
+    import os
+
+    from percussion_gym import parallel
+
+    os.environ.pop(parallel.WORKERS_VARIABLE, None)  # the test runner's cap, not Ray's grant
+    return parallel.default_workers(8)
+
+
+def test_a_ray_worker_forks_no_more_processes_than_ray_gave_it_cpus():
+    from percussion_gym.parallel import available_cpus
+
+    one = ray.remote(num_cpus=1)(_forked_workers_here)
+    two = ray.remote(num_cpus=2)(_forked_workers_here)
+    assert ray.get(one.remote(), timeout=120) == 1
+    assert ray.get(two.remote(), timeout=120) == min(2, available_cpus())

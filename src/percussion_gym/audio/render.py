@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from dataclasses import dataclass
 
 import numpy as np
@@ -148,6 +149,28 @@ def render_poses(
     sim.reset(rng, start_pose=poses[0])
     record = sim.run_window(t_s, poses=poses)
     return _finish(model, record, float(t_s[-1]), sound, rng)
+
+
+def skip_render_draws(rng: np.random.Generator, t_s: np.ndarray, *, model, sounding: Collection[int],
+                      sound: ShakerSoundParams | None = None, random_motion: bool = False) -> None:
+    """Draw from ``rng`` what :func:`render_target` (or its random motion) along times
+    ``t_s`` would draw, without simulating: the random motion's noise, the seeds'
+    rejection-sampled places, and the synthesis's texture noise of each surface class
+    in ``sounding`` (the codes of ``sim.events.SURFACES`` that the render is guessed to
+    hit). It must mirror those functions' draws: a parallel build starts render k + 1
+    from the state this leaves and checks the guess against the state render k left
+    (:func:`percussion_gym.audio.target._render_all`)."""
+    from percussion_gym.sim.scene import sample_seed_positions, scene_info
+
+    t = np.asarray(t_s, dtype=float)
+    if random_motion:
+        rng.standard_normal((t.size, 6))
+    sample_seed_positions(scene_info(model), rng)
+    params = sound or ShakerSoundParams()
+    n = int(round(float(t[-1]) * params.rate))
+    for code in range(len(params.surfaces)):
+        if code in sounding and n > 0:
+            rng.random(n, dtype=np.float32)
 
 
 def render_random_motion(demo: Demonstration, rng: np.random.Generator, **options) -> Render:

@@ -29,6 +29,7 @@ demonstration with ``window_s=1`` gives twenty 1 s windows); window ``i`` covers
 
 from __future__ import annotations
 
+import sys
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -36,12 +37,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from percussion_gym.audio.features import AudioFeatures, compute_features, mean_features
-from percussion_gym.audio.render import TARGET_FIT_SE, Render, TargetFit, render_random_motion, render_target, target_poses
+from percussion_gym.audio.render import TARGET_FIT_SE, Render, TargetFit, render_target, skip_render_draws, target_poses
 from percussion_gym.audio.similarity import RHYTHM_MAX_LAG_S, Normaliser, fit_normaliser, similarity
 from percussion_gym.audio.synthesis import RATE, ShakerSoundParams
 from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.errors import AudioError
+from percussion_gym.parallel import default_workers, fork_map
 from percussion_gym.progress import progress
+from percussion_gym.sim.events import BOTTOM, TOP, WALL
 from percussion_gym.sim.scene import DEFAULT_N_SEEDS, target_scene
 
 
@@ -85,6 +88,60 @@ def _normaliser(target: AudioFeatures, second: AudioFeatures, chance: list[Audio
         return fit_normaliser(target, second, chance, rhythm_max_lag_s=rhythm_max_lag_s)
 
 
+# the surface classes (sim.events codes) a render is first guessed to hit: seeds rolling on
+# the bottom into the wall along a human's motion; the random shake, as hard but with no
+# rhythm, throws them at the top too. A wrong guess costs time, never numbers.
+_FIRST_GUESS = {False: frozenset({WALL, BOTTOM}), True: frozenset({WALL, BOTTOM, TOP})}
+
+
+def _render_all(demo: Demonstration, rng: np.random.Generator, random_motion: list[bool], options: dict,
+                workers: int | None, show_progress: bool, guess: dict | None = None) -> list[Render]:
+    """The renders (``random_motion[k]``: render k is the random shake), each drawing from
+    ``rng`` where the previous one stopped, as one serial loop would, with ``workers``
+    processes. Render k + 1's start is predicted by drawing what render k draws without
+    simulating it (:func:`~percussion_gym.audio.render.skip_render_draws`), on a guess of
+    the surface classes it hits (``guess`` by kind; the last render's of that kind once
+    seen). Each render reports the generator state it ended at; from the first one that
+    ended elsewhere than predicted, the rest is rendered again from the true state. The
+    result, and ``rng`` afterwards, are the serial loop's."""
+    n = len(random_motion)
+    workers = default_workers(n) if workers is None else int(workers)
+    description = f"rendering the target of {demo.name}"
+    if workers <= 1 or n <= 1:
+        jobs = progress(random_motion, n, description, enabled=show_progress)
+        return [render_target(demo, rng, random_motion=shake, **options) for shake in jobs]
+    guess = dict(_FIRST_GUESS if guess is None else guess)
+    probe = _copy(rng)
+    starts = []
+    for shake in random_motion:
+        starts.append(probe.bit_generator.state)
+        skip_render_draws(probe, options["poses"][0], model=options["model"], sound=options["sound"],
+                          sounding=guess[shake], random_motion=shake)
+
+    def render(k: int) -> tuple[Render, dict]:
+        own = _copy(rng)
+        own.bit_generator.state = starts[k]
+        return render_target(demo, own, random_motion=random_motion[k], **options), own.bit_generator.state
+
+    if show_progress:
+        print(f"  {description}: {n} renders on {min(workers, n)} processes", file=sys.stderr, flush=True)
+    done = fork_map(render, n, workers)
+    for k, (result, end) in enumerate(done):
+        rng.bit_generator.state = end
+        if k + 1 < n and end != starts[k + 1]:  # guessed wrong: the rest again, from the true state
+            guess[random_motion[k]] = frozenset(int(c) for c in np.unique(np.asarray(result.events.surface)))
+            rest = _render_all(demo, rng, random_motion[k + 1 :], options, workers, show_progress, guess)
+            return [r for r, _ in done[: k + 1]] + rest
+    return [r for r, _ in done]
+
+
+def _copy(rng: np.random.Generator) -> np.random.Generator:
+    """A generator of the same kind in the same state."""
+    copy = np.random.Generator(type(rng.bit_generator)(0))
+    copy.bit_generator.state = rng.bit_generator.state
+    return copy
+
+
 @dataclass(frozen=True)
 class TargetSound:
     """Target renders of one demonstration with features and normalisers (module doc)."""
@@ -119,23 +176,28 @@ class TargetSound:
         window_rhythm_lag_s: float = RHYTHM_MAX_LAG_S,
         n_renders: int = 1,
         show_progress: bool = False,
+        workers: int | None = None,
+        poses: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> TargetSound:
         """Render and analyse the target of ``demo`` (its motion estimated by ``fit``);
         every render draws its seed state (and texture noise) from ``rng``, in a fixed order
         (the first render, second, third, random motion, then renders 2 … K of the target).
         ``window_rhythm_lag_s``: the windows' rhythm lag search (module docstring);
         ``n_renders``: K, the renders averaged into the target (module docstring);
-        ``show_progress``: a progress bar (or lines) over the renders."""
+        ``show_progress``: a progress bar (or lines) over the renders; ``workers``: processes
+        rendering at once (default one per core, :func:`percussion_gym.parallel.default_workers`),
+        with the serial build's numbers (:func:`_render_all`); ``poses``:
+        ``target_poses(demo, fit=fit)`` when computed beforehand (it has no randomness)."""
         if not (np.isfinite(window_rhythm_lag_s) and window_rhythm_lag_s >= 0):
             raise AudioError(f"window_rhythm_lag_s must be a number >= 0 (s), got {window_rhythm_lag_s!r}")
         if isinstance(n_renders, bool) or not isinstance(n_renders, (int, np.integer)) or n_renders < 1:
             raise AudioError(f"n_renders must be an integer >= 1, got {n_renders!r}")
         model = target_scene(n_seeds=n_seeds)
-        options = {"sound": sound, "model": model, "fit": fit, "poses": target_poses(demo, fit=fit)}  # one GP fit
+        poses = target_poses(demo, fit=fit) if poses is None else poses  # one GP fit for all renders
+        options = {"sound": sound, "model": model, "fit": fit, "poses": poses}
         # in this order (each draws from rng): three renders, the random shake, renders 2 … K
-        jobs = [render_target] * 3 + [render_random_motion] + [render_target] * (n_renders - 1)
-        done = [job(demo, rng, **options) for job in progress(jobs, len(jobs), f"rendering the target of {demo.name}",
-                                                              enabled=show_progress)]
+        random_motion = [False] * 3 + [True] + [False] * (n_renders - 1)
+        done = _render_all(demo, rng, random_motion, options, workers, show_progress)
         target, second, third, random = done[:4]
         renders = (target, *done[4:])
         duration = target.duration_s

@@ -12,7 +12,7 @@ from gymnasium.utils import EzPickle
 from percussion_gym.audio.render import TargetFit
 from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.envs import seed_states as states
-from percussion_gym.envs.performance import Performance, baseline, demo_context
+from percussion_gym.envs.performance import Performance, baselines, demo_context
 from percussion_gym.envs.task import N_SOUND_FEATURES, TERMS, RefineTask, encode_sound, observation_slices
 from percussion_gym.envs.versions import V5
 from percussion_gym.errors import AudioError
@@ -394,8 +394,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         new state); ``"reference"``: the mean over the fixed reference states, the same
         for every episode, so that the observation does not tell the state."""
         ids = [self.state_index] if self.baseline_source == "state" else states.reference_states(self.n_reference_states)
-        runs = [baseline(self.context, self.model, i, lead_in_s=self.lead_in_s, accel_limit_scale=self.accel_limit_scale)
-                for i in ids]
+        runs = baselines(self.context, self.model, ids, lead_in_s=self.lead_in_s, accel_limit_scale=self.accel_limit_scale)
         if self.mode == "full":
             errors = [[self._sound_features(r.clip_features) - self._whole_obs] for r in runs]
         else:

@@ -25,11 +25,12 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from percussion_gym.audio.features import compute_features
-from percussion_gym.audio.render import TargetFit
+from percussion_gym.audio.render import TargetFit, target_poses
 from percussion_gym.audio.synthesis import RATE, synthesize
 from percussion_gym.audio.target import TargetSound, audio_slice
 from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.errors import PercussionGymError
+from percussion_gym.parallel import fork_map
 from percussion_gym.reproduction.chain import bridge_unreachable, fit_gp, hermite_join, limit_joints_over, solve_joints
 from percussion_gym.reproduction.config import SOUND_BASELINE
 from percussion_gym.robot.retarget import Placement
@@ -101,10 +102,11 @@ def demo_context(demo: Demonstration, *, window_s: float, inducing_dt_s: float, 
         _CACHE.move_to_end(key)
         return _CACHE[key]
     config = replace(SOUND_BASELINE, inducing_dt_s=float(inducing_dt_s))
-    gp = fit_gp(demo, config)
+    # the robot's GP and the target's motion: two independent fits, side by side
+    gp, poses = fork_map(lambda k: target_poses(demo, fit=target_fit) if k else fit_gp(demo, config), 2)
     target = TargetSound.build(demo, np.random.default_rng(target_seed), window_s=window_s, n_seeds=n_seeds,
                                fit=target_fit, window_rhythm_lag_s=window_rhythm_lag_s, n_renders=int(n_target_renders),
-                               show_progress=show_progress)
+                               show_progress=show_progress, poses=poses)
     z = gp.inducing_times_
     per_window = max(1, int(round(window_s / config.inducing_dt_s)))
     windows = []
@@ -252,17 +254,36 @@ class Baseline:
 
 def baseline(context: DemoContext, model, state_index: int, *, lead_in_s: float, accel_limit_scale: float) -> Baseline:
     """The zero-action performance for a seed state (computed once per model, cached in the context)."""
-    key = (int(state_index), float(lead_in_s), float(accel_limit_scale), model_fingerprint(model))
-    if key not in context.baselines:
-        performance = Performance(context, model, state_index, lead_in_s=lead_in_s, accel_limit_scale=accel_limit_scale)
+    return baselines(context, model, [state_index], lead_in_s=lead_in_s, accel_limit_scale=accel_limit_scale,
+                     workers=1)[0]
+
+
+def baselines(context: DemoContext, model, state_indices, *, lead_in_s: float, accel_limit_scale: float,
+              workers: int | None = None) -> list[Baseline]:
+    """:func:`baseline` of each seed state; those not cached yet are played by ``workers``
+    processes at once (default one per core, :func:`percussion_gym.parallel.fork_map`:
+    each state's episode is its own, so the numbers are the serial loop's)."""
+    fingerprint = model_fingerprint(model)
+    keys = [(int(i), float(lead_in_s), float(accel_limit_scale), fingerprint) for i in state_indices]
+    missing = list(dict.fromkeys(key for key in keys if key not in context.baselines))
+
+    def play(k: int) -> Baseline:
+        performance = Performance(context, model, missing[k][0], lead_in_s=lead_in_s,
+                                  accel_limit_scale=accel_limit_scale)
         results = [performance.play_window(i, context.gp) for i in range(context.n_windows)]
         audio = np.concatenate([r.audio for r in results])
         clip = context.target.score(audio)[0]
         clip_features = compute_features(audio_slice(audio, 0.0, context.target.duration_s), RATE)
         for r in results:
             r.audio = r.audio[:0]  # keep the scores and features, not the sound
-        context.baselines[key] = Baseline(results, float(clip), clip_features)
-        while len(context.baselines) > MAX_BASELINES:
-            context.baselines.popitem(last=False)
-    context.baselines.move_to_end(key)
-    return context.baselines[key]
+        return Baseline(results, float(clip), clip_features)
+
+    for key, played in zip(missing, fork_map(play, len(missing), workers)):
+        context.baselines[key] = played
+    found = []
+    for key in keys:
+        context.baselines.move_to_end(key)
+        found.append(context.baselines[key])
+    while len(context.baselines) > MAX_BASELINES:
+        context.baselines.popitem(last=False)
+    return found
