@@ -264,13 +264,16 @@ def _build_target(demo, config, overrides: dict, show_progress: bool) -> None:
     progress bar over the target's renders."""
     from dataclasses import fields, replace
 
+    from percussion_gym.envs.caxixi_refine import CaxixiRefineEnv
     from percussion_gym.envs.performance import demo_context
 
     names = {f.name for f in fields(config)}
     if isinstance(overrides.get("target_seed"), list):
         return  # a pool of target draws: the env builds them as it draws them
     settings = replace(config, **{k: v for k, v in overrides.items() if k in names})
-    demo_context(demo, **settings.context_kwargs(), show_progress=show_progress)
+    recording = CaxixiRefineEnv._recorded_target(overrides.get("target_audio"), overrides.get("audio_offset_s"),
+                                                 overrides.get("calibration", "fit"), demo)
+    demo_context(demo, **settings.context_kwargs(), show_progress=show_progress, **recording)
 
 
 def refine(demo, out, *, demo_source: str | None = None, method: str | None = None, policy=None,
@@ -288,9 +291,7 @@ def refine(demo, out, *, demo_source: str | None = None, method: str | None = No
     from agents.common import make_env, provenance
     from agents.refine_plot import plot_before_after
     from percussion_gym.audio.compare_plot import plot_comparison
-    from percussion_gym.audio.features import compute_features
     from percussion_gym.audio.synthesis import RATE, write_wav
-    from percussion_gym.audio.target import audio_slice
     from percussion_gym.envs import WINDOW_ID
     from percussion_gym.envs.seed_states import evaluation_states
     from percussion_gym.envs.versions import LATEST, VERSIONS
@@ -310,12 +311,17 @@ def refine(demo, out, *, demo_source: str | None = None, method: str | None = No
     config = VERSIONS[LATEST]
     settings = {**config.describe(), **{k: v for k, v in overrides.items() if not isinstance(v, (list, dict))},
                 "env_id": WINDOW_ID}
-    say(f"  the target: the mean of {overrides.get('n_target_renders', config.n_target_renders)} renders of "
-        f"the caxixi along {demo.name} (the env's settings: {WINDOW_ID})")
+    if overrides.get("target_audio") is not None:
+        say(f"  the target: the recording {overrides['target_audio']} (aligned and calibrated against the caxixi "
+            f"simulated along {demo.name})")
+    else:
+        say(f"  the target: the mean of {overrides.get('n_target_renders', config.n_target_renders)} renders of "
+            f"the caxixi along {demo.name} (the env's settings: {WINDOW_ID})")
     _build_target(demo, config, overrides, show_progress)
     env = make_env(WINDOW_ID, {**env_kwargs, "seed_states": "train"})
     try:
         raw = env.unwrapped
+        recorded = raw.context.target.recording  # None unless the target is a recording
         state = int(raw.reset(seed=seed)[1]["seed_state"])  # the train state the refinement plays
         chosen, details, policy_error = method, {}, None
         if method in (None, "policy"):
@@ -382,8 +388,9 @@ def refine(demo, out, *, demo_source: str | None = None, method: str | None = No
         for name, audio in clips.items():
             write_wav(out / f"{name}.wav", audio, RATE)
             files[f"{name}_wav"] = str(out / f"{name}.wav")
-        features = {name: compute_features(audio_slice(audio, 0.0, target.duration_s), RATE) for name, audio in clips.items()}
-        plot_comparison({"target (human motion)": (target_audio, features["target"]),
+        features = {name: target.features_of(audio) for name, audio in clips.items()}
+        label = "target (human motion)" if recorded is None else "target (the recording)"
+        plot_comparison({label: (target_audio, features["target"]),
                          "baseline (zero action)": (clips["baseline"], features["baseline"]),
                          f"refined ({chosen})": (clips["refined"], features["refined"])},
                         out / "comparison.png")
@@ -394,6 +401,14 @@ def refine(demo, out, *, demo_source: str | None = None, method: str | None = No
         env.close()
     files["trajectory_csv"], files["urscript"] = files["refined_csv"], files["refined_urscript"]
     files["report"] = str(out / "report.json")
+    target_info = {}
+    if recorded is not None:
+        target_info = {"target": "recording", "recording": {k: v for k, v in recorded.items() if k != "calibration"},
+                       "ceiling_note": "the simulated caxixi along the recorded motion, heard through the calibration"}
+        if recorded["calibration"] is not None:
+            from percussion_gym.audio.calibration import SoundCalibration
+
+            files["calibration_json"] = str(SoundCalibration.load_dict(recorded["calibration"]).save(out / "calibration.json"))
     report = {
         "demo": demo.name, "method": chosen, **({"policy_not_used": policy_error} if policy_error else {}),
         "method_details": details, "budget": budget, "seed": seed, "train_seed_state": state,
@@ -402,6 +417,7 @@ def refine(demo, out, *, demo_source: str | None = None, method: str | None = No
         "interval": "95 % paired bootstrap over the test seed states",
         "checks": checks, "warnings": warnings, "strict": bool(strict), "meet_limits": bool(meet_limits),
         "settings": settings, "files": files, "wall_time_s": time.perf_counter() - start, "provenance": provenance(),
+        **target_info,
     }
     write_text_atomic(out / "report.json", json.dumps(report, indent=2))
     return report

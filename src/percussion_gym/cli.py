@@ -249,15 +249,44 @@ def sound_settings(n_seeds: int | None = None):
     return config if n_seeds is None else replace(config, n_seeds=int(n_seeds))
 
 
-def listen_to(demo, out: Path, *, seed: int = 0, n_seeds: int | None = None, say=print) -> dict:
+def recorded_target(audio: str | None, audio_offset_s: float | None = None, calibration: str | None = None) -> dict:
+    """demo_context's arguments for ``--audio FILE [--audio-offset S] [--calibration JSON|none]``
+    (none without a file): the recording read and checked, the calibration loaded (default: fit)."""
+    if audio is None:
+        if audio_offset_s is not None or calibration is not None:
+            raise PercussionGymError("--audio-offset and --calibration need --audio FILE (the recording)")
+        return {}
+    from percussion_gym.audio.calibration import SoundCalibration
+    from percussion_gym.audio.recording import read_recording
+
+    if calibration in (None, "fit"):
+        chosen = "fit"
+    elif calibration == "none":
+        chosen = None
+    else:
+        chosen = SoundCalibration.load(calibration)
+    return {"target_audio": read_recording(audio), "audio_offset_s": audio_offset_s, "calibration": chosen}
+
+
+def recording_env_kwargs(args: argparse.Namespace) -> dict:
+    """The env kwargs of ``--audio FILE [--audio-offset S] [--calibration JSON|none]`` (none without a file)."""
+    if args.audio is None:
+        recorded_target(None, args.audio_offset, args.calibration)  # the same error for options without a file
+        return {}
+    return {"target_audio": str(args.audio), "audio_offset_s": args.audio_offset,
+            "calibration": "fit" if args.calibration is None else args.calibration}
+
+
+def listen_to(demo, out: Path, *, seed: int = 0, n_seeds: int | None = None, say=print,
+              recording: dict | None = None) -> dict:
     """Render the target and the robot's baseline program as the refinement env plays it
     (its newest version's settings, :func:`sound_settings`) from a test-split seed state
     drawn from ``seed``; write target.wav, robot.wav, comparison.png and listen.json into
-    ``out``, and return the report."""
+    ``out``, and return the report. ``recording``: :func:`recorded_target`'s arguments, the
+    recording as the target (its offset and calibration reported; calibration.json written)."""
     import time
 
     from percussion_gym.audio.compare_plot import plot_comparison
-    from percussion_gym.audio.features import compute_features
     from percussion_gym.audio.similarity import raw_terms
     from percussion_gym.audio.synthesis import RATE, write_wav
     from percussion_gym.envs import WINDOW_ID
@@ -270,9 +299,14 @@ def listen_to(demo, out: Path, *, seed: int = 0, n_seeds: int | None = None, say
     settings = {"env_id": WINDOW_ID, **config.describe()}
     out = prepare_out_dir(out)
     start = time.perf_counter()
-    say(f"  target: the mean of {config.n_target_renders} renders of the caxixi along {demo.name} "
-        f"({config.target_kernel} GP every {config.target_inducing_dt_s} s: the settings of {WINDOW_ID})")
-    context = demo_context(demo, **config.context_kwargs(), show_progress=True)
+    recording = recording or {}
+    if recording:
+        say(f"  target: the recording {recording['target_audio'].path}, aligned and calibrated against "
+            f"{config.n_target_renders} renders of the caxixi along {demo.name}")
+    else:
+        say(f"  target: the mean of {config.n_target_renders} renders of the caxixi along {demo.name} "
+            f"({config.target_kernel} GP every {config.target_inducing_dt_s} s: the settings of {WINDOW_ID})")
+    context = demo_context(demo, **config.context_kwargs(), show_progress=True, **recording)
     target = context.target
     state = evaluation_states(1, seed, "test")[0]
     say(f"  robot: the baseline program as {WINDOW_ID} plays it (Matérn 5/2 GP every {config.inducing_dt_s} s, "
@@ -280,10 +314,11 @@ def listen_to(demo, out: Path, *, seed: int = 0, n_seeds: int | None = None, say
     _, robot = play(context, robot_scene(n_seeds=config.n_seeds), context.gp, state, lead_in_s=config.lead_in_s,
                     accel_limit_scale=config.accel_limit_scale)
     total, terms = target.score(robot.audio)
-    robot_features = compute_features(robot.audio, RATE)
+    robot_features = target.features_of(robot.audio)
     write_wav(out / "target.wav", target.target.audio, RATE)
     write_wav(out / "robot.wav", robot.audio, RATE)
-    plot_comparison({"target (human motion)": (target.target.audio, target.features), "robot": (robot.audio, robot_features)},
+    label = "target (human motion)" if target.recording is None else "target (the recording)"
+    plot_comparison({label: (target.target.audio, target.features), "robot": (robot.audio, robot_features)},
                     out / "comparison.png")
     renders = (*target.renders, target.second, target.third, target.random)
     report = {
@@ -302,27 +337,57 @@ def listen_to(demo, out: Path, *, seed: int = 0, n_seeds: int | None = None, say
         "settings": settings,
         "files": {name: str(out / name) for name in ("target.wav", "robot.wav", "comparison.png")},
     }
+    if target.recording is not None:
+        heard = target.recording
+        calibration = heard["calibration"]
+        report.update({
+            "target": "recording", "audio_offset_s": heard["audio_offset_s"], "offset_confidence": heard["confidence"],
+            "offset_method": heard["method"], "recording": {k: v for k, v in heard.items() if k != "calibration"},
+            "silence_similarity": target.score(0.0 * target.target.audio)[0],
+            "calibration": None if calibration is None else {
+                "file": str(out / "calibration.json"), "scales": calibration["scales"],
+                "noise_mix": calibration["noise_mix"], "report": calibration["report"]},
+        })
+        report["events_per_s"]["target"] = None  # a recording has no simulated impacts
+        if calibration is not None:
+            from percussion_gym.audio.calibration import SoundCalibration
+
+            SoundCalibration.load_dict(calibration).save(out / "calibration.json")
+            report["files"]["calibration.json"] = str(out / "calibration.json")
     write_text_atomic(out / "listen.json", json.dumps(report, indent=2))
     return report
 
 
 def _format_listen(report: dict) -> str:
-    return "\n".join([
-        f"{report['demo']}: similarity of the robot to the target {report['similarity']:.3f} "
-        f"(a third target render: {report['ceiling_similarity']:.3f}, a random shake: {report['random_motion_similarity']:.3f})",
-        "  terms: " + ", ".join(f"{k} {v:.3f}" for k, v in report["terms"].items()),
-        f"  impacts per s: target {report['events_per_s']['target']:.0f}, robot {report['events_per_s']['robot']:.0f}; "
-        f"{report['realtime_factor']:.1f}x real time overall",
-        "  files: " + ", ".join(report["files"].values()),
-    ])
+    if report.get("target") == "recording":
+        cal = report["calibration"]
+        head = [f"{report['demo']}: similarity of the robot to the recording {report['similarity']:.3f} "
+                f"(the simulated caxixi along the motion: {report['ceiling_similarity']:.3f}, a random shake: "
+                f"{report['random_motion_similarity']:.3f}, silence {report['silence_similarity']:.3f})",
+                f"  audio_offset_s {report['audio_offset_s']:+.4f} s ({report['offset_method']}, confidence "
+                f"{report['offset_confidence']:.2f})",
+                "  calibration: " + ("none (the default synthesis)" if cal is None else
+                                     f"spectrum error {cal['report']['spectrum_error_db']['before_gains']:.1f} dB -> "
+                                     f"{cal['report']['spectrum_error_db']['fitted']:.1f} dB")]
+        impacts = f"  robot impacts per s {report['events_per_s']['robot']:.0f}; "
+    else:
+        head = [f"{report['demo']}: similarity of the robot to the target {report['similarity']:.3f} "
+                f"(a third target render: {report['ceiling_similarity']:.3f}, a random shake: "
+                f"{report['random_motion_similarity']:.3f})"]
+        impacts = (f"  impacts per s: target {report['events_per_s']['target']:.0f}, robot "
+                   f"{report['events_per_s']['robot']:.0f}; ")
+    return "\n".join([*head, "  terms: " + ", ".join(f"{k} {v:.3f}" for k, v in report["terms"].items()),
+                      impacts + f"{report['realtime_factor']:.1f}x real time overall",
+                      "  files: " + ", ".join(report["files"].values())])
 
 
 def cmd_listen(args: argparse.Namespace) -> int:
     """Render the target (human motion) and the robot's baseline, compare them."""
     out = prepare_out_dir(args.out)
+    recording = recorded_target(args.audio, args.audio_offset, args.calibration)  # bad audio: nothing written
     (demo,) = _load(args, args.demo)
     say = (lambda text: None) if args.json else (lambda text: print(text, flush=True))
-    report = listen_to(demo, out, seed=args.seed, n_seeds=args.n_seeds, say=say)
+    report = listen_to(demo, out, seed=args.seed, n_seeds=args.n_seeds, say=say, recording=recording)
     print(json.dumps(report, indent=2) if args.json else _format_listen(report))
     return 0
 
@@ -348,7 +413,8 @@ def cmd_refine(args: argparse.Namespace) -> int:
     say = (lambda text: print(text, file=sys.stderr, flush=True)) if args.json else (lambda text: print(text, flush=True))
     report = run_refine(demo, out, say=say, demo_source=args.demo if not args.option else None, method=args.method,
                         policy=args.policy, budget=args.budget, workers=args.workers, seed=args.seed,
-                        n_states=args.states, strict=args.strict, track=not args.no_track, meet_limits=args.meet_limits)
+                        n_states=args.states, strict=args.strict, track=not args.no_track, meet_limits=args.meet_limits,
+                        env_overrides=recording_env_kwargs(args))
     print(json.dumps(report, indent=2) if args.json else format_report(report))
     if args.strict and report["warnings"]:
         print("percussion-gym: error: --strict: " + "; ".join(report["warnings"]) + " (--meet-limits limits it)",
@@ -390,14 +456,15 @@ def cmd_demo(args: argparse.Namespace) -> int:
     print(_format_reproduction(reproduction.report))
     print("[4/6] sound: the caxixi along the human's motion and on the robot", flush=True)
     say = lambda text: print(text, flush=True)  # noqa: E731
-    sound = listen_to(demo, out, say=say)
+    sound = listen_to(demo, out, say=say, recording=recorded_target(args.audio, args.audio_offset, args.calibration))
     print(_format_listen(sound))
     print("[5/6] refining with the shipped policy, exporting the refined program (limited once more after the "
           "window joins: refine --meet-limits), hearing it on held-out seed states", flush=True)
     from agents.refine import format_report
 
     refined = run_refine(demo, out / "refine", say=say, demo_source=args.demo if not args.option else None,
-                         method="policy", n_states=DEMO_REFINE_STATES, meet_limits=True)
+                         method="policy", n_states=DEMO_REFINE_STATES, meet_limits=True,
+                         env_overrides=recording_env_kwargs(args))
     print(format_report(refined))
     print("[6/6] report", flush=True)
     report = {"demonstration": summary, "fit": comparison.report, "reproduction": reproduction.report, "sound": sound,
@@ -405,6 +472,16 @@ def cmd_demo(args: argparse.Namespace) -> int:
     write_text_atomic(out / "report.json", json.dumps(report, indent=2))
     print(f"wrote {out / 'report.json'} in {report['wall_time_s']:.0f} s")
     return 0
+
+
+def _add_recording_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--audio", metavar="FILE", help="a recording of the performance (WAV/FLAC/OGG/MP3) as the "
+                                                         "target instead of the simulated caxixi")
+    parser.add_argument("--audio-offset", type=float, metavar="S", help="audio time - motion time of the same event, "
+                                                                         "s (default: estimated from the onsets)")
+    parser.add_argument("--calibration", metavar="JSON", help="the synthesis calibration to hear the robot with "
+                                                              "(a calibration.json; 'none': the default synthesis; "
+                                                              "default: fitted to the recording)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -453,11 +530,13 @@ def build_parser() -> argparse.ArgumentParser:
     _add_job_arguments(listen)
     listen.add_argument("--n-seeds", type=int, default=None, help="simulated seeds (default: sim.scene.DEFAULT_N_SEEDS, 6)")
     listen.add_argument("--seed", type=int, default=0, help="random seed of the seeds' initial state")
+    _add_recording_arguments(listen)
     _add_demo_arguments(listen)
     listen.set_defaults(func=cmd_listen)
 
     ref = sub.add_parser("refine", help="refine the robot's sound, export the refined program, hear it on held-out states")
     _add_job_arguments(ref)
+    _add_recording_arguments(ref)
     ref.add_argument("--method", choices=("policy", "cmaes", "ppo"), default=None,
                      help="policy: one episode of a trained policy (default when it fits); cmaes: a black-box search "
                           "within --budget windows; ppo: train --budget steps, then act")
@@ -477,6 +556,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo = sub.add_parser("demo", help="run the main job on a built-in demonstration")
     demo.add_argument("--demo", default=DEFAULT_DEMO, help=f"demonstration to use (default {DEFAULT_DEMO})")
     demo.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
+    _add_recording_arguments(demo)
     _add_demo_arguments(demo)
     demo.set_defaults(func=cmd_demo)
     return parser

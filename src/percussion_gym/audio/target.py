@@ -32,11 +32,14 @@ from __future__ import annotations
 import sys
 import warnings
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from percussion_gym.audio.alignment import LOW_CONFIDENCE, AudioOffset, estimate_audio_offset
+from percussion_gym.audio.calibration import FMAX_HZ, FMIN_HZ, SoundCalibration, fit_calibration
 from percussion_gym.audio.features import AudioFeatures, compute_features, mean_features
+from percussion_gym.audio.recording import Recording
 from percussion_gym.audio.render import TARGET_FIT_SE, Render, TargetFit, render_target, skip_render_draws, target_poses
 from percussion_gym.audio.similarity import RHYTHM_MAX_LAG_S, Normaliser, fit_normaliser, similarity
 from percussion_gym.audio.synthesis import RATE, ShakerSoundParams
@@ -44,8 +47,10 @@ from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.errors import AudioError
 from percussion_gym.parallel import default_workers, fork_map
 from percussion_gym.progress import progress
-from percussion_gym.sim.events import BOTTOM, TOP, WALL
+from percussion_gym.sim.events import BOTTOM, TOP, WALL, ImpactEvents
 from percussion_gym.sim.scene import DEFAULT_N_SEEDS, target_scene
+
+CALIBRATION_RENDERS = 2  # simulated renders whose impacts a recorded target's calibration fits
 
 
 def window_edges(duration_s: float, window_s: float) -> np.ndarray:
@@ -135,6 +140,14 @@ def _render_all(demo: Demonstration, rng: np.random.Generator, random_motion: li
     return [r for r, _ in done]
 
 
+def _heard_as(render: Render, sound: ShakerSoundParams | None, index: int) -> Render:
+    """``render``'s impacts synthesised again with ``sound`` (texture noise from ``index``)."""
+    from percussion_gym.audio.synthesis import synthesize
+
+    audio = synthesize(render.events, render.duration_s, sound, np.random.default_rng([0xCA11B, index]))
+    return replace(render, audio=audio)
+
+
 def _copy(rng: np.random.Generator) -> np.random.Generator:
     """A generator of the same kind in the same state."""
     copy = np.random.Generator(type(rng.bit_generator)(0))
@@ -161,6 +174,9 @@ class TargetSound:
     weights: Mapping[str, float] | None = None
     window_rhythm_lag_s: float = RHYTHM_MAX_LAG_S
     renders: tuple[Render, ...] = ()  # the K renders whose mean is the target (K = 1: just ``target``)
+    feature_band_hz: tuple[float, float] | None = None  # the features' mel range (None: compute_features' default)
+    sound: ShakerSoundParams | None = None  # the synthesis candidates are heard with (a recording's calibration)
+    recording: Mapping | None = None  # a recorded target: file, offset and its confidence, calibration
 
     @classmethod
     def build(
@@ -199,24 +215,111 @@ class TargetSound:
         random_motion = [False] * 3 + [True] + [False] * (n_renders - 1)
         done = _render_all(demo, rng, random_motion, options, workers, show_progress)
         target, second, third, random = done[:4]
-        renders = (target, *done[4:])
-        duration = target.duration_s
-        silence = np.zeros_like(target.audio)
+        return cls._assemble(demo.name, window_s, (target, *done[4:]), [second], third, random, weights,
+                             window_rhythm_lag_s)
+
+    @classmethod
+    def from_recording(
+        cls,
+        demo: Demonstration,
+        recording: Recording,
+        rng: np.random.Generator,
+        *,
+        audio_offset_s: float | None = None,
+        calibration: SoundCalibration | str | None = "fit",
+        window_s: float = 1.0,
+        n_seeds: int = DEFAULT_N_SEEDS,
+        weights: Mapping[str, float] | None = None,
+        fit: TargetFit = TARGET_FIT_SE,
+        window_rhythm_lag_s: float = RHYTHM_MAX_LAG_S,
+        n_renders: int = 4,
+        show_progress: bool = False,
+        workers: int | None = None,
+        poses: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> TargetSound:
+        """The target of ``demo`` heard by a microphone: the ``recording``'s motion segment.
+
+        ``n_renders`` (>= 2) simulated renders of the caxixi along the motion (seed states
+        from ``rng``) give the alignment (``audio_offset_s`` estimated from them when None,
+        :mod:`~percussion_gym.audio.alignment`) and the calibration (``"fit"``: fitted to the
+        recording, :mod:`~percussion_gym.audio.calibration`; a :class:`SoundCalibration`;
+        None: the default synthesis). Heard through the calibrated synthesis, all renders but
+        the last are the normaliser's ceiling (there is no second take: the ceiling is how
+        close the simulated caxixi carried along the very motion comes to the recording) and
+        the last one is ``ceiling_similarity``; chance is silence and the random shake.
+        Features use the bands from ``FMIN_HZ`` to ``FMAX_HZ`` and the recording is high-passed
+        at ``FMIN_HZ``, so that hum, rumble and a lossy codec's cut-off do not count (the first
+        ``CALIBRATION_RENDERS`` renders' impacts are the calibration's); candidates must use the calibrated synthesis
+        (``sound``) to be heard as the microphone heard the performer."""
+        from scipy.signal import butter, sosfiltfilt
+
+        if isinstance(n_renders, bool) or not isinstance(n_renders, (int, np.integer)) or n_renders < 2:
+            raise AudioError(f"a recorded target needs n_renders >= 2 (ceiling and check), got {n_renders!r}")
+        model = target_scene(n_seeds=n_seeds)
+        poses = target_poses(demo, fit=fit) if poses is None else poses
+        options = {"sound": None, "model": model, "fit": fit, "poses": poses}
+        done = _render_all(demo, rng, [False] * n_renders + [True], options, workers, show_progress)
+        simulated, random = done[:-1], done[-1]
+        duration = simulated[0].duration_s
+        if audio_offset_s is None:
+            offset = estimate_audio_offset(recording.samples, [r.audio for r in simulated], recording.rate)
+        else:
+            offset = AudioOffset(float(audio_offset_s), float("nan"), float("nan"), "given")
+        if offset.method != "given" and offset.confidence < LOW_CONFIDENCE:
+            warnings.warn(f"{recording.path}: the offset {offset.audio_offset_s:+.3f} s is uncertain (confidence "
+                          f"{offset.confidence:.2f}): another lag fits almost as well; pass audio_offset_s if known",
+                          stacklevel=2)
+        segment = recording.motion_segment(offset.audio_offset_s, duration)
+        segment = sosfiltfilt(butter(4, FMIN_HZ, "highpass", fs=recording.rate, output="sos"), segment)
+        segment = segment.astype(np.float32)
+        if calibration == "fit":
+            events = [r.events for r in simulated[:CALIBRATION_RENDERS]]
+            calibration = fit_calibration(segment, events, duration, rate=recording.rate)
+        elif calibration is not None and not isinstance(calibration, SoundCalibration):
+            raise AudioError(f"calibration must be 'fit', a SoundCalibration or None, got {calibration!r}")
+        sound = None if calibration is None else calibration.sound
+        heard = [_heard_as(r, sound, k) for k, r in enumerate(simulated)]
+        shake = _heard_as(random, sound, len(simulated))
+        take = Render(ImpactEvents.empty(), segment, duration, float("nan"), False, 0)
+        info = {"path": recording.path, "source_rate_hz": recording.source_rate, "channels": recording.channels,
+                "duration_s": recording.duration_s, **offset.as_dict(),
+                "calibration": None if calibration is None else calibration.as_dict()}
+        return cls._assemble(demo.name, window_s, (take,), heard[:-1], heard[-1], shake, weights, window_rhythm_lag_s,
+                             feature_band_hz=(FMIN_HZ, FMAX_HZ), sound=sound, recording=info)
+
+    @classmethod
+    def _assemble(cls, name: str, window_s: float, renders, ceiling: list[Render], third: Render, random: Render,
+                  weights, window_rhythm_lag_s: float, **extra) -> TargetSound:
+        """Features, normalisers and ceilings of the whole clip and every window: the target
+        is the mean of ``renders``' features, the ceiling the mean raw terms of ``ceiling``,
+        chance silence and ``random``; ``third`` is scored like a candidate."""
+        options = {} if extra.get("feature_band_hz") is None else dict(zip(("fmin", "fmax"), extra["feature_band_hz"]))
+        duration = renders[0].duration_s
+        silence = np.zeros_like(renders[0].audio)
 
         def analyse(start: float, stop: float, lag_s: float):
-            a = mean_features([compute_features(audio_slice(x.audio, start, stop), RATE) for x in renders])
-            b, c, r, s = (compute_features(audio_slice(x, start, stop), RATE)
-                          for x in (second.audio, third.audio, random.audio, silence))
+            a = mean_features([compute_features(audio_slice(x.audio, start, stop), RATE, **options) for x in renders])
+            b = [compute_features(audio_slice(x.audio, start, stop), RATE, **options) for x in ceiling]
+            c, r, s = (compute_features(audio_slice(x, start, stop), RATE, **options)
+                       for x in (third.audio, random.audio, silence))
             normaliser = _normaliser(a, b, [s, r], lag_s)
             return a, normaliser, similarity(a, c, normaliser, weights, lag_s)[0]
 
-        features, normaliser, ceiling = analyse(0.0, duration, RHYTHM_MAX_LAG_S)
+        features, normaliser, ceiling_similarity = analyse(0.0, duration, RHYTHM_MAX_LAG_S)
         edges = window_edges(duration, window_s)
         windows = tuple(WindowTarget(float(lo), float(hi), *analyse(lo, hi, float(window_rhythm_lag_s)))
                         for lo, hi in zip(edges[:-1], edges[1:]))
-        return cls(demo.name, duration, float(window_s), edges, target, second, third, random, features,
-                   normaliser, float(ceiling), windows, None if weights is None else dict(weights),
-                   float(window_rhythm_lag_s), renders)
+        return cls(name, duration, float(window_s), edges, renders[0], ceiling[0], third, random, features,
+                   normaliser, float(ceiling_similarity), windows, None if weights is None else dict(weights),
+                   float(window_rhythm_lag_s), tuple(renders), **extra)
+
+    def features_of(self, audio: np.ndarray) -> AudioFeatures:
+        """A candidate's features of the whole clip (``audio`` from t = 0), as the target's."""
+        return compute_features(audio_slice(audio, 0.0, self.duration_s), RATE, **self._feature_options)
+
+    @property
+    def _feature_options(self) -> dict:
+        return {} if self.feature_band_hz is None else dict(zip(("fmin", "fmax"), self.feature_band_hz))
 
     @property
     def n_windows(self) -> int:
@@ -224,8 +327,7 @@ class TargetSound:
 
     def score(self, audio: np.ndarray) -> tuple[float, dict[str, float]]:
         """Similarity (total, terms) of a whole clip to the target (audio from t = 0)."""
-        candidate = compute_features(audio_slice(audio, 0.0, self.duration_s), RATE)
-        return similarity(self.features, candidate, self.normaliser, self.weights)
+        return similarity(self.features, self.features_of(audio), self.normaliser, self.weights)
 
     def window_features(self, index: int, audio: np.ndarray, offset_s: float | None = None):
         """Features of a candidate's window ``index``; ``audio`` starts at ``offset_s``
@@ -234,7 +336,7 @@ class TargetSound:
             raise AudioError(f"window index {index} outside 0..{self.n_windows - 1}")
         w = self.windows[index]
         start = w.start_s if offset_s is None else float(offset_s)
-        return compute_features(audio_slice(audio, w.start_s - start, w.stop_s - start), RATE)
+        return compute_features(audio_slice(audio, w.start_s - start, w.stop_s - start), RATE, **self._feature_options)
 
     def score_window_features(self, index: int, candidate) -> tuple[float, dict[str, float]]:
         """Similarity of window ``index`` from the candidate's features of that window."""

@@ -156,6 +156,20 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     about half the steps/s: docs/benchmarks.md). The class defaults are the newest
     version's.
 
+    A recording of the performance as the target (not a version setting: any id takes
+    it): ``target_audio`` (a WAV / FLAC / OGG / MP3 file, read by
+    :mod:`percussion_gym.audio.recording`), ``audio_offset_s`` (audio time − motion time
+    of the same event; None: estimated from the onsets against the caxixi simulated along
+    the motion) and ``calibration`` ("fit": the synthesis fitted to the recording's
+    spectrum and level at construction; a JSON file saved by
+    :class:`~percussion_gym.audio.calibration.SoundCalibration`; "none": the default
+    synthesis). The robot is then heard through the calibrated synthesis and scored
+    against the recording's features (bands above 500 Hz, the recording high-passed
+    there: no hum or rumble); the normaliser's ceiling is the simulated caxixi carried
+    along the recorded motion (one take has no second take), the last of
+    ``n_target_renders`` renders gives ``ceiling_similarity``, chance is silence and a
+    random shake (:meth:`~percussion_gym.audio.target.TargetSound.from_recording`).
+
     ## Version History
     Settings per version: :mod:`percussion_gym.envs.versions`; measured results:
     docs/results/refinement.md and refinement_history.md.
@@ -215,11 +229,15 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         baseline: str = V5.baseline,
         n_reference_states: int = V5.n_reference_states,
         n_target_renders: int = V5.n_target_renders,
+        target_audio: str | None = None,
+        audio_offset_s: float | None = None,
+        calibration: str | None = "fit",
     ):
         EzPickle.__init__(self, demo, mode, window_s, dofs, action_scale, n_seeds, n_seed_states, target_seed,
                           limit_weight, unreachable_weight, action_weight, render_mode, lead_in_s, observe_errors,
                           accel_limit_scale, inducing_dt_s, target_kernel, target_inducing_dt_s, window_rhythm_lag_s,
-                          seed_states, baseline, n_reference_states, n_target_renders)
+                          seed_states, baseline, n_reference_states, n_target_renders, target_audio, audio_offset_s,
+                          calibration)
         if mode not in ("window", "full"):
             raise ValueError(f"mode must be 'window' or 'full', got {mode!r}")
         if render_mode not in (None, "rgb_array"):
@@ -262,6 +280,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
             self.target_fit = TargetFit(str(target_kernel), float(target_inducing_dt_s))
         except (AudioError, TypeError) as exc:
             raise ValueError(f"target_kernel / target_inducing_dt_s: {exc}") from None
+        self._recording = self._recorded_target(target_audio, audio_offset_s, calibration, demo)
         self.render_mode = render_mode
         self.model = robot_scene(n_seeds=self.n_seeds)
         self._renderer = None
@@ -277,6 +296,23 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         self._performance: Performance | None = None
 
     # ------------------------------------------------------------ setup
+    @staticmethod
+    def _recorded_target(target_audio, audio_offset_s, calibration, demo) -> dict[str, Any]:
+        """demo_context's arguments for a recorded target (none without ``target_audio``)."""
+        if target_audio is None:
+            return {}
+        from percussion_gym.audio.calibration import SoundCalibration
+        from percussion_gym.audio.recording import read_recording
+
+        if isinstance(demo, (list, tuple)) and len(demo) > 1:
+            raise ValueError("target_audio is the recording of one performance: give one demo, not a list")
+        if audio_offset_s is not None and not np.isfinite(audio_offset_s):
+            raise ValueError(f"audio_offset_s must be a number of seconds or None (estimate it), got {audio_offset_s!r}")
+        if calibration not in ("fit", None, "none"):
+            calibration = SoundCalibration.load(calibration)
+        return {"target_audio": read_recording(target_audio), "audio_offset_s": audio_offset_s,
+                "calibration": None if calibration == "none" else calibration}
+
     def _prepare(self, demo, target_seed: int | None = None) -> dict[str, Any]:
         """Everything a demonstration (heard against the target draw ``target_seed``,
         default the first) sets in the env (context, spaces, target slices), without
@@ -290,7 +326,8 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         target_seed = self.target_seed if target_seed is None else target_seed
         context = demo_context(demo, window_s=self.window_s, n_seeds=self.n_seeds, target_seed=target_seed,
                                inducing_dt_s=self.inducing_dt_s, target_fit=self.target_fit,
-                               window_rhythm_lag_s=self.window_rhythm_lag_s, n_target_renders=self.n_target_renders)
+                               window_rhythm_lag_s=self.window_rhythm_lag_s, n_target_renders=self.n_target_renders,
+                               **self._recording)
         per_step = context.gp.inducing_times_.size if self.mode == "full" else context.per_window
         shape = self.task.action_shape(per_step)
         if getattr(self, "action_space", None) is not None and self.action_space.shape != shape:

@@ -18,16 +18,16 @@ scores it against the target's same window.
 from __future__ import annotations
 
 import hashlib
+import json
 import time
 from collections import OrderedDict, defaultdict
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from percussion_gym.audio.features import compute_features
 from percussion_gym.audio.render import TargetFit, target_poses
 from percussion_gym.audio.synthesis import RATE, synthesize
-from percussion_gym.audio.target import TargetSound, audio_slice
+from percussion_gym.audio.target import TargetSound
 from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.errors import PercussionGymError
 from percussion_gym.parallel import fork_map
@@ -89,24 +89,38 @@ _CACHE: OrderedDict = OrderedDict()
 
 def demo_context(demo: Demonstration, *, window_s: float, inducing_dt_s: float, target_fit: TargetFit,
                  window_rhythm_lag_s: float, n_target_renders: int, n_seeds: int = DEFAULT_N_SEEDS,
-                 target_seed: int = 0, show_progress: bool = False) -> DemoContext:
+                 target_seed: int = 0, show_progress: bool = False, target_audio=None,
+                 audio_offset_s: float | None = None, calibration="fit") -> DemoContext:
     """The cached :class:`DemoContext` of ``demo`` (built on first use, a few seconds
     per target render): the robot's GP has inducing values every ``inducing_dt_s`` (the
     sound baseline's kernel), the target's motion is estimated by ``target_fit``, its
     windows' rhythm term searches lags within +-``window_rhythm_lag_s``, and the target
     is the mean of ``n_target_renders`` renders (:class:`TargetSound`; ``show_progress``:
-    a progress bar over them when it is built)."""
+    a progress bar over them when it is built). ``target_audio``: a
+    :class:`~percussion_gym.audio.recording.Recording` of the performance, the target
+    instead of the simulation (:meth:`TargetSound.from_recording`, with ``audio_offset_s``
+    and ``calibration``)."""
+    heard = None
+    if target_audio is not None:
+        calibration_key = calibration if calibration in ("fit", None) else json.dumps(calibration.as_dict(), sort_keys=True)
+        offset = None if audio_offset_s is None else float(audio_offset_s)
+        heard = (target_audio.path, hashlib.sha1(target_audio.samples.tobytes()).hexdigest(), offset, calibration_key)
     key = (demo_key(demo), float(window_s), int(n_seeds), int(target_seed), float(inducing_dt_s), target_fit,
-           float(window_rhythm_lag_s), int(n_target_renders))
+           float(window_rhythm_lag_s), int(n_target_renders), heard)
     if key in _CACHE:
         _CACHE.move_to_end(key)
         return _CACHE[key]
     config = replace(SOUND_BASELINE, inducing_dt_s=float(inducing_dt_s))
     # the robot's GP and the target's motion: two independent fits, side by side
     gp, poses = fork_map(lambda k: target_poses(demo, fit=target_fit) if k else fit_gp(demo, config), 2)
-    target = TargetSound.build(demo, np.random.default_rng(target_seed), window_s=window_s, n_seeds=n_seeds,
-                               fit=target_fit, window_rhythm_lag_s=window_rhythm_lag_s, n_renders=int(n_target_renders),
-                               show_progress=show_progress, poses=poses)
+    settings = {"window_s": window_s, "n_seeds": n_seeds, "fit": target_fit, "window_rhythm_lag_s": window_rhythm_lag_s,
+                "show_progress": show_progress, "poses": poses}
+    if target_audio is None:
+        target = TargetSound.build(demo, np.random.default_rng(target_seed), n_renders=int(n_target_renders), **settings)
+    else:
+        target = TargetSound.from_recording(demo, target_audio, np.random.default_rng(target_seed),
+                                            audio_offset_s=audio_offset_s, calibration=calibration,
+                                            n_renders=max(2, int(n_target_renders)), **settings)
     z = gp.inducing_times_
     per_window = max(1, int(round(window_s / config.inducing_dt_s)))
     windows = []
@@ -239,7 +253,7 @@ class Performance:
         heard = events if skip == 0 else ImpactEvents.concatenate([self._last_events.since(start - lead), events])
         self._last_events = events
         n = int(round(duration * RATE))
-        return synthesize(heard.shifted(lead - start), (skip + n) / RATE, rng=audio_rng)[skip:]
+        return synthesize(heard.shifted(lead - start), (skip + n) / RATE, self.context.target.sound, audio_rng)[skip:]
 
 
 @dataclass(frozen=True)
@@ -273,7 +287,7 @@ def baselines(context: DemoContext, model, state_indices, *, lead_in_s: float, a
         results = [performance.play_window(i, context.gp) for i in range(context.n_windows)]
         audio = np.concatenate([r.audio for r in results])
         clip = context.target.score(audio)[0]
-        clip_features = compute_features(audio_slice(audio, 0.0, context.target.duration_s), RATE)
+        clip_features = context.target.features_of(audio)
         for r in results:
             r.audio = r.audio[:0]  # keep the scores and features, not the sound
         return Baseline(results, float(clip), clip_features)
