@@ -156,6 +156,17 @@ def test_an_attached_recording_is_kept_in_the_npz(tmp_path, standin_flac):
     assert np.allclose(back.audio.samples, rec.samples)
 
 
+def test_the_reader_option_attaches_a_recording(tmp_path, standin_flac):
+    from percussion_gym.demo.loading import load_demonstration
+    from percussion_gym.demo.readers.native import write_npz
+
+    write_npz(SHORT, tmp_path / "take.npz")
+    demo = load_demonstration(tmp_path / "take.npz", audio=str(standin_flac), audio_offset_s="0.3")
+    assert demo.audio.offset_s == pytest.approx(-0.3) and demo.audio.samples.size == read_recording(standin_flac).samples.size
+    with pytest.raises(AudioError, match="no such audio file"):
+        load_demonstration(tmp_path / "take.npz", audio=str(tmp_path / "none.wav"))
+
+
 def test_our_mel_bands_and_onsets_agree_with_librosa():
     """librosa is the reference for the features (HTK mel scale, bands of unit sum here:
     a band's value is the mean power in it; librosa's bands are unnormalised)."""
