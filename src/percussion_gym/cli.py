@@ -474,6 +474,44 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    """A camera calibration (OpenCV's file) from checkerboard photos."""
+    from percussion_gym.demo.readers.camera_calibration import calibrate
+
+    cols, sep, rows = args.pattern.lower().partition("x")
+    if not sep or not cols.isdigit() or not rows.isdigit():
+        raise PercussionGymError(f"--pattern {args.pattern!r}: expected COLSxROWS inner corners, e.g. 9x6")
+    out = Path(args.out)
+    if out.is_dir():
+        raise PercussionGymError(f"--out {out}: is a folder; give the calibration file's path, e.g. camera.yaml")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    calibration, report = calibrate(args.images, (int(cols), int(rows)), args.square)
+    calibration.save(out)
+    report = {**report, "file": str(out), "image_size": list(calibration.image_size),
+              "camera_matrix": calibration.camera_matrix.tolist(), "distortion": calibration.distortion.tolist()}
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        print(f"calibrated from {len(report['used'])} of {len(args.images)} images (RMS reprojection "
+              f"{report['rms_px']:.3f} px), wrote {out}")
+        for skipped in report["skipped"]:
+            print(f"  no {args.pattern} checkerboard found in {skipped}")
+    return 0
+
+
+def cmd_cube(args: argparse.Namespace) -> int:
+    """The marker cube's board file and its faces to print."""
+    from percussion_gym.demo.readers.marker_board import cube_board, write_printable_faces
+
+    out = prepare_out_dir(args.out)
+    board = cube_board(args.edge, args.marker, dictionary=args.dictionary, first_id=args.first_id)
+    board.save(out / "cube.json")
+    faces = write_printable_faces(board, out, args.edge, args.marker, dpi=args.dpi)
+    print(f"wrote {out / 'cube.json'} and {len(faces)} faces to print at {args.dpi} dpi (100 %): "
+          + ", ".join(p.name for p in faces))
+    return 0
+
+
 def _add_recording_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--audio", metavar="FILE", help="a recording of the performance (WAV/FLAC/OGG/MP3) as the "
                                                          "target instead of the simulated caxixi")
@@ -552,6 +590,23 @@ def build_parser() -> argparse.ArgumentParser:
     ref.add_argument("--no-track", action="store_true", help="skip the MuJoCo tracking check of the programs")
     _add_demo_arguments(ref)
     ref.set_defaults(func=cmd_refine)
+
+    cal = sub.add_parser("calibrate", help="calibrate a camera from checkerboard photos (OpenCV's calibration file)")
+    cal.add_argument("images", nargs="+", metavar="IMAGE", help="photos of the checkerboard (PNG, JPEG, ...)")
+    cal.add_argument("--pattern", required=True, metavar="COLSxROWS", help="inner corners per row and column, e.g. 9x6")
+    cal.add_argument("--square", required=True, type=float, metavar="M", help="the squares' side, metres")
+    cal.add_argument("--out", required=True, help="the calibration file to write (camera.yaml or .json)")
+    cal.add_argument("--json", action="store_true", help="print the report as JSON")
+    cal.set_defaults(func=cmd_calibrate)
+
+    cube = sub.add_parser("cube", help="a marker cube for the camera reader: its board file and faces to print")
+    cube.add_argument("--edge", type=float, default=0.06, help="the cube's edge, m (default 0.06)")
+    cube.add_argument("--marker", type=float, default=0.05, help="the markers' side, m (default 0.05)")
+    cube.add_argument("--dictionary", default="DICT_4X4_50", help="OpenCV ArUco dictionary (default DICT_4X4_50)")
+    cube.add_argument("--first-id", type=int, default=0, help="the first marker id (default 0)")
+    cube.add_argument("--dpi", type=int, default=600, help="print resolution of the faces (default 600)")
+    cube.add_argument("--out", required=True, help="output folder")
+    cube.set_defaults(func=cmd_cube)
 
     demo = sub.add_parser("demo", help="run the main job on a built-in demonstration")
     demo.add_argument("--demo", default=DEFAULT_DEMO, help=f"demonstration to use (default {DEFAULT_DEMO})")

@@ -75,3 +75,15 @@ def prepare_out_dir(path: str | os.PathLike, flag: str = "--out") -> Path:
     if not os.access(path, os.W_OK | os.X_OK):
         raise PercussionGymError(f"{flag} {path}: the folder is not writable")
     return path
+
+
+def read_json(path: str | os.PathLike, what: str, error: type[Exception]):
+    """The JSON document at ``path``; ``error`` naming the file and ``what`` it should hold
+    when it cannot be read or parsed."""
+    import json
+
+    path = Path(path)
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise error(f"{path}: cannot read {what} ({exc})") from None

@@ -69,11 +69,10 @@ class SoundCalibration:
     @classmethod
     def load(cls, path: str | Path) -> SoundCalibration:
         """A calibration saved by :meth:`save`; an :class:`AudioError` naming the file otherwise."""
+        from percussion_gym.fileio import read_json
+
         path = Path(path)
-        try:
-            data = json.loads(path.read_text())
-        except (OSError, ValueError) as error:
-            raise AudioError(f"{path}: cannot read a sound calibration ({error})") from None
+        data = read_json(path, "a sound calibration", AudioError)
         return cls.load_dict(data, str(path))
 
     @classmethod

@@ -76,4 +76,8 @@ def summarize(demo: Demonstration) -> dict[str, Any]:
     if "gap_report" in demo.metadata:
         summary["gaps_filled"] = demo.metadata["gap_report"]["filled"]
         summary["gaps_trimmed"] = demo.metadata["gap_report"]["trimmed"]
+    if "quality" in demo.metadata:  # a camera take's tracking quality (demo.readers.video)
+        summary["tracking_quality"] = demo.metadata["quality"]
+    if "imu_offset_s" in demo.metadata:
+        summary["imu_offset_s"] = demo.metadata["imu_offset_s"]
     return summary

@@ -18,7 +18,7 @@ from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.demo.gaps import DEFAULT_MAX_FILL_S, handle_gaps
 from percussion_gym.errors import DemonstrationError
 
-FORMATS = ("npz", "csv", "vicon-nexus", "vicon-object", "c3d", "rosbag")
+FORMATS = ("npz", "csv", "vicon-nexus", "vicon-object", "c3d", "rosbag", "video")
 ROSBAG_SUFFIXES = (".bag", ".mcap", ".db3")
 
 
@@ -40,6 +40,10 @@ def _reader(fmt: str) -> Callable[..., Demonstration]:
         from percussion_gym.demo.readers.rosbag import read_rosbag
 
         return read_rosbag
+    if fmt == "video":
+        from percussion_gym.demo.readers.video import read_video
+
+        return read_video
     raise DemonstrationError(f"unknown format {fmt!r}; expected one of {FORMATS}")
 
 
@@ -80,9 +84,13 @@ def detect_format(path: str | os.PathLike) -> str:
         return "c3d"
     if suffix in (".csv", ".txt"):
         return _sniff_csv(path)
+    from percussion_gym.demo.readers.video import VIDEO_SUFFIXES
+
+    if suffix in VIDEO_SUFFIXES:
+        return "video"
     raise DemonstrationError(
-        f"{path}: unknown file type {suffix!r}; expected .npz, .csv, .c3d, .bag, .mcap/.db3 or a ROS 2 bag "
-        f"folder (or pass format= one of {FORMATS})"
+        f"{path}: unknown file type {suffix!r}; expected .npz, .csv, .c3d, .bag, .mcap/.db3, a ROS 2 bag "
+        f"folder or a video (.mp4, .avi, .mov, .mkv) (or pass format= one of {FORMATS})"
     )
 
 
@@ -111,8 +119,19 @@ def load_segments(
     **options: Any,
 ) -> list[Demonstration]:
     """Read ``source`` and apply the gap policy; with ``long_gaps="split"`` (the
-    default here) every stretch between long gaps is its own demonstration."""
+    default here) every stretch between long gaps is its own demonstration. The options
+    ``audio=FILE`` (a recording of the sound, :func:`percussion_gym.audio.recording.read_recording`)
+    and ``audio_offset_s`` (audio time − motion time, default 0) attach a recording."""
+    audio, audio_offset_s = options.pop("audio", None), options.pop("audio_offset_s", 0.0)
     raw = read_raw(source, format=format, truth=truth, **options)
+    if audio is not None:
+        from percussion_gym.audio.recording import attach, read_recording
+
+        try:
+            offset = float(audio_offset_s)
+        except (TypeError, ValueError):
+            raise DemonstrationError(f"audio_offset_s must be a number of seconds, got {audio_offset_s!r}") from None
+        raw = attach(raw, read_recording(audio), offset)
     segments, report = handle_gaps(raw, max_fill_s=max_fill_s, long_gaps=long_gaps)
     for segment in segments:
         segment.metadata["gap_report"] = report.as_dict()

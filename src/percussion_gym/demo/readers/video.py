@@ -1,0 +1,347 @@
+"""A demonstration filmed without a Vicon: a camera, an ArUco marker object, and an IMU.
+
+The exoskeleton paper's set-up (shared/seeds/001_…): a marker cube on the instrument,
+filmed by a calibrated camera, gives the position; an AHRS IMU at about 200 Hz gives the
+orientation; the two clocks and rates are reconciled from the data.
+
+1. **Frames**: decoded by OpenCV, timed by the container (or a ``frames.csv`` of
+   ``t_s`` per frame).
+2. **Markers**: ``cv2.aruco.ArucoDetector`` with sub-pixel corner refinement; markers
+   not on the board are ignored.
+3. **Pose per frame**: all visible markers' corners together (PnP, SQPnP, then
+   Levenberg-Marquardt refinement on the inliers of a RANSAC pass); a frame is rejected
+   (a missing sample) when its RMS reprojection error exceeds ``max_reprojection_px``
+   or, with a single marker seen (a planar target, where PnP has two mirror solutions),
+   when its orientation flips by more than ``max_flip_deg`` from the previous frame.
+4. **IMU** (``imu=``: CSV ``t_s,qx,qy,qz,qw`` [+ ``gx,gy,gz``], IMU world <- IMU, on the
+   IMU's clock): the clock offset from the data, by matching the angle turned between
+   consecutive frames (frame-independent, so no rotation need be known) as the camera
+   and the IMU see it, over lags within ``max_imu_offset_s``, refined by a parabola:
+   ``metadata["imu_offset_s"]`` = IMU clock time − video time of the same instant. Then
+   the IMU mounting (IMU <- object) from the relative rotations (a hand-eye problem: the
+   axes of the camera's and the IMU's relative rotations, aligned by SVD) and the IMU
+   world's orientation in the camera frame (the chordal mean), both then refined by
+   least squares on every detected frame's rotation. The output carries the
+   IMU's orientation (its rate and precision) and the camera's position, interpolated
+   (cubic) between detected frames, missing across gaps longer than ``max_gap_s``.
+
+``metadata["quality"]``: detection rate, markers per frame, reprojection error, IMU
+offset and its confidence, the gaps.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from percussion_gym.demo.demonstration import Demonstration
+from percussion_gym.demo.readers.camera_calibration import CameraCalibration, import_cv2
+from percussion_gym.demo.readers.marker_board import MarkerBoard
+from percussion_gym.errors import DemonstrationError
+
+VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".m4v", ".webm")
+
+
+@dataclass(frozen=True)
+class FramePoses:
+    """The camera's view of the object, frame by frame (NaN where not detected)."""
+
+    t_s: np.ndarray  # (F,) video time
+    position_m: np.ndarray  # (F, 3) object origin, camera frame
+    quat_xyzw: np.ndarray  # (F, 4) camera <- object
+    detected: np.ndarray  # (F,) bool
+    markers: np.ndarray  # (F,) markers seen
+    reprojection_px: np.ndarray  # (F,) RMS, NaN where not detected
+
+
+def _frame_times(capture, n_hint: int, frames_csv: str | Path | None, path: Path) -> np.ndarray | None:
+    if frames_csv is None:
+        return None
+    try:
+        with open(frames_csv, newline="") as handle:
+            rows = list(csv.reader(handle))
+    except OSError as error:
+        raise DemonstrationError(f"{frames_csv}: cannot be read ({error.strerror})") from None
+    if not rows or rows[0][:1] != ["t_s"]:
+        raise DemonstrationError(f"{frames_csv}: expected a 't_s' column of frame times")
+    try:
+        return np.array([float(r[0]) for r in rows[1:]])
+    except (ValueError, IndexError):
+        raise DemonstrationError(f"{frames_csv}: a frame time is not a number") from None
+
+
+def detect_poses(video: str | Path, camera: CameraCalibration, board: MarkerBoard, *, frames: str | Path | None = None,
+                 max_reprojection_px: float = 3.0, max_flip_deg: float = 60.0) -> FramePoses:
+    """Steps 1-3 of the module docstring: the object's pose in every frame of ``video``."""
+    cv2 = import_cv2()
+    path = Path(video)
+    if not path.is_file():
+        raise DemonstrationError(f"{path}: no such video file")
+    capture = cv2.VideoCapture(str(path))
+    if not capture.isOpened():
+        raise DemonstrationError(f"{path}: OpenCV cannot decode it as a video")
+    size = (int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)), int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT)))
+    if size != camera.image_size:
+        raise DemonstrationError(f"{path}: frames are {size[0]}x{size[1]}, the camera calibration is for "
+                                 f"{camera.image_size[0]}x{camera.image_size[1]}: calibrate at the video's resolution")
+    given = _frame_times(capture, 0, frames, path)
+    parameters = cv2.aruco.DetectorParameters()
+    parameters.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+    detector = cv2.aruco.ArucoDetector(board.aruco_dictionary(), parameters)
+    k, dist = camera.camera_matrix, camera.distortion
+    times, positions, quats, counts, errors = [], [], [], [], []
+    previous = None
+    while True:
+        ok, frame = capture.read()
+        if not ok:
+            break
+        times.append(capture.get(cv2.CAP_PROP_POS_MSEC) / 1e3)
+        gray = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) if frame.ndim == 3 else frame
+        corners, ids, _ = detector.detectMarkers(gray)
+        seen = [] if ids is None else [(int(i), c.reshape(4, 2)) for i, c in zip(ids.ravel(), corners)
+                                       if int(i) in board.corners]
+        pose = _solve(seen, board, k, dist, max_reprojection_px) if seen else None
+        if pose is not None and len(seen) == 1 and previous is not None:
+            turn = np.degrees((Rotation.from_quat(previous).inv() * Rotation.from_quat(pose[1])).magnitude())
+            if turn > max_flip_deg:
+                pose = None  # a planar target's mirror solution
+        counts.append(len(seen))
+        if pose is None:
+            positions.append(np.full(3, np.nan))
+            quats.append(np.full(4, np.nan))
+            errors.append(np.nan)
+        else:
+            positions.append(pose[0])
+            quats.append(pose[1])
+            errors.append(pose[2])
+            previous = pose[1]
+    capture.release()
+    if not times:
+        raise DemonstrationError(f"{path}: the video has no frames (truncated or empty)")
+    t = np.asarray(times)
+    if given is not None:
+        if given.size != t.size:
+            raise DemonstrationError(f"{frames}: {given.size} frame times for {t.size} frames of {path}")
+        t = given
+    detected = np.isfinite(np.asarray(errors))
+    if not detected.any():
+        raise DemonstrationError(f"{path}: no marker of the board ({board.dictionary}, ids {board.ids}) was found in "
+                                 f"any of its {t.size} frames: check the board file's dictionary and ids")
+    return FramePoses(t - t[0], np.asarray(positions), np.asarray(quats), detected, np.asarray(counts),
+                      np.asarray(errors))
+
+
+def _solve(seen, board: MarkerBoard, k, dist, max_reprojection_px: float):
+    """(position, quat xyzw, RMS px) of the object from the seen markers, or None. A marker
+    whose corners fit much worse than the others' (seen edge-on, its corners pulled by the
+    neighbouring face) is left out and the pose solved again."""
+    pose = _solve_markers(seen, board, k, dist, max_reprojection_px)
+    if pose is None or len(seen) < 3:
+        return None if pose is None else pose[:3]
+    per_marker = pose[3]
+    worst = int(np.argmax(per_marker))
+    if per_marker[worst] > max(OUTLIER_MARKER_PX, 2.0 * float(np.median(per_marker))):
+        again = _solve_markers([m for j, m in enumerate(seen) if j != worst], board, k, dist, max_reprojection_px)
+        if again is not None:
+            return again[:3]
+    return pose[:3]
+
+
+OUTLIER_MARKER_PX = 0.75  # a marker's RMS corner error above this (and twice the others') is left out
+
+
+def _solve_markers(seen, board: MarkerBoard, k, dist, max_reprojection_px: float):
+    """(position, quat xyzw, RMS px, per-marker RMS px) from ``seen`` markers, or None."""
+    cv2 = import_cv2()
+    object_points = np.concatenate([board.corners[i] for i, _ in seen]).astype(np.float64)
+    image_points = np.concatenate([c for _, c in seen]).astype(np.float64)
+    if len(seen) == 1:  # a square: IPPE's two solutions, the better one
+        ok, rvec, tvec = cv2.solvePnP(object_points, image_points, k, dist, flags=cv2.SOLVEPNP_IPPE)
+        inliers = np.arange(4)
+    else:
+        ok, rvec, tvec, inliers = cv2.solvePnPRansac(object_points, image_points, k, dist, flags=cv2.SOLVEPNP_SQPNP,
+                                                      reprojectionError=1.5, iterationsCount=50)
+        inliers = np.arange(len(object_points)) if inliers is None else inliers.ravel()
+    if not ok or inliers.size < 4:
+        return None
+    rvec, tvec = cv2.solvePnPRefineLM(object_points[inliers], image_points[inliers], k, dist, rvec, tvec)
+    projected, _ = cv2.projectPoints(object_points, rvec, tvec, k, dist)
+    squared = np.sum((projected.reshape(-1, 2) - image_points) ** 2, axis=1)
+    rms = float(np.sqrt(np.mean(squared[inliers])))
+    if not np.isfinite(rms) or rms > max_reprojection_px or tvec[2, 0] <= 0:
+        return None
+    per_marker = np.sqrt(squared.reshape(-1, 4).mean(axis=1))
+    return tvec.ravel(), Rotation.from_rotvec(rvec.ravel()).as_quat(), rms, per_marker
+
+
+def read_imu_csv(path: str | Path) -> tuple[np.ndarray, Rotation]:
+    """(IMU clock times, IMU world <- IMU) from ``t_s,qx,qy,qz,qw[,gx,gy,gz...]``."""
+    path = Path(path)
+    try:
+        with open(path, newline="") as handle:
+            rows = list(csv.reader(handle))
+    except OSError as error:
+        raise DemonstrationError(f"{path}: cannot be read ({error.strerror})") from None
+    if not rows:
+        raise DemonstrationError(f"{path}: empty IMU file")
+    header = [c.strip() for c in rows[0]]
+    need = ["t_s", "qx", "qy", "qz", "qw"]
+    missing = [c for c in need if c not in header]
+    if missing:
+        raise DemonstrationError(f"{path}: missing column(s) {missing}; expected t_s,qx,qy,qz,qw (+ gx,gy,gz)")
+    index = [header.index(c) for c in need]
+    values = np.empty((len(rows) - 1, 5))
+    for line, row in enumerate(rows[1:], start=2):
+        try:
+            values[line - 2] = [float(row[i]) for i in index]
+        except (ValueError, IndexError):
+            raise DemonstrationError(f"{path}, line {line}: expected numbers in t_s,qx,qy,qz,qw") from None
+    if values.shape[0] < 10 or np.any(np.diff(values[:, 0]) <= 0):
+        raise DemonstrationError(f"{path}: need at least 10 IMU samples with strictly increasing t_s")
+    norms = np.linalg.norm(values[:, 1:], axis=1)
+    if np.any(norms < 0.5):
+        bad = int(np.flatnonzero(norms < 0.5)[0])
+        raise DemonstrationError(f"{path}, line {bad + 2}: the quaternion is not a rotation (norm {norms[bad]:.3f})")
+    return values[:, 0], Rotation.from_quat(values[:, 1:])
+
+
+def _frame_turns(t: np.ndarray, rotation: Rotation) -> tuple[np.ndarray, np.ndarray]:
+    """Angle turned between consecutive samples (rad) and the interval midpoints."""
+    return (rotation[:-1].inv() * rotation[1:]).magnitude(), 0.5 * (t[:-1] + t[1:])
+
+
+def estimate_imu_offset(poses: FramePoses, imu_t: np.ndarray, imu_rotation: Rotation,
+                        max_offset_s: float = 2.0) -> tuple[float, float]:
+    """(imu_offset_s, confidence): the lag at which the IMU turns as the camera sees the
+    object turn between consecutive detected frames (module docstring, step 4)."""
+    both = poses.detected[:-1] & poses.detected[1:]
+    if both.sum() < 20:
+        raise DemonstrationError("fewer than 20 pairs of consecutive detected frames: cannot align the IMU's clock")
+    rot = Rotation.from_quat(np.where(poses.detected[:, None], poses.quat_xyzw, [0, 0, 0, 1]))
+    seen, _ = _frame_turns(poses.t_s, rot)
+    seen = seen[both]
+    t0, t1 = poses.t_s[:-1][both], poses.t_s[1:][both]
+    slerp = Slerp(imu_t, imu_rotation)
+
+    def correlation(lag: float) -> float:
+        a, b = t0 + lag, t1 + lag
+        inside = (a >= imu_t[0]) & (b <= imu_t[-1])
+        if inside.sum() < 0.5 * inside.size:
+            return -1.0
+        turned = (slerp(a[inside]).inv() * slerp(b[inside])).magnitude()
+        return float(np.corrcoef(seen[inside], turned)[0, 1])
+
+    coarse = np.arange(-max_offset_s, max_offset_s + 1e-9, 0.005)
+    values = np.array([correlation(lag) for lag in coarse])
+    best = coarse[int(np.argmax(values))]
+    fine = best + np.arange(-0.01, 0.0101, 0.0005)
+    fine_values = np.array([correlation(lag) for lag in fine])
+    k = int(np.argmax(fine_values))
+    lag = float(fine[k])
+    if 0 < k < fine.size - 1:
+        y0, y1, y2 = fine_values[k - 1 : k + 2]
+        if y0 - 2 * y1 + y2 < 0:
+            lag += 0.5 * (y0 - y2) / (y0 - 2 * y1 + y2) * 0.0005
+    far = np.abs(coarse - best) > 0.1
+    second = float(values[far].max()) if far.any() else 0.0
+    peak = float(fine_values[k])
+    confidence = float(np.clip(1.0 - max(second, 0.0) / peak, 0.0, 1.0)) if peak > 0 else 0.0
+    return lag, confidence
+
+
+def calibrate_imu(poses: FramePoses, imu_t: np.ndarray, imu_rotation: Rotation, offset_s: float,
+                  pair_s: float = 0.2) -> tuple[Rotation, Rotation]:
+    """(camera <- IMU world, IMU <- object) so that camera <- object = world · imu(t) · mount."""
+    slerp = Slerp(imu_t, imu_rotation)
+    t = poses.t_s[poses.detected]
+    inside = (t + offset_s >= imu_t[0]) & (t + offset_s <= imu_t[-1])
+    t = t[inside]
+    camera = Rotation.from_quat(poses.quat_xyzw[poses.detected][inside])
+    imu = slerp(t + offset_s)
+    step = max(1, int(round(pair_s / np.median(np.diff(t)))))
+    a = (camera[:-step].inv() * camera[step:]).as_rotvec()  # object frame
+    b = (imu[:-step].inv() * imu[step:]).as_rotvec()  # IMU frame: a = mount^-1 b
+    keep = np.linalg.norm(b, axis=1) > np.deg2rad(2.0)
+    if keep.sum() < 10:
+        raise DemonstrationError("the take turns too little to find the IMU's mounting (need turns of a few degrees)")
+    mount_inv, _ = Rotation.align_vectors(a[keep], b[keep])  # rotates IMU-frame axes into object-frame axes
+    mount = mount_inv.inv()
+    world = (camera * mount.inv() * imu.inv()).mean()
+    return _refine_imu_rotations(camera, imu, world, mount)
+
+
+def _refine_imu_rotations(camera: Rotation, imu: Rotation, world: Rotation, mount: Rotation) -> tuple[Rotation, Rotation]:
+    """World and mount refined together by least squares on every frame's rotation error
+    camera^-1 · world · imu · mount (robust: a soft L1 loss at 1 degree), from the
+    hand-eye start, which uses only relative rotations and so averages less."""
+    from scipy.optimize import least_squares
+
+    def residuals(x: np.ndarray) -> np.ndarray:
+        w = world * Rotation.from_rotvec(x[:3])
+        m = Rotation.from_rotvec(x[3:]) * mount
+        return (camera.inv() * w * imu * m).as_rotvec().ravel()
+
+    fit = least_squares(residuals, np.zeros(6), loss="soft_l1", f_scale=np.deg2rad(1.0))
+    return world * Rotation.from_rotvec(fit.x[:3]), Rotation.from_rotvec(fit.x[3:]) * mount
+
+
+def read_video(video: str | Path, *, camera: str | Path | CameraCalibration, board: str | Path | MarkerBoard,
+               imu: str | Path | None = None, frames: str | Path | None = None, rate_hz: float | None = None,
+               max_gap_s: float = 0.1, max_imu_offset_s: float = 2.0, name: str | None = None) -> Demonstration:
+    """A demonstration from a filmed take (module docstring): poses in the camera frame,
+    at the IMU's rate with an IMU (``rate_hz`` to choose), else at the video's."""
+    rate_hz = None if rate_hz is None else float(rate_hz)  # reader options may come as text (-o KEY=VALUE)
+    max_gap_s, max_imu_offset_s = float(max_gap_s), float(max_imu_offset_s)
+    if rate_hz is not None and not rate_hz > 0:
+        raise DemonstrationError(f"rate_hz must be a positive rate (Hz), got {rate_hz}")
+    camera = camera if isinstance(camera, CameraCalibration) else CameraCalibration.load(camera)
+    board = board if isinstance(board, MarkerBoard) else MarkerBoard.load(board)
+    path = Path(video)
+    poses = detect_poses(path, camera, board, frames=frames)
+    quality = {"frames": int(poses.t_s.size), "detection_rate": float(poses.detected.mean()),
+               "markers_per_frame": float(poses.markers.mean()),
+               "reprojection_px": {"median": float(np.nanmedian(poses.reprojection_px)),
+                                   "p95": float(np.nanpercentile(poses.reprojection_px, 95))}}
+    metadata = {"source": "camera", "video": str(path), "board": board.dictionary}
+    t_d, p_d = poses.t_s[poses.detected], poses.position_m[poses.detected]
+    if imu is None:
+        t_out = poses.t_s if rate_hz is None else np.arange(0.0, poses.t_s[-1], 1.0 / rate_hz)
+        rotation = Slerp(t_d, Rotation.from_quat(poses.quat_xyzw[poses.detected]))(np.clip(t_out, t_d[0], t_d[-1]))
+    else:
+        imu_t, imu_rotation = read_imu_csv(imu)
+        offset, confidence = estimate_imu_offset(poses, imu_t, imu_rotation, max_imu_offset_s)
+        world, mount = calibrate_imu(poses, imu_t, imu_rotation, offset)
+        rate = 1.0 / float(np.median(np.diff(imu_t))) if rate_hz is None else float(rate_hz)
+        start, stop = max(imu_t[0] - offset, t_d[0]), min(imu_t[-1] - offset, t_d[-1])
+        t_out = start + np.arange(int(np.floor((stop - start) * rate)) + 1) / rate
+        rotation = world * Slerp(imu_t, imu_rotation)(t_out + offset) * mount
+        metadata.update({"imu": str(imu), "imu_offset_s": float(offset), "imu_world_rotvec": world.as_rotvec().tolist(),
+                         "imu_mount_rotvec": mount.as_rotvec().tolist()})
+        quality["imu"] = {"offset_s": float(offset), "offset_confidence": float(confidence), "rate_hz": float(rate)}
+    from scipy.interpolate import CubicSpline
+
+    spline = CubicSpline(t_d, p_d, axis=0)
+    position = spline(np.clip(t_out, t_d[0], t_d[-1]))
+    # missing: outside the detected span or across a camera gap longer than max_gap_s
+    after = np.searchsorted(t_d, t_out, side="left")
+    before = np.clip(after - 1, 0, t_d.size - 1)
+    after = np.clip(after, 0, t_d.size - 1)
+    near = np.minimum(np.abs(t_out - t_d[before]), np.abs(t_d[after] - t_out)) < 1e-9
+    gap = (t_d[after] - t_d[before]) > max_gap_s
+    missing = (gap & ~near) | (t_out < t_d[0]) | (t_out > t_d[-1])
+    quality["gaps"] = _gaps(poses)
+    metadata["quality"] = quality
+    return Demonstration(t_out, position, rotation, missing=missing, name=name or path.stem, metadata=metadata)
+
+
+def _gaps(poses: FramePoses) -> dict:
+    """Runs of undetected frames: how many and the longest (s)."""
+    lost = ~poses.detected
+    edges = np.diff(np.concatenate([[0], lost.astype(int), [0]]))
+    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    dt = float(np.median(np.diff(poses.t_s))) if poses.t_s.size > 1 else 0.0
+    return {"count": int(starts.size), "longest_s": float(((stops - starts).max() if starts.size else 0) * dt)}
