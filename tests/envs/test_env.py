@@ -639,3 +639,17 @@ def test_named_observation_slices_hold_what_they_name(env):
     assert obs[names["progress"]][0] == 0.0 and not obs[names["last_error"]].any()
     obs, *_ = env.step(np.zeros(env.action_space.shape, np.float32))
     assert obs[names["progress"]][0] == pytest.approx(1 / env.n_steps) and obs[names["last_error"]].any()
+
+
+def test_basis_actions_are_smooth_perturbations_of_the_inducing_values():
+    basis_env, plain = make(action_basis=6), make()
+    assert basis_env.action_space.shape == (6 * 3,) and plain.action_space.shape == (40 * 3,)
+    # a partition of unity: equal coefficients are the equal perturbation at every point
+    results = []
+    for env, action in ((basis_env, np.full(18, 0.5, np.float32)), (plain, np.full(120, 0.5, np.float32))):
+        env.reset(seed=3)
+        results.append(env.step(action)[4])
+    assert results[0]["similarity"] == pytest.approx(results[1]["similarity"], abs=1e-9)
+    assert results[0]["reward_action"] == pytest.approx(results[1]["reward_action"])
+    with pytest.raises(ValueError, match="action_basis"):
+        make(action_basis=1)

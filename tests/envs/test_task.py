@@ -86,3 +86,16 @@ def test_reward_terms_weigh_each_penalty_and_cap_the_limit_change():
     assert terms == pytest.approx({"reward_similarity": 0.8, "reward_limit": -0.1, "reward_unreachable": -0.1,
                                    "reward_action": -0.0025})
     assert N_SOUND_FEATURES == 31
+
+
+def test_the_smooth_basis_is_a_partition_of_unity():
+    from percussion_gym.envs.task import smooth_basis
+
+    for n_points, k in ((40, 6), (40, 2), (7, 7), (40, 3)):
+        basis = smooth_basis(n_points, k)
+        assert basis.shape == (n_points, k) and basis.min() >= 0.0
+        assert np.allclose(basis.sum(axis=1), 1.0)
+        assert np.all(basis.argmax(axis=0)[1:] > basis.argmax(axis=0)[:-1])  # bumps in order along the window
+    for bad in (1, 41):
+        with pytest.raises(ValueError, match="action_basis"):
+            smooth_basis(40, bad)

@@ -1,4 +1,5 @@
-"""One entry point for every demonstration source: ``builtin:NAME[/SEED]``, a file
+"""One entry point for every demonstration source: ``builtin:NAME[/SEED]``,
+``suite:STYLE/PERFORMER`` (:mod:`percussion_gym.demo.suite`), a file
 path (format from the suffix and content, or given), or a Demonstration.
 
 The gap policy runs here, after any reader: interior gaps up to ``max_fill_s``
@@ -105,6 +106,12 @@ def read_raw(source: Any, *, format: str | None = None, truth: bool = False, **o
         if options:
             raise DemonstrationError(f"{text}: built-in demonstrations take no reader options, got {sorted(options)}")
         return load_builtin(text, truth=truth)
+    if text.startswith("suite:"):
+        from percussion_gym.demo.suite import load_suite
+
+        if options:
+            raise DemonstrationError(f"{text}: suite performances take no reader options, got {sorted(options)}")
+        return load_suite(text, truth=truth)
     fmt = format or detect_format(text)
     return _reader(fmt)(Path(text), **options)
 

@@ -4,6 +4,8 @@ Registered on ``import percussion_gym`` (string entry points, nothing imported y
 
 * ``PercussionGym/CaxixiRefine-v5``: window mode, one step per window of the piece;
 * ``PercussionGym/CaxixiRefineFull-v5``: full mode, one step perturbs everything;
+* ``PercussionGym/CaxixiSuite-v0``: the newest window env over a pool of performances of
+  the suite (:mod:`percussion_gym.envs.suite`), one drawn at every reset;
 * the ``-v4``, ``-v3``, ``-v2``, ``-v1`` and ``-v0`` ids: earlier versions (their settings in
   :mod:`percussion_gym.envs.versions`, why they changed in the Version History of
   :class:`~percussion_gym.envs.caxixi_refine.CaxixiRefineEnv`), kept so that results
@@ -25,6 +27,8 @@ FULL_ID_V1 = "PercussionGym/CaxixiRefineFull-v1"
 WINDOW_ID_V0 = "PercussionGym/CaxixiRefine-v0"
 FULL_ID_V0 = "PercussionGym/CaxixiRefineFull-v0"
 ENTRY_POINT = "percussion_gym.envs.caxixi_refine:CaxixiRefineEnv"
+SUITE_ID = "PercussionGym/CaxixiSuite-v0"
+SUITE_ENTRY_POINT = "percussion_gym.envs.suite:make_suite_env"
 MAX_WINDOWS = 600  # max_episode_steps of the window ids: a 10-minute piece at 1 s windows
 
 
@@ -44,3 +48,5 @@ def register_envs() -> None:
             env_id = f"PercussionGym/{name}-v{version}"
             if env_id not in registry:
                 register(id=env_id, entry_point=ENTRY_POINT, max_episode_steps=max_steps, kwargs={"mode": mode, **changes})
+    if SUITE_ID not in registry:  # the newest window env over a pool of suite performances
+        register(id=SUITE_ID, entry_point=SUITE_ENTRY_POINT, max_episode_steps=MAX_WINDOWS)

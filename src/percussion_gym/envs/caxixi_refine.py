@@ -13,7 +13,7 @@ from percussion_gym.audio.render import TargetFit
 from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.envs import seed_states as states
 from percussion_gym.envs.performance import Performance, baselines, demo_context
-from percussion_gym.envs.task import N_SOUND_FEATURES, TERMS, RefineTask, encode_sound, observation_slices
+from percussion_gym.envs.task import N_SOUND_FEATURES, TERMS, RefineTask, encode_sound, observation_slices, smooth_basis
 from percussion_gym.envs.versions import V5
 from percussion_gym.errors import AudioError
 from percussion_gym.sim.scene import robot_scene
@@ -156,6 +156,12 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     about half the steps/s: docs/benchmarks.md). The class defaults are the newest
     version's.
 
+    ``action_basis`` (None; not a version setting): K smooth bumps per step instead of one
+    value per inducing point (clamped cubic B-splines over the window's points, a
+    partition of unity, :func:`~percussion_gym.envs.task.smooth_basis`): the action
+    becomes K × the dofs (e.g. 6 × 3 = 18 instead of 120), still a perturbation of the
+    inducing values; ``reward_action`` is charged on the perturbation it makes.
+
     A recording of the performance as the target (not a version setting: any id takes
     it): ``target_audio`` (a WAV / FLAC / OGG / MP3 file, read by
     :mod:`percussion_gym.audio.recording`), ``audio_offset_s`` (audio time − motion time
@@ -232,12 +238,13 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         target_audio: str | None = None,
         audio_offset_s: float | None = None,
         calibration: str | None = "fit",
+        action_basis: int | None = None,
     ):
         EzPickle.__init__(self, demo, mode, window_s, dofs, action_scale, n_seeds, n_seed_states, target_seed,
                           limit_weight, unreachable_weight, action_weight, render_mode, lead_in_s, observe_errors,
                           accel_limit_scale, inducing_dt_s, target_kernel, target_inducing_dt_s, window_rhythm_lag_s,
                           seed_states, baseline, n_reference_states, n_target_renders, target_audio, audio_offset_s,
-                          calibration)
+                          calibration, action_basis)
         if mode not in ("window", "full"):
             raise ValueError(f"mode must be 'window' or 'full', got {mode!r}")
         if render_mode not in (None, "rgb_array"):
@@ -281,6 +288,9 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         except (AudioError, TypeError) as exc:
             raise ValueError(f"target_kernel / target_inducing_dt_s: {exc}") from None
         self._recording = self._recorded_target(target_audio, audio_offset_s, calibration, demo)
+        if action_basis is not None and (not _is_integer(action_basis) or int(action_basis) < 2):
+            raise ValueError(f"action_basis must be None or an integer >= 2, got {action_basis!r}")
+        self.action_basis = None if action_basis is None else int(action_basis)
         self.render_mode = render_mode
         self.model = robot_scene(n_seeds=self.n_seeds)
         self._renderer = None
@@ -329,7 +339,8 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
                                window_rhythm_lag_s=self.window_rhythm_lag_s, n_target_renders=self.n_target_renders,
                                **self._recording)
         per_step = context.gp.inducing_times_.size if self.mode == "full" else context.per_window
-        shape = self.task.action_shape(per_step)
+        basis = None if self.action_basis is None else smooth_basis(per_step, self.action_basis)
+        shape = self.task.action_shape(per_step if basis is None else self.action_basis)
         if getattr(self, "action_space", None) is not None and self.action_space.shape != shape:
             raise ValueError(f"demo {demo.name!r} needs actions of shape {shape}, this env has {self.action_space.shape}")
         n_obs = self.task.n_obs(context.per_window)
@@ -338,12 +349,13 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
                              f"this env has {self.observation_space.shape}")
         onset_max = max(float(context.target.features.onset.max()), 1e-9)
         return {"demo": demo, "context": context, "action_shape": shape, "n_obs": n_obs, "onset_max": onset_max,
-                "target_seed": int(target_seed)}
+                "target_seed": int(target_seed), "basis": basis}
 
     def _apply(self, prepared: dict[str, Any]) -> None:
         self.demo, self.context = prepared["demo"], prepared["context"]
         self.episode_target_seed = prepared["target_seed"]  # the target draw this episode is heard against
         self.action_space = spaces.Box(-1.0, 1.0, prepared["action_shape"], dtype=np.float32)
+        self._basis = prepared["basis"]  # (points, action_basis) or None: one action per inducing point
         self.observation_space = spaces.Box(-np.inf, np.inf, (prepared["n_obs"],), dtype=np.float32)
         self._onset_max = prepared["onset_max"]
         self._target_obs = [self._sound_features(w.features) for w in self.context.target.windows]
@@ -446,6 +458,8 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         if self._performance is None:
             raise RuntimeError("call reset() before step()")
         a = self.task.checked_action(action, self.action_space.shape)
+        if self._basis is not None:  # basis coefficients -> one perturbation per inducing point
+            a = (self._basis @ a.reshape(self.action_basis, -1)).reshape(-1)
         perf = self._performance
         window = perf.window
         rows = np.arange(self._gamma.shape[0]) if self.mode == "full" else self.context.window_inducing[window]

@@ -127,3 +127,20 @@ class RefineTask:
             "reward_unreachable": -self.weights["unreachable"] * unreachable_fraction,
             "reward_action": -self.weights["action"] * float(np.mean(a**2)),
         }
+
+
+def smooth_basis(n_points: int, n_basis: int) -> np.ndarray:
+    """(n_points, n_basis): clamped cubic B-splines over the points, a partition of unity
+    (every row sums to 1, so basis coefficients in [-1, 1] give a perturbation in [-1, 1]):
+    a few smooth bumps per window in place of one value per inducing point."""
+    from scipy.interpolate import BSpline
+
+    n_points, n_basis = int(n_points), int(n_basis)
+    if not 2 <= n_basis <= n_points:
+        raise ValueError(f"action_basis must be an integer in [2, {n_points}] (the inducing points it spans), "
+                         f"got {n_basis}")
+    degree = min(3, n_basis - 1)
+    inner = np.linspace(0.0, 1.0, n_basis - degree + 1)
+    knots = np.concatenate([np.zeros(degree), inner, np.ones(degree)])
+    x = np.linspace(0.0, 1.0, n_points)
+    return BSpline.design_matrix(x, knots, degree).toarray()

@@ -1,0 +1,33 @@
+"""``PercussionGym/CaxixiSuite-v0``: the window env over a suite of performances.
+
+At every reset one performance of a pool is drawn with the env's ``np_random`` (the
+window env's ``demo`` list): ``n_performances`` performances of the ``split`` ("train":
+performers 0–999; "test": 1000 and up, for evaluation only), drawn from ``suite_seed``,
+the styles in turn (:mod:`percussion_gym.demo.suite`). ``demo=`` pins one performance
+(or a list) instead. The spaces are the window env's, so a policy trained here runs on
+``CaxixiRefine-v5`` (and v4: same spaces) with any demo.
+
+A pool, not a fresh performance per reset: each performance's context (its GP, its
+target of 8 renders, the reference states' zero-action episodes) is built the first
+time it is drawn and kept, about 15 s on 2 cores (docs/benchmarks.md) against about
+1.2 s for a 20-window episode, so that after the pool is built training is stepping.
+"""
+
+from __future__ import annotations
+
+from percussion_gym.demo.suite import draw_performances
+from percussion_gym.envs.caxixi_refine import CaxixiRefineEnv
+
+DEFAULT_POOL = 24  # performances: 8 per built-in style
+
+
+def make_suite_env(n_performances: int = DEFAULT_POOL, split: str = "train", suite_seed: int = 0,
+                   styles: tuple[str, ...] | None = None, demo=None, **kwargs) -> CaxixiRefineEnv:
+    """The window env over a pool of suite performances (module docstring); ``kwargs``:
+    the window env's other arguments."""
+    if "mode" in kwargs and kwargs["mode"] != "window":
+        raise ValueError("the suite env is window mode (its spaces are the window env's)")
+    kwargs.pop("mode", None)
+    if demo is None:
+        demo = [p.spec for p in draw_performances(int(n_performances), split, int(suite_seed), styles)]
+    return CaxixiRefineEnv(demo=demo, mode="window", **kwargs)
