@@ -86,11 +86,13 @@ def resolve_model(path: Path) -> tuple[Path, Path | None, Path | None]:
 
 
 def ppo_policy(env, zip_path: Path, stats: Path | None, device: str):
-    """A deterministic PPO policy, observations normalised with the saved stats."""
-    from stable_baselines3 import PPO
+    """A deterministic policy (PPO, or the learner its run names), observations
+    normalised with the saved stats."""
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-    model = PPO.load(str(zip_path), device=device)
+    from agents.train_ppo import load_model
+
+    model = load_model(Path(zip_path), device=device)
     if model.observation_space.shape != env.observation_space.shape:
         raise SystemExit(f"--model {zip_path}: observation shape {model.observation_space.shape} "
                          f"does not match the env's {env.observation_space.shape}")

@@ -1,4 +1,4 @@
-"""Train a Stable-Baselines3 PPO agent on a percussion_gym refinement env.
+"""Train a Stable-Baselines3 agent (PPO by default) on a percussion_gym refinement env.
 
 Hyperparameters come from ``agents/hyperparams/ppo.yml`` (rl-zoo3 format, keyed
 by env id, with a ``default`` entry); ``--timesteps`` and ``--n-envs`` override
@@ -9,6 +9,13 @@ the file. The run directory gets::
     DIR/best/best_model.zip (+ vecnormalize.pkl)   best EvalCallback policy
     DIR/tb/                                 TensorBoard logs
     DIR/run.json                            args, env kwargs, hyperparameters, seed, timings
+
+``--algo sac|tqc|crossq`` trains an off-policy learner instead (SB3's SAC, sb3-contrib's
+TQC and CrossQ: a replay buffer reuses every simulated window), with
+``agents/hyperparams/off_policy.yml``; its checkpoints are ``<algo>_<N>_steps.zip`` with
+the replay buffer beside them, and ``DIR/replay_buffer.pkl`` goes with the final model, so
+that ``--resume`` continues with the samples already paid for. ``run.json`` names the
+``algo``; evaluate.py and refine load a model by it.
 
 ``--resume`` loads the newest model in DIR (final or checkpoint, whichever has
 more steps) with its VecNormalize stats and trains ``--timesteps`` *more* steps,
@@ -46,9 +53,43 @@ from percussion_gym.envs import WINDOW_ID
 
 HERE = Path(__file__).resolve().parent
 DEFAULT_HYPERPARAMS = HERE / "hyperparams" / "ppo.yml"
+OFF_POLICY_HYPERPARAMS = HERE / "hyperparams" / "off_policy.yml"  # SAC, TQC and CrossQ
 SCRIPT_KEYS = ("n_timesteps", "policy", "n_envs", "normalize", "normalize_kwargs")
 ACTIVATIONS = ("Tanh", "ReLU", "ELU", "LeakyReLU", "GELU", "SiLU")
-CHECKPOINT_RE = re.compile(r"ppo_(\d+)_steps\.zip$")
+# the learners: SB3's PPO and SAC, sb3-contrib's TQC and CrossQ (off-policy, more sample-efficient)
+ALGORITHMS = ("ppo", "sac", "tqc", "crossq")
+CHECKPOINT_RE = re.compile(r"(?:ppo|sac|tqc|crossq)_(\d+)_steps\.zip$")
+
+
+def algorithm_class(name: str):
+    """The Stable-Baselines3 (or sb3-contrib) class of ``name`` (one of ``ALGORITHMS``)."""
+    if name not in ALGORITHMS:
+        raise SystemExit(f"--algo must be one of {ALGORITHMS}, got {name!r}")
+    if name in ("ppo", "sac"):
+        import stable_baselines3
+
+        return getattr(stable_baselines3, name.upper())
+    try:
+        import sb3_contrib
+    except ImportError:
+        raise SystemExit(f"--algo {name} needs sb3-contrib: pip install 'percussion-gym[rl]'") from None
+    return {"tqc": sb3_contrib.TQC, "crossq": sb3_contrib.CrossQ}[name]
+
+
+def algorithm_of(model_path: Path) -> str:
+    """The learner that saved ``model_path``: the ``algo`` of the run.json beside it (or of
+    the run a checkpoint or best model belongs to); "ppo" for runs from before --algo."""
+    for folder in (model_path.parent, model_path.parent.parent):
+        run_json = folder / "run.json"
+        if run_json.is_file():
+            return str(json.loads(run_json.read_text()).get("algo", "ppo"))
+    m = re.match(r"(ppo|sac|tqc|crossq)_", model_path.name)
+    return m.group(1) if m else "ppo"
+
+
+def load_model(model_path: Path, **kwargs):
+    """A saved model, loaded by the class of the learner that saved it."""
+    return algorithm_class(algorithm_of(model_path)).load(str(model_path), **kwargs)
 
 
 # ------------------------------------------------------------ safe parsing
@@ -128,7 +169,7 @@ def normalize_settings(hp: dict[str, Any]) -> dict[str, Any] | None:
 
 
 def ppo_kwargs(hp: dict[str, Any]) -> dict[str, Any]:
-    """The PPO constructor kwargs: everything in the entry except script-level keys."""
+    """The learner's constructor kwargs: everything in the entry except script-level keys."""
     kwargs = {k: v for k, v in hp.items() if k not in SCRIPT_KEYS}
     if "policy_kwargs" in kwargs:
         kwargs["policy_kwargs"] = parse_kwargs_string(kwargs["policy_kwargs"], "hyperparams policy_kwargs")
@@ -138,6 +179,17 @@ def ppo_kwargs(hp: dict[str, Any]) -> dict[str, Any]:
         if isinstance(kwargs.get(key), str) and kwargs[key].startswith("lin_"):
             kwargs[key] = linear_schedule(float(kwargs[key][4:]))
     return kwargs
+
+
+def _replay_buffer_for(model_path: Path) -> Path | None:
+    """The replay buffer saved with an off-policy model (final or checkpoint), if any."""
+    m = CHECKPOINT_RE.search(model_path.name)
+    prefix = model_path.name.split("_", 1)[0]
+    for candidate in ((model_path.with_name(f"{prefix}_replay_buffer_{m.group(1)}_steps.pkl") if m else None),
+                      model_path.with_name("replay_buffer.pkl")):
+        if candidate is not None and candidate.is_file():
+            return candidate
+    return None
 
 
 def resume_kwargs(kwargs: dict[str, Any]) -> dict[str, Any]:
@@ -193,7 +245,8 @@ def make_vec(env_id: str, env_kwargs: dict, n_envs: int, seed: int, normalize: d
 def vecnormalize_for(model_path: Path) -> Path | None:
     """The VecNormalize stats saved with a model: ``vecnormalize.pkl`` or the checkpoint twin."""
     m = CHECKPOINT_RE.search(model_path.name)
-    twin = model_path.with_name(f"ppo_vecnormalize_{m.group(1)}_steps.pkl") if m else None
+    prefix = model_path.name.split("_", 1)[0]
+    twin = model_path.with_name(f"{prefix}_vecnormalize_{m.group(1)}_steps.pkl") if m else None
     for candidate in (twin, model_path.with_name("vecnormalize.pkl")):
         if candidate is not None and candidate.is_file():
             return candidate
@@ -203,7 +256,7 @@ def vecnormalize_for(model_path: Path) -> Path | None:
 def latest_model(out: Path) -> tuple[Path, int]:
     """The newest model in ``out`` (final ``model.zip`` or a checkpoint) and its step count."""
     candidates: list[tuple[int, Path]] = []
-    for ckpt in (out / "checkpoints").glob("ppo_*_steps.zip"):
+    for ckpt in (out / "checkpoints").glob("*_steps.zip"):
         m = CHECKPOINT_RE.search(ckpt.name)
         if m:
             candidates.append((int(m.group(1)), ckpt))
@@ -269,7 +322,8 @@ def build_callbacks(args, out: Path, eval_env, n_envs: int):
     if args.checkpoint_freq > 0:
         callbacks.append(CheckpointCallback(
             save_freq=max(1, args.checkpoint_freq // n_envs), save_path=str(out / "checkpoints"),
-            name_prefix="ppo", save_vecnormalize=True,
+            name_prefix=getattr(args, "algo", "ppo"), save_vecnormalize=True,
+            save_replay_buffer=getattr(args, "algo", "ppo") != "ppo",
         ))
     if args.eval_freq > 0 and eval_env is not None:
         callbacks.append(EvalCallback(
@@ -295,6 +349,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--env-id", default=WINDOW_ID, help=f"default {WINDOW_ID}")
+    p.add_argument("--algo", choices=ALGORITHMS, default="ppo",
+                   help="the learner (default ppo); sac/tqc/crossq are off-policy (replay buffer, more sample-efficient)")
     p.add_argument("--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE")
     p.add_argument("--timesteps", "--n-timesteps", dest="timesteps", type=int,
                    help="steps to train (more steps with --resume); default: YAML n_timesteps")
@@ -309,7 +365,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--checkpoint-freq", type=int, default=10000, help="env steps between checkpoints (0: off)")
     p.add_argument("--eval-freq", type=int, default=5000, help="env steps between evaluations (0: off)")
     p.add_argument("--eval-episodes", type=int, default=5)
-    p.add_argument("--hyperparams", type=Path, default=DEFAULT_HYPERPARAMS)
+    p.add_argument("--hyperparams", type=Path, default=None,
+                   help="YAML of hyperparameters per env id (default: hyperparams/ppo.yml; off_policy.yml for "
+                        "sac/tqc/crossq)")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True)
     p.add_argument("--device", default="cpu")
     return p
@@ -318,6 +376,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     """Train (or resume) and write the run directory; returns the run.json content."""
     args = build_parser().parse_args(argv)
+    if args.hyperparams is None:
+        args.hyperparams = DEFAULT_HYPERPARAMS if args.algo == "ppo" else OFF_POLICY_HYPERPARAMS
     env_kwargs = parse_env_kwargs(args.env_kwargs)
     hp, hp_key = load_hyperparams(args.hyperparams, args.env_id)
     n_envs = int(args.n_envs or hp.get("n_envs", 1))
@@ -329,8 +389,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     kwargs = ppo_kwargs(hp)
     gamma = float(kwargs.get("gamma", 0.99))
 
-    from stable_baselines3 import PPO
     from stable_baselines3.common.utils import set_random_seed
+
+    learner = algorithm_class(args.algo)
 
     set_random_seed(args.seed)
     out: Path = out_dir(args.out)
@@ -343,17 +404,22 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             raise SystemExit(f"--resume: {model_path} has no VecNormalize stats beside it")
         env = make_vec(args.env_id, env_kwargs, n_envs, args.seed, normalize, gamma, True, stats, args.backend,
                        args.address)
-        model = PPO.load(str(model_path), env=env, device=args.device,
-                         tensorboard_log=str(out / "tb"), **resume_kwargs(kwargs))
+        if algorithm_of(model_path) != args.algo:
+            raise SystemExit(f"--resume: {model_path} was trained by {algorithm_of(model_path)}, not --algo {args.algo}")
+        model = learner.load(str(model_path), env=env, device=args.device,
+                             tensorboard_log=str(out / "tb"), **resume_kwargs(kwargs))
         model.set_random_seed(args.seed)
+        buffer = _replay_buffer_for(model_path)
+        if args.algo != "ppo" and buffer is not None:
+            model.load_replay_buffer(str(buffer))
         resumed_from = {"model": str(model_path), "num_timesteps": int(model.num_timesteps)}
         if (out / "run.json").is_file():
             resumed_from["previous_run"] = json.loads((out / "run.json").read_text())
     else:
         env = make_vec(args.env_id, env_kwargs, n_envs, args.seed, normalize, gamma, True, backend=args.backend,
                        address=args.address)
-        model = PPO(policy, env, seed=args.seed, device=args.device,
-                    tensorboard_log=str(out / "tb"), verbose=0, **kwargs)
+        model = learner(policy, env, seed=args.seed, device=args.device,
+                        tensorboard_log=str(out / "tb"), verbose=0, **kwargs)
 
     eval_env = None
     if args.eval_freq > 0:
@@ -362,8 +428,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     try:
         model.learn(total_timesteps=timesteps, callback=build_callbacks(args, out, eval_env, n_envs),
                     progress_bar=args.progress, reset_num_timesteps=not args.resume,
-                    tb_log_name="PPO")
+                    tb_log_name=args.algo.upper())
         model.save(str(out / "model.zip"))
+        if args.algo != "ppo":  # what --resume continues from, beside the model
+            model.save_replay_buffer(str(out / "replay_buffer.pkl"))
         venv = model.get_vec_normalize_env()
         if venv is not None:
             venv.save(str(out / "vecnormalize.pkl"))
@@ -374,6 +442,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
     record = {
         "args": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
+        "algo": args.algo,
         "env_id": args.env_id,
         "env_kwargs": env_kwargs,
         "hyperparams_file": str(args.hyperparams),

@@ -485,3 +485,41 @@ def test_evaluation_states_differ_by_seed_and_split():
     env = common.make_env(WINDOW, {"seed_states": "test"})
     with pytest.raises(ValueError, match="not a 'test' state id"):
         env.reset(options={"seed_state": 5})
+
+
+# ------------------------------------------------------------------ off-policy learners
+OFF_POLICY_TEST = """
+default:
+  n_envs: 1
+  normalize: "dict(norm_obs=True, norm_reward=False)"
+  learning_starts: 100
+  buffer_size: 5000
+  batch_size: 64
+  gamma: 0.0
+  learning_rate: 1.0e-3
+  policy_kwargs: "dict(net_arch=[32, 32])"
+"""
+
+
+@pytest.mark.parametrize("algo", ["sac", "tqc", "crossq"])
+def test_an_off_policy_learner_trains_resumes_with_its_buffer_and_evaluates(tmp_path, algo, capsys):
+    pytest.importorskip("sb3_contrib")
+    hp = tmp_path / "off.yml"
+    hp.write_text(OFF_POLICY_TEST)
+    out = tmp_path / "run"
+    args = ["--env-id", WINDOW, "--algo", algo, "--hyperparams", str(hp), "--seed", "1", "--out", str(out),
+            "--checkpoint-freq", "0", "--eval-freq", "0", "--no-progress"]
+    first = train_ppo.main([*args, "--timesteps", "300"])
+    assert first["algo"] == algo and first["num_timesteps"] == 300
+    assert (out / "replay_buffer.pkl").is_file() and train_ppo.algorithm_of(out / "model.zip") == algo
+    assert type(train_ppo.load_model(out / "model.zip")).__name__.lower() == algo
+    second = train_ppo.main([*args, "--timesteps", "100", "--resume"])
+    assert second["num_timesteps"] == 400 and second["resumed_from"]["num_timesteps"] == 300
+    with pytest.raises(SystemExit, match="trained by"):
+        other = "sac" if algo != "sac" else "tqc"
+        train_ppo.main([*args[:2], "--algo", other, *args[4:], "--timesteps", "10", "--resume"])
+    capsys.readouterr()
+    evaluate.main(["--model", str(out), "--episodes", "4", "--policies", "zero,ppo", "--json"])
+    report = json.loads(capsys.readouterr().out)
+    assert np.isfinite(report["policies"]["ppo"]["similarity"])  # the trained policy, loaded as its learner
+
