@@ -134,11 +134,15 @@ def test_without_an_imu_the_camera_gives_poses_at_the_video_rate(take, capsys):
 
     folder, truth = take
     options = ["-o", f"camera={folder / 'camera.yaml'}", "-o", f"board={folder / 'cube.json'}"]
-    assert main(["inspect", str(folder / "take.mp4"), *options, "--json"]) == 0
+    assert main(["inspect", str(folder / "take.mp4"), *options, "--json", "--plot", str(folder / "take.png")]) == 0
+    assert (folder / "take.png").read_bytes()[:4] == b"\x89PNG"
     summary = json.loads(capsys.readouterr().out)
     summary = summary[0] if isinstance(summary, list) else summary
     assert summary["rate_hz"] == pytest.approx(TAKE.fps, rel=0.01)
     assert summary["tracking_quality"]["detection_rate"] > 0.95 and "imu_offset_s" not in summary
+    from percussion_gym.demo.plot import tracking_summary
+
+    assert "markers per frame" in tracking_summary(summary["tracking_quality"])
 
 
 def test_frames_without_markers_are_missing_samples(take, tmp_path):

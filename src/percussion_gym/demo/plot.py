@@ -38,13 +38,15 @@ def plot_demonstration(demo: Demonstration, path: str | os.PathLike) -> Path:
     ok = demo.valid
     ax3d.scatter(*position_cm[ok].T, c=demo.t[ok], cmap="viridis", s=1.5, lw=0)
     ax3d.set_box_aspect(np.ptp(position_cm[ok], axis=0) + 1e-6)  # true proportions
-    ax3d.set_xlabel("x (cm, forward)", labelpad=8)
-    ax3d.set_ylabel("y (cm, left)", labelpad=8)
-    ax3d.set_zlabel("z (cm, up)", labelpad=8)
+    camera = demo.metadata.get("source") == "camera"  # poses in OpenCV's camera frame (demo.readers.video)
+    axes = ("right", "down", "forward") if camera else ("forward", "left", "up")
+    ax3d.set_xlabel(f"x (cm, {axes[0]})", labelpad=8)
+    ax3d.set_ylabel(f"y (cm, {axes[1]})", labelpad=8)
+    ax3d.set_zlabel(f"z (cm, {axes[2]})", labelpad=8)
     distance = np.linalg.norm(demo.position[ok], axis=1)
     ax3d.set_title(
         f"{demo.name}: instrument path (colour: time)\n"
-        f"{distance.min():.2f}-{distance.max():.2f} m from the shoulder"
+        f"{distance.min():.2f}-{distance.max():.2f} m from the {'camera' if camera else 'shoulder'}"
     )
     labels = [("x", "cm"), ("y", "cm"), ("z", "cm"), ("rot x", "deg"), ("rot y", "deg"), ("rot z", "deg")]
     series = np.hstack([position_cm, rotvec_deg])
@@ -56,12 +58,26 @@ def plot_demonstration(demo: Demonstration, path: str | os.PathLike) -> Path:
         ax.set_ylabel(f"{label} ({unit})")
         if k % 3 == 2:
             ax.set_xlabel("time (s)")
-    figure.suptitle(
-        f"{demo.n_samples} samples at {demo.rate_hz:.0f} Hz, {demo.duration_s:.1f} s; "
-        "rotation relative to the first sample; red: missing"
-    )
+    title = (f"{demo.n_samples} samples at {demo.rate_hz:.0f} Hz, {demo.duration_s:.1f} s; "
+             "rotation relative to the first sample; red: missing")
+    quality = demo.metadata.get("quality")
+    if quality:  # a camera take (demo.readers.video): how well it was tracked
+        title += "\n" + tracking_summary(quality)
+    figure.suptitle(title)
     path = Path(path)
     with atomic_output(path) as handle:
         figure.savefig(handle, format="png", dpi=110)
     plt.close(figure)
     return path
+
+
+def tracking_summary(quality: dict) -> str:
+    """One line of a camera take's tracking quality (``metadata["quality"]``)."""
+    parts = [f"tracked in {100 * quality['detection_rate']:.1f} % of {quality['frames']} frames",
+             f"{quality['markers_per_frame']:.1f} markers per frame",
+             f"reprojection {quality['reprojection_px']['median']:.2f} px median",
+             f"{quality['gaps']['count']} gaps (longest {quality['gaps']['longest_s']:.2f} s)"]
+    if "imu" in quality:
+        parts.append(f"IMU offset {1e3 * quality['imu']['offset_s']:+.1f} ms "
+                     f"(confidence {quality['imu']['offset_confidence']:.2f})")
+    return "; ".join(parts)

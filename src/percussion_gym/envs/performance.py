@@ -22,6 +22,7 @@ import json
 import time
 from collections import OrderedDict, defaultdict
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -29,6 +30,7 @@ from percussion_gym.audio.render import TargetFit, target_poses
 from percussion_gym.audio.synthesis import RATE, synthesize
 from percussion_gym.audio.target import TargetSound
 from percussion_gym.demo.demonstration import Demonstration
+from percussion_gym.envs import context_store
 from percussion_gym.errors import PercussionGymError
 from percussion_gym.parallel import fork_map
 from percussion_gym.reproduction.chain import bridge_unreachable, fit_gp, hermite_join, limit_joints_over, solve_joints
@@ -74,6 +76,7 @@ class DemoContext:
     window_inducing: list[np.ndarray]  # per window, the inducing indices it perturbs
     # (seed-state id, lead-in s, accel scale, model hash) -> Baseline, the MAX_BASELINES latest
     baselines: OrderedDict = field(default_factory=OrderedDict)
+    stored_at: Path | None = None  # its file in the context store (envs.context_store), if on
 
     @property
     def n_windows(self) -> int:
@@ -110,6 +113,22 @@ def demo_context(demo: Demonstration, *, window_s: float, inducing_dt_s: float, 
     if key in _CACHE:
         _CACHE.move_to_end(key)
         return _CACHE[key]
+    path = context_store.stored_path(key)
+    context = context_store.load(path)
+    if context is None:
+        context = _build_context(demo, window_s, inducing_dt_s, target_fit, window_rhythm_lag_s, n_target_renders,
+                                 n_seeds, target_seed, show_progress, target_audio, audio_offset_s, calibration)
+        context.stored_at = path
+        context_store.store(path, context)
+    _CACHE[key] = context
+    while len(_CACHE) > CACHE_SIZE:
+        _CACHE.popitem(last=False)
+    return context
+
+
+def _build_context(demo, window_s, inducing_dt_s, target_fit, window_rhythm_lag_s, n_target_renders, n_seeds,
+                   target_seed, show_progress, target_audio, audio_offset_s, calibration) -> DemoContext:
+    """A new :class:`DemoContext` (:func:`demo_context`'s arguments)."""
     config = replace(SOUND_BASELINE, inducing_dt_s=float(inducing_dt_s))
     # the robot's GP and the target's motion: two independent fits, side by side
     gp, poses = fork_map(lambda k: target_poses(demo, fit=target_fit) if k else fit_gp(demo, config), 2)
@@ -127,11 +146,7 @@ def demo_context(demo: Demonstration, *, window_s: float, inducing_dt_s: float, 
     for lo in target.edges_s[:-1]:
         first = int(np.searchsorted(z, lo - 1e-9))
         windows.append(np.arange(first, min(first + per_window, z.size)))
-    context = DemoContext(demo, gp, Placement(), target, int(n_seeds), windows)
-    _CACHE[key] = context
-    while len(_CACHE) > CACHE_SIZE:
-        _CACHE.popitem(last=False)
-    return context
+    return DemoContext(demo, gp, Placement(), target, int(n_seeds), windows)
 
 
 @dataclass
@@ -294,6 +309,8 @@ def baselines(context: DemoContext, model, state_indices, *, lead_in_s: float, a
 
     for key, played in zip(missing, fork_map(play, len(missing), workers)):
         context.baselines[key] = played
+    if missing:
+        context_store.store(context.stored_at, context)  # the next process finds them played
     found = []
     for key in keys:
         context.baselines.move_to_end(key)

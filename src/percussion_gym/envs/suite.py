@@ -9,8 +9,11 @@ the styles in turn (:mod:`percussion_gym.demo.suite`). ``demo=`` pins one perfor
 
 A pool, not a fresh performance per reset: each performance's context (its GP, its
 target of 8 renders, the reference states' zero-action episodes) is built the first
-time it is drawn and kept, about 15 s on 2 cores (docs/benchmarks.md) against about
-1.2 s for a 20-window episode, so that after the pool is built training is stepping.
+time it is drawn and kept, 13–17 s on 2 cores (about 26 s in a SubprocVecEnv worker,
+which builds serially) against about 1.3 s for a 20-window episode, so that after the
+pool is built training is stepping. With ``PERCUSSION_GYM_CONTEXT_CACHE=DIR``
+(:mod:`percussion_gym.envs.context_store`) every worker and every later run loads a
+performance built once (about 1.5 s to the first observation; about 50 MB per performance).
 """
 
 from __future__ import annotations
