@@ -264,15 +264,14 @@ def _build_target(demo, config, overrides: dict, show_progress: bool) -> None:
     progress bar over the target's renders."""
     from dataclasses import fields, replace
 
-    from percussion_gym.envs.caxixi_refine import CaxixiRefineEnv
-    from percussion_gym.envs.performance import demo_context
+    from percussion_gym.envs.performance import demo_context, recorded_target
 
     names = {f.name for f in fields(config)}
     if isinstance(overrides.get("target_seed"), list):
         return  # a pool of target draws: the env builds them as it draws them
     settings = replace(config, **{k: v for k, v in overrides.items() if k in names})
-    recording = CaxixiRefineEnv._recorded_target(overrides.get("target_audio"), overrides.get("audio_offset_s"),
-                                                 overrides.get("calibration", "fit"), demo)
+    recording = recorded_target(overrides.get("target_audio"), overrides.get("audio_offset_s"),
+                                overrides.get("calibration", "fit"))
     demo_context(demo, **settings.context_kwargs(), show_progress=show_progress, **recording)
 
 

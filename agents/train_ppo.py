@@ -181,17 +181,6 @@ def ppo_kwargs(hp: dict[str, Any]) -> dict[str, Any]:
     return kwargs
 
 
-def _replay_buffer_for(model_path: Path) -> Path | None:
-    """The replay buffer saved with an off-policy model (final or checkpoint), if any."""
-    m = CHECKPOINT_RE.search(model_path.name)
-    prefix = model_path.name.split("_", 1)[0]
-    for candidate in ((model_path.with_name(f"{prefix}_replay_buffer_{m.group(1)}_steps.pkl") if m else None),
-                      model_path.with_name("replay_buffer.pkl")):
-        if candidate is not None and candidate.is_file():
-            return candidate
-    return None
-
-
 def resume_kwargs(kwargs: dict[str, Any]) -> dict[str, Any]:
     """The PPO kwargs a resumed model takes over: all but the network's shape, which
     the saved weights fix (SB3 refuses a changed ``policy_kwargs``)."""
@@ -242,15 +231,21 @@ def make_vec(env_id: str, env_kwargs: dict, n_envs: int, seed: int, normalize: d
 
 
 # ------------------------------------------------------------ resuming
-def vecnormalize_for(model_path: Path) -> Path | None:
-    """The VecNormalize stats saved with a model: ``vecnormalize.pkl`` or the checkpoint twin."""
+def _saved_with(model_path: Path, kind: str) -> Path | None:
+    """The ``kind`` file ("vecnormalize", "replay_buffer") saved with a model: the
+    checkpoint's twin ``<algo>_<kind>_<N>_steps.pkl``, or ``<kind>.pkl`` beside a final model."""
     m = CHECKPOINT_RE.search(model_path.name)
     prefix = model_path.name.split("_", 1)[0]
-    twin = model_path.with_name(f"{prefix}_vecnormalize_{m.group(1)}_steps.pkl") if m else None
-    for candidate in (twin, model_path.with_name("vecnormalize.pkl")):
+    twin = model_path.with_name(f"{prefix}_{kind}_{m.group(1)}_steps.pkl") if m else None
+    for candidate in (twin, model_path.with_name(f"{kind}.pkl")):
         if candidate is not None and candidate.is_file():
             return candidate
     return None
+
+
+def vecnormalize_for(model_path: Path) -> Path | None:
+    """The VecNormalize stats saved with a model: ``vecnormalize.pkl`` or the checkpoint twin."""
+    return _saved_with(model_path, "vecnormalize")
 
 
 def latest_model(out: Path) -> tuple[Path, int]:
@@ -409,7 +404,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         model = learner.load(str(model_path), env=env, device=args.device,
                              tensorboard_log=str(out / "tb"), **resume_kwargs(kwargs))
         model.set_random_seed(args.seed)
-        buffer = _replay_buffer_for(model_path)
+        buffer = _saved_with(model_path, "replay_buffer")
         if args.algo != "ppo" and buffer is not None:
             model.load_replay_buffer(str(buffer))
         resumed_from = {"model": str(model_path), "num_timesteps": int(model.num_timesteps)}

@@ -7,8 +7,13 @@
     percussion-gym reproduce DEMO --out DIR [--limits qp|paper|timescale] [--json]
     percussion-gym listen DEMO --out DIR [--json]   target vs robot sound, similarity
     percussion-gym refine DEMO --out DIR [--method policy|cmaes|ppo] [--json]   a refined robot program
+    percussion-gym calibrate IMAGE... --pattern COLSxROWS --square M --out camera.yaml   camera intrinsics
+    percussion-gym cube --out DIR [--edge M] [--marker M]   a marker cube's board file and faces to print
 
-DEMO is a recording (NPZ, CSV, Vicon CSV, C3D, ROS bag) or ``builtin:NAME[/SEED]``.
+``listen``, ``refine`` and ``demo`` take ``--audio FILE [--audio-offset S] [--calibration JSON|none]``:
+a recording of the sound as the target. DEMO is a recording (NPZ, CSV, Vicon CSV, C3D, ROS
+bag, a video of a marker cube with ``-o camera=... -o board=... [-o imu=...]``),
+``builtin:NAME[/SEED]`` or ``suite:STYLE/PERFORMER``.
 """
 
 from __future__ import annotations
@@ -249,32 +254,22 @@ def sound_settings(n_seeds: int | None = None):
     return config if n_seeds is None else replace(config, n_seeds=int(n_seeds))
 
 
-def recorded_target(audio: str | None, audio_offset_s: float | None = None, calibration: str | None = None) -> dict:
-    """demo_context's arguments for ``--audio FILE [--audio-offset S] [--calibration JSON|none]``
-    (none without a file): the recording read and checked, the calibration loaded (default: fit)."""
-    if audio is None:
-        if audio_offset_s is not None or calibration is not None:
-            raise PercussionGymError("--audio-offset and --calibration need --audio FILE (the recording)")
-        return {}
-    from percussion_gym.audio.calibration import SoundCalibration
-    from percussion_gym.audio.recording import read_recording
-
-    if calibration in (None, "fit"):
-        chosen = "fit"
-    elif calibration == "none":
-        chosen = None
-    else:
-        chosen = SoundCalibration.load(calibration)
-    return {"target_audio": read_recording(audio), "audio_offset_s": audio_offset_s, "calibration": chosen}
-
-
 def recording_env_kwargs(args: argparse.Namespace) -> dict:
-    """The env kwargs of ``--audio FILE [--audio-offset S] [--calibration JSON|none]`` (none without a file)."""
+    """The env kwargs of ``--audio FILE [--audio-offset S] [--calibration JSON|none]`` (none
+    without a file; the calibration is fitted unless one is given)."""
     if args.audio is None:
-        recorded_target(None, args.audio_offset, args.calibration)  # the same error for options without a file
+        if args.audio_offset is not None or args.calibration is not None:
+            raise PercussionGymError("--audio-offset and --calibration need --audio FILE (the recording)")
         return {}
     return {"target_audio": str(args.audio), "audio_offset_s": args.audio_offset,
             "calibration": "fit" if args.calibration is None else args.calibration}
+
+
+def recorded_target(args: argparse.Namespace) -> dict:
+    """demo_context's arguments for the recording options (none without ``--audio``)."""
+    from percussion_gym.envs.performance import recorded_target as context_arguments
+
+    return context_arguments(**recording_env_kwargs(args))
 
 
 def listen_to(demo, out: Path, *, seed: int = 0, n_seeds: int | None = None, say=print,
@@ -384,7 +379,7 @@ def _format_listen(report: dict) -> str:
 def cmd_listen(args: argparse.Namespace) -> int:
     """Render the target (human motion) and the robot's baseline, compare them."""
     out = prepare_out_dir(args.out)
-    recording = recorded_target(args.audio, args.audio_offset, args.calibration)  # bad audio: nothing written
+    recording = recorded_target(args)  # bad audio: nothing written
     (demo,) = _load(args, args.demo)
     say = (lambda text: None) if args.json else (lambda text: print(text, flush=True))
     report = listen_to(demo, out, seed=args.seed, n_seeds=args.n_seeds, say=say, recording=recording)
@@ -456,7 +451,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     print(_format_reproduction(reproduction.report))
     print("[4/6] sound: the caxixi along the human's motion and on the robot", flush=True)
     say = lambda text: print(text, flush=True)  # noqa: E731
-    sound = listen_to(demo, out, say=say, recording=recorded_target(args.audio, args.audio_offset, args.calibration))
+    sound = listen_to(demo, out, say=say, recording=recorded_target(args))
     print(_format_listen(sound))
     print("[5/6] refining with the shipped policy, exporting the refined program (limited once more after the "
           "window joins: refine --meet-limits), hearing it on held-out seed states", flush=True)

@@ -66,7 +66,7 @@ def estimate_audio_offset(recording: np.ndarray, simulated: list[np.ndarray], ra
     correlation = scipy.fft.irfft(spectrum, size)[: n_rec - n_ref + 1]  # lag k: the motion starts k hops in
     # normalise by the energy of the recording under the motion at each lag
     energy = np.concatenate([[0.0], np.cumsum(heard**2)])
-    window = np.sqrt(np.maximum(energy[n_ref:] - energy[:-n_ref] if n_ref else energy, 1e-30))
+    window = np.sqrt(np.maximum(energy[n_ref:] - energy[:-n_ref], 1e-30))
     normalised = correlation / (window[: correlation.size] * np.sqrt(np.sum(reference**2)) + 1e-30)
     k = int(np.argmax(normalised))
     shift = 0.0

@@ -146,8 +146,7 @@ def fit_calibration(recording: np.ndarray, events: list[ImpactEvents], duration_
     def solve(theta: np.ndarray) -> tuple[float, np.ndarray]:
         relative = band_powers(_scaled(base, theta, groups))
         weights, _ = nnls(relative, np.ones(relative.shape[0]))
-        model = relative @ weights
-        return float(np.sqrt(np.mean((10.0 * np.log10(np.maximum(model, 1e-12))) ** 2))), weights
+        return _error_db(relative @ weights), weights
 
     lo, hi = np.log(SCALE_BOUNDS[0]), np.log(SCALE_BOUNDS[1])
 
@@ -173,11 +172,16 @@ def fit_calibration(recording: np.ndarray, events: list[ImpactEvents], duration_
     fitted = replace(fitted, surfaces=tuple(surfaces))
     scales = {name: {"frequency": float(np.exp(theta[2 * g])), "decay": float(np.exp(theta[2 * g + 1]))}
               for g, name in enumerate(groups)}
-    report = {"spectrum_error_db": {"before_gains": None, "start": before_db, "fitted": after_db},
+    default = np.mean([10.0 ** (spectrum_db(synthesize(e, duration_s, base, np.random.default_rng(0)), rate)[heard] / 10.0)
+                       for e in events], axis=0)  # every surface at once, as the default synthesis sounds
+    report = {"spectrum_error_db": {"before_gains": _error_db(default / target_power), "start": before_db,
+                                    "fitted": after_db},
               "evaluations": int(result.nfev), "surfaces_heard": [SURFACES[c] for c in codes],
               "bands_fitted": int(heard.sum()), "bands": int(heard.size),
               "surface_power_weights": {SURFACES[c]: float(w) for c, w in zip(codes, weights)}}
-    uncalibrated = np.mean([10.0 ** (spectrum_db(synthesize(e, duration_s, base, np.random.default_rng(0)), rate)[heard]
-                                     / 10.0) for e in events], axis=0)
-    report["spectrum_error_db"]["before_gains"] = float(np.sqrt(np.mean((10 * np.log10(uncalibrated / target_power)) ** 2)))
     return SoundCalibration(fitted, scales, float(fitted.surfaces[0].noise_mix), report)
+
+
+def _error_db(relative_power: np.ndarray) -> float:
+    """RMS over the bands of a spectrum's level relative to the recording's, dB."""
+    return float(np.sqrt(np.mean((10.0 * np.log10(np.maximum(relative_power, 1e-12))) ** 2)))

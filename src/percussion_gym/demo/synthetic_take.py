@@ -127,11 +127,9 @@ def render_take(video: str | Path, settings: TakeSettings = TakeSettings(), *, s
     position, rotation = take_motion(settings, t)
     textures = {m: _face_texture(board, m, settings) for m in board.ids}
     face_corners = {}
-    h_edge = settings.edge_m / 2
     for m, corners in board.corners.items():  # the face around each marker: its square scaled to the edge
         centre = corners.mean(axis=0)
         face_corners[m] = centre + (corners - centre) * (settings.edge_m / settings.marker_m)
-        assert np.allclose(np.abs(centre).max(), h_edge)
     map_x, map_y = _distortion_maps(camera)
     w, h = camera.image_size
     writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), settings.fps, (w, h))

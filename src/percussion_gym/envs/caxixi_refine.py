@@ -12,7 +12,7 @@ from gymnasium.utils import EzPickle
 from percussion_gym.audio.render import TargetFit
 from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.envs import seed_states as states
-from percussion_gym.envs.performance import Performance, baselines, demo_context
+from percussion_gym.envs.performance import Performance, baselines, demo_context, recorded_target
 from percussion_gym.envs.task import N_SOUND_FEATURES, TERMS, RefineTask, encode_sound, observation_slices, smooth_basis
 from percussion_gym.envs.versions import V5
 from percussion_gym.errors import AudioError
@@ -287,7 +287,9 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
             self.target_fit = TargetFit(str(target_kernel), float(target_inducing_dt_s))
         except (AudioError, TypeError) as exc:
             raise ValueError(f"target_kernel / target_inducing_dt_s: {exc}") from None
-        self._recording = self._recorded_target(target_audio, audio_offset_s, calibration, demo)
+        if target_audio is not None and isinstance(demo, (list, tuple)) and len(demo) > 1:
+            raise ValueError("target_audio is the recording of one performance: give one demo, not a list")
+        self._recording = recorded_target(target_audio, audio_offset_s, calibration)  # AudioError: a ValueError
         if action_basis is not None and (not _is_integer(action_basis) or int(action_basis) < 2):
             raise ValueError(f"action_basis must be None or an integer >= 2, got {action_basis!r}")
         self.action_basis = None if action_basis is None else int(action_basis)
@@ -306,23 +308,6 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         self._performance: Performance | None = None
 
     # ------------------------------------------------------------ setup
-    @staticmethod
-    def _recorded_target(target_audio, audio_offset_s, calibration, demo) -> dict[str, Any]:
-        """demo_context's arguments for a recorded target (none without ``target_audio``)."""
-        if target_audio is None:
-            return {}
-        from percussion_gym.audio.calibration import SoundCalibration
-        from percussion_gym.audio.recording import read_recording
-
-        if isinstance(demo, (list, tuple)) and len(demo) > 1:
-            raise ValueError("target_audio is the recording of one performance: give one demo, not a list")
-        if audio_offset_s is not None and not np.isfinite(audio_offset_s):
-            raise ValueError(f"audio_offset_s must be a number of seconds or None (estimate it), got {audio_offset_s!r}")
-        if calibration not in ("fit", None, "none"):
-            calibration = SoundCalibration.load(calibration)
-        return {"target_audio": read_recording(target_audio), "audio_offset_s": audio_offset_s,
-                "calibration": None if calibration == "none" else calibration}
-
     def _prepare(self, demo, target_seed: int | None = None) -> dict[str, Any]:
         """Everything a demonstration (heard against the target draw ``target_seed``,
         default the first) sets in the env (context, spaces, target slices), without

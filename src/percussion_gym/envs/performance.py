@@ -31,7 +31,7 @@ from percussion_gym.audio.synthesis import RATE, synthesize
 from percussion_gym.audio.target import TargetSound
 from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.envs import context_store
-from percussion_gym.errors import PercussionGymError
+from percussion_gym.errors import AudioError, PercussionGymError
 from percussion_gym.parallel import fork_map
 from percussion_gym.reproduction.chain import bridge_unreachable, fit_gp, hermite_join, limit_joints_over, solve_joints
 from percussion_gym.reproduction.config import SOUND_BASELINE
@@ -88,6 +88,23 @@ class DemoContext:
 
 
 _CACHE: OrderedDict = OrderedDict()
+
+
+def recorded_target(target_audio=None, audio_offset_s: float | None = None, calibration="fit") -> dict:
+    """:func:`demo_context`'s arguments for a recording as the target (none without
+    ``target_audio``, a file path): the recording read and checked; ``calibration``
+    "fit", "none" / None (the default synthesis) or a calibration JSON, loaded."""
+    if target_audio is None:
+        return {}
+    from percussion_gym.audio.calibration import SoundCalibration
+    from percussion_gym.audio.recording import read_recording
+
+    if audio_offset_s is not None and not np.isfinite(audio_offset_s):
+        raise AudioError(f"audio_offset_s must be a number of seconds or None (estimate it), got {audio_offset_s!r}")
+    if calibration not in ("fit", None, "none"):
+        calibration = SoundCalibration.load(calibration)
+    return {"target_audio": read_recording(target_audio), "audio_offset_s": audio_offset_s,
+            "calibration": None if calibration == "none" else calibration}
 
 
 def demo_context(demo: Demonstration, *, window_s: float, inducing_dt_s: float, target_fit: TargetFit,

@@ -45,14 +45,13 @@ class CameraCalibration:
     def save(self, path: str | Path) -> Path:
         """Write the OpenCV file (YAML, or JSON by the suffix), atomically."""
         import os
-        import tempfile
+
+        from percussion_gym.fileio import temporary_beside
 
         cv2 = import_cv2()
         path = Path(path)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix or ".yaml")
-        os.close(fd)
-        try:
-            storage = cv2.FileStorage(tmp, cv2.FILE_STORAGE_WRITE)
+        with temporary_beside(path) as tmp:  # OpenCV writes to a path itself
+            storage = cv2.FileStorage(str(tmp), cv2.FILE_STORAGE_WRITE)
             storage.write("image_width", self.image_size[0])
             storage.write("image_height", self.image_size[1])
             storage.write("camera_matrix", self.camera_matrix)
@@ -60,11 +59,7 @@ class CameraCalibration:
             if self.rms_px is not None:
                 storage.write("avg_reprojection_error", float(self.rms_px))
             storage.release()
-            os.chmod(tmp, 0o644)
             os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
         return path
 
     @classmethod

@@ -58,7 +58,8 @@ class FramePoses:
     reprojection_px: np.ndarray  # (F,) RMS, NaN where not detected
 
 
-def _frame_times(capture, n_hint: int, frames_csv: str | Path | None, path: Path) -> np.ndarray | None:
+def _frame_times(frames_csv: str | Path | None) -> np.ndarray | None:
+    """The frame times of a ``frames.csv`` (column ``t_s``), or None without one."""
     if frames_csv is None:
         return None
     try:
@@ -88,7 +89,7 @@ def detect_poses(video: str | Path, camera: CameraCalibration, board: MarkerBoar
     if size != camera.image_size:
         raise DemonstrationError(f"{path}: frames are {size[0]}x{size[1]}, the camera calibration is for "
                                  f"{camera.image_size[0]}x{camera.image_size[1]}: calibrate at the video's resolution")
-    given = _frame_times(capture, 0, frames, path)
+    given = _frame_times(frames)
     parameters = cv2.aruco.DetectorParameters()
     parameters.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
     detector = cv2.aruco.ArucoDetector(board.aruco_dictionary(), parameters)
