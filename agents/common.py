@@ -35,6 +35,9 @@ INFO_KEYS = ("similarity", "baseline_similarity", "ceiling_similarity", "sim_uns
 CLIP_KEYS = ("clip_similarity", "clip_baseline_similarity", "clip_ceiling_similarity")
 PERCUSSION_PREFIX = "PercussionGym/"
 CEILING_EQUALS_BASELINE = "ceiling equals baseline: gap closure undefined"
+# a ceiling under the zero action (e.g. a ceiling render that lost seeds and fell silent):
+# G's sign would flip, a loss would read as a gain
+CEILING_BELOW_BASELINE = "ceiling below baseline: gap closure undefined"
 
 Policy = Callable[[np.ndarray], np.ndarray]
 
@@ -200,7 +203,8 @@ def gap_closure(s: float, baseline: float, ceiling: float) -> tuple[float, str |
     """G = (S - S_baseline) / (S_ceiling - S_baseline), with a note when undefined.
 
     Returns ``(nan, note)`` when the ceiling equals the baseline (nothing to
-    close) or any input is not finite; ``(G, None)`` otherwise.
+    close) or lies below it (G's sign would flip), or any input is not finite;
+    ``(G, None)`` otherwise.
     """
     values = (s, baseline, ceiling)
     if not all(math.isfinite(v) for v in values):
@@ -208,6 +212,8 @@ def gap_closure(s: float, baseline: float, ceiling: float) -> tuple[float, str |
     span = ceiling - baseline
     if abs(span) <= 1e-12:
         return math.nan, CEILING_EQUALS_BASELINE
+    if span < 0:
+        return math.nan, CEILING_BELOW_BASELINE
     return (s - baseline) / span, None
 
 
@@ -289,7 +295,7 @@ def paired_gap_closure(policy: Sequence[float], zero: Sequence[float], ceiling: 
     resamples = bootstrap_indices(p.size, seed, groups)
     gain = np.array([(p[i] - z[i]).mean() for i in resamples])
     span = np.array([(c[i] - z[i]).mean() for i in resamples])
-    ok = np.abs(span) > 1e-12
+    ok = span > 1e-12  # resamples whose ceiling lies at or below the zero action have no G
     if not ok.any():
         return g, None
     return g, _interval(gain[ok] / span[ok])

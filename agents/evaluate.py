@@ -85,6 +85,17 @@ def resolve_model(path: Path) -> tuple[Path, Path | None, Path | None]:
     return zip_path, stats, run_json
 
 
+POOL_KWARGS = ("demo", "n_performances", "suite_seed", "styles", "target_seed")  # what chose the training pieces
+
+
+def trained_kwargs(model_path: Path) -> dict[str, Any]:
+    """The env kwargs a model trained with that shape its spaces and task (action_basis, dofs, …),
+    without those that chose its pieces and targets (``POOL_KWARGS``): to play it on another demo."""
+    _, _, run_json = resolve_model(Path(model_path))
+    kwargs = json.loads(run_json.read_text()).get("env_kwargs", {}) if run_json else {}
+    return {k: v for k, v in kwargs.items() if k not in POOL_KWARGS}
+
+
 def ppo_policy(env, zip_path: Path, stats: Path | None, device: str):
     """A deterministic policy (PPO, or the learner its run names), observations
     normalised with the saved stats."""

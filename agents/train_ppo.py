@@ -22,7 +22,14 @@ more steps) with its VecNormalize stats and trains ``--timesteps`` *more* steps,
 keeping the step counter (``reset_num_timesteps=False``). The entry's training
 hyperparameters (learning rate, entropy coefficient, rollout size, discount, …) apply
 to the resumed model, as in rl-zoo3, so a run can be continued with changed ones; the
-network (``policy``, ``policy_kwargs``) is the saved model's.
+network (``policy``, ``policy_kwargs``) is the saved model's. Its envs are seeded past the
+steps already taken, so that it draws fresh episodes rather than the first run's again;
+``run.json`` carries ``total_wall_time_s`` over the resumed runs. A suite run
+(``PercussionGym/CaxixiSuite-v0``) also lists its train performances (``trained_on``).
+
+``--init-from MODEL`` starts a new run in DIR from another run's model (and stats), with
+this run's env kwargs and a step counter from 0: fine-tuning a generalist on one
+performance (``--env-kwargs demo=builtin:samba/1000``).
 
 Usage::
 
@@ -49,7 +56,7 @@ import numpy as np
 import yaml
 
 from agents.common import env_factory, lookup_id, out_dir, parse_env_kwargs
-from percussion_gym.envs import WINDOW_ID
+from percussion_gym.envs import SUITE_ID, WINDOW_ID
 
 HERE = Path(__file__).resolve().parent
 DEFAULT_HYPERPARAMS = HERE / "hyperparams" / "ppo.yml"
@@ -168,6 +175,20 @@ def normalize_settings(hp: dict[str, Any]) -> dict[str, Any] | None:
     return settings
 
 
+def policy_class(name: str):
+    """SB3's policy alias (``MlpPolicy``) as it is, or the class a dotted name
+    (``agents.local_policy.LocalConvPolicy``) imports."""
+    if "." not in str(name):
+        return name
+    import importlib
+
+    module, _, attribute = str(name).rpartition(".")
+    try:
+        return getattr(importlib.import_module(module), attribute)
+    except (ImportError, AttributeError) as exc:
+        raise SystemExit(f"hyperparameter policy: cannot import {name!r} ({exc})") from None
+
+
 def ppo_kwargs(hp: dict[str, Any]) -> dict[str, Any]:
     """The learner's constructor kwargs: everything in the entry except script-level keys."""
     kwargs = {k: v for k, v in hp.items() if k not in SCRIPT_KEYS}
@@ -246,6 +267,16 @@ def _saved_with(model_path: Path, kind: str) -> Path | None:
 def vecnormalize_for(model_path: Path) -> Path | None:
     """The VecNormalize stats saved with a model: ``vecnormalize.pkl`` or the checkpoint twin."""
     return _saved_with(model_path, "vecnormalize")
+
+
+def initial_model(path: Path) -> Path:
+    """The model ``--init-from`` names: a .zip, or a run directory's newest model."""
+    path = Path(path)
+    if path.is_dir():
+        return latest_model(path)[0]
+    if not path.is_file():
+        raise SystemExit(f"--init-from: {path} is neither a model .zip nor a run directory")
+    return path
 
 
 def latest_model(out: Path) -> tuple[Path, int]:
@@ -340,6 +371,24 @@ def library_versions() -> dict[str, str]:
             "stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__}
 
 
+def trained_on(env_id: str, env_kwargs: dict[str, Any]) -> list[dict] | None:
+    """The suite env's train performances (style, performer, variations), from its kwargs."""
+    if lookup_id(env_id) != SUITE_ID or "demo" in env_kwargs:
+        return None
+    from percussion_gym.demo.suite import draw_performances
+    from percussion_gym.envs.suite import DEFAULT_POOL
+
+    pool = draw_performances(int(env_kwargs.get("n_performances", DEFAULT_POOL)), env_kwargs.get("split", "train"),
+                             int(env_kwargs.get("suite_seed", 0)), env_kwargs.get("styles"))
+    return [p.as_dict() for p in pool]
+
+
+def _previous_wall_s(resumed_from: dict | None) -> float:
+    """The training wall time of the runs a resumed run continues (0 for a fresh run)."""
+    previous = (resumed_from or {}).get("previous_run") or {}
+    return float(previous.get("total_wall_time_s", previous.get("wall_time_s", 0.0)))
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -357,6 +406,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, required=True, help="run directory")
     p.add_argument("--resume", action="store_true", help="continue the newest model in --out")
+    p.add_argument("--init-from", type=Path, metavar="MODEL",
+                   help="start from this trained model (run directory or .zip, with its normalisation stats) in a "
+                        "new run, e.g. to fine-tune a generalist on one performance; its steps count from 0")
     p.add_argument("--checkpoint-freq", type=int, default=10000, help="env steps between checkpoints (0: off)")
     p.add_argument("--eval-freq", type=int, default=5000, help="env steps between evaluations (0: off)")
     p.add_argument("--eval-episodes", type=int, default=5)
@@ -379,7 +431,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     timesteps = int(args.timesteps or hp.get("n_timesteps", 100_000))
     if n_envs < 1 or timesteps < 1:
         raise SystemExit("--n-envs and --timesteps must be >= 1")
-    policy = hp.get("policy", "MlpPolicy")
+    policy = policy_class(hp.get("policy", "MlpPolicy"))
     normalize = normalize_settings(hp)
     kwargs = ppo_kwargs(hp)
     gamma = float(kwargs.get("gamma", 0.99))
@@ -390,26 +442,35 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
     set_random_seed(args.seed)
     out: Path = out_dir(args.out)
-    resumed_from = None
+    resumed_from = initialised_from = None
+    env_seed = args.seed
     start = time.time()
-    if args.resume:
-        model_path, _ = latest_model(out)
+    if args.resume and args.init_from:
+        raise SystemExit("--resume continues --out's own model; --init-from starts a new run from another: pick one")
+    if args.resume or args.init_from:
+        model_path = latest_model(out)[0] if args.resume else initial_model(args.init_from)
+        flag = "--resume" if args.resume else "--init-from"
         stats = vecnormalize_for(model_path)
         if normalize is not None and stats is None:
-            raise SystemExit(f"--resume: {model_path} has no VecNormalize stats beside it")
+            raise SystemExit(f"{flag}: {model_path} has no VecNormalize stats beside it")
         env = make_vec(args.env_id, env_kwargs, n_envs, args.seed, normalize, gamma, True, stats, args.backend,
                        args.address)
         if algorithm_of(model_path) != args.algo:
-            raise SystemExit(f"--resume: {model_path} was trained by {algorithm_of(model_path)}, not --algo {args.algo}")
+            raise SystemExit(f"{flag}: {model_path} was trained by {algorithm_of(model_path)}, not --algo {args.algo}")
         model = learner.load(str(model_path), env=env, device=args.device,
                              tensorboard_log=str(out / "tb"), **resume_kwargs(kwargs))
         model.set_random_seed(args.seed)
-        buffer = _saved_with(model_path, "replay_buffer")
-        if args.algo != "ppo" and buffer is not None:
-            model.load_replay_buffer(str(buffer))
-        resumed_from = {"model": str(model_path), "num_timesteps": int(model.num_timesteps)}
-        if (out / "run.json").is_file():
-            resumed_from["previous_run"] = json.loads((out / "run.json").read_text())
+        if args.resume:
+            env_seed = args.seed + int(model.num_timesteps)  # fresh draws, not the first run's again
+            env.seed(env_seed)
+            buffer = _saved_with(model_path, "replay_buffer")
+            if args.algo != "ppo" and buffer is not None:
+                model.load_replay_buffer(str(buffer))
+            resumed_from = {"model": str(model_path), "num_timesteps": int(model.num_timesteps)}
+            if (out / "run.json").is_file():
+                resumed_from["previous_run"] = json.loads((out / "run.json").read_text())
+        else:  # a fine-tuning run: the steps count from 0, its own samples only
+            initialised_from = {"model": str(model_path), "num_timesteps": int(model.num_timesteps)}
     else:
         env = make_vec(args.env_id, env_kwargs, n_envs, args.seed, normalize, gamma, True, backend=args.backend,
                        address=args.address)
@@ -445,11 +506,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "hyperparams": {**hp, "n_envs": n_envs, "n_timesteps": timesteps},
         "normalize": normalize,
         "seed": args.seed,
-        "env_seeds": {"train": [args.seed + i for i in range(n_envs)], "eval": args.seed + 10_000},
+        "env_seeds": {"train": [env_seed + i for i in range(n_envs)], "eval": args.seed + 10_000},
+        "trained_on": trained_on(args.env_id, env_kwargs),
         "timesteps_this_run": timesteps,
         "num_timesteps": int(model.num_timesteps),
         "resumed_from": resumed_from,
+        "initialised_from": initialised_from,
         "wall_time_s": round(time.time() - start, 3),
+        "total_wall_time_s": round(time.time() - start + _previous_wall_s(resumed_from), 3),
         "versions": library_versions(),
         "platform": platform.platform(),
     }

@@ -27,6 +27,8 @@ PercussionGym/CaxixiRefine-v5: &window
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-2.0)"
 
 PercussionGym/CaxixiRefine-v4: *window
+# the suite of performances (the generalist): the v5 window env over a pool, same settings
+PercussionGym/CaxixiSuite-v0: *window
 PercussionGym/CaxixiRefine-v3: *window
 PercussionGym/CaxixiRefine-v2: &window_v2
   <<: *window

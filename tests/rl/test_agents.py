@@ -62,6 +62,11 @@ def test_gap_closure_edge_cases():
     assert common.gap_closure(0.25, 0.5, 1.0)[0] == -0.5  # worse than the demonstration
     g, note = common.gap_closure(0.6, 0.5, 0.5)
     assert math.isnan(g) and note == common.CEILING_EQUALS_BASELINE
+    g, note = common.gap_closure(0.4, 0.8, 0.6)  # a ceiling under the zero action: no sign flip into a "gain"
+    assert math.isnan(g) and note == common.CEILING_BELOW_BASELINE
+    assert common.paired_gap_closure([0.4, 0.45], [0.8, 0.8], [0.6, 0.55]) == (None, None)
+    g, ci = common.paired_gap_closure([0.6, 0.7, 0.5], [0.5, 0.5, 0.5], [1.0, 1.0, 0.3])
+    assert g == pytest.approx(0.1 / (0.8 / 3)) and ci is not None  # one state without a gap: G of the means
     g, note = common.gap_closure(float("nan"), 0.5, 1.0)
     assert math.isnan(g) and "non-finite" in note
     entry = common.summarise([{"similarity": 0.5, "baseline_similarity": 0.5,
@@ -162,9 +167,24 @@ def test_resume_continues_step_count(trained):
     assert second["resumed_from"]["num_timesteps"] == first["num_timesteps"]
     assert second["num_timesteps"] == first["num_timesteps"] + 256
     assert json.loads((out / "run.json").read_text())["num_timesteps"] == 1024
+    # the resumed run's envs draw fresh episodes (seeded past the steps already taken)
+    assert first["env_seeds"]["train"] == [first["seed"], first["seed"] + 1]
+    assert second["env_seeds"]["train"] == [first["seed"] + first["num_timesteps"]]
+    assert second["total_wall_time_s"] == pytest.approx(first["wall_time_s"] + second["wall_time_s"], abs=1e-2)
     assert (out / "checkpoints" / "ppo_1024_steps.zip").is_file()
     _, steps = train_ppo.latest_model(out)
     assert steps == 1024
+
+
+def test_run_json_names_a_suite_runs_train_performances():
+    from percussion_gym.demo.suite import draw_performances
+
+    pool = train_ppo.trained_on("PercussionGym/CaxixiSuite-v0", {"n_performances": 4, "suite_seed": 3})
+    assert pool == [p.as_dict() for p in draw_performances(4, "train", 3)]
+    assert all(p["split"] == "train" and p["performer"] < 1000 for p in pool)
+    assert len(train_ppo.trained_on("PercussionGym/CaxixiSuite-v0", {})) == 24  # the env's default pool
+    assert train_ppo.trained_on("PercussionGym/CaxixiSuite-v0", {"demo": "builtin:samba"}) is None
+    assert train_ppo.trained_on(WINDOW, {}) is None
 
 
 def test_resume_curve_goes_on_from_the_models_steps(trained):
@@ -184,6 +204,42 @@ def test_resume_applies_the_files_hyperparameters(trained):
     assert (after.ent_coef, after.n_epochs) == (0.005, 5)  # the resume file's, not the saved model's
     assert second["hyperparams"]["ent_coef"] == 0.005 and "ent_coef" not in first["hyperparams"]
     assert after.policy.mlp_extractor.policy_net[0].out_features == 32  # the saved network
+
+
+def test_init_from_starts_a_new_run_from_a_trained_model(trained, tmp_path):
+    """Fine-tuning: the source model's weights and stats, this run's env kwargs, steps from 0."""
+    import torch
+    from stable_baselines3 import PPO
+
+    source, first, second, _ = trained
+    hp = tmp_path / "frozen.yml"  # learning rate 0: the fine-tuned weights must be the source's
+    hp.write_text(TEST_HYPERPARAMS.replace("learning_rate: 1.0e-3", "learning_rate: 0.0"))
+    out = tmp_path / "tuned"
+    args = ["--env-id", WINDOW, "--env-kwargs", "jitter=0.2", "--seed", "5", "--out", str(out), "--hyperparams",
+            str(hp), "--n-envs", "1", "--timesteps", "64", "--checkpoint-freq", "0", "--eval-freq", "0",
+            "--no-progress"]
+    tuned = train_ppo.main([*args, "--init-from", str(source)])
+    assert tuned["num_timesteps"] == 64 and tuned["resumed_from"] is None
+    assert tuned["initialised_from"] == {"model": str(source / "model.zip"), "num_timesteps": second["num_timesteps"]}
+    assert tuned["env_kwargs"] == {"jitter": 0.2}
+    a = PPO.load(str(source / "model.zip"), device="cpu").policy.state_dict()
+    b = PPO.load(str(out / "model.zip"), device="cpu").policy.state_dict()
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    with pytest.raises(SystemExit, match="pick one"):
+        train_ppo.main([*args, "--init-from", str(source), "--resume"])
+    with pytest.raises(SystemExit, match="neither a model"):
+        train_ppo.main([*args, "--init-from", str(tmp_path / "nothing.zip")])
+
+
+def test_trained_kwargs_keep_the_task_and_leave_the_pool(trained, tmp_path):
+    out, _, _, _ = trained
+    assert evaluate.trained_kwargs(out) == {"jitter": 0.05}
+    run = tmp_path / "suite_run"
+    run.mkdir()
+    (run / "model.zip").write_bytes(b"")
+    (run / "run.json").write_text(json.dumps({"env_kwargs": {
+        "n_performances": 24, "suite_seed": 1, "demo": "builtin:samba", "target_seed": [0, 1], "action_basis": 8}}))
+    assert evaluate.trained_kwargs(run) == {"action_basis": 8}  # the spaces' setting, not the pieces'
 
 
 def test_resume_without_model_fails(tmp_path):

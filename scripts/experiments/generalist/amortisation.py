@@ -1,0 +1,115 @@
+"""The amortisation table: what a trained generalist buys on a performance it never heard.
+
+Per test performance (plain built-ins of performers >= 1000), under agents/evaluate.py's
+protocol (held-out seed states paired with the zero action, fresh target draws, 95 %
+intervals):
+
+* **zero-shot**: the generalist as it is, one pass (one episode) per refinement;
+* **fine-tuned**: the generalist trained ``--finetune-steps`` more window steps on the
+  performance (``train_ppo.py --init-from``; train seed states, the env's own target);
+* **CMA-ES from scratch**: ``agents/cmaes.py`` on the full-mode env of the performance,
+  given the simulated windows of the fine-tuning (one full episode = one clip of windows),
+  its distribution mean evaluated like the rest (``evaluate.py --action``);
+* the **zero action** (the baseline every G is paired with).
+
+Wall-clock per performance: the context (GP fit, target renders; every method needs it,
+reported apart), and each method's own time. Writes ``--out`` (JSON) and prints the rows.
+
+    PERCUSSION_GYM_CONTEXT_CACHE=runs/context_store python scripts/experiments/generalist/amortisation.py \
+        --model agents/pretrained/generalist --demos builtin:samba/1000 ... --out runs/amortisation.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import json
+import time
+from pathlib import Path
+
+from agents import cmaes, evaluate, train_ppo
+from agents.common import make_env, parse_env_kwargs, run_episode
+from percussion_gym.envs import FULL_ID
+
+
+def _quiet(function, argv):
+    with contextlib.redirect_stdout(io.StringIO()):
+        return function(argv)
+
+
+def _scores(result: dict, name: str) -> dict:
+    entry = result["policies"][name]
+    return {k: entry.get(k) for k in ("gap_closure", "gap_closure_ci95", "clip_gap_closure", "clip_gap_closure_ci95",
+                                      "similarity", "baseline_similarity", "saturates_more_than_zero")}
+
+
+def one_performance(demo: str, args, run: dict, work: Path) -> dict:
+    protocol = ["--episodes", str(args.episodes), "--seed", str(args.seed), "--json"]
+    kwargs = [f"{k}={json.dumps(v)}" for k, v in evaluate.trained_kwargs(args.model).items()]
+    row: dict = {"demo": demo}
+
+    start = time.perf_counter()  # the context (and the reference baselines) every method needs
+    env = make_env(run["env_id"], {**parse_env_kwargs(kwargs), "demo": demo, "seed_states": "test"})
+    env.reset(seed=args.seed)
+    row["context_s"] = time.perf_counter() - start
+    start = time.perf_counter()  # one refinement: load the policy, play the piece once
+    zip_path, stats, _ = evaluate.resolve_model(args.model)
+    run_episode(env, evaluate.ppo_policy(env, zip_path, stats, "cpu"), args.seed)
+    row["zero_shot_refine_s"] = time.perf_counter() - start
+    env.close()
+
+    start = time.perf_counter()
+    zero_shot = _quiet(evaluate.main, ["--model", str(args.model), "--env-kwargs", f"demo={demo}", *kwargs,
+                                       "--policies", "zero,ppo", *protocol])
+    elapsed = time.perf_counter() - start
+    row["zero_shot"] = _scores(zero_shot, "ppo") | {"eval_s": elapsed}
+
+    tuned_dir = work / f"finetune_{demo.replace(':', '_').replace('/', '_')}"
+    tuned = _quiet(train_ppo.main, ["--env-id", run["env_id"], "--algo", run.get("algo", "ppo"), "--env-kwargs",
+                                    f"demo={demo}", *kwargs, "--init-from", str(args.model), "--timesteps",
+                                    str(args.finetune_steps), "--n-envs", "1", "--seed", str(args.seed), "--out",
+                                    str(tuned_dir), "--checkpoint-freq", "0", "--eval-freq", "0", "--no-progress"])
+    result = _quiet(evaluate.main, ["--model", str(tuned_dir), "--env-kwargs", f"demo={demo}", *kwargs,
+                                    "--policies", "zero,ppo", *protocol])
+    row["fine_tuned"] = _scores(result, "ppo") | {"steps": args.finetune_steps, "train_s": tuned["wall_time_s"]}
+
+    clip_windows = 20  # one full-mode episode plays the clip's windows (the built-ins' 20 s)
+    budget = max(1, args.finetune_steps // clip_windows)  # the fine-tuning's simulated windows
+    search_dir = work / f"cmaes_{demo.replace(':', '_').replace('/', '_')}"
+    start = time.perf_counter()
+    _quiet(cmaes.main, ["--env-id", FULL_ID, "--env-kwargs", f"demo={demo}", "--budget", str(budget), "--seed",
+                        str(args.seed), "--methods", "cmaes", "--eval-episodes", "1", "--out", str(search_dir),
+                        "--json"])
+    search_s = time.perf_counter() - start
+    result = _quiet(evaluate.main, ["--env-id", FULL_ID, "--env-kwargs", f"demo={demo}", "--policies", "zero",
+                                    "--action", str(search_dir / "best_action.npy"), *protocol])
+    row["cmaes"] = _scores(result, "best_action") | {"episodes": budget, "search_s": search_s}
+    row["zero"] = {"similarity": zero_shot["policies"]["zero"]["similarity"]}
+    return row
+
+
+def main(argv=None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--model", type=Path, required=True, help="the generalist (run directory)")
+    p.add_argument("--demos", nargs="+", required=True)
+    p.add_argument("--episodes", type=int, default=8)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--finetune-steps", type=int, default=400)
+    p.add_argument("--work", type=Path, default=Path("runs/amortisation"))
+    p.add_argument("--out", type=Path, required=True)
+    args = p.parse_args(argv)
+    run = json.loads((args.model / "run.json").read_text())
+    rows = []
+    for demo in args.demos:
+        row = one_performance(demo, args, run, args.work)
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps({"model": str(args.model), "episodes": args.episodes, "seed": args.seed,
+                                        "finetune_steps": args.finetune_steps, "rows": rows}, indent=2))
+    return {"rows": rows}
+
+
+if __name__ == "__main__":
+    main()
