@@ -191,7 +191,8 @@ def test_evaluations_in_parallel_give_the_serial_report(tmp_path, backend):
               "n_reference_states=1", "--episodes", "4", "--targets", "2", "--policies", "zero,random", "--seed", "3"]
     serial = evaluate.main(common)["policies"]
     parallel = evaluate.main([*common, "--backend", backend, "--workers", "2"])["policies"]
-    assert parallel == serial and serial["random"]["gap_closure"] is not None
+    # (this 2 s piece's window ceiling lies under the zero action, so its window G is undefined; the clip's is not)
+    assert parallel == serial and serial["random"]["clip_gap_closure"] is not None
 
 
 def _forked_workers_here() -> int:
