@@ -375,12 +375,10 @@ def trained_on(env_id: str, env_kwargs: dict[str, Any]) -> list[dict] | None:
     """The suite env's train performances (style, performer, variations), from its kwargs."""
     if lookup_id(env_id) != SUITE_ID or "demo" in env_kwargs:
         return None
-    from percussion_gym.demo.suite import draw_performances
-    from percussion_gym.envs.suite import DEFAULT_POOL
+    from percussion_gym.envs.suite import suite_pool
 
-    pool = draw_performances(int(env_kwargs.get("n_performances", DEFAULT_POOL)), env_kwargs.get("split", "train"),
-                             int(env_kwargs.get("suite_seed", 0)), env_kwargs.get("styles"))
-    return [p.as_dict() for p in pool]
+    names = ("n_performances", "split", "suite_seed", "styles")
+    return [p.as_dict() for p in suite_pool(**{k: env_kwargs[k] for k in names if k in env_kwargs})]
 
 
 def _previous_wall_s(resumed_from: dict | None) -> float:

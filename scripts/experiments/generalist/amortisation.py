@@ -22,26 +22,15 @@ reported apart), and each method's own time. Writes ``--out`` (JSON) and prints 
 from __future__ import annotations
 
 import argparse
-import contextlib
-import io
 import json
 import time
 from pathlib import Path
 
+from evaluate_suite import quiet, scores  # the sibling script
+
 from agents import cmaes, evaluate, train_ppo
 from agents.common import make_env, parse_env_kwargs, run_episode
 from percussion_gym.envs import FULL_ID
-
-
-def _quiet(function, argv):
-    with contextlib.redirect_stdout(io.StringIO()):
-        return function(argv)
-
-
-def _scores(result: dict, name: str) -> dict:
-    entry = result["policies"][name]
-    return {k: entry.get(k) for k in ("gap_closure", "gap_closure_ci95", "clip_gap_closure", "clip_gap_closure_ci95",
-                                      "similarity", "baseline_similarity", "saturates_more_than_zero")}
 
 
 def one_performance(demo: str, args, run: dict, work: Path) -> dict:
@@ -60,31 +49,31 @@ def one_performance(demo: str, args, run: dict, work: Path) -> dict:
     env.close()
 
     start = time.perf_counter()
-    zero_shot = _quiet(evaluate.main, ["--model", str(args.model), "--env-kwargs", f"demo={demo}", *kwargs,
+    zero_shot = quiet(evaluate.main, ["--model", str(args.model), "--env-kwargs", f"demo={demo}", *kwargs,
                                        "--policies", "zero,ppo", *protocol])
     elapsed = time.perf_counter() - start
-    row["zero_shot"] = _scores(zero_shot, "ppo") | {"eval_s": elapsed}
+    row["zero_shot"] = scores(zero_shot["policies"]["ppo"]) | {"eval_s": elapsed}
 
     tuned_dir = work / f"finetune_{demo.replace(':', '_').replace('/', '_')}"
-    tuned = _quiet(train_ppo.main, ["--env-id", run["env_id"], "--algo", run.get("algo", "ppo"), "--env-kwargs",
+    tuned = quiet(train_ppo.main, ["--env-id", run["env_id"], "--algo", run.get("algo", "ppo"), "--env-kwargs",
                                     f"demo={demo}", *kwargs, "--init-from", str(args.model), "--timesteps",
                                     str(args.finetune_steps), "--n-envs", "1", "--seed", str(args.seed), "--out",
                                     str(tuned_dir), "--checkpoint-freq", "0", "--eval-freq", "0", "--no-progress"])
-    result = _quiet(evaluate.main, ["--model", str(tuned_dir), "--env-kwargs", f"demo={demo}", *kwargs,
+    result = quiet(evaluate.main, ["--model", str(tuned_dir), "--env-kwargs", f"demo={demo}", *kwargs,
                                     "--policies", "zero,ppo", *protocol])
-    row["fine_tuned"] = _scores(result, "ppo") | {"steps": args.finetune_steps, "train_s": tuned["wall_time_s"]}
+    row["fine_tuned"] = scores(result["policies"]["ppo"]) | {"steps": args.finetune_steps, "train_s": tuned["wall_time_s"]}
 
     clip_windows = 20  # one full-mode episode plays the clip's windows (the built-ins' 20 s)
     budget = max(1, args.finetune_steps // clip_windows)  # the fine-tuning's simulated windows
     search_dir = work / f"cmaes_{demo.replace(':', '_').replace('/', '_')}"
     start = time.perf_counter()
-    _quiet(cmaes.main, ["--env-id", FULL_ID, "--env-kwargs", f"demo={demo}", "--budget", str(budget), "--seed",
+    quiet(cmaes.main, ["--env-id", FULL_ID, "--env-kwargs", f"demo={demo}", "--budget", str(budget), "--seed",
                         str(args.seed), "--methods", "cmaes", "--eval-episodes", "1", "--out", str(search_dir),
                         "--json"])
     search_s = time.perf_counter() - start
-    result = _quiet(evaluate.main, ["--env-id", FULL_ID, "--env-kwargs", f"demo={demo}", "--policies", "zero",
+    result = quiet(evaluate.main, ["--env-id", FULL_ID, "--env-kwargs", f"demo={demo}", "--policies", "zero",
                                     "--action", str(search_dir / "best_action.npy"), *protocol])
-    row["cmaes"] = _scores(result, "best_action") | {"episodes": budget, "search_s": search_s}
+    row["cmaes"] = scores(result["policies"]["best_action"]) | {"episodes": budget, "search_s": search_s}
     row["zero"] = {"similarity": zero_shot["policies"]["zero"]["similarity"]}
     return row
 

@@ -23,6 +23,20 @@ import numpy as np
 from agents import evaluate
 from percussion_gym.envs import SUITE_ID
 
+SCORE_KEYS = ("similarity", "baseline_similarity", "ceiling_similarity", "gap_closure", "gap_closure_ci95",
+              "clip_gap_closure", "clip_gap_closure_ci95", "saturates_more_than_zero")
+
+
+def scores(entry: dict) -> dict:
+    """The figures of one policy's evaluate.py entry that the suite reports keep."""
+    return {k: entry.get(k) for k in SCORE_KEYS}
+
+
+def quiet(function, argv):
+    """``function(argv)`` with its stdout (a --json report) swallowed: the caller keeps the returned report."""
+    with contextlib.redirect_stdout(io.StringIO()):
+        return function(argv)
+
 
 def model_kwargs(args) -> list[str]:
     """The model's training env kwargs but its pool (evaluate.trained_kwargs), as KEY=VALUE."""
@@ -52,17 +66,15 @@ def main(argv=None) -> dict:
         source += ["--env-id", args.env_id]
     report = {"model": args.model or args.pretrained, "episodes": args.episodes, "seed": args.seed,
               "targets": args.targets, "split": args.split, "performances": {}}
+    task_kwargs = model_kwargs(args)
     for demo in args.demos:
         start = time.perf_counter()
-        with contextlib.redirect_stdout(io.StringIO()):
-            result = evaluate.main([*source, "--env-kwargs", f"demo={demo}", *model_kwargs(args), *args.env_kwargs,
-                                    "--episodes", str(args.episodes), "--seed", str(args.seed),
-                                    "--targets", str(args.targets), "--split", args.split,
-                                    "--policies", "zero" if zero_only else "zero,ppo", "--json"])
+        result = quiet(evaluate.main, [*source, "--env-kwargs", f"demo={demo}", *task_kwargs, *args.env_kwargs,
+                                       "--episodes", str(args.episodes), "--seed", str(args.seed),
+                                       "--targets", str(args.targets), "--split", args.split,
+                                       "--policies", "zero" if zero_only else "zero,ppo", "--json"])
         entry = result["policies"]["zero" if zero_only else "ppo"]
-        keep = ("similarity", "baseline_similarity", "ceiling_similarity", "gap_closure", "gap_closure_ci95",
-                "clip_gap_closure", "clip_gap_closure_ci95", "saturates_more_than_zero")
-        report["performances"][demo] = {k: entry.get(k) for k in keep} | {"wall_s": time.perf_counter() - start}
+        report["performances"][demo] = scores(entry) | {"wall_s": time.perf_counter() - start}
         g = entry.get("gap_closure")
         print(f"{demo}: G {g} {entry.get('gap_closure_ci95')} clip {entry.get('clip_gap_closure')} "
               f"({time.perf_counter() - start:.0f} s)", flush=True)

@@ -18,10 +18,16 @@ performance built once (about 1.5 s to the first observation; about 50 MB per pe
 
 from __future__ import annotations
 
-from percussion_gym.demo.suite import draw_performances
+from percussion_gym.demo.suite import SuitePerformance, draw_performances
 from percussion_gym.envs.caxixi_refine import CaxixiRefineEnv
 
 DEFAULT_POOL = 24  # performances: 8 per built-in style
+
+
+def suite_pool(n_performances: int = DEFAULT_POOL, split: str = "train", suite_seed: int = 0,
+               styles: tuple[str, ...] | None = None) -> list[SuitePerformance]:
+    """The performances the suite env with these arguments draws from (its defaults)."""
+    return draw_performances(int(n_performances), split, int(suite_seed), styles)
 
 
 def make_suite_env(n_performances: int = DEFAULT_POOL, split: str = "train", suite_seed: int = 0,
@@ -32,5 +38,5 @@ def make_suite_env(n_performances: int = DEFAULT_POOL, split: str = "train", sui
         raise ValueError("the suite env is window mode (its spaces are the window env's)")
     kwargs.pop("mode", None)
     if demo is None:
-        demo = [p.spec for p in draw_performances(int(n_performances), split, int(suite_seed), styles)]
+        demo = [p.spec for p in suite_pool(n_performances, split, suite_seed, styles)]
     return CaxixiRefineEnv(demo=demo, mode="window", **kwargs)
