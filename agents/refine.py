@@ -1,6 +1,7 @@
 """``percussion-gym refine``: a refined UR3 program for a demonstration, checked and heard.
 
-1. **Refine** on the newest window env (``--method``): ``policy`` plays one deterministic
+1. **Refine** (``--method``) on the newest window env, or with ``policy`` on the version
+   the policy was trained on (its run.json's id): ``policy`` plays one deterministic
    episode of a trained policy (default the shipped ``agents/pretrained/ppo_samba``) on a
    train-split seed state drawn from ``--seed``; ``cmaes`` searches the full-mode env for
    ``--budget`` simulated windows (populations over ``--workers`` processes) and plays its
@@ -59,18 +60,38 @@ def _policy_dir(policy: str | Path | None) -> Path:
     return path
 
 
-def _load_policy(env, policy: str | Path | None):
-    """A deterministic policy for ``env``, or a PercussionGymError saying why it does not fit."""
+def played_version(policy: str | Path | None, method: str | None) -> int:
+    """The env version refine plays: the policy's own (the window id in its run.json), so
+    that a policy hears what it was trained on, when a policy is to be played; else, or
+    when the policy names no window version, the newest."""
+    import re
+
+    from agents.evaluate import resolve_model
+    from percussion_gym.envs.versions import LATEST, VERSIONS
+
+    if method not in (None, "policy"):
+        return LATEST
+    try:
+        run_json = resolve_model(_policy_dir(policy))[2]
+    except (SystemExit, PercussionGymError):
+        return LATEST  # _load_policy says why
+    run = json.loads(run_json.read_text()) if run_json else {}
+    match = re.fullmatch(r"PercussionGym/CaxixiRefine-v(\d+)", str(run.get("env_id", "")).split(":")[-1])
+    return int(match.group(1)) if match and int(match.group(1)) in VERSIONS else LATEST
+
+
+def _load_policy(env, policy: str | Path | None, env_id: str):
+    """A deterministic policy for ``env`` (made from ``env_id``), or a PercussionGymError
+    saying why it does not fit."""
     from agents.evaluate import ppo_policy, resolve_model
-    from percussion_gym.envs import WINDOW_ID
 
     try:
         zip_path, stats, run_json = resolve_model(_policy_dir(policy))
     except SystemExit as exc:
         raise PercussionGymError(str(exc)) from None
     run = json.loads(run_json.read_text()) if run_json else {}
-    if run.get("env_id", WINDOW_ID) != WINDOW_ID:
-        raise PercussionGymError(f"--policy {zip_path}: trained on {run['env_id']}; refine plays {WINDOW_ID}")
+    if run.get("env_id", env_id) != env_id:
+        raise PercussionGymError(f"--policy {zip_path}: trained on {run['env_id']}; refine plays {env_id}")
     try:
         act = ppo_policy(env, zip_path, stats, "cpu")
     except SystemExit as exc:
@@ -91,19 +112,19 @@ def _finish_episode(env, act, seed: int, state: int):
     return env.unwrapped.played_program()
 
 
-def _cmaes_program(env_kwargs: dict, budget_windows: int, workers: int, seed: int, state: int, n_windows: int, say):
-    """CMA-ES on the full-mode env within ``budget_windows``; its answer's program from ``state``."""
+def _cmaes_program(env_kwargs: dict, budget_windows: int, workers: int, seed: int, state: int, n_windows: int, say,
+                   full_id: str):
+    """CMA-ES on the full-mode env ``full_id`` within ``budget_windows``; its answer's program from ``state``."""
     from agents.cmaes import Evaluator, run_cmaes
     from agents.common import make_env
     from agents.parallel import make_pool
-    from percussion_gym.envs import FULL_ID
 
     episodes = budget_windows // n_windows
     if episodes < 2:
         raise PercussionGymError(f"--budget {budget_windows}: CMA-ES needs at least 2 episodes of {n_windows} windows")
     kwargs = {**env_kwargs, "seed_states": "train"}
-    env = make_env(FULL_ID, kwargs)
-    pool = make_pool("process" if workers > 1 else "serial", FULL_ID, kwargs, workers)
+    env = make_env(full_id, kwargs)
+    pool = make_pool("process" if workers > 1 else "serial", full_id, kwargs, workers)
     try:
         dim = int(np.prod(env.action_space.shape))
         evaluate = Evaluator(env, seed, pool)
@@ -150,7 +171,7 @@ def _ppo_program(env, env_kwargs: dict, demo_source: str, budget: int, seed: int
         train_ppo.main(argv)
     else:
         say(f"  PPO: {run_dir} already has {done} steps (budget {budget}); no training")
-    act, details = _load_policy(env, run_dir)
+    act, details = _load_policy(env, run_dir, WINDOW_ID)
     return _finish_episode(env, act, seed, state), {**details, "timesteps": budget, "run_dir": str(run_dir),
                                                     "resumed_at": done}
 
@@ -291,9 +312,8 @@ def refine(demo, out, *, demo_source: str | None = None, method: str | None = No
     from agents.refine_plot import plot_before_after
     from percussion_gym.audio.compare_plot import plot_comparison
     from percussion_gym.audio.synthesis import RATE, write_wav
-    from percussion_gym.envs import WINDOW_ID
     from percussion_gym.envs.seed_states import evaluation_states
-    from percussion_gym.envs.versions import LATEST, VERSIONS
+    from percussion_gym.envs.versions import VERSIONS
 
     if method is not None and method not in METHODS:
         raise PercussionGymError(f"--method must be one of {METHODS}, got {method!r}")
@@ -307,17 +327,19 @@ def refine(demo, out, *, demo_source: str | None = None, method: str | None = No
     start = time.perf_counter()
     overrides = dict(env_overrides or {})
     env_kwargs = {"demo": demo, **overrides}
-    config = VERSIONS[LATEST]
+    version = played_version(policy, method)
+    window_id, full_id = f"PercussionGym/CaxixiRefine-v{version}", f"PercussionGym/CaxixiRefineFull-v{version}"
+    config = VERSIONS[version]
     settings = {**config.describe(), **{k: v for k, v in overrides.items() if not isinstance(v, (list, dict))},
-                "env_id": WINDOW_ID}
+                "env_id": window_id}
     if overrides.get("target_audio") is not None:
         say(f"  the target: the recording {overrides['target_audio']} (aligned and calibrated against the caxixi "
             f"simulated along {demo.name})")
     else:
         say(f"  the target: the mean of {overrides.get('n_target_renders', config.n_target_renders)} renders of "
-            f"the caxixi along {demo.name} (the env's settings: {WINDOW_ID})")
+            f"the caxixi along {demo.name} (the env's settings: {window_id})")
     _build_target(demo, config, overrides, show_progress)
-    env = make_env(WINDOW_ID, {**env_kwargs, "seed_states": "train"})
+    env = make_env(window_id, {**env_kwargs, "seed_states": "train"})
     try:
         raw = env.unwrapped
         recorded = raw.context.target.recording  # None unless the target is a recording
@@ -325,7 +347,7 @@ def refine(demo, out, *, demo_source: str | None = None, method: str | None = No
         chosen, details, policy_error = method, {}, None
         if method in (None, "policy"):
             try:
-                act, details = _load_policy(env, policy)
+                act, details = _load_policy(env, policy, window_id)
                 chosen = "policy"
             except PercussionGymError as exc:
                 if method == "policy":
@@ -339,7 +361,8 @@ def refine(demo, out, *, demo_source: str | None = None, method: str | None = No
             refined = _finish_episode(env, act, seed, state)
         elif chosen == "cmaes":
             budget = budget or DEFAULT_BUDGET["cmaes"]
-            refined, details = _cmaes_program(env_kwargs, budget, workers, seed, state, raw.context.n_windows, say)
+            refined, details = _cmaes_program(env_kwargs, budget, workers, seed, state, raw.context.n_windows, say,
+                                              full_id)
         else:
             budget = budget or DEFAULT_BUDGET["ppo"]
             if demo_source is None:

@@ -25,7 +25,7 @@ to the resumed model, as in rl-zoo3, so a run can be continued with changed ones
 network (``policy``, ``policy_kwargs``) is the saved model's. Its envs are seeded past the
 steps already taken, so that it draws fresh episodes rather than the first run's again;
 ``run.json`` carries ``total_wall_time_s`` over the resumed runs. A suite run
-(``PercussionGym/CaxixiSuite-v0``) also lists its train performances (``trained_on``).
+(``PercussionGym/CaxixiSuite-v1``, ``-v0``) also lists its train performances (``trained_on``).
 
 ``--init-from MODEL`` starts a new run in DIR from another run's model (and stats), with
 this run's env kwargs and a step counter from 0: fine-tuning a generalist on one
@@ -56,7 +56,7 @@ import numpy as np
 import yaml
 
 from agents.common import env_factory, lookup_id, out_dir, parse_env_kwargs
-from percussion_gym.envs import SUITE_ID, WINDOW_ID
+from percussion_gym.envs import WINDOW_ID, is_suite_id
 
 HERE = Path(__file__).resolve().parent
 DEFAULT_HYPERPARAMS = HERE / "hyperparams" / "ppo.yml"
@@ -373,7 +373,7 @@ def library_versions() -> dict[str, str]:
 
 def trained_on(env_id: str, env_kwargs: dict[str, Any]) -> list[dict] | None:
     """The suite env's train performances (style, performer, variations), from its kwargs."""
-    if lookup_id(env_id) != SUITE_ID or "demo" in env_kwargs:
+    if not is_suite_id(env_id) or "demo" in env_kwargs:
         return None
     from percussion_gym.envs.suite import suite_pool
 

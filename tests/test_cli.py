@@ -93,8 +93,10 @@ def test_demo_writes_plot_and_report(tmp_path):
     sound = report["sound"]
     assert sound["random_motion_similarity"] < sound["similarity"] < sound["ceiling_similarity"]
     assert (out / "target.wav").stat().st_size > 44100 * 4 * 19 and (out / "robot.wav").stat().st_size > 44100 * 4 * 19
-    assert "PercussionGym/CaxixiRefine-v5" in result.stdout and sound["settings"]["target_fit"]["kernel"] == "matern52"
-    refine = report["refine"]  # the shipped policy, heard on held-out seed states
+    assert "PercussionGym/CaxixiRefine-v6" in result.stdout and sound["settings"]["target_fit"]["kernel"] == "matern52"
+    assert sound["settings"]["env_id"] == "PercussionGym/CaxixiRefine-v6" and sound["settings"]["target_fit"]["prior_weight"] == 1e-4
+    refine = report["refine"]  # the shipped policy, heard on held-out seed states, on the version it was trained on
+    assert refine["settings"]["env_id"] == "PercussionGym/CaxixiRefine-v5" and refine["settings"]["robot_gp"]["prior_weight"] == 1e-6
     assert refine["method"] == "policy" and refine["similarity_after"] > refine["similarity_before"]
     assert refine["gap_closure_ci95"][0] > 0 and refine["warnings"] == []
     for key in ("trajectory_csv", "baseline_csv", "urscript", "refined_wav", "baseline_wav"):

@@ -24,6 +24,7 @@ from percussion_gym.envs import (  # noqa: E402
     WINDOW_ID_V2,
     WINDOW_ID_V3,
     WINDOW_ID_V4,
+    WINDOW_ID_V5,
 )
 from percussion_gym.envs.caxixi_refine import CaxixiRefineEnv  # noqa: E402
 from percussion_gym.envs.seed_states import TEST_RANGE, TRAIN_RANGE  # noqa: E402
@@ -115,8 +116,9 @@ def test_v2_ids_keep_the_windows_rhythm_lag_search():
     v2 = env.unwrapped
     assert v2.window_rhythm_lag_s == 0.05 and v2.context.target.window_rhythm_lag_s == 0.05
     assert gymnasium.spec(FULL_ID_V2).kwargs == {"mode": "full", "window_rhythm_lag_s": 0.05, "accel_limit_scale": 1.0,
-                                                 "seed_states": "pool", "baseline": "state", "n_target_renders": 1}
-    v3 = make(accel_limit_scale=1.0, seed_states="pool", baseline="state", n_target_renders=1)
+                                                 "seed_states": "pool", "baseline": "state", "n_target_renders": 1,
+                                                 "gp_prior_weight": 1e-6}
+    v3 = make(accel_limit_scale=1.0, seed_states="pool", baseline="state", n_target_renders=1, gp_prior_weight=1e-6)
     assert v3.window_rhythm_lag_s == 0.0 and v3.context.target.window_rhythm_lag_s == 0.0
     assert v2.observation_space == v3.observation_space and v2.action_space == v3.action_space
     t2, t3 = v2.context.target, v3.context.target
@@ -139,7 +141,7 @@ def test_v3_ids_keep_the_playing_acceleration_limits():
     limits; the v3 ids keep 1x. Same spaces; v4's limit stage changes the joints less."""
     import gymnasium
 
-    pool = {"seed_states": "pool", "baseline": "state", "n_target_renders": 1}
+    pool = {"seed_states": "pool", "baseline": "state", "n_target_renders": 1, "gp_prior_weight": 1e-6}
     assert gymnasium.spec(WINDOW_ID_V3).kwargs == {"mode": "window", **pool, "accel_limit_scale": 1.0}
     assert gymnasium.spec(FULL_ID_V3).kwargs == {"mode": "full", **pool, "accel_limit_scale": 1.0}
     assert gymnasium.spec(WINDOW_ID_V4).kwargs == {"mode": "window", **pool}
@@ -152,6 +154,23 @@ def test_v3_ids_keep_the_playing_acceleration_limits():
     dev3 = np.mean([i["limit_deviation_rad"] for i in rollout(v3, 0, [zero] * 3)[2]])
     dev4 = np.mean([i["limit_deviation_rad"] for i in rollout(v4, 0, [zero] * 3)[2]])
     assert dev4 < 0.8 * dev3, (dev3, dev4)
+
+
+def test_v6_fits_both_gps_with_the_stronger_ridge_and_v5_keeps_its_own():
+    """v6: the robot's GP and the target's fit bridge occlusion gaps with the prior ridge
+    1e-4 (trajectory.gp.DEFAULT_PRIOR_WEIGHT; what it changes: tests/trajectory/test_gp.py);
+    the v5 ids keep 1e-6, so that v5's results and policies stay reproducible."""
+    import gymnasium
+
+    assert gymnasium.spec(WINDOW_ID_V5).kwargs == {"mode": "window", "gp_prior_weight": 1e-6}
+    v6 = make()
+    assert v6.context.gp.prior_weight == v6.target_fit.prior_weight == 1e-4
+    with pytest.warns(DeprecationWarning):
+        v5 = gymnasium.make(WINDOW_ID_V5, demo=SHORT, n_seed_states=2, n_reference_states=2, n_target_renders=2).unwrapped
+    assert v5.context.gp.prior_weight == v5.target_fit.prior_weight == 1e-6
+    assert v5.observation_space == v6.observation_space and v5.action_space == v6.action_space
+    with pytest.raises(ValueError, match="gp_prior_weight"):
+        make(gp_prior_weight=-1.0)
 
 
 def test_v5_targets_the_mean_of_renders_and_v4_one_render():

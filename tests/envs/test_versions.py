@@ -12,7 +12,7 @@ import pytest
 gym = pytest.importorskip("gymnasium")
 pytest.importorskip("mujoco")
 
-from percussion_gym.envs.versions import LATEST, V1, V2, V3, V4, V5, VERSIONS, EnvConfig  # noqa: E402
+from percussion_gym.envs.versions import LATEST, V1, V2, V3, V4, V5, V6, VERSIONS, EnvConfig  # noqa: E402
 
 
 def test_the_class_defaults_are_the_newest_version():
@@ -29,27 +29,38 @@ def test_every_id_registers_its_version_as_the_changes_from_the_newest():
     for version, config in VERSIONS.items():
         for name, mode in (("CaxixiRefine", "window"), ("CaxixiRefineFull", "full")):
             kwargs = gym.spec(f"PercussionGym/{name}-v{version}").kwargs
-            assert kwargs == {"mode": mode, **config.changes_from(V5)}
-            assert dataclasses.replace(V5, **{k: v for k, v in kwargs.items() if k != "mode"}) == config
+            assert kwargs == {"mode": mode, **config.changes_from(V6)}
+            assert dataclasses.replace(V6, **{k: v for k, v in kwargs.items() if k != "mode"}) == config
+
+
+def test_each_suite_id_is_its_window_version_over_a_pool():
+    import percussion_gym  # noqa: F401
+
+    assert gym.spec("PercussionGym/CaxixiSuite-v1").kwargs == {}
+    assert gym.spec("PercussionGym/CaxixiSuite-v0").kwargs == V5.changes_from(V6) == {"gp_prior_weight": 1e-6}
 
 
 def test_each_version_is_the_next_one_changed():
+    assert V5.changes_from(V6) == {"gp_prior_weight": 1e-6}
     assert V4.changes_from(V5) == {"seed_states": "pool", "baseline": "state", "n_target_renders": 1}
     assert V3.changes_from(V4) == {"accel_limit_scale": 1.0}
     assert V2.changes_from(V3) == {"window_rhythm_lag_s": 0.05}
     with pytest.raises(dataclasses.FrozenInstanceError):
-        V5.lead_in_s = 0.0
+        V6.lead_in_s = 0.0
 
 
 def test_the_newest_version_uses_the_lower_layers_fits_and_limits():
     """versions.py spells the values out (it is imported to register the ids, numpy only): they must stay the
     lower layers' named fits and limits."""
     from percussion_gym.audio.render import TARGET_FIT_MATERN
+    from percussion_gym.reproduction import SOUND_BASELINE
     from percussion_gym.robot import ur3
     from percussion_gym.sim.scene import DEFAULT_N_SEEDS
+    from percussion_gym.trajectory.gp import GAP_PRIOR_WEIGHT
 
-    assert (V5.target_kernel, V5.target_inducing_dt_s) == (TARGET_FIT_MATERN.kernel, TARGET_FIT_MATERN.inducing_dt_s)
-    assert V5.inducing_dt_s == TARGET_FIT_MATERN.inducing_dt_s and V5.n_seeds == DEFAULT_N_SEEDS
+    assert V6.context_kwargs()["target_fit"] == TARGET_FIT_MATERN
+    assert V6.inducing_dt_s == TARGET_FIT_MATERN.inducing_dt_s and V6.n_seeds == DEFAULT_N_SEEDS
+    assert V6.gp_prior_weight == GAP_PRIOR_WEIGHT == V6.reproduction_config().prior_weight == SOUND_BASELINE.prior_weight
     np.testing.assert_array_equal(V3.accel_limits_rad_s2, ur3.PLAYING_ACCEL_LIMIT_RAD_S2)
     np.testing.assert_array_equal(V5.accel_limits_rad_s2, 1.5 * np.asarray(ur3.PLAYING_ACCEL_LIMIT_RAD_S2))
 
@@ -59,13 +70,16 @@ def test_a_version_names_its_sound_settings_for_the_commands():
     from percussion_gym.audio.render import TargetFit
     from percussion_gym.envs.caxixi_refine import CaxixiRefineEnv
 
-    kwargs = V5.context_kwargs()
-    assert kwargs["target_fit"] == TargetFit("matern52", 0.025) and kwargs["n_target_renders"] == 8
+    kwargs = V6.context_kwargs()
+    assert kwargs["target_fit"] == TargetFit("matern52", 0.025, 1e-4) and kwargs["n_target_renders"] == 8
+    assert kwargs["robot_prior_weight"] == 1e-4
+    assert V5.context_kwargs()["target_fit"] == TargetFit("matern52", 0.025, 1e-6)
+    assert V5.context_kwargs()["robot_prior_weight"] == V5.reproduction_config().prior_weight == 1e-6
     config = V5.reproduction_config()
     assert (config.kernel, config.inducing_dt_s) == ("matern52", 0.025)
     np.testing.assert_array_equal(config.accel_limits, V5.accel_limits_rad_s2)
-    assert V1.context_kwargs()["target_fit"] == TargetFit("se", 1.0 / 30.0)
-    described = V5.describe()
+    assert V1.context_kwargs()["target_fit"] == TargetFit("se", 1.0 / 30.0, 1e-6)
+    described = V6.describe()
     assert described["accel_limit_scale"] == 1.5 and described["robot_gp"]["inducing_dt_s"] == 0.025
     defaults = {name: p.default for name, p in inspect.signature(CaxixiRefineEnv).parameters.items()}
     assert {k: defaults[k] for k in ("window_s", "inducing_dt_s", "n_target_renders", "target_seed")} == \

@@ -176,3 +176,20 @@ def test_the_agent_scripts_refuse_an_out_that_is_a_file_before_any_work(tmp_path
     module = importlib.import_module(f"agents.{script}")
     with pytest.raises(SystemExit, match="existing file"):
         module.main(["--env-id", "PercussionGym/NoSuchEnv-v0", "--out", str(taken)])
+
+
+def test_refine_plays_the_version_its_policy_was_trained_on(tmp_path):
+    """A policy hears the env it learned on: the shipped samba policy's run names v5, so
+    refine plays v5; a search (or a policy that names no window version) plays the newest."""
+    from percussion_gym.envs.versions import LATEST
+
+    assert refine_module.played_version(None, None) == refine_module.played_version(None, "policy") == 5
+    assert refine_module.played_version(None, "cmaes") == refine_module.played_version(None, "ppo") == LATEST
+    suite_run = tmp_path / "suite_run"
+    suite_run.mkdir()
+    (suite_run / "model.zip").write_bytes(b"")
+    (suite_run / "run.json").write_text(json.dumps({"env_id": "PercussionGym/CaxixiSuite-v1"}))
+    assert refine_module.played_version(suite_run, None) == LATEST
+    (suite_run / "run.json").write_text(json.dumps({"env_id": "percussion_gym:PercussionGym/CaxixiRefine-v3"}))
+    assert refine_module.played_version(suite_run, None) == 3
+    assert refine_module.played_version(tmp_path / "missing", None) == LATEST  # refine's policy loading says why

@@ -6,7 +6,13 @@ from scipy.spatial.transform import Rotation
 from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.demo.loading import load_demonstration
 from percussion_gym.errors import DemonstrationError, TrajectoryError
-from percussion_gym.trajectory.gp import LENGTHSCALE_FACTORS, GPTrajectory, angular_velocity, inducing_times
+from percussion_gym.trajectory.gp import (
+    GAP_PRIOR_WEIGHT,
+    LENGTHSCALE_FACTORS,
+    GPTrajectory,
+    angular_velocity,
+    inducing_times,
+)
 from percussion_gym.trajectory.metrics import model_errors
 
 
@@ -116,6 +122,28 @@ def test_automatic_lengthscale_is_chosen_by_held_out_error():
     gp = GPTrajectory().fit(make_demo(duration_s=3.0))
     assert set(gp.holdout_rmse_) == {f * 0.1 for f in LENGTHSCALE_FACTORS}
     assert gp.lengthscale_ == min(gp.holdout_rmse_, key=gp.holdout_rmse_.get)
+
+
+def test_a_long_occlusion_gap_is_bridged_near_the_true_motion():
+    """builtin:samba/531 (a train-range performer) loses its markers for 0.1 s. The GP
+    prior's ridge bridges the gap: at the default weight the fit stays within 1 cm of the
+    noise-free motion everywhere and the instrument's acceleration stays a hand's
+    (< 100 m/s²); at the default 1e-6 (env v5's) the fit swung through the gap (measured 198 mm,
+    965 m/s²) and the simulated caxixi lost its seeds (docs/results/gp_gaps.md)."""
+    demo, truth = load_demonstration("builtin:samba/531"), load_demonstration("builtin:samba/531", truth=True)
+    assert any(b - a > 0.09 for a, b in demo.metadata["gap_report"]["long"])
+    t = np.arange(0.5, 19.5, 0.0005)
+    true_position = truth.position[np.searchsorted(truth.t, t[::10])]
+
+    def worst(prior_weight):
+        position, _ = GPTrajectory(0.025, kernel="matern52", prior_weight=prior_weight).fit(demo).predict(t)
+        acceleration = np.gradient(np.gradient(position, 0.0005, axis=0), 0.0005, axis=0)
+        return np.linalg.norm(position[::10] - true_position, axis=1).max(), np.linalg.norm(acceleration, axis=1).max()
+
+    error_m, accel = worst(GAP_PRIOR_WEIGHT)
+    assert error_m < 0.01 and accel < 100.0, (error_m, accel)
+    error_m, accel = worst(GPTrajectory().prior_weight)
+    assert error_m > 0.05 and accel > 300.0, (error_m, accel)
 
 
 def test_bad_inputs():

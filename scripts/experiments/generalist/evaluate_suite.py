@@ -60,7 +60,7 @@ def main(argv=None) -> dict:
     p.add_argument("--out", type=Path, required=True)
     args = p.parse_args(argv)
     source = ["--model", args.model] if args.model else ["--pretrained", args.pretrained] if args.pretrained else \
-        ["--env-id", SUITE_ID]
+        ["--env-id", args.env_id or SUITE_ID]
     zero_only = not (args.model or args.pretrained)
     if args.env_id and not zero_only:
         source += ["--env-id", args.env_id]

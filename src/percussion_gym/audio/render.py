@@ -26,6 +26,7 @@ from percussion_gym.sim.events import ImpactEvents
 from percussion_gym.sim.impacts import impacts_of_window
 from percussion_gym.sim.runner import ShakerSim
 from percussion_gym.sim.scene import DEFAULT_N_SEEDS, DEFAULT_TIMESTEP_S, robot_scene, target_scene
+from percussion_gym.trajectory.gp import DEFAULT_PRIOR_WEIGHT, GAP_PRIOR_WEIGHT
 
 TARGET_POSE_RATE_HZ = 1.0 / DEFAULT_TIMESTEP_S  # the physics rate
 RANDOM_MOTION_BAND_HZ = (0.5, 6.0)  # a hand's range of shaking frequencies
@@ -33,11 +34,13 @@ RANDOM_MOTION_BAND_HZ = (0.5, 6.0)  # a hand's range of shaking frequencies
 
 @dataclass(frozen=True)
 class TargetFit:
-    """How the target's motion is estimated from the recording: the GP's kernel and
-    inducing spacing (s); the lengthscale is chosen automatically."""
+    """How the target's motion is estimated from the recording: the GP's kernel,
+    inducing spacing (s) and prior ridge (``trajectory.gp.GAP_PRIOR_WEIGHT`` bridges
+    occlusion gaps; the env's early versions used the default 1e-6); the lengthscale is chosen automatically."""
 
     kernel: str
     inducing_dt_s: float
+    prior_weight: float = DEFAULT_PRIOR_WEIGHT
 
     def __post_init__(self) -> None:
         from percussion_gym.trajectory.kernels import KERNELS
@@ -46,10 +49,12 @@ class TargetFit:
             raise AudioError(f"target fit kernel must be one of {KERNELS}, got {self.kernel!r}")
         if not (np.isfinite(self.inducing_dt_s) and self.inducing_dt_s > 0):
             raise AudioError(f"target fit inducing_dt_s must be a number > 0 (s), got {self.inducing_dt_s!r}")
+        if not (np.isfinite(self.prior_weight) and self.prior_weight >= 0):
+            raise AudioError(f"target fit prior_weight must be a number >= 0, got {self.prior_weight!r}")
 
 
 TARGET_FIT_SE = TargetFit("se", 1.0 / 30.0)  # the paper's kernel at the mocap rate; the listen job
-TARGET_FIT_MATERN = TargetFit("matern52", 0.025)  # the closest to the true motion's sound
+TARGET_FIT_MATERN = TargetFit("matern52", 0.025, GAP_PRIOR_WEIGHT)  # the closest to the true motion's sound
 
 
 @dataclass(frozen=True)
@@ -77,7 +82,7 @@ def target_poses(demo: Demonstration, rate_hz: float = TARGET_POSE_RATE_HZ,
     a coarse grid (the recording's 300 Hz) would kick the basket at every corner."""
     from percussion_gym.trajectory.gp import GPTrajectory
 
-    gp = GPTrajectory(fit.inducing_dt_s, kernel=fit.kernel).fit(demo)
+    gp = GPTrajectory(fit.inducing_dt_s, kernel=fit.kernel, prior_weight=fit.prior_weight).fit(demo)
     t = np.arange(int(np.floor(demo.duration_s * rate_hz)) + 1) / rate_hz
     position, rotation = gp.predict(t)
     quat_xyzw = rotation.as_quat()

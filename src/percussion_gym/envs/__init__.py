@@ -2,11 +2,12 @@
 
 Registered on ``import percussion_gym`` (string entry points, nothing imported yet):
 
-* ``PercussionGym/CaxixiRefine-v5``: window mode, one step per window of the piece;
-* ``PercussionGym/CaxixiRefineFull-v5``: full mode, one step perturbs everything;
-* ``PercussionGym/CaxixiSuite-v0``: the newest window env over a pool of performances of
-  the suite (:mod:`percussion_gym.envs.suite`), one drawn at every reset;
-* the ``-v4``, ``-v3``, ``-v2``, ``-v1`` and ``-v0`` ids: earlier versions (their settings in
+* ``PercussionGym/CaxixiRefine-v6``: window mode, one step per window of the piece;
+* ``PercussionGym/CaxixiRefineFull-v6``: full mode, one step perturbs everything;
+* ``PercussionGym/CaxixiSuite-v1``: the v6 window env over a pool of performances of
+  the suite (:mod:`percussion_gym.envs.suite`), one drawn at every reset
+  (``CaxixiSuite-v0``: the same over v5);
+* the ``-v5``, ``-v4``, ``-v3``, ``-v2``, ``-v1`` and ``-v0`` ids: earlier versions (their settings in
   :mod:`percussion_gym.envs.versions`, why they changed in the Version History of
   :class:`~percussion_gym.envs.caxixi_refine.CaxixiRefineEnv`), kept so that results
   and policies trained on them stay reproducible.
@@ -14,8 +15,10 @@ Registered on ``import percussion_gym`` (string entry points, nothing imported y
 
 from __future__ import annotations
 
-WINDOW_ID = "PercussionGym/CaxixiRefine-v5"
-FULL_ID = "PercussionGym/CaxixiRefineFull-v5"
+WINDOW_ID = "PercussionGym/CaxixiRefine-v6"
+FULL_ID = "PercussionGym/CaxixiRefineFull-v6"
+WINDOW_ID_V5 = "PercussionGym/CaxixiRefine-v5"
+FULL_ID_V5 = "PercussionGym/CaxixiRefineFull-v5"
 WINDOW_ID_V4 = "PercussionGym/CaxixiRefine-v4"
 FULL_ID_V4 = "PercussionGym/CaxixiRefineFull-v4"
 WINDOW_ID_V3 = "PercussionGym/CaxixiRefine-v3"
@@ -27,7 +30,10 @@ FULL_ID_V1 = "PercussionGym/CaxixiRefineFull-v1"
 WINDOW_ID_V0 = "PercussionGym/CaxixiRefine-v0"
 FULL_ID_V0 = "PercussionGym/CaxixiRefineFull-v0"
 ENTRY_POINT = "percussion_gym.envs.caxixi_refine:CaxixiRefineEnv"
-SUITE_ID = "PercussionGym/CaxixiSuite-v0"
+SUITE_ID = "PercussionGym/CaxixiSuite-v1"
+SUITE_ID_V0 = "PercussionGym/CaxixiSuite-v0"
+# suite id version -> the window env version it draws performances for
+SUITE_VERSIONS = {0: 5, 1: 6}
 SUITE_ENTRY_POINT = "percussion_gym.envs.suite:make_suite_env"
 MAX_WINDOWS = 600  # max_episode_steps of the window ids: a 10-minute piece at 1 s windows
 
@@ -48,5 +54,13 @@ def register_envs() -> None:
             env_id = f"PercussionGym/{name}-v{version}"
             if env_id not in registry:
                 register(id=env_id, entry_point=ENTRY_POINT, max_episode_steps=max_steps, kwargs={"mode": mode, **changes})
-    if SUITE_ID not in registry:  # the newest window env over a pool of suite performances
-        register(id=SUITE_ID, entry_point=SUITE_ENTRY_POINT, max_episode_steps=MAX_WINDOWS)
+    for suite_version, version in SUITE_VERSIONS.items():  # a window env version over a pool of suite performances
+        env_id = f"PercussionGym/CaxixiSuite-v{suite_version}"
+        if env_id not in registry:
+            register(id=env_id, entry_point=SUITE_ENTRY_POINT, max_episode_steps=MAX_WINDOWS,
+                     kwargs=VERSIONS[version].changes_from(VERSIONS[LATEST]))
+
+
+def is_suite_id(env_id: str) -> bool:
+    """Whether ``env_id`` (with or without a ``module:`` prefix) is a CaxixiSuite id."""
+    return str(env_id).split(":")[-1].startswith("PercussionGym/CaxixiSuite-v")

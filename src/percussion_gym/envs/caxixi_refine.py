@@ -14,11 +14,12 @@ from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.envs import seed_states as states
 from percussion_gym.envs.performance import Performance, baselines, demo_context, recorded_target
 from percussion_gym.envs.task import N_SOUND_FEATURES, TERMS, RefineTask, encode_sound, observation_slices, smooth_basis
-from percussion_gym.envs.versions import V5
+from percussion_gym.envs.versions import LATEST, VERSIONS
 from percussion_gym.errors import AudioError
 from percussion_gym.sim.scene import robot_scene
 
 BASELINES = ("reference", "state")
+NEWEST = VERSIONS[LATEST]  # the class defaults
 
 
 def _is_integer(value) -> bool:
@@ -153,8 +154,9 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     ``baseline`` ("reference": the zero action's error and score as a mean over
     ``n_reference_states`` (8) fixed train states, computed once per demonstration;
     "state": on the episode's own state, one more simulated episode per new state,
-    about half the steps/s: docs/benchmarks.md). The class defaults are the newest
-    version's.
+    about half the steps/s: docs/benchmarks.md), ``gp_prior_weight`` (1e-4; v0-v5 1e-6:
+    the prior ridge of the robot's GP and of the target's fit, which bridges the
+    recording's occlusion gaps). The class defaults are the newest version's.
 
     ``action_basis`` (None; not a version setting): K smooth bumps per step instead of one
     value per inducing point (clamped cubic B-splines over the window's points, a
@@ -180,6 +182,12 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     Settings per version: :mod:`percussion_gym.envs.versions`; measured results:
     docs/results/refinement.md and refinement_history.md.
 
+    * v6: both GPs (the robot's, the target's) bridge occlusion gaps with a 100 × stronger
+      prior ridge (``gp_prior_weight`` 1e-4; v5 1e-6). In v5 a gap longer than about two
+      lengthscales was nearly unconstrained: the fitted motion swung by up to 27 cm at
+      up to 1,150 m/s² through it, and the target's seeds left the basket (4 of 33 suite and
+      built-in performances); v6's fits are closer to the built-ins' true motion on every
+      take measured (docs/results/gp_gaps.md). Spaces unchanged.
     * v5: a fresh seed state every episode from the ``"train"`` or ``"test"`` split
       (v4: a pool of 8 train states); the observation's zero-action error and
       ``info["baseline_similarity"]`` from fixed reference states (``baseline="reference"``),
@@ -214,37 +222,38 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         self,
         demo: str | Demonstration | list = "builtin:samba",
         mode: str = "window",
-        window_s: float = V5.window_s,
-        dofs: str = V5.dofs,
-        action_scale: tuple[float, float] = V5.action_scale,
-        n_seeds: int = V5.n_seeds,
-        n_seed_states: int = V5.n_seed_states,
-        target_seed: int | list[int] = V5.target_seed,
-        limit_weight: float = V5.limit_weight,
-        unreachable_weight: float = V5.unreachable_weight,
-        action_weight: float = V5.action_weight,
+        window_s: float = NEWEST.window_s,
+        dofs: str = NEWEST.dofs,
+        action_scale: tuple[float, float] = NEWEST.action_scale,
+        n_seeds: int = NEWEST.n_seeds,
+        n_seed_states: int = NEWEST.n_seed_states,
+        target_seed: int | list[int] = NEWEST.target_seed,
+        limit_weight: float = NEWEST.limit_weight,
+        unreachable_weight: float = NEWEST.unreachable_weight,
+        action_weight: float = NEWEST.action_weight,
         render_mode: str | None = None,
-        lead_in_s: float = V5.lead_in_s,
-        observe_errors: bool = V5.observe_errors,
-        accel_limit_scale: float = V5.accel_limit_scale,
-        inducing_dt_s: float = V5.inducing_dt_s,
-        target_kernel: str = V5.target_kernel,
-        target_inducing_dt_s: float = V5.target_inducing_dt_s,
-        window_rhythm_lag_s: float = V5.window_rhythm_lag_s,
-        seed_states: str = V5.seed_states,
-        baseline: str = V5.baseline,
-        n_reference_states: int = V5.n_reference_states,
-        n_target_renders: int = V5.n_target_renders,
+        lead_in_s: float = NEWEST.lead_in_s,
+        observe_errors: bool = NEWEST.observe_errors,
+        accel_limit_scale: float = NEWEST.accel_limit_scale,
+        inducing_dt_s: float = NEWEST.inducing_dt_s,
+        target_kernel: str = NEWEST.target_kernel,
+        target_inducing_dt_s: float = NEWEST.target_inducing_dt_s,
+        window_rhythm_lag_s: float = NEWEST.window_rhythm_lag_s,
+        seed_states: str = NEWEST.seed_states,
+        baseline: str = NEWEST.baseline,
+        n_reference_states: int = NEWEST.n_reference_states,
+        n_target_renders: int = NEWEST.n_target_renders,
         target_audio: str | None = None,
         audio_offset_s: float | None = None,
         calibration: str | None = "fit",
         action_basis: int | None = None,
+        gp_prior_weight: float = NEWEST.gp_prior_weight,
     ):
         EzPickle.__init__(self, demo, mode, window_s, dofs, action_scale, n_seeds, n_seed_states, target_seed,
                           limit_weight, unreachable_weight, action_weight, render_mode, lead_in_s, observe_errors,
                           accel_limit_scale, inducing_dt_s, target_kernel, target_inducing_dt_s, window_rhythm_lag_s,
                           seed_states, baseline, n_reference_states, n_target_renders, target_audio, audio_offset_s,
-                          calibration, action_basis)
+                          calibration, action_basis, gp_prior_weight)
         if mode not in ("window", "full"):
             raise ValueError(f"mode must be 'window' or 'full', got {mode!r}")
         if render_mode not in (None, "rgb_array"):
@@ -284,9 +293,10 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
                              f"got {window_rhythm_lag_s!r}")
         self.window_rhythm_lag_s = float(window_rhythm_lag_s)
         try:
-            self.target_fit = TargetFit(str(target_kernel), float(target_inducing_dt_s))
+            self.target_fit = TargetFit(str(target_kernel), float(target_inducing_dt_s), float(gp_prior_weight))
         except (AudioError, TypeError) as exc:
-            raise ValueError(f"target_kernel / target_inducing_dt_s: {exc}") from None
+            raise ValueError(f"target_kernel / target_inducing_dt_s / gp_prior_weight: {exc}") from None
+        self.gp_prior_weight = float(gp_prior_weight)
         if target_audio is not None and isinstance(demo, (list, tuple)) and len(demo) > 1:
             raise ValueError("target_audio is the recording of one performance: give one demo, not a list")
         self._recording = recorded_target(target_audio, audio_offset_s, calibration)  # AudioError: a ValueError
@@ -322,7 +332,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         context = demo_context(demo, window_s=self.window_s, n_seeds=self.n_seeds, target_seed=target_seed,
                                inducing_dt_s=self.inducing_dt_s, target_fit=self.target_fit,
                                window_rhythm_lag_s=self.window_rhythm_lag_s, n_target_renders=self.n_target_renders,
-                               **self._recording)
+                               robot_prior_weight=self.gp_prior_weight, **self._recording)
         per_step = context.gp.inducing_times_.size if self.mode == "full" else context.per_window
         basis = None if self.action_basis is None else smooth_basis(per_step, self.action_basis)
         shape = self.task.action_shape(per_step if basis is None else self.action_basis)

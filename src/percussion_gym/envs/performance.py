@@ -41,7 +41,7 @@ from percussion_gym.sim.events import ImpactEvents
 from percussion_gym.sim.impacts import impacts_of_window
 from percussion_gym.sim.runner import ShakerSim
 from percussion_gym.sim.scene import DEFAULT_N_SEEDS
-from percussion_gym.trajectory.gp import GPTrajectory
+from percussion_gym.trajectory.gp import GAP_PRIOR_WEIGHT, GPTrajectory
 
 # IK/limit stretch around the window: before it, the joints already played (the join
 # overrides them, IK needs them for branch continuity); after it, enough look-ahead for
@@ -110,10 +110,11 @@ def recorded_target(target_audio=None, audio_offset_s: float | None = None, cali
 def demo_context(demo: Demonstration, *, window_s: float, inducing_dt_s: float, target_fit: TargetFit,
                  window_rhythm_lag_s: float, n_target_renders: int, n_seeds: int = DEFAULT_N_SEEDS,
                  target_seed: int = 0, show_progress: bool = False, target_audio=None,
-                 audio_offset_s: float | None = None, calibration="fit") -> DemoContext:
+                 audio_offset_s: float | None = None, calibration="fit",
+                 robot_prior_weight: float = GAP_PRIOR_WEIGHT) -> DemoContext:
     """The cached :class:`DemoContext` of ``demo`` (built on first use, a few seconds
     per target render): the robot's GP has inducing values every ``inducing_dt_s`` (the
-    sound baseline's kernel), the target's motion is estimated by ``target_fit``, its
+    sound baseline's kernel, prior ridge ``robot_prior_weight``), the target's motion is estimated by ``target_fit``, its
     windows' rhythm term searches lags within +-``window_rhythm_lag_s``, and the target
     is the mean of ``n_target_renders`` renders (:class:`TargetSound`; ``show_progress``:
     a progress bar over them when it is built). ``target_audio``: a
@@ -126,7 +127,7 @@ def demo_context(demo: Demonstration, *, window_s: float, inducing_dt_s: float, 
         offset = None if audio_offset_s is None else float(audio_offset_s)
         heard = (target_audio.path, hashlib.sha1(target_audio.samples.tobytes()).hexdigest(), offset, calibration_key)
     key = (demo_key(demo), float(window_s), int(n_seeds), int(target_seed), float(inducing_dt_s), target_fit,
-           float(window_rhythm_lag_s), int(n_target_renders), heard)
+           float(window_rhythm_lag_s), int(n_target_renders), heard, float(robot_prior_weight))
     if key in _CACHE:
         _CACHE.move_to_end(key)
         return _CACHE[key]
@@ -134,7 +135,8 @@ def demo_context(demo: Demonstration, *, window_s: float, inducing_dt_s: float, 
     context = context_store.load(path)
     if context is None:
         context = _build_context(demo, window_s, inducing_dt_s, target_fit, window_rhythm_lag_s, n_target_renders,
-                                 n_seeds, target_seed, show_progress, target_audio, audio_offset_s, calibration)
+                                 n_seeds, target_seed, show_progress, target_audio, audio_offset_s, calibration,
+                                 robot_prior_weight)
         context.stored_at = path
         context_store.store(path, context)
     _CACHE[key] = context
@@ -144,9 +146,10 @@ def demo_context(demo: Demonstration, *, window_s: float, inducing_dt_s: float, 
 
 
 def _build_context(demo, window_s, inducing_dt_s, target_fit, window_rhythm_lag_s, n_target_renders, n_seeds,
-                   target_seed, show_progress, target_audio, audio_offset_s, calibration) -> DemoContext:
+                   target_seed, show_progress, target_audio, audio_offset_s, calibration,
+                   robot_prior_weight) -> DemoContext:
     """A new :class:`DemoContext` (:func:`demo_context`'s arguments)."""
-    config = replace(SOUND_BASELINE, inducing_dt_s=float(inducing_dt_s))
+    config = replace(SOUND_BASELINE, inducing_dt_s=float(inducing_dt_s), prior_weight=float(robot_prior_weight))
     # the robot's GP and the target's motion: two independent fits, side by side
     gp, poses = fork_map(lambda k: target_poses(demo, fit=target_fit) if k else fit_gp(demo, config), 2)
     settings = {"window_s": window_s, "n_seeds": n_seeds, "fit": target_fit, "window_rhythm_lag_s": window_rhythm_lag_s,

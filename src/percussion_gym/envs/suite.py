@@ -1,11 +1,12 @@
-"""``PercussionGym/CaxixiSuite-v0``: the window env over a suite of performances.
+"""``PercussionGym/CaxixiSuite-v1`` (over the v6 window env; ``-v0`` over v5): the window
+env over a suite of performances.
 
 At every reset one performance of a pool is drawn with the env's ``np_random`` (the
 window env's ``demo`` list): ``n_performances`` performances of the ``split`` ("train":
 performers 0–999; "test": 1000 and up, for evaluation only), drawn from ``suite_seed``,
 the styles in turn (:mod:`percussion_gym.demo.suite`). ``demo=`` pins one performance
 (or a list) instead. The spaces are the window env's, so a policy trained here runs on
-``CaxixiRefine-v5`` (and v4: same spaces) with any demo.
+``CaxixiRefine-v6`` (and v4, v5: same spaces) with any demo.
 
 A pool, not a fresh performance per reset: each performance's context (its GP, its
 target of 8 renders, the reference states' zero-action episodes) is built the first

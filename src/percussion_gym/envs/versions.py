@@ -51,6 +51,9 @@ class EnvConfig:
     # the target is the mean of this many renders of the human's motion (v0-v4: one
     # render, one chaotic sample, which a policy learned to match)
     n_target_renders: int = 8
+    # λ of both GPs' prior ridge (the robot's and the target's, trajectory.gp.GAP_PRIOR_WEIGHT):
+    # it bridges occlusion gaps; v0-v5's 1e-6 let a long gap swing by up to 27 cm
+    gp_prior_weight: float = 1e-4
 
     def changes_from(self, other: EnvConfig) -> dict:
         """The settings that differ from ``other``'s, as env kwargs."""
@@ -64,7 +67,8 @@ class EnvConfig:
         from percussion_gym.audio.render import TargetFit
 
         return {"window_s": self.window_s, "inducing_dt_s": self.inducing_dt_s,
-                "target_fit": TargetFit(self.target_kernel, self.target_inducing_dt_s),
+                "target_fit": TargetFit(self.target_kernel, self.target_inducing_dt_s, self.gp_prior_weight),
+                "robot_prior_weight": self.gp_prior_weight,
                 "window_rhythm_lag_s": self.window_rhythm_lag_s, "n_target_renders": self.n_target_renders,
                 "n_seeds": self.n_seeds, "target_seed": self.target_seed}
 
@@ -73,14 +77,15 @@ class EnvConfig:
         version's robot GP (Matérn 5/2 at ``inducing_dt_s``) and limits (``accel_limit_scale``)."""
         from percussion_gym.reproduction import SOUND_BASELINE
 
-        return replace(SOUND_BASELINE, inducing_dt_s=self.inducing_dt_s,
+        return replace(SOUND_BASELINE, inducing_dt_s=self.inducing_dt_s, prior_weight=self.gp_prior_weight,
                        accel_limit_rad_s2=tuple(float(a) for a in self.accel_limits_rad_s2))
 
     def describe(self) -> dict:
         """The sound settings as a report names them (``listen``, ``demo``, ``refine``)."""
-        return {"target_fit": {"kernel": self.target_kernel, "inducing_dt_s": self.target_inducing_dt_s},
+        return {"target_fit": {"kernel": self.target_kernel, "inducing_dt_s": self.target_inducing_dt_s,
+                               "prior_weight": self.gp_prior_weight},
                 "target_renders": self.n_target_renders,
-                "robot_gp": {"kernel": "matern52", "inducing_dt_s": self.inducing_dt_s},
+                "robot_gp": {"kernel": "matern52", "inducing_dt_s": self.inducing_dt_s, "prior_weight": self.gp_prior_weight},
                 "accel_limits_rad_s2": [float(a) for a in self.accel_limits_rad_s2],
                 "accel_limit_scale": self.accel_limit_scale, "window_s": self.window_s, "n_seeds": self.n_seeds}
 
@@ -92,9 +97,12 @@ class EnvConfig:
         return self.accel_limit_scale * np.asarray(ur3.PLAYING_ACCEL_LIMIT_RAD_S2)
 
 
+# v6: both GPs bridge occlusion gaps with a 100x stronger prior ridge (v5's let the
+# human's fitted motion swing through long gaps, and the target's seeds out of the basket)
+V6 = EnvConfig()
 # v5: fresh seed states from the train/test splits, the observation's zero-action error
 # from fixed reference states, the target the mean of 8 renders
-V5 = EnvConfig()
+V5 = replace(V6, gp_prior_weight=1e-6)
 # v4: a pool of n_seed_states train states; the zero action's error (and info's
 # baseline) from the episode's own state; the target one render
 V4 = replace(V5, seed_states="pool", baseline="state", n_target_renders=1)
@@ -107,5 +115,5 @@ V1 = replace(V2, inducing_dt_s=0.05, target_kernel="se", target_inducing_dt_s=1.
 # v0: no lead-in, no error slices in the observation, 1 cm actions
 V0 = replace(V1, lead_in_s=0.0, observe_errors=False, action_scale=(0.01, 0.05))
 
-VERSIONS: dict[int, EnvConfig] = {0: V0, 1: V1, 2: V2, 3: V3, 4: V4, 5: V5}
+VERSIONS: dict[int, EnvConfig] = {0: V0, 1: V1, 2: V2, 3: V3, 4: V4, 5: V5, 6: V6}
 LATEST = max(VERSIONS)

@@ -15,8 +15,9 @@ from percussion_gym.trajectory.gp import GPTrajectory
 
 
 def fit_gp(demo: Demonstration, config: ReproductionConfig) -> GPTrajectory:
-    """The GP trajectory of ``demo`` with the config's kernel, spacing and lengthscale."""
-    return GPTrajectory(config.inducing_dt_s, config.lengthscale_s, kernel=config.kernel).fit(demo)
+    """The GP trajectory of ``demo`` with the config's kernel, spacing, lengthscale and ridge."""
+    return GPTrajectory(config.inducing_dt_s, config.lengthscale_s, kernel=config.kernel,
+                        prior_weight=config.prior_weight).fit(demo)
 
 
 def solve_joints(position: np.ndarray, rotation, placement: Placement, q_start=None) -> tuple[np.ndarray, IKResult]:

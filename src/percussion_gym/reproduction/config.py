@@ -9,6 +9,7 @@ import numpy as np
 from percussion_gym.errors import PercussionGymError
 from percussion_gym.robot import ur3
 from percussion_gym.robot.retarget import Placement
+from percussion_gym.trajectory.gp import DEFAULT_PRIOR_WEIGHT, GAP_PRIOR_WEIGHT
 
 LIMIT_METHODS = ("qp", "paper", "timescale")
 # samples (50 ms at 300 Hz): the widest window that keeps the instrument within 1 mm
@@ -28,6 +29,7 @@ class ReproductionConfig:
     inducing_dt_s: float = 0.1
     lengthscale_s: float | None = None
     kernel: str = "se"  # the paper's; SOUND_BASELINE uses "matern52"
+    prior_weight: float = DEFAULT_PRIOR_WEIGHT  # the GP's prior ridge (SOUND_BASELINE: across occlusion gaps)
     allow_partial: bool = False  # unreachable samples dropped (and reported) instead of an error
 
     def __post_init__(self) -> None:
@@ -50,5 +52,6 @@ class ReproductionConfig:
 # near a random shake of the same size; at 0.05 s it is well above (eighths 0.77, samba
 # 0.64, tilt 0.48 against 0.17-0.27 for a random shake), leaving the refinement a gap. Matérn
 # 5/2 is local (an inducing value weighs 2e-4 on poses 1 s away, SE 0.1), so that an
-# action on one window stays in that window.
-SOUND_BASELINE = ReproductionConfig(kernel="matern52", inducing_dt_s=0.05)
+# action on one window stays in that window. Its prior ridge bridges occlusion gaps
+# (trajectory.gp.GAP_PRIOR_WEIGHT; the env's early versions used the default 1e-6).
+SOUND_BASELINE = ReproductionConfig(kernel="matern52", inducing_dt_s=0.05, prior_weight=GAP_PRIOR_WEIGHT)

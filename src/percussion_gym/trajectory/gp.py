@@ -46,6 +46,16 @@ FORMAT_TAG = "percussion_gym GPTrajectory v1"
 LENGTHSCALE_FACTORS = (1.0, 1.5, 2.0, 2.5, 3.0)  # × inducing_dt_s, candidates for the automatic choice
 HOLDOUT_EVERY = 5  # automatic lengthscale: every 5th sample is held out
 CACHE_SIZE = 8  # kernel matrices kept per model family (query grids × derivative orders)
+DEFAULT_PRIOR_WEIGHT = 1e-6  # λ of the GP-prior ridge: just enough to keep empty intervals defined
+# λ for the sound chain's fast fits (Matérn 5/2 every 0.025-0.05 s: the target's motion,
+# the robot's GP; the env's newest version). At 1e-6 (its earlier versions) an occlusion
+# gap longer than about two lengthscales was nearly unconstrained: the fit swung through it
+# (builtin:samba/531's 0.1 s gap: 20 cm at 970 m/s²) and the hold-out choice of the
+# lengthscale followed.
+# 1e-4 came closest to the built-ins' noise-free motion on each of 30 train-range takes
+# (docs/results/gp_gaps.md). Not the class default: on slow fits of large rotations (several
+# turns, SE every 0.1 s) a ridge this strong biases the fit (tests/trajectory/test_gp.py).
+GAP_PRIOR_WEIGHT = 1e-4
 
 
 def inducing_times(t_min_s: float, t_max_s: float, inducing_dt_s: float) -> np.ndarray:
@@ -139,7 +149,8 @@ class GPTrajectory:
     noise_var : σ² added to K(Z, Z) (relative to unit kernel variance); conditions W,
         does not change a least-squares fit.
     prior_weight : λ of the GP-prior ridge (0 for pure least squares, which then
-        refuses inducing intervals without samples).
+        refuses inducing intervals without samples); the fast fits of the sound chain
+        bridge occlusion gaps with ``GAP_PRIOR_WEIGHT`` (why: its comment).
     """
 
     def __init__(
@@ -149,7 +160,7 @@ class GPTrajectory:
         *,
         kernel: str = "se",
         noise_var: float = 1e-6,
-        prior_weight: float = 1e-6,
+        prior_weight: float = DEFAULT_PRIOR_WEIGHT,
     ) -> None:
         self.inducing_dt_s = inducing_dt_s
         self.lengthscale_s = lengthscale_s
