@@ -6,7 +6,7 @@ training and evaluation process loads them (about 1.5 s each) instead of buildin
         --target-draws 4
 
 Builds the suite env's train pool (``n_performances`` from ``suite_seed``, as
-``PercussionGym/CaxixiSuite-v0`` draws it) and the plain built-ins of the given test
+``PercussionGym/CaxixiSuite-v1`` draws it, on the newest window env) and the plain built-ins of the given test
 performers in every style (the held-out set), each with its reference-state baselines.
 """
 
