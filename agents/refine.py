@@ -60,36 +60,40 @@ def _policy_dir(policy: str | Path | None) -> Path:
     return path
 
 
-def played_version(policy: str | Path | None, method: str | None) -> int:
-    """The env version refine plays: the policy's own (the window id in its run.json), so
-    that a policy hears what it was trained on, when a policy is to be played; else, or
-    when the policy names no window version, the newest."""
-    import re
-
+def _policy_run(policy: str | Path | None) -> tuple[Path, Path | None, dict]:
+    """(model zip, VecNormalize stats or None, its run.json or {}), or a PercussionGymError."""
     from agents.evaluate import resolve_model
-    from percussion_gym.envs.versions import LATEST, VERSIONS
-
-    if method not in (None, "policy"):
-        return LATEST
-    try:
-        run_json = resolve_model(_policy_dir(policy))[2]
-    except (SystemExit, PercussionGymError):
-        return LATEST  # _load_policy says why
-    run = json.loads(run_json.read_text()) if run_json else {}
-    match = re.fullmatch(r"PercussionGym/CaxixiRefine-v(\d+)", str(run.get("env_id", "")).split(":")[-1])
-    return int(match.group(1)) if match and int(match.group(1)) in VERSIONS else LATEST
-
-
-def _load_policy(env, policy: str | Path | None, env_id: str):
-    """A deterministic policy for ``env`` (made from ``env_id``), or a PercussionGymError
-    saying why it does not fit."""
-    from agents.evaluate import ppo_policy, resolve_model
 
     try:
         zip_path, stats, run_json = resolve_model(_policy_dir(policy))
     except SystemExit as exc:
         raise PercussionGymError(str(exc)) from None
-    run = json.loads(run_json.read_text()) if run_json else {}
+    return zip_path, stats, json.loads(run_json.read_text()) if run_json else {}
+
+
+def played_version(policy: str | Path | None, method: str | None) -> int:
+    """The env version refine plays: the policy's own (the window id in its run.json), so
+    that a policy hears what it was trained on, when a policy is to be played; else, or
+    when the policy names no window version, the newest."""
+    from percussion_gym.envs import id_version
+    from percussion_gym.envs.versions import LATEST, VERSIONS
+
+    if method not in (None, "policy"):
+        return LATEST
+    try:
+        run = _policy_run(policy)[2]
+    except PercussionGymError:
+        return LATEST  # _load_policy says why
+    version = id_version(run.get("env_id", ""), "CaxixiRefine")
+    return version if version in VERSIONS else LATEST
+
+
+def _load_policy(env, policy: str | Path | None, env_id: str):
+    """A deterministic policy for ``env`` (made from ``env_id``), or a PercussionGymError
+    saying why it does not fit."""
+    from agents.evaluate import ppo_policy
+
+    zip_path, stats, run = _policy_run(policy)
     if run.get("env_id", env_id) != env_id:
         raise PercussionGymError(f"--policy {zip_path}: trained on {run['env_id']}; refine plays {env_id}")
     try:
@@ -312,6 +316,7 @@ def refine(demo, out, *, demo_source: str | None = None, method: str | None = No
     from agents.refine_plot import plot_before_after
     from percussion_gym.audio.compare_plot import plot_comparison
     from percussion_gym.audio.synthesis import RATE, write_wav
+    from percussion_gym.envs import versioned_id
     from percussion_gym.envs.seed_states import evaluation_states
     from percussion_gym.envs.versions import VERSIONS
 
@@ -328,7 +333,7 @@ def refine(demo, out, *, demo_source: str | None = None, method: str | None = No
     overrides = dict(env_overrides or {})
     env_kwargs = {"demo": demo, **overrides}
     version = played_version(policy, method)
-    window_id, full_id = f"PercussionGym/CaxixiRefine-v{version}", f"PercussionGym/CaxixiRefineFull-v{version}"
+    window_id, full_id = versioned_id("CaxixiRefine", version), versioned_id("CaxixiRefineFull", version)
     config = VERSIONS[version]
     settings = {**config.describe(), **{k: v for k, v in overrides.items() if not isinstance(v, (list, dict))},
                 "env_id": window_id}

@@ -36,7 +36,8 @@ RANDOM_MOTION_BAND_HZ = (0.5, 6.0)  # a hand's range of shaking frequencies
 class TargetFit:
     """How the target's motion is estimated from the recording: the GP's kernel,
     inducing spacing (s) and prior ridge (``trajectory.gp.GAP_PRIOR_WEIGHT`` bridges
-    occlusion gaps; the env's early versions used the default 1e-6); the lengthscale is chosen automatically."""
+    occlusion gaps; the env's early versions used the default 1e-6); the lengthscale
+    is chosen automatically."""
 
     kernel: str
     inducing_dt_s: float

@@ -51,16 +51,31 @@ def register_envs() -> None:
     for version, config in VERSIONS.items():
         changes = config.changes_from(VERSIONS[LATEST])
         for name, mode, max_steps in (("CaxixiRefine", "window", MAX_WINDOWS), ("CaxixiRefineFull", "full", None)):
-            env_id = f"PercussionGym/{name}-v{version}"
+            env_id = versioned_id(name, version)
             if env_id not in registry:
                 register(id=env_id, entry_point=ENTRY_POINT, max_episode_steps=max_steps, kwargs={"mode": mode, **changes})
     for suite_version, version in SUITE_VERSIONS.items():  # a window env version over a pool of suite performances
-        env_id = f"PercussionGym/CaxixiSuite-v{suite_version}"
+        env_id = versioned_id("CaxixiSuite", suite_version)
         if env_id not in registry:
             register(id=env_id, entry_point=SUITE_ENTRY_POINT, max_episode_steps=MAX_WINDOWS,
                      kwargs=VERSIONS[version].changes_from(VERSIONS[LATEST]))
 
 
+def versioned_id(name: str, version: int) -> str:
+    """The registered id of env family ``name`` ("CaxixiRefine", "CaxixiRefineFull",
+    "CaxixiSuite") at ``version``."""
+    return f"PercussionGym/{name}-v{int(version)}"
+
+
+def id_version(env_id: str, name: str) -> int | None:
+    """The version of ``env_id`` (with or without a ``module:`` prefix) if it is an id of
+    family ``name``, else None."""
+    prefix = versioned_id(name, 0)[:-1]
+    bare = str(env_id).split(":")[-1]
+    suffix = bare[len(prefix):]
+    return int(suffix) if bare.startswith(prefix) and suffix.isdigit() else None
+
+
 def is_suite_id(env_id: str) -> bool:
     """Whether ``env_id`` (with or without a ``module:`` prefix) is a CaxixiSuite id."""
-    return str(env_id).split(":")[-1].startswith("PercussionGym/CaxixiSuite-v")
+    return id_version(env_id, "CaxixiSuite") is not None

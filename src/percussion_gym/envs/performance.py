@@ -114,9 +114,10 @@ def demo_context(demo: Demonstration, *, window_s: float, inducing_dt_s: float, 
                  robot_prior_weight: float = GAP_PRIOR_WEIGHT) -> DemoContext:
     """The cached :class:`DemoContext` of ``demo`` (built on first use, a few seconds
     per target render): the robot's GP has inducing values every ``inducing_dt_s`` (the
-    sound baseline's kernel, prior ridge ``robot_prior_weight``), the target's motion is estimated by ``target_fit``, its
-    windows' rhythm term searches lags within +-``window_rhythm_lag_s``, and the target
-    is the mean of ``n_target_renders`` renders (:class:`TargetSound`; ``show_progress``:
+    sound baseline's kernel, prior ridge ``robot_prior_weight``), the target's motion is
+    estimated by ``target_fit``, its windows' rhythm term searches lags within
+    +-``window_rhythm_lag_s``, and the target is the mean of ``n_target_renders`` renders
+    (:class:`TargetSound`; ``show_progress``:
     a progress bar over them when it is built). ``target_audio``: a
     :class:`~percussion_gym.audio.recording.Recording` of the performance, the target
     instead of the simulation (:meth:`TargetSound.from_recording`, with ``audio_offset_s``
