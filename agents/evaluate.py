@@ -152,6 +152,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--action", type=Path, action="append", default=[], metavar="FILE.npy",
                    help="also play this fixed action every step (e.g. a CMA-ES answer for a full-mode "
                         "env), named by the file's stem; repeatable")
+    p.add_argument("--feedforward", type=Path, action="append", default=[], metavar="FILE.json",
+                   help="also play this feedforward policy (agents/train_feedforward.py's feedforward.json), "
+                        "named by the file's stem; repeatable")
     p.add_argument("--backend", choices=("serial", "process", "ray"), default="serial",
                    help="play the target draws (and parts of them) in parallel: spawned processes or Ray tasks")
     p.add_argument("--workers", type=int, default=2, help="--backend process / ray: parallel jobs (default 2)")
@@ -188,6 +191,39 @@ def load_actions(paths: list[Path], taken: list[str]) -> dict[str, tuple[Path, n
             raise SystemExit(f"--action {path}: cannot read a NumPy array ({exc})") from None
         actions[name] = (path, np.asarray(action, dtype=np.float32))
     return actions
+
+
+def load_feedforwards(paths: list[Path], taken: list[str]) -> dict[str, tuple[Path, Any, dict]]:
+    """``--feedforward`` files by name (the file's stem): gains and the file's run info."""
+    from agents.feedforward_policy import load_gains
+
+    loaded: dict[str, tuple[Path, Any, dict]] = {}
+    for path in paths:
+        name = path.stem
+        if name in taken or name in loaded or name in KNOWN_POLICIES:
+            raise SystemExit(f"--feedforward {path}: the name {name!r} is taken; rename the file")
+        try:
+            gains, info = load_gains(path)
+        except ValueError as exc:
+            raise SystemExit(f"--feedforward {exc}") from None
+        loaded[name] = (path, gains, info)
+    return loaded
+
+
+def feedforward_maker(path: Path, gains):
+    """A maker for a feedforward policy with ``gains`` (reported beside its scores)."""
+    from dataclasses import asdict
+
+    from agents.feedforward_policy import feedforward_policy
+
+    def make(env):
+        try:
+            policy = feedforward_policy(env, gains)
+        except ValueError as exc:
+            raise SystemExit(f"--feedforward {path}: {exc}") from None
+        policy.report = {"feedforward_file": str(path), "gains": asdict(gains)}
+        return policy
+    return make
 
 
 def action_policy(path: Path, action: np.ndarray):
@@ -317,14 +353,17 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     names = choose_policies(args.policies, model_path is not None)
     actions = load_actions(args.action, names)
     names += list(actions)
+    feedforwards = load_feedforwards(args.feedforward, names)
+    names += list(feedforwards)
 
     zip_path = stats = run_info = None
     if model_path is not None:
         zip_path, stats, run_json = resolve_model(model_path)
         run_info = json.loads(run_json.read_text()) if run_json else None
-    env_id = args.env_id or (run_info or {}).get("env_id")
+    env_id = args.env_id or (run_info or {}).get("env_id") or \
+        next((info.get("env_id") for _, _, info in feedforwards.values() if info.get("env_id")), None)
     if not env_id:
-        raise SystemExit("--env-id is required (no run.json with an env id beside the model)")
+        raise SystemExit("--env-id is required (no run.json or feedforward file with an env id)")
     if args.env_kwargs is not None:
         env_kwargs = parse_env_kwargs(args.env_kwargs)
     else:
@@ -342,6 +381,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "random": lambda env: random_policy(env, args.seed),
         "ppo": lambda env: ppo_policy(env, zip_path, stats, args.device),
         **{name: action_policy(path, action) for name, (path, action) in actions.items()},
+        **{name: feedforward_maker(path, gains) for name, (path, gains, _) in feedforwards.items()},
     }
     if args.workers < 1:
         raise SystemExit("--workers must be >= 1")

@@ -5,8 +5,10 @@ protocol (held-out seed states paired with the zero action, fresh target draws, 
 intervals):
 
 * **zero-shot**: the generalist as it is, one pass (one episode) per refinement;
-* **fine-tuned**: the generalist trained ``--finetune-steps`` more window steps on the
-  performance (``train_ppo.py --init-from``; train seed states, the env's own target);
+* **fine-tuned**: the generalist trained more on the performance (train seed states, the
+  env's own target): PPO ``--finetune-steps`` window steps (``train_ppo.py --init-from``),
+  the feedforward gains (``--feedforward``) ``--finetune-generations`` CMA-ES generations
+  (``train_feedforward.py --init-gains``);
 * **CMA-ES from scratch**: ``agents/cmaes.py`` on the full-mode env of the performance,
   given the simulated windows of the fine-tuning (one full episode = one clip of windows),
   its distribution mean evaluated like the rest (``evaluate.py --action``);
@@ -28,14 +30,58 @@ from pathlib import Path
 
 from evaluate_suite import quiet, scores  # the sibling script
 
-from agents import cmaes, evaluate, train_ppo
+from agents import cmaes, evaluate, train_feedforward, train_ppo
 from agents.common import make_env, parse_env_kwargs, run_episode
+from agents.feedforward_policy import feedforward_policy, load_gains
 from percussion_gym.envs import FULL_ID
+
+CLIP_WINDOWS = 20  # one full-mode episode plays the clip's windows (the built-ins' 20 s)
+SUITE_KWARGS = ("n_performances", "split", "suite_seed", "styles")  # the suite's pool: not a window env's
+
+
+def _zero_shot_and_tuned(demo: str, args, run: dict, kwargs: list[str], protocol: list[str], work: Path, row: dict):
+    """Zero-shot and fine-tuned rows of a PPO generalist (``--model``) or a feedforward one
+    (``--feedforward``); returns the zero-shot report and the fine-tuning's simulated windows."""
+    slug = demo.replace(":", "_").replace("/", "_")
+    if args.feedforward is not None:
+        plays, key = ["--feedforward", str(args.feedforward)], args.feedforward.stem
+    else:
+        plays, key = ["--model", str(args.model)], "ppo"
+    start = time.perf_counter()
+    zero_shot = quiet(evaluate.main, [*plays, "--env-kwargs", f"demo={demo}", *kwargs,
+                                       "--policies", "zero" if args.feedforward else "zero,ppo", *protocol])
+    row["zero_shot"] = scores(zero_shot["policies"][key]) | {"eval_s": time.perf_counter() - start}
+
+    tuned_dir = work / f"finetune_{slug}"
+    if args.feedforward is not None:
+        tuned = quiet(train_feedforward.main, ["--env-id", run["env_id"], "--env-kwargs", f"demo={demo}", *kwargs,
+                                               "--init-gains", str(args.feedforward), "--generations",
+                                               str(args.finetune_generations), "--batch", str(args.finetune_batch),
+                                               "--workers", "1", "--seed", str(args.seed), "--out", str(tuned_dir)])
+        windows = tuned["budget"]["episodes"] * CLIP_WINDOWS
+        tuned_plays, budget = ["--feedforward", str(tuned_dir / "feedforward.json")], tuned["budget"]
+        row_budget = {"episodes": budget["episodes"], "train_s": budget["wall_time_s"]}
+    else:
+        tuned = quiet(train_ppo.main, ["--env-id", run["env_id"], "--algo", run.get("algo", "ppo"), "--env-kwargs",
+                                        f"demo={demo}", *kwargs, "--init-from", str(args.model), "--timesteps",
+                                        str(args.finetune_steps), "--n-envs", "1", "--seed", str(args.seed), "--out",
+                                        str(tuned_dir), "--checkpoint-freq", "0", "--eval-freq", "0", "--no-progress"])
+        windows = args.finetune_steps
+        tuned_plays = ["--model", str(tuned_dir)]
+        row_budget = {"steps": args.finetune_steps, "train_s": tuned["wall_time_s"]}
+    result = quiet(evaluate.main, [*tuned_plays, "--env-kwargs", f"demo={demo}", *kwargs,
+                                    "--policies", "zero" if args.feedforward else "zero,ppo", *protocol])
+    row["fine_tuned"] = scores(result["policies"][key]) | row_budget
+    return zero_shot, windows
 
 
 def one_performance(demo: str, args, run: dict, work: Path) -> dict:
     protocol = ["--episodes", str(args.episodes), "--seed", str(args.seed), "--json"]
-    kwargs = [f"{k}={json.dumps(v)}" for k, v in evaluate.trained_kwargs(args.model).items()]
+    if args.feedforward is not None:
+        kwargs = [f"{k}={json.dumps(v)}" for k, v in run.get("env_kwargs", {}).items()
+                  if k not in ("seed_states", "demo", *SUITE_KWARGS)]
+    else:
+        kwargs = [f"{k}={json.dumps(v)}" for k, v in evaluate.trained_kwargs(args.model).items()]
     row: dict = {"demo": demo}
 
     start = time.perf_counter()  # the context (and the reference baselines) every method needs
@@ -43,28 +89,18 @@ def one_performance(demo: str, args, run: dict, work: Path) -> dict:
     env.reset(seed=args.seed)
     row["context_s"] = time.perf_counter() - start
     start = time.perf_counter()  # one refinement: load the policy, play the piece once
-    zip_path, stats, _ = evaluate.resolve_model(args.model)
-    run_episode(env, evaluate.ppo_policy(env, zip_path, stats, "cpu"), args.seed)
+    if args.feedforward is not None:
+        policy = feedforward_policy(env, load_gains(args.feedforward)[0])
+    else:
+        zip_path, stats, _ = evaluate.resolve_model(args.model)
+        policy = evaluate.ppo_policy(env, zip_path, stats, "cpu")
+    run_episode(env, policy, args.seed)
     row["zero_shot_refine_s"] = time.perf_counter() - start
     env.close()
 
-    start = time.perf_counter()
-    zero_shot = quiet(evaluate.main, ["--model", str(args.model), "--env-kwargs", f"demo={demo}", *kwargs,
-                                       "--policies", "zero,ppo", *protocol])
-    elapsed = time.perf_counter() - start
-    row["zero_shot"] = scores(zero_shot["policies"]["ppo"]) | {"eval_s": elapsed}
+    zero_shot, windows = _zero_shot_and_tuned(demo, args, run, kwargs, protocol, work, row)
 
-    tuned_dir = work / f"finetune_{demo.replace(':', '_').replace('/', '_')}"
-    tuned = quiet(train_ppo.main, ["--env-id", run["env_id"], "--algo", run.get("algo", "ppo"), "--env-kwargs",
-                                    f"demo={demo}", *kwargs, "--init-from", str(args.model), "--timesteps",
-                                    str(args.finetune_steps), "--n-envs", "1", "--seed", str(args.seed), "--out",
-                                    str(tuned_dir), "--checkpoint-freq", "0", "--eval-freq", "0", "--no-progress"])
-    result = quiet(evaluate.main, ["--model", str(tuned_dir), "--env-kwargs", f"demo={demo}", *kwargs,
-                                    "--policies", "zero,ppo", *protocol])
-    row["fine_tuned"] = scores(result["policies"]["ppo"]) | {"steps": args.finetune_steps, "train_s": tuned["wall_time_s"]}
-
-    clip_windows = 20  # one full-mode episode plays the clip's windows (the built-ins' 20 s)
-    budget = max(1, args.finetune_steps // clip_windows)  # the fine-tuning's simulated windows
+    budget = max(1, windows // CLIP_WINDOWS)  # the fine-tuning's simulated windows, as full episodes
     search_dir = work / f"cmaes_{demo.replace(':', '_').replace('/', '_')}"
     start = time.perf_counter()
     quiet(cmaes.main, ["--env-id", FULL_ID, "--env-kwargs", f"demo={demo}", "--budget", str(budget), "--seed",
@@ -80,23 +116,28 @@ def one_performance(demo: str, args, run: dict, work: Path) -> dict:
 
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--model", type=Path, required=True, help="the generalist (run directory)")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--model", type=Path, help="a PPO generalist (run directory)")
+    src.add_argument("--feedforward", type=Path, help="a feedforward generalist (train_feedforward's feedforward.json)")
     p.add_argument("--demos", nargs="+", required=True)
     p.add_argument("--episodes", type=int, default=8)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--finetune-steps", type=int, default=400)
+    p.add_argument("--finetune-steps", type=int, default=400, help="PPO: window steps of fine-tuning")
+    p.add_argument("--finetune-generations", type=int, default=3, help="feedforward: CMA-ES generations")
+    p.add_argument("--finetune-batch", type=int, default=4, help="feedforward: episodes per candidate")
     p.add_argument("--work", type=Path, default=Path("runs/amortisation"))
     p.add_argument("--out", type=Path, required=True)
     args = p.parse_args(argv)
-    run = json.loads((args.model / "run.json").read_text())
+    run = load_gains(args.feedforward)[1] if args.feedforward else json.loads((args.model / "run.json").read_text())
     rows = []
     for demo in args.demos:
         row = one_performance(demo, args, run, args.work)
         rows.append(row)
         print(json.dumps(row), flush=True)
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps({"model": str(args.model), "episodes": args.episodes, "seed": args.seed,
-                                        "finetune_steps": args.finetune_steps, "rows": rows}, indent=2))
+        args.out.write_text(json.dumps({"model": str(args.feedforward or args.model), "episodes": args.episodes,
+                                        "seed": args.seed, "finetune_steps": args.finetune_steps, "rows": rows},
+                                       indent=2))
     return {"rows": rows}
 
 

@@ -50,6 +50,7 @@ def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--model", help="run directory or model .zip (none: the zero action only)")
     p.add_argument("--pretrained", help="agents/pretrained/NAME instead of --model")
+    p.add_argument("--feedforward", help="a feedforward policy (train_feedforward.py's feedforward.json) instead")
     p.add_argument("--demos", nargs="+", required=True)
     p.add_argument("--episodes", type=int, default=8)
     p.add_argument("--seed", type=int, default=0)
@@ -61,10 +62,13 @@ def main(argv=None) -> dict:
     args = p.parse_args(argv)
     source = ["--model", args.model] if args.model else ["--pretrained", args.pretrained] if args.pretrained else \
         ["--env-id", args.env_id or SUITE_ID]
+    if args.feedforward:
+        source += ["--feedforward", args.feedforward]
     zero_only = not (args.model or args.pretrained)
+    key = Path(args.feedforward).stem if args.feedforward else "zero" if zero_only else "ppo"
     if args.env_id and not zero_only:
         source += ["--env-id", args.env_id]
-    report = {"model": args.model or args.pretrained, "episodes": args.episodes, "seed": args.seed,
+    report = {"model": args.model or args.pretrained or args.feedforward, "episodes": args.episodes, "seed": args.seed,
               "targets": args.targets, "split": args.split, "performances": {}}
     task_kwargs = model_kwargs(args)
     for demo in args.demos:
@@ -73,7 +77,7 @@ def main(argv=None) -> dict:
                                        "--episodes", str(args.episodes), "--seed", str(args.seed),
                                        "--targets", str(args.targets), "--split", args.split,
                                        "--policies", "zero" if zero_only else "zero,ppo", "--json"])
-        entry = result["policies"]["zero" if zero_only else "ppo"]
+        entry = result["policies"][key]
         report["performances"][demo] = scores(entry) | {"wall_s": time.perf_counter() - start}
         g = entry.get("gap_closure")
         print(f"{demo}: G {g} {entry.get('gap_closure_ci95')} clip {entry.get('clip_gap_closure')} "
