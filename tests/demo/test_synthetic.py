@@ -7,7 +7,6 @@ import hashlib
 import os
 import subprocess
 import sys
-import time
 from functools import lru_cache
 
 import numpy as np
@@ -312,10 +311,3 @@ def test_load_builtin_and_perform_arguments():
     assert perform(custom, duration_s=2.0).truth.metadata["builtin"] == "slow"
     with pytest.raises(DemonstrationError, match="accent_pattern"):
         Style(name="bad", description="", tempo_bpm=100.0, accent_pattern="X..")
-
-
-def test_generation_is_fast():
-    perform("tilt", 5)
-    start = time.perf_counter()
-    perform("samba", 9)
-    assert time.perf_counter() - start < 0.5

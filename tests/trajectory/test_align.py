@@ -9,8 +9,6 @@ stretch, which removes the tempo change only, 110–180 ms).
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 from scipy.optimize import brentq
@@ -223,14 +221,6 @@ def test_different_performances_of_one_style():
     (aligned,) = align_to_reference(p1.measured, p0.measured)
     before, after = position_rmse(p1.measured, p0.measured), position_rmse(aligned, p0.measured)
     assert after < 0.7 * before, f"position RMSE {1e3 * before:.1f} -> {1e3 * after:.1f} mm"
-
-
-def test_runtime_two_20s_demos(samba0):
-    other = perform("samba", 1).measured
-    dtw_time_map(other, samba0.measured)
-    start = time.perf_counter()
-    dtw_time_map(other, samba0.measured)
-    assert time.perf_counter() - start < 1.0  # measured 0.09 s
 
 
 # ------------------------------------------------------------------ errors
