@@ -88,12 +88,16 @@ def resolve_model(path: Path) -> tuple[Path, Path | None, Path | None]:
 POOL_KWARGS = ("demo", "n_performances", "suite_seed", "styles", "target_seed")  # what chose the training pieces
 
 
+def task_kwargs(env_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """Training env kwargs without those that chose the pieces and targets (``POOL_KWARGS``)."""
+    return {k: v for k, v in env_kwargs.items() if k not in POOL_KWARGS}
+
+
 def trained_kwargs(model_path: Path) -> dict[str, Any]:
     """The env kwargs a model trained with that shape its spaces and task (action_basis, dofs, …),
     without those that chose its pieces and targets (``POOL_KWARGS``): to play it on another demo."""
     _, _, run_json = resolve_model(Path(model_path))
-    kwargs = json.loads(run_json.read_text()).get("env_kwargs", {}) if run_json else {}
-    return {k: v for k, v in kwargs.items() if k not in POOL_KWARGS}
+    return task_kwargs(json.loads(run_json.read_text()).get("env_kwargs", {}) if run_json else {})
 
 
 def ppo_policy(env, zip_path: Path, stats: Path | None, device: str):

@@ -36,23 +36,26 @@ from agents.feedforward_policy import feedforward_policy, load_gains
 from percussion_gym.envs import FULL_ID
 
 CLIP_WINDOWS = 20  # one full-mode episode plays the clip's windows (the built-ins' 20 s)
-SUITE_KWARGS = ("n_performances", "split", "suite_seed", "styles")  # the suite's pool: not a window env's
+
+
+def _slug(demo: str) -> str:
+    """A folder name for a performance (builtin:samba/1000 -> builtin_samba_1000)."""
+    return demo.replace(":", "_").replace("/", "_")
 
 
 def _zero_shot_and_tuned(demo: str, args, run: dict, kwargs: list[str], protocol: list[str], work: Path, row: dict):
     """Zero-shot and fine-tuned rows of a PPO generalist (``--model``) or a feedforward one
     (``--feedforward``); returns the zero-shot report and the fine-tuning's simulated windows."""
-    slug = demo.replace(":", "_").replace("/", "_")
     if args.feedforward is not None:
-        plays, key = ["--feedforward", str(args.feedforward)], args.feedforward.stem
+        plays, key, policies = ["--feedforward", str(args.feedforward)], args.feedforward.stem, "zero"
     else:
-        plays, key = ["--model", str(args.model)], "ppo"
+        plays, key, policies = ["--model", str(args.model)], "ppo", "zero,ppo"
     start = time.perf_counter()
-    zero_shot = quiet(evaluate.main, [*plays, "--env-kwargs", f"demo={demo}", *kwargs,
-                                       "--policies", "zero" if args.feedforward else "zero,ppo", *protocol])
+    zero_shot = quiet(evaluate.main, [*plays, "--env-kwargs", f"demo={demo}", *kwargs, "--policies", policies,
+                                       *protocol])
     row["zero_shot"] = scores(zero_shot["policies"][key]) | {"eval_s": time.perf_counter() - start}
 
-    tuned_dir = work / f"finetune_{slug}"
+    tuned_dir = work / f"finetune_{_slug(demo)}"
     if args.feedforward is not None:
         tuned = quiet(train_feedforward.main, ["--env-id", run["env_id"], "--env-kwargs", f"demo={demo}", *kwargs,
                                                "--init-gains", str(args.feedforward), "--generations",
@@ -69,19 +72,19 @@ def _zero_shot_and_tuned(demo: str, args, run: dict, kwargs: list[str], protocol
         windows = args.finetune_steps
         tuned_plays = ["--model", str(tuned_dir)]
         row_budget = {"steps": args.finetune_steps, "train_s": tuned["wall_time_s"]}
-    result = quiet(evaluate.main, [*tuned_plays, "--env-kwargs", f"demo={demo}", *kwargs,
-                                    "--policies", "zero" if args.feedforward else "zero,ppo", *protocol])
+    result = quiet(evaluate.main, [*tuned_plays, "--env-kwargs", f"demo={demo}", *kwargs, "--policies", policies,
+                                    *protocol])
     row["fine_tuned"] = scores(result["policies"][key]) | row_budget
     return zero_shot, windows
 
 
 def one_performance(demo: str, args, run: dict, work: Path) -> dict:
     protocol = ["--episodes", str(args.episodes), "--seed", str(args.seed), "--json"]
-    if args.feedforward is not None:
-        kwargs = [f"{k}={json.dumps(v)}" for k, v in run.get("env_kwargs", {}).items()
-                  if k not in ("seed_states", "demo", *SUITE_KWARGS)]
+    if args.feedforward is not None:  # its file records the train split, which the evaluations replace
+        trained = {k: v for k, v in evaluate.task_kwargs(run.get("env_kwargs", {})).items() if k != "seed_states"}
     else:
-        kwargs = [f"{k}={json.dumps(v)}" for k, v in evaluate.trained_kwargs(args.model).items()]
+        trained = evaluate.trained_kwargs(args.model)
+    kwargs = [f"{k}={json.dumps(v)}" for k, v in trained.items()]
     row: dict = {"demo": demo}
 
     start = time.perf_counter()  # the context (and the reference baselines) every method needs
@@ -101,7 +104,7 @@ def one_performance(demo: str, args, run: dict, work: Path) -> dict:
     zero_shot, windows = _zero_shot_and_tuned(demo, args, run, kwargs, protocol, work, row)
 
     budget = max(1, windows // CLIP_WINDOWS)  # the fine-tuning's simulated windows, as full episodes
-    search_dir = work / f"cmaes_{demo.replace(':', '_').replace('/', '_')}"
+    search_dir = work / f"cmaes_{_slug(demo)}"
     start = time.perf_counter()
     quiet(cmaes.main, ["--env-id", FULL_ID, "--env-kwargs", f"demo={demo}", "--budget", str(budget), "--seed",
                         str(args.seed), "--methods", "cmaes", "--eval-episodes", "1", "--out", str(search_dir),

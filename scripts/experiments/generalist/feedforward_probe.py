@@ -18,8 +18,6 @@ import argparse
 import json
 from pathlib import Path
 
-import numpy as np
-
 from agents.common import parse_env_kwargs, zero_policy
 from agents.evaluate import evaluate_policies
 from agents.feedforward_policy import FeedforwardGains, feedforward_policy
@@ -68,8 +66,8 @@ def main(argv=None) -> dict:
                      for name in names[1:]}
         for name in names[1:]:
             r = out[demo][name]
-            print(f"{demo:24s} {name:14s} G {r['gap_closure']:+.3f} {np.round(r['gap_closure_ci95'], 3)}  "
-                  f"clip {r['clip_gap_closure']:+.3f}", flush=True)
+            print(f"{demo:24s} {name:14s} G {r['gap_closure']} {r['gap_closure_ci95']}  clip {r['clip_gap_closure']}",
+                  flush=True)
         args.out.write_text(json.dumps(out, indent=1))
     return out
 
