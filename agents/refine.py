@@ -71,6 +71,19 @@ def _policy_run(policy: str | Path | None) -> tuple[Path, Path | None, dict]:
     return zip_path, stats, json.loads(run_json.read_text()) if run_json else {}
 
 
+def default_method(policy: str | Path | None, demo_source: str | None, demo_name: str) -> str:
+    """``policy`` when the policy (default the shipped one) was trained on this
+    demonstration (its run.json's demo is ``demo_source`` or ``demo_name``), else
+    ``cmaes``: a policy from another piece is no default refiner (on eighths the samba
+    policy made the program worse)."""
+    try:
+        run = _policy_run(policy)[2]
+    except PercussionGymError:
+        return "cmaes"
+    trained_on = run.get("env_kwargs", {}).get("demo")
+    return "policy" if trained_on is not None and trained_on in (demo_source, demo_name) else "cmaes"
+
+
 def played_version(policy: str | Path | None, method: str | None) -> int:
     """The env version refine plays: the policy's own (the window id in its run.json), so
     that a policy hears what it was trained on, when a policy is to be played; else, or
@@ -200,16 +213,16 @@ def _limit_check(program, accel_limits: np.ndarray, track: bool) -> dict[str, An
 def limit_warnings(baseline: dict, refined: dict) -> list[str]:
     """The limits the refined program exceeds and the baseline meets, and the UR3's joint
     speed limit whenever the refined program exceeds it (a hardware limit, not a setting)."""
-    checks = (("max_velocity_ratio", "joint speed"), ("max_acceleration_ratio", "joint acceleration"),
+    checks = (("max_velocity_ratio", "UR3's joint speed"), ("max_acceleration_ratio", "joint acceleration"),
               ("max_torque_ratio", "joint torque"))
     warnings = []
     for key, name in checks:
         over = key in refined and refined[key] > 1 + LIMIT_TOLERANCE
         if over and baseline.get(key, math.inf) <= 1 + LIMIT_TOLERANCE:
             warnings.append(f"the refined program reaches {refined[key]:.3f}x the {name} limit; the baseline stays within it")
-        elif over and key == "max_velocity_ratio":
-            warnings.append(f"the refined program reaches {refined[key]:.3f}x the UR3's joint speed limit (the baseline "
-                            f"{baseline[key]:.3f}x: the env's joins between windows)")
+        elif over and (key == "max_velocity_ratio" or refined[key] > baseline.get(key, math.inf) * (1 + LIMIT_TOLERANCE)):
+            warnings.append(f"the refined program reaches {refined[key]:.3f}x the {name} limit (the baseline "
+                            f"{baseline[key]:.3f}x: the joins between windows of an env before v7)")
     if refined.get("sim_unstable") and not baseline.get("sim_unstable"):
         warnings.append("the refined program's tracking simulation went unstable; the baseline's did not")
     return warnings
@@ -230,18 +243,24 @@ def verdict(gap_closure: float | None, ci95: list[float] | None) -> str:
     return "better" if ci95[0] > 0 else "worse" if ci95[1] < 0 else "not shown better"
 
 
-def _export(program, name: str, out: Path, demo_name: str, settings: dict, method: str) -> dict[str, str]:
+def _export(program, name: str, out: Path, demo_name: str, settings: dict, method: str, placement) -> dict[str, str]:
+    """``program`` as ``NAME_trajectory.csv`` (+ sidecar: the limits, the placement of the
+    performer's frame in the base frame and the caxixi's mounting) and URScript (with the TCP)."""
+    from percussion_gym.reproduction.placement import mounting_named
     from percussion_gym.robot import ur3
     from percussion_gym.robot.export import write_joint_csv, write_urscript
 
+    joins = "qp from the played state" if settings.get("join") == "qp" else "C1 Hermite blends"
+    mounting = mounting_named(placement.tool)
     sidecar = {"demo": demo_name, "program": name, "method": method,
-               "limits": {"method": "qp (per window, C1 joins)", "max_speed_rad_s": ur3.MAX_JOINT_SPEED_RAD_S.tolist(),
+               "limits": {"method": f"qp (per window, {joins})", "max_speed_rad_s": ur3.MAX_JOINT_SPEED_RAD_S.tolist(),
                           "max_accel_rad_s2": settings["accel_limits_rad_s2"]},
-               "sound_settings": settings,
+               "base_transform": {k: v for k, v in placement.as_dict().items() if k != "tool_flange_to_instrument"},
+               "mounting": mounting, "sound_settings": settings,
                "start_at_rest_rad": program.q_start_rad.tolist()}
     csv_path, sidecar_path = write_joint_csv(out / f"{name}_trajectory.csv", program.t_s, program.q_rad,
                                              qd=program.qd_rad_s, sidecar=sidecar)
-    script = write_urscript(out / f"{name}_trajectory.script", program.t_s, program.q_rad)
+    script = write_urscript(out / f"{name}_trajectory.script", program.t_s, program.q_rad, tcp=mounting["urscript_tcp"])
     return {f"{name}_csv": str(csv_path), f"{name}_sidecar": str(sidecar_path), f"{name}_urscript": str(script)}
 
 
@@ -332,6 +351,10 @@ def refine(demo, out, *, demo_source: str | None = None, method: str | None = No
     start = time.perf_counter()
     overrides = dict(env_overrides or {})
     env_kwargs = {"demo": demo, **overrides}
+    if method is None:
+        method = default_method(policy, demo_source, demo.name)
+        say(f"  method {method}: " + ("the policy was trained on this demonstration" if method == "policy" else
+                                      "no policy was trained on this demonstration (--method policy plays one anyway)"))
     version = played_version(policy, method)
     window_id, full_id = versioned_id("CaxixiRefine", version), versioned_id("CaxixiRefineFull", version)
     config = VERSIONS[version]
@@ -375,7 +398,7 @@ def refine(demo, out, *, demo_source: str | None = None, method: str | None = No
 
                 demo_source = str(write_npz(demo, out / "demonstration.npz"))
             refined, details = _ppo_program(env, overrides, demo_source, budget, seed, state, out, say, show_progress)
-        zero = np.zeros(env.action_space.shape, np.float32)
+        zero = np.zeros(env.action_space.shape, np.float32)  # the baseline: the zero action
         baseline = _finish_episode(env, lambda obs: zero, seed, state)
         if np.array_equal(refined.q_rad, baseline.q_rad):
             say("  note: the refined program equals the baseline (the refinement changed nothing)")
@@ -395,7 +418,7 @@ def refine(demo, out, *, demo_source: str | None = None, method: str | None = No
         say("[export] the refined and the baseline programs")
         files = {}
         for name, program in (("refined", refined), ("baseline", baseline)):
-            files.update(_export(program, name, out, demo.name, settings, chosen))
+            files.update(_export(program, name, out, demo.name, settings, chosen, raw.context.placement))
         files["refined_inducing"] = str(refined.gp(raw.context.gp).save(out / "refined_inducing.npz"))
 
         states = evaluation_states(n_states, seed, "test")
@@ -405,8 +428,10 @@ def refine(demo, out, *, demo_source: str | None = None, method: str | None = No
         ceiling_window = float(np.mean([w.ceiling_similarity for w in target.windows]))
         result = compare(heard["baseline"], heard["refined"], target.ceiling_similarity, ceiling_window, seed)
         result["verdict"] = verdict(result["gap_closure"], result["gap_closure_ci95"])
+        result["recommended"] = "refined" if result["verdict"] == "better" else "baseline"
         if result["verdict"] != "better":
-            say(f"  note: on the held-out states the refined program is {result['verdict']} than the baseline; "
+            say(f"  note: on the held-out states the refined program is {result['verdict']} than the baseline, so the "
+                "baseline is the recommended program (trajectory_csv, urscript); "
                 + ("the policy was trained on another performance: try --method cmaes"
                    if chosen == "policy" and details.get("trained_on") not in (None, demo_source) else
                    "try another method or a larger --budget"))
@@ -426,7 +451,8 @@ def refine(demo, out, *, demo_source: str | None = None, method: str | None = No
         files["before_after_png"] = str(plot_before_after(result, onsets, out / "before_after.png", chosen))
     finally:
         env.close()
-    files["trajectory_csv"], files["urscript"] = files["refined_csv"], files["refined_urscript"]
+    recommended = result["recommended"]  # what trajectory_csv / urscript point at
+    files["trajectory_csv"], files["urscript"] = files[f"{recommended}_csv"], files[f"{recommended}_urscript"]
     files["report"] = str(out / "report.json")
     target_info = {}
     if recorded is not None:
@@ -443,6 +469,7 @@ def refine(demo, out, *, demo_source: str | None = None, method: str | None = No
         "n_states": n_states, "split": "test", "seed_states": [int(s) for s in states],
         "interval": "95 % paired bootstrap over the test seed states",
         "checks": checks, "warnings": warnings, "strict": bool(strict), "meet_limits": bool(meet_limits),
+        "placement": raw.context.placement_report or {"placement": "default"},
         "settings": settings, "files": files, "wall_time_s": time.perf_counter() - start, "provenance": provenance(),
         **target_info,
     }
@@ -453,12 +480,13 @@ def refine(demo, out, *, demo_source: str | None = None, method: str | None = No
 def format_report(r: dict) -> str:
     ci = r["gap_closure_ci95"]
     interval = f" [{ci[0]:.2f}, {ci[1]:.2f}]" if ci else ""
+    g = "undefined (the ceiling is not above the baseline)" if r["gap_closure"] is None else f"{r['gap_closure']:.3f}"
     lines = [
         f"{r['demo']}: refined by {r['method']} (train seed state {r['train_seed_state']})",
         f"  similarity to the target on {r['n_states']} held-out seed states: before {r['similarity_before']:.3f}, "
         f"after {r['similarity_after']:.3f} (ceiling {r['ceiling_similarity']:.3f}); gap closure G "
-        f"{r['gap_closure']:.3f}{interval}, better on {r['after_better_on']} of {r['n_states']} states: "
-        f"{r['verdict'].upper()}",
+        f"{g}{interval}, better on {r['after_better_on']} of {r['n_states']} states: "
+        f"{r['verdict'].upper()}; recommended program: {r['recommended']}",
         "  terms before: " + ", ".join(f"{k} {v:.3f}" for k, v in r["terms_before"].items()),
         "  terms after:  " + ", ".join(f"{k} {v:.3f}" for k, v in r["terms_after"].items()),
     ]

@@ -93,8 +93,11 @@ def test_demo_writes_plot_and_report(tmp_path):
     sound = report["sound"]
     assert sound["random_motion_similarity"] < sound["similarity"] < sound["ceiling_similarity"]
     assert (out / "target.wav").stat().st_size > 44100 * 4 * 19 and (out / "robot.wav").stat().st_size > 44100 * 4 * 19
-    assert "PercussionGym/CaxixiRefine-v6" in result.stdout and sound["settings"]["target_fit"]["kernel"] == "matern52"
-    assert sound["settings"]["env_id"] == "PercussionGym/CaxixiRefine-v6" and sound["settings"]["target_fit"]["prior_weight"] == 1e-4
+    assert "PercussionGym/CaxixiRefine-v7" in result.stdout and sound["settings"]["target_fit"]["kernel"] == "matern52"
+    assert sound["settings"]["env_id"] == "PercussionGym/CaxixiRefine-v7" and sound["settings"]["target_fit"]["prior_weight"] == 1e-4
+    assert sound["settings"]["placement"] == "optimised" and sound["settings"]["join"] == "qp"
+    assert report["reproduction"]["placement_search"]["placement"] == "optimised"
+    assert "set_tcp(p[" in (out / "trajectory.script").read_text()
     refine = report["refine"]  # the shipped policy, heard on held-out seed states, on the version it was trained on
     assert refine["settings"]["env_id"] == "PercussionGym/CaxixiRefine-v5" and refine["settings"]["robot_gp"]["prior_weight"] == 1e-6
     assert refine["method"] == "policy" and refine["similarity_after"] > refine["similarity_before"]
@@ -107,5 +110,5 @@ def test_demo_writes_plot_and_report(tmp_path):
     assert refined.shape == baseline.shape and not np.allclose(refined[:, 1:7], baseline[:, 1:7])
     assert (np.abs(refined[:, 7:]) <= ur3.MAX_JOINT_SPEED_RAD_S * 1.001).all()  # the UR3's joint speed limits
     assert refine["checks"]["refined"]["max_velocity_ratio"] <= 1.001
-    # the listen stage hears the baseline as the env plays it: the same scale as the refine stage's "before"
-    assert abs(sound["similarity"] - refine["similarity_before"]) < 0.05
+    # the listen stage hears the baseline as the newest env (v7) plays it, the refine stage as the policy's (v5)
+    assert refine["settings"]["placement"] == "default" and 0 < refine["similarity_before"] < 1

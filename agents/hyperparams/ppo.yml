@@ -4,7 +4,7 @@
 # (parsed safely, no eval). learning_rate may be "lin_3e-4" (linear decay).
 
 # Window mode: one step per 1 s window, an episode is the whole piece (~20 steps).
-PercussionGym/CaxixiRefine-v6: &window
+PercussionGym/CaxixiRefine-v7: &window
   n_timesteps: 20000        # each step is a simulated + synthesised window: expensive
   policy: MlpPolicy
   n_envs: 2                 # the box has 2 cores; one SubprocVecEnv worker each
@@ -26,9 +26,11 @@ PercussionGym/CaxixiRefine-v6: &window
   # and PPO had not shrunk it after 6k steps (docs/results/refinement.md)
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-2.0)"
 
+PercussionGym/CaxixiRefine-v6: *window
 PercussionGym/CaxixiRefine-v5: *window
 PercussionGym/CaxixiRefine-v4: *window
-# the suite of performances (the generalist): the v6 (v0: v5) window env over a pool, same settings
+# the suite of performances (the generalist): the v7 (v1: v6, v0: v5) window env over a pool, same settings
+PercussionGym/CaxixiSuite-v2: *window
 PercussionGym/CaxixiSuite-v1: *window
 PercussionGym/CaxixiSuite-v0: *window
 PercussionGym/CaxixiRefine-v3: *window
@@ -39,7 +41,7 @@ PercussionGym/CaxixiRefine-v1: *window_v2
 PercussionGym/CaxixiRefine-v0: *window_v2
 
 # Full mode: one step per episode (a contextual bandit).
-PercussionGym/CaxixiRefineFull-v6: &full
+PercussionGym/CaxixiRefineFull-v7: &full
   n_timesteps: 4000         # each step renders the whole clip
   policy: MlpPolicy
   n_envs: 2
@@ -54,6 +56,7 @@ PercussionGym/CaxixiRefineFull-v6: &full
   clip_range: 0.2
   policy_kwargs: "dict(net_arch=[64, 64])"
 
+PercussionGym/CaxixiRefineFull-v6: *full
 PercussionGym/CaxixiRefineFull-v5: *full
 PercussionGym/CaxixiRefineFull-v4: *full
 PercussionGym/CaxixiRefineFull-v3: *full

@@ -288,7 +288,6 @@ def listen_to(demo, out: Path, *, seed: int = 0, n_seeds: int | None = None, say
     from percussion_gym.envs.performance import demo_context
     from percussion_gym.envs.program import play
     from percussion_gym.envs.seed_states import evaluation_states
-    from percussion_gym.sim.scene import robot_scene
 
     config = sound_settings(n_seeds)
     settings = {"env_id": WINDOW_ID, **config.describe()}
@@ -306,8 +305,8 @@ def listen_to(demo, out: Path, *, seed: int = 0, n_seeds: int | None = None, say
     state = evaluation_states(1, seed, "test")[0]
     say(f"  robot: the baseline program as {WINDOW_ID} plays it (Matérn 5/2 GP every {config.inducing_dt_s} s, "
         f"{config.accel_limit_scale}x the playing acceleration limits), test seed state {state}")
-    _, robot = play(context, robot_scene(n_seeds=config.n_seeds), context.gp, state, lead_in_s=config.lead_in_s,
-                    accel_limit_scale=config.accel_limit_scale)
+    _, robot = play(context, config.robot_model(), context.gp, state, lead_in_s=config.lead_in_s,
+                    accel_limit_scale=config.accel_limit_scale, join=config.join)
     total, terms = target.score(robot.audio)
     robot_features = target.features_of(robot.audio)
     write_wav(out / "target.wav", target.target.audio, RATE)
@@ -411,9 +410,12 @@ def cmd_refine(args: argparse.Namespace) -> int:
                         n_states=args.states, strict=args.strict, track=not args.no_track, meet_limits=args.meet_limits,
                         env_overrides=recording_env_kwargs(args))
     print(json.dumps(report, indent=2) if args.json else format_report(report))
-    if args.strict and report["warnings"]:
-        print("percussion-gym: error: --strict: " + "; ".join(report["warnings"]) + " (--meet-limits limits it)",
-              file=sys.stderr)
+    problems = list(report["warnings"])
+    if report["recommended"] != "refined":
+        problems.append(f"the refined program is {report['verdict']} than the baseline on the held-out states "
+                        "(the baseline is the recommended program)")
+    if args.strict and problems:
+        print("percussion-gym: error: --strict: " + "; ".join(problems), file=sys.stderr)
         return 1
     return 0
 

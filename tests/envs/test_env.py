@@ -28,11 +28,12 @@ from percussion_gym.envs import (  # noqa: E402
 )
 from percussion_gym.envs.caxixi_refine import CaxixiRefineEnv  # noqa: E402
 from percussion_gym.envs.seed_states import TEST_RANGE, TRAIN_RANGE  # noqa: E402
-from percussion_gym.envs.versions import V5  # noqa: E402
+from percussion_gym.envs.versions import V5, V6, V7  # noqa: E402
 from percussion_gym.envs.wrappers import EpisodeAudioRecorder  # noqa: E402
 from percussion_gym.errors import PercussionGymError  # noqa: E402
 
 SHORT = perform("samba", 0, duration_s=3.0).measured  # 3 windows of 1 s
+V6_CHANGES = V6.changes_from(V7)  # v6's placement, joins and action (what the older ids' tests compare with)
 N_OBS = 31 + 6 * 40 + 18 + 62  # v2, v3: 40 inducing points per 1 s window
 ERRORS = 31 + 6 * 40 + 18  # where the two error slices start
 
@@ -68,7 +69,7 @@ def test_registered_ids_make_without_import():
     assert spec.max_episode_steps and gymnasium.spec(FULL_ID).max_episode_steps is None  # the env ends it
     env = gymnasium.make(f"percussion_gym:{WINDOW_ID}", demo=SHORT, n_reference_states=1, n_target_renders=2, window_s=1.5)
     assert env.unwrapped.window_s == 1.5 and env.unwrapped.n_steps == 2  # kwargs pass through make
-    assert env.action_space.shape == (60 * 3,)  # 1.5 s of inducing points every 0.025 s, x y z
+    assert env.action_space.shape == (10 * 6,)  # 10 smooth bumps per (1.5 s) window, x y z and rotation
     env.close()
 
 
@@ -99,7 +100,7 @@ def test_v1_ids_keep_the_v1_fits():
     assert np.allclose(raw.action_scale, 0.002)
     assert gymnasium.spec(FULL_ID_V1).kwargs["mode"] == "full"
     env.close()
-    v2 = make()
+    v2 = make(**V6_CHANGES)
     assert v2.observation_space.shape == (N_OBS,) and v2.action_space.shape == (120,)
     assert v2.target_fit.kernel == "matern52" and v2.target_fit.inducing_dt_s == 0.025 == v2.inducing_dt_s
     assert np.allclose(v2.action_scale, 0.0005)  # the same acceleration per unit action as v1's 2 mm
@@ -117,8 +118,9 @@ def test_v2_ids_keep_the_windows_rhythm_lag_search():
     assert v2.window_rhythm_lag_s == 0.05 and v2.context.target.window_rhythm_lag_s == 0.05
     assert gymnasium.spec(FULL_ID_V2).kwargs == {"mode": "full", "window_rhythm_lag_s": 0.05, "accel_limit_scale": 1.0,
                                                  "seed_states": "pool", "baseline": "state", "n_target_renders": 1,
-                                                 "gp_prior_weight": 1e-6}
-    v3 = make(accel_limit_scale=1.0, seed_states="pool", baseline="state", n_target_renders=1, gp_prior_weight=1e-6)
+                                                 "gp_prior_weight": 1e-6, **V6_CHANGES}
+    v3 = make(accel_limit_scale=1.0, seed_states="pool", baseline="state", n_target_renders=1, gp_prior_weight=1e-6,
+              **V6_CHANGES)
     assert v3.window_rhythm_lag_s == 0.0 and v3.context.target.window_rhythm_lag_s == 0.0
     assert v2.observation_space == v3.observation_space and v2.action_space == v3.action_space
     t2, t3 = v2.context.target, v3.context.target
@@ -141,7 +143,7 @@ def test_v3_ids_keep_the_playing_acceleration_limits():
     limits; the v3 ids keep 1x. Same spaces; v4's limit stage changes the joints less."""
     import gymnasium
 
-    pool = {"seed_states": "pool", "baseline": "state", "n_target_renders": 1, "gp_prior_weight": 1e-6}
+    pool = {"seed_states": "pool", "baseline": "state", "n_target_renders": 1, "gp_prior_weight": 1e-6, **V6_CHANGES}
     assert gymnasium.spec(WINDOW_ID_V3).kwargs == {"mode": "window", **pool, "accel_limit_scale": 1.0}
     assert gymnasium.spec(FULL_ID_V3).kwargs == {"mode": "full", **pool, "accel_limit_scale": 1.0}
     assert gymnasium.spec(WINDOW_ID_V4).kwargs == {"mode": "window", **pool}
@@ -162,8 +164,8 @@ def test_v6_fits_both_gps_with_the_stronger_ridge_and_v5_keeps_its_own():
     the v5 ids keep 1e-6, so that v5's results and policies stay reproducible."""
     import gymnasium
 
-    assert gymnasium.spec(WINDOW_ID_V5).kwargs == {"mode": "window", "gp_prior_weight": 1e-6}
-    v6 = make()
+    assert gymnasium.spec(WINDOW_ID_V5).kwargs == {"mode": "window", "gp_prior_weight": 1e-6, **V6_CHANGES}
+    v6 = make(**V6_CHANGES)
     assert v6.context.gp.prior_weight == v6.target_fit.prior_weight == 1e-4
     with pytest.warns(DeprecationWarning):
         v5 = gymnasium.make(WINDOW_ID_V5, demo=SHORT, n_seed_states=2, n_reference_states=2, n_target_renders=2).unwrapped
@@ -285,7 +287,7 @@ def test_zero_action_reproduces_the_baseline_and_terms_sum():
 
 def test_full_mode_zero_action_reproduces_the_clip_baseline():
     full = make("full", baseline="state")
-    assert full.action_space.shape == (full.unwrapped.context.gp.inducing_times_.size * 3,)
+    assert full.action_space.shape == (full.unwrapped.context.n_windows * 10 * 6,)  # 10 bumps per window, 6 dofs
     full.reset(seed=3)
     _, reward, terminated, truncated, info = full.step(np.zeros(full.action_space.shape, np.float32))
     assert terminated and not truncated
@@ -328,7 +330,7 @@ def test_accel_limit_scale_loosens_the_limit_stage():
     limit stage changes the joints; with twice the limits it changes less."""
     deviation = {}
     for scale in (1.0, 2.0):
-        e = make(accel_limit_scale=scale)
+        e = make(accel_limit_scale=scale, **V6_CHANGES)  # the fixed placement (v7's keeps samba within the limits)
         _, _, infos = rollout(e, 0, [np.zeros(e.action_space.shape, np.float32)] * 3)
         deviation[scale] = np.mean([i["limit_deviation_rad"] for i in infos])
     assert deviation[1.0] > 3e-4 and deviation[2.0] < 0.5 * deviation[1.0], deviation
@@ -661,7 +663,7 @@ def test_named_observation_slices_hold_what_they_name(env):
 
 
 def test_basis_actions_are_smooth_perturbations_of_the_inducing_values():
-    basis_env, plain = make(action_basis=6), make()
+    basis_env, plain = make(**{**V6_CHANGES, "action_basis": 6}), make(**V6_CHANGES)
     assert basis_env.action_space.shape == (6 * 3,) and plain.action_space.shape == (40 * 3,)
     # a partition of unity: equal coefficients are the equal perturbation at every point
     results = []

@@ -12,7 +12,7 @@ import pytest
 gym = pytest.importorskip("gymnasium")
 pytest.importorskip("mujoco")
 
-from percussion_gym.envs.versions import LATEST, V1, V2, V3, V4, V5, V6, VERSIONS, EnvConfig  # noqa: E402
+from percussion_gym.envs.versions import LATEST, V1, V2, V3, V4, V5, V6, V7, VERSIONS, EnvConfig  # noqa: E402
 
 
 def test_the_class_defaults_are_the_newest_version():
@@ -29,18 +29,21 @@ def test_every_id_registers_its_version_as_the_changes_from_the_newest():
     for version, config in VERSIONS.items():
         for name, mode in (("CaxixiRefine", "window"), ("CaxixiRefineFull", "full")):
             kwargs = gym.spec(f"PercussionGym/{name}-v{version}").kwargs
-            assert kwargs == {"mode": mode, **config.changes_from(V6)}
-            assert dataclasses.replace(V6, **{k: v for k, v in kwargs.items() if k != "mode"}) == config
+            assert kwargs == {"mode": mode, **config.changes_from(V7)}
+            assert dataclasses.replace(V7, **{k: v for k, v in kwargs.items() if k != "mode"}) == config
 
 
 def test_each_suite_id_is_its_window_version_over_a_pool():
     import percussion_gym  # noqa: F401
 
-    assert gym.spec("PercussionGym/CaxixiSuite-v1").kwargs == {}
-    assert gym.spec("PercussionGym/CaxixiSuite-v0").kwargs == V5.changes_from(V6) == {"gp_prior_weight": 1e-6}
+    assert gym.spec("PercussionGym/CaxixiSuite-v2").kwargs == {}
+    assert gym.spec("PercussionGym/CaxixiSuite-v1").kwargs == V6.changes_from(V7)
+    assert gym.spec("PercussionGym/CaxixiSuite-v0").kwargs == V5.changes_from(V7)
 
 
 def test_each_version_is_the_next_one_changed():
+    assert V6.changes_from(V7) == {"placement": "default", "join": "hermite", "dofs": "position",
+                                   "action_scale": (0.0005, 0.0025), "action_basis": None}
     assert V5.changes_from(V6) == {"gp_prior_weight": 1e-6}
     assert V4.changes_from(V5) == {"seed_states": "pool", "baseline": "state", "n_target_renders": 1}
     assert V3.changes_from(V4) == {"accel_limit_scale": 1.0}
@@ -79,6 +82,10 @@ def test_a_version_names_its_sound_settings_for_the_commands():
     assert (config.kernel, config.inducing_dt_s) == ("matern52", 0.025)
     np.testing.assert_array_equal(config.accel_limits, V5.accel_limits_rad_s2)
     assert V1.context_kwargs()["target_fit"] == TargetFit("se", 1.0 / 30.0, 1e-6)
+    assert V7.context_kwargs()["placement"] == "optimised" and V6.context_kwargs()["placement"] == "default"
+    assert V7.reproduction_config().placement_search == "optimised"
+    described = V7.describe()
+    assert described["placement"] == "optimised" and described["join"] == "qp"
     described = V6.describe()
     assert described["accel_limit_scale"] == 1.5 and described["robot_gp"]["inducing_dt_s"] == 0.025
     defaults = {name: p.default for name, p in inspect.signature(CaxixiRefineEnv).parameters.items()}

@@ -26,7 +26,7 @@ from percussion_gym.demo.synthetic import perform  # noqa: E402
 from percussion_gym.envs.caxixi_refine import CaxixiRefineEnv  # noqa: E402
 
 SHORT = perform("samba", 0, duration_s=3.0).measured  # 3 windows of 1 s
-QUICK = {"n_seed_states": 2, "n_reference_states": 1, "n_target_renders": 2}
+QUICK = {"n_seed_states": 2, "n_reference_states": 1, "n_target_renders": 2, "action_basis": None, "dofs": "position"}
 
 
 @pytest.fixture(scope="module")
@@ -75,7 +75,7 @@ def test_policy_refuses_envs_it_cannot_play():
     with pytest.raises(ValueError, match="window-mode"):
         feedforward_policy(CaxixiRefineEnv(demo=SHORT, mode="full", **QUICK), FeedforwardGains())
     with pytest.raises(ValueError, match="action_basis=None"):
-        feedforward_policy(CaxixiRefineEnv(demo=SHORT, action_basis=4, **QUICK), FeedforwardGains())
+        feedforward_policy(CaxixiRefineEnv(demo=SHORT, **{**QUICK, "action_basis": 4}), FeedforwardGains())
 
 
 def test_gains_file_round_trips_and_bad_files_are_named(tmp_path):

@@ -35,7 +35,8 @@ def quiet(text):
 @pytest.fixture(scope="module")
 def refined(tmp_path_factory):
     out = tmp_path_factory.mktemp("refined")
-    return out, refine_module.refine(SHORT, out, n_states=3, env_overrides=QUICK, say=quiet, show_progress=False)
+    return out, refine_module.refine(SHORT, out, method="policy", n_states=3, env_overrides=QUICK, say=quiet,
+                                     show_progress=False)
 
 
 def test_the_shipped_policy_refines_and_exports_both_programs(refined):
@@ -45,7 +46,7 @@ def test_the_shipped_policy_refines_and_exports_both_programs(refined):
         assert key in report
     assert len(report["similarity_per_state"]["after"]) == 3 == len(set(report["seed_states"]))
     assert report["seed_states"][0] >= 2**62  # test split: states no training drew
-    refined_csv = np.loadtxt(report["files"]["trajectory_csv"], delimiter=",", skiprows=1)
+    refined_csv = np.loadtxt(report["files"]["refined_csv"], delimiter=",", skiprows=1)
     baseline_csv = np.loadtxt(report["files"]["baseline_csv"], delimiter=",", skiprows=1)
     assert refined_csv.shape == baseline_csv.shape == (SHORT.t.size, 13)  # t_s, q1..q6, qd1..qd6
     assert not np.allclose(refined_csv[:, 1:7], baseline_csv[:, 1:7])
@@ -85,6 +86,8 @@ def test_limit_warnings_name_only_what_the_refinement_broke():
     assert refine_module.limit_warnings(within, within) == []
     assert "acceleration" in refine_module.limit_warnings(within, over)[0]
     assert refine_module.limit_warnings(over, over) == []  # the baseline did not meet it either
+    far = {"max_velocity_ratio": 1.0, "max_acceleration_ratio": 1.5}
+    assert "acceleration" in refine_module.limit_warnings(over, far)[0]  # over too, but the refined is far worse
     assert "unstable" in refine_module.limit_warnings(within, {**within, "sim_unstable": True})[0]
     fast = {"max_velocity_ratio": 1.05, "max_acceleration_ratio": 0.9}
     assert "UR3's joint speed limit" in refine_module.limit_warnings(fast, fast)[0]  # a hardware limit: always
@@ -98,8 +101,8 @@ def test_the_verdict_needs_the_whole_interval_on_one_side():
 
 
 def test_meet_limits_exports_a_program_within_the_acceleration_limit(tmp_path):
-    report = refine_module.refine(SHORT, tmp_path, n_states=2, env_overrides=QUICK, say=quiet, show_progress=False,
-                                  meet_limits=True, track=False)
+    report = refine_module.refine(SHORT, tmp_path, method="policy", n_states=2, env_overrides=QUICK, say=quiet,
+                                  show_progress=False, meet_limits=True, track=False)
     assert report["checks"]["refined"]["max_acceleration_ratio"] <= 1 + refine_module.LIMIT_TOLERANCE
     assert report["warnings"] == [] and report["method_details"]["meet_limits_rms_change_rad"]["refined"] < 1e-3
 
@@ -111,7 +114,7 @@ def test_a_policy_that_does_not_fit_is_an_error_or_gives_way_to_cmaes(tmp_path):
                              show_progress=False, track=False)
     report = refine_module.refine(SHORT, tmp_path / "b", budget=12, n_states=2, env_overrides=half, say=quiet,
                                   show_progress=False, track=False)
-    assert report["method"] == "cmaes" and "shape" in report["policy_not_used"]
+    assert report["method"] == "cmaes"  # no policy was trained on this demo: the search
     assert report["method_details"]["episodes"] == 2
 
 
@@ -136,7 +139,8 @@ def test_bad_arguments_are_clear_errors(tmp_path):
 
 def test_the_command_prints_the_done_when_keys(tmp_path, capsys):
     demo = write_npz(SHORT, tmp_path / "short.npz")
-    assert main(["refine", str(demo), "--out", str(tmp_path / "out"), "--states", "2", "--no-track", "--json"]) == 0
+    assert main(["refine", str(demo), "--out", str(tmp_path / "out"), "--states", "2", "--no-track", "--json",
+                 "--method", "policy"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["similarity_after"] > 0 and set(DONE_WHEN_KEYS) <= set(report["files"])
 
@@ -144,7 +148,8 @@ def test_the_command_prints_the_done_when_keys(tmp_path, capsys):
 def test_strict_exits_1_when_the_refined_program_breaks_a_limit(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(refine_module, "limit_warnings", lambda baseline, refined: ["the refined program reaches 2x"])
     demo = write_npz(SHORT, tmp_path / "short.npz")
-    assert main(["refine", str(demo), "--out", str(tmp_path / "out"), "--states", "2", "--no-track", "--strict"]) == 1
+    assert main(["refine", str(demo), "--out", str(tmp_path / "out"), "--states", "2", "--no-track", "--strict",
+                 "--method", "policy"]) == 1
     assert "--strict" in capsys.readouterr().err
 
 
@@ -193,3 +198,63 @@ def test_refine_plays_the_version_its_policy_was_trained_on(tmp_path):
     (suite_run / "run.json").write_text(json.dumps({"env_id": "percussion_gym:PercussionGym/CaxixiRefine-v3"}))
     assert refine_module.played_version(suite_run, None) == 3
     assert refine_module.played_version(tmp_path / "missing", None) == LATEST  # refine's policy loading says why
+
+
+def test_the_default_method_is_the_policy_only_on_the_demo_it_was_trained_on():
+    assert refine_module.default_method(None, "builtin:samba", "samba/0") == "policy"  # the shipped policy's demo
+    assert refine_module.default_method(None, None, "samba/0 (measured)") == "policy"  # load_demonstration's name
+    assert refine_module.default_method(None, "builtin:eighths", "eighths/0") == "cmaes"
+    assert refine_module.default_method("nosuch", "builtin:samba", "samba/0") == "cmaes"
+
+
+@pytest.fixture(scope="module")
+def searched_v7(tmp_path_factory):
+    """A tiny CMA-ES search on the newest env (v7): the program it exports, as played."""
+    out = tmp_path_factory.mktemp("v7")
+    return out, refine_module.refine(SHORT, out, method="cmaes", budget=12, n_states=2, env_overrides=QUICK, say=quiet,
+                                     show_progress=False, track=False)
+
+
+def test_the_newest_env_exports_programs_within_the_limits_without_meet_limits(searched_v7):
+    _, report = searched_v7
+    assert report["settings"]["env_id"].endswith("-v7") and report["meet_limits"] is False
+    for name in ("baseline", "refined"):
+        assert report["checks"][name]["max_velocity_ratio"] <= 1 + 1e-6
+        assert report["checks"][name]["max_acceleration_ratio"] <= 1 + 1e-6
+    assert not any("limit" in w for w in report["warnings"])
+
+
+def test_the_exported_program_names_the_placement_and_the_mounting(searched_v7):
+    out, report = searched_v7
+    sidecar = json.loads((out / "refined_trajectory.json").read_text())
+    assert sidecar["mounting"]["name"] == "optimised"
+    assert len(sidecar["mounting"]["urscript_tcp"]) == 6 and "yaw_rad" in sidecar["base_transform"]
+    assert report["placement"]["placement"] == "optimised"
+    script = (out / "refined_trajectory.script").read_text()
+    tcp = ", ".join(f"{v:.6f}" for v in sidecar["mounting"]["urscript_tcp"])
+    assert f"set_tcp(p[{tcp}])" in script and script.index("set_tcp") < script.index("servoj")
+
+
+def test_a_program_not_shown_better_is_not_recommended(searched_v7):
+    _, report = searched_v7
+    expected = "refined" if report["verdict"] == "better" else "baseline"
+    assert report["recommended"] == expected
+    assert report["files"]["trajectory_csv"] == report["files"][f"{expected}_csv"]
+    assert report["files"]["urscript"] == report["files"][f"{expected}_urscript"]
+
+
+def test_strict_exits_1_when_the_refined_program_is_not_better(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(refine_module, "verdict", lambda g, ci: "worse")
+    demo = write_npz(SHORT, tmp_path / "short.npz")
+    assert main(["refine", str(demo), "--out", str(tmp_path / "out"), "--states", "2", "--no-track", "--strict",
+                 "--method", "policy"]) == 1
+    err = capsys.readouterr().err
+    assert "worse than the baseline" in err
+    report = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert report["recommended"] == "baseline" and report["files"]["trajectory_csv"].endswith("baseline_trajectory.csv")
+
+
+def test_an_undefined_gap_closure_is_reported_not_a_crash(refined):
+    _, report = refined
+    text = refine_module.format_report({**report, "gap_closure": None, "gap_closure_ci95": None})
+    assert "undefined" in text

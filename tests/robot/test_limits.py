@@ -314,6 +314,80 @@ def test_qp_start_state_is_at_rest_at_q_start():
     assert np.abs(q[300:] - free[300:]).max() < 0.05
 
 
+def _generic_qp_from(r: np.ndarray, x_before: float, x0: float, c1: float, c2: float) -> np.ndarray:
+    """SLSQP on the QP with x_0 = x0 fixed and a virtual sample x_{-1} = x_before."""
+    n = r.size - 1
+    p_fixed = np.array([x_before, x0])
+
+    def padded(y):
+        return np.concatenate([p_fixed, y])
+
+    def rows(y):
+        p = padded(y)
+        return np.concatenate([np.diff(p)[1:] / c1, np.diff(p, 2) / c2])
+
+    res = minimize(lambda y: 0.5 * np.sum((y - r[1:]) ** 2), np.full(n, x0), jac=lambda y: y - r[1:], method="SLSQP",
+                   constraints=[{"type": "ineq", "fun": lambda y: 1.0 - rows(y)},
+                                {"type": "ineq", "fun": lambda y: 1.0 + rows(y)}],
+                   options={"maxiter": 500, "ftol": 1e-16})
+    return np.concatenate([[x0], res.x])
+
+
+def test_qp_from_a_moving_start_meets_the_limits_across_the_join_and_is_optimal():
+    n, rate = 60, 100.0
+    t = grid(n, rate)
+    v, a = 2.0, 40.0
+    dt = 1.0 / rate
+    rng = np.random.default_rng(5)
+    refs = np.stack([0.2 * np.sin(2 * np.pi * 6 * t), 0.05 * rng.standard_normal(n), np.full(n, 0.3),
+                     -0.4 * t], axis=1)
+    q0 = np.array([0.1, 0.0, -0.05, 0.0])
+    qd0 = np.array([v, -v, 0.9 * v, 0.5])  # at the speed limit, against the reference, ...
+    q, info = enforce_limits_qp(t, refs, v, a, q_start=q0, qd_start=qd0, return_info=True)
+    assert info.exact.all()
+    padded = np.vstack([q0 - qd0 * dt, q])
+    assert np.array_equal(q[0], q0)
+    assert np.all(np.abs(np.diff(padded, axis=0)) <= v * dt * (1 + 1e-9))
+    assert np.all(np.abs(np.diff(padded, n=2, axis=0)) <= a * dt * dt * (1 + 1e-9))  # the join's rows too
+    for j in range(refs.shape[1]):
+        expected = _generic_qp_from(refs[:, j], q0[j] - qd0[j] * dt, q0[j], v * dt, a * dt * dt)
+        np.testing.assert_allclose(q[:, j], expected, rtol=0, atol=1e-6)
+
+
+def test_qp_from_a_moving_start_on_many_random_shakes():
+    t = grid(360)
+    v, a = V_UR3, 75.0 * np.ones(6)
+    dt = t[1] - t[0]
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        ref = shake(t, over=rng.uniform(0.3, 3.0), f_hz=rng.uniform(2.0, 5.0)) + rng.normal(0, 0.3, 6)
+        q0, qd0 = rng.normal(0, 0.3, 6), rng.uniform(-1, 1, 6) * v
+        q = enforce_limits_qp(t, ref, v, a, q_start=q0, qd_start=qd0)
+        padded = np.vstack([q0 - qd0 * dt, q])
+        assert np.abs(np.diff(padded, axis=0)).max(axis=0).max() <= (v * dt).max()
+        assert np.all(np.abs(np.diff(padded, axis=0)) <= v * dt * (1 + 1e-12))
+        assert np.all(np.abs(np.diff(padded, n=2, axis=0)) <= a * dt * dt * (1 + 1e-12))
+
+
+def test_qp_at_rest_start_is_unchanged_by_a_zero_start_speed():
+    t = grid(300)
+    q_ref = shake(t, over=1.5) + 0.2
+    q0 = np.full(6, 0.1)
+    np.testing.assert_array_equal(enforce_limits_qp(t, q_ref, V_UR3, A_UR3, q_start=q0),
+                                  enforce_limits_qp(t, q_ref, V_UR3, A_UR3, q_start=q0, qd_start=np.zeros(6)))
+
+
+def test_qp_rejects_a_start_speed_beyond_the_limit_or_without_a_start():
+    t = grid(100)
+    q = shake(t, over=2.0)
+    with pytest.raises(PercussionGymError, match=r"qd_start\[2\].*speed limit"):
+        enforce_limits_qp(t, q, V_UR3, A_UR3, q_start=np.zeros(6), qd_start=[0, 0, 4.0, 0, 0, 0])
+    with pytest.raises(PercussionGymError, match="qd_start needs q_start"):
+        enforce_limits_qp(t, q, V_UR3, A_UR3, qd_start=np.zeros(6))
+    with pytest.raises(PercussionGymError, match="qd_start"):
+        enforce_limits_qp(t, q, V_UR3, A_UR3, q_start=np.zeros(6), qd_start=np.zeros(5))
+
+
 def test_qp_solves_6000_samples_by_6_joints_exactly():
     """A whole 20 s piece at 300 Hz (its speed: scripts/benchmarks/bench_limits.py)."""
     t = grid(6000)

@@ -32,7 +32,7 @@ from percussion_gym.demo.loading import load_demonstration  # noqa: E402
 from percussion_gym.envs.performance import demo_context  # noqa: E402
 from percussion_gym.envs.program import play  # noqa: E402
 from percussion_gym.envs.seed_states import evaluation_states  # noqa: E402
-from percussion_gym.sim.scene import robot_scene, target_scene  # noqa: E402
+from percussion_gym.sim.scene import target_scene  # noqa: E402
 from scripts.common import write_document  # noqa: E402
 
 STYLES = ("samba", "tilt", "eighths")
@@ -65,7 +65,7 @@ def main() -> None:
             context = demo_context(demo, **config.context_kwargs(), target_audio=read_recording(path))
             target = context.target
             state = evaluation_states(1, 0, "test")[0]
-            _, robot = play(context, robot_scene(n_seeds=config.n_seeds), context.gp, state, lead_in_s=config.lead_in_s,
+            _, robot = play(context, config.robot_model(), context.gp, state, lead_in_s=config.lead_in_s, join=config.join,
                             accel_limit_scale=config.accel_limit_scale)
             errors = target.recording["calibration"]["report"]["spectrum_error_db"]
             target_rows.append((style, 1e3 * (target.recording["audio_offset_s"] - 0.3), errors["before_gains"],

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import gymnasium as gym
@@ -12,11 +13,12 @@ from gymnasium.utils import EzPickle
 from percussion_gym.audio.render import TargetFit
 from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.envs import seed_states as states
-from percussion_gym.envs.performance import Performance, baselines, demo_context, recorded_target
+from percussion_gym.envs.performance import JOINS, Performance, baselines, demo_context, recorded_target
 from percussion_gym.envs.task import N_SOUND_FEATURES, TERMS, RefineTask, encode_sound, observation_slices, smooth_basis
 from percussion_gym.envs.versions import LATEST, VERSIONS
 from percussion_gym.errors import AudioError
-from percussion_gym.sim.scene import robot_scene
+from percussion_gym.reproduction.placement import PLACEMENTS
+from percussion_gym.robot.ur3 import PLAYING_ACCEL_LIMIT_RAD_S2
 
 BASELINES = ("reference", "state")
 NEWEST = VERSIONS[LATEST]  # the class defaults
@@ -54,11 +56,13 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     prediction → IK → joint limits (QP) → simulation → impacts → synthesis → features.
 
     ## Action Space
-    ``Box(-1, 1, (K·D,), float32)``. Window mode: K = inducing points per window
-    (``window_s`` / ``inducing_dt_s``, 40 by default), D = 3 (``dofs="position"``, x y z), 3
-    (``"orientation"``, rotation vector) or 6 (``"all"``), ordered point-major
-    ([p0x p0y p0z p1x ...]). Full mode: K = every inducing point. A value a adds
-    ``a · action_scale`` (m for positions, rad for rotations) to the inducing value.
+    ``Box(-1, 1, (K·D,), float32)``. Window mode: K = ``action_basis`` (v7: 10 smooth
+    bumps per window), or without a basis the inducing points per window (``window_s`` /
+    ``inducing_dt_s``, 40), D = 6 (``dofs="all"``, v7), 3 (``"position"``, x y z; v0-v6) or
+    3 (``"orientation"``, rotation vector), ordered point-major ([p0x p0y p0z p1x ...]).
+    Full mode: K per window of the piece (without a basis: every inducing point). A value a
+    adds ``a · action_scale`` (m for positions, rad for rotations) to the inducing values it
+    weighs.
     Out-of-range actions are clipped to [-1, 1]; NaN/inf raise ``ValueError``.
 
     ## Observation Space
@@ -135,7 +139,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     with ``np_random`` at every reset, to train on several performances; they must
     give the same spaces; ``reset(options={"demo": ...})`` switches for that episode),
     ``mode`` ("window" or "full"), ``window_s`` (1.0), ``dofs``
-    ("position"), ``action_scale`` ((0.0005 m, 0.0025 rad)), ``n_seeds`` (6),
+    ("all"; v0-v6 "position"), ``action_scale`` ((0.004 m, 0.016 rad); v2-v6 (0.0005, 0.0025)), ``n_seeds`` (6),
     ``n_seed_states`` (8), ``target_seed`` (0: which draw of the target's renders; a
     list is a pool, one drawn with ``np_random`` at every reset, to train against
     several draws rather than one draw's chaos), ``limit_weight`` (0.1),
@@ -158,11 +162,14 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     the prior ridge of the robot's GP and of the target's fit, which bridges the
     recording's occlusion gaps). The class defaults are the newest version's.
 
-    ``action_basis`` (None; not a version setting): K smooth bumps per step instead of one
-    value per inducing point (clamped cubic B-splines over the window's points, a
-    partition of unity, :func:`~percussion_gym.envs.task.smooth_basis`): the action
-    becomes K × the dofs (e.g. 6 × 3 = 18 instead of 120), still a perturbation of the
-    inducing values; ``reward_action`` is charged on the perturbation it makes.
+    ``action_basis`` (10; v0-v6 None): K smooth bumps per window instead of one value per
+    inducing point (clamped cubic B-splines over the window's points, a partition of
+    unity, :func:`~percussion_gym.envs.task.smooth_basis`; full mode: K per window of the
+    piece): the action becomes K × the dofs (v7: 10 × 6 = 60 per window), still a
+    perturbation of the inducing values; ``reward_action`` is charged on the perturbation
+    it makes. ``placement`` ("optimised"; v0-v6 "default": the fixed shoulder and mounting)
+    and ``join`` ("qp"; v0-v6 "hermite"): see v7 in the Version History;
+    ``env.unwrapped.context.placement_report`` says how the placement was chosen.
 
     A recording of the performance as the target (not a version setting: any id takes
     it): ``target_audio`` (a WAV / FLAC / OGG / MP3 file, read by
@@ -182,6 +189,19 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     Settings per version: :mod:`percussion_gym.envs.versions`; measured results:
     docs/results/refinement.md and refinement_history.md.
 
+    * v7: a robot set up to carry the performer's fastest motion, and an env that plays only
+      what a UR3 may play. The performer's frame is placed in the UR3's workspace (a shift
+      and a turn about the vertical, per demonstration) and the caxixi mounted on the
+      flange by one adapter (:data:`~percussion_gym.reproduction.placement.OPTIMISED_MOUNTING`,
+      chosen once over the built-ins and train performers), both by what the limit stage
+      would cut (``placement="optimised"``; v6: "default"); the instrument's motion
+      relative to gravity, and so the target, is unchanged. Each window's limit QP starts
+      from the joints and speed already played (``join="qp"``; v6 "hermite", a C¹ blend
+      that could break the limits), so every program the env plays meets the speed and
+      acceleration limits. The action weighs ``action_basis`` = 10 smooth bumps per window
+      of all six dofs (60 numbers; full mode 10 per window), ``action_scale`` (4 mm,
+      16 mrad) per unit (v6: 120 numbers, 0.5 mm per inducing point, positions only).
+      Observation space unchanged. Measured: docs/results/reach.md.
     * v6: both GPs (the robot's, the target's) bridge occlusion gaps with a 100 × stronger
       prior ridge (``gp_prior_weight`` 1e-4; v5 1e-6). In v5 a gap longer than about two
       lengthscales was nearly unconstrained: the fitted motion swung by up to 27 cm at
@@ -246,14 +266,16 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         target_audio: str | None = None,
         audio_offset_s: float | None = None,
         calibration: str | None = "fit",
-        action_basis: int | None = None,
+        action_basis: int | None = NEWEST.action_basis,
         gp_prior_weight: float = NEWEST.gp_prior_weight,
+        placement: str = NEWEST.placement,
+        join: str = NEWEST.join,
     ):
         EzPickle.__init__(self, demo, mode, window_s, dofs, action_scale, n_seeds, n_seed_states, target_seed,
                           limit_weight, unreachable_weight, action_weight, render_mode, lead_in_s, observe_errors,
                           accel_limit_scale, inducing_dt_s, target_kernel, target_inducing_dt_s, window_rhythm_lag_s,
                           seed_states, baseline, n_reference_states, n_target_renders, target_audio, audio_offset_s,
-                          calibration, action_basis, gp_prior_weight)
+                          calibration, action_basis, gp_prior_weight, placement, join)
         if mode not in ("window", "full"):
             raise ValueError(f"mode must be 'window' or 'full', got {mode!r}")
         if render_mode not in (None, "rgb_array"):
@@ -303,8 +325,13 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         if action_basis is not None and (not _is_integer(action_basis) or int(action_basis) < 2):
             raise ValueError(f"action_basis must be None or an integer >= 2, got {action_basis!r}")
         self.action_basis = None if action_basis is None else int(action_basis)
+        if placement not in PLACEMENTS:
+            raise ValueError(f"placement must be one of {PLACEMENTS}, got {placement!r}")
+        if join not in JOINS:
+            raise ValueError(f"join must be one of {JOINS}, got {join!r}")
+        self.placement, self.join = str(placement), str(join)
         self.render_mode = render_mode
-        self.model = robot_scene(n_seeds=self.n_seeds)
+        self.model = replace(NEWEST, n_seeds=self.n_seeds, placement=self.placement).robot_model()
         self._renderer = None
         self.last_audio = np.zeros(0, dtype=np.float32)
         self._demo_choices = list(demo) if isinstance(demo, (list, tuple)) else [demo]
@@ -332,10 +359,12 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         context = demo_context(demo, window_s=self.window_s, n_seeds=self.n_seeds, target_seed=target_seed,
                                inducing_dt_s=self.inducing_dt_s, target_fit=self.target_fit,
                                window_rhythm_lag_s=self.window_rhythm_lag_s, n_target_renders=self.n_target_renders,
-                               robot_prior_weight=self.gp_prior_weight, **self._recording)
+                               robot_prior_weight=self.gp_prior_weight, placement=self.placement,
+                               accel_limits_rad_s2=self.accel_limit_scale * np.asarray(PLAYING_ACCEL_LIMIT_RAD_S2),
+                               **self._recording)
         per_step = context.gp.inducing_times_.size if self.mode == "full" else context.per_window
-        basis = None if self.action_basis is None else smooth_basis(per_step, self.action_basis)
-        shape = self.task.action_shape(per_step if basis is None else self.action_basis)
+        basis = None if self.action_basis is None else self._window_basis(context)
+        shape = self.task.action_shape(per_step if basis is None else basis.shape[1])
         if getattr(self, "action_space", None) is not None and self.action_space.shape != shape:
             raise ValueError(f"demo {demo.name!r} needs actions of shape {shape}, this env has {self.action_space.shape}")
         n_obs = self.task.n_obs(context.per_window)
@@ -345,6 +374,19 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         onset_max = max(float(context.target.features.onset.max()), 1e-9)
         return {"demo": demo, "context": context, "action_shape": shape, "n_obs": n_obs, "onset_max": onset_max,
                 "target_seed": int(target_seed), "basis": basis}
+
+    def _window_basis(self, context) -> np.ndarray:
+        """(points, coefficients): ``action_basis`` smooth bumps over each window's inducing
+        points (:func:`smooth_basis`); in full mode one block per window, so that a
+        coefficient moves one window's motion as it does in window mode."""
+        window = smooth_basis(context.per_window, self.action_basis)
+        if self.mode == "window":
+            return window
+        k = self.action_basis
+        basis = np.zeros((context.gp.inducing_times_.size, k * context.n_windows))
+        for i, rows in enumerate(context.window_inducing):
+            basis[rows, i * k : (i + 1) * k] = window[: rows.size]
+        return basis
 
     def _apply(self, prepared: dict[str, Any]) -> None:
         self.demo, self.context = prepared["demo"], prepared["context"]
@@ -409,7 +451,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         drawn = states.draw_state(self.np_random, self.seed_states, self.n_seed_states)
         self.state_index = drawn if pinned is None else pinned
         self._performance = Performance(self.context, self.model, self.state_index, lead_in_s=self.lead_in_s,
-                                        accel_limit_scale=self.accel_limit_scale)
+                                        accel_limit_scale=self.accel_limit_scale, join=self.join)
         self._gamma = np.array(self.context.gp.inducing_values_, dtype=np.float64)
         self._last_terms = np.zeros(5)
         self._last_error = np.zeros(N_SOUND_FEATURES)
@@ -438,7 +480,8 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         new state); ``"reference"``: the mean over the fixed reference states, the same
         for every episode, so that the observation does not tell the state."""
         ids = [self.state_index] if self.baseline_source == "state" else states.reference_states(self.n_reference_states)
-        runs = baselines(self.context, self.model, ids, lead_in_s=self.lead_in_s, accel_limit_scale=self.accel_limit_scale)
+        runs = baselines(self.context, self.model, ids, lead_in_s=self.lead_in_s, accel_limit_scale=self.accel_limit_scale,
+                         join=self.join)
         if self.mode == "full":
             errors = [[self._sound_features(r.clip_features) - self._whole_obs] for r in runs]
         else:
@@ -454,7 +497,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
             raise RuntimeError("call reset() before step()")
         a = self.task.checked_action(action, self.action_space.shape)
         if self._basis is not None:  # basis coefficients -> one perturbation per inducing point
-            a = (self._basis @ a.reshape(self.action_basis, -1)).reshape(-1)
+            a = (self._basis @ a.reshape(self._basis.shape[1], -1)).reshape(-1)
         perf = self._performance
         window = perf.window
         rows = np.arange(self._gamma.shape[0]) if self.mode == "full" else self.context.window_inducing[window]

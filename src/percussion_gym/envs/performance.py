@@ -33,14 +33,22 @@ from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.envs import context_store
 from percussion_gym.errors import AudioError, PercussionGymError
 from percussion_gym.parallel import fork_map
-from percussion_gym.reproduction.chain import bridge_unreachable, fit_gp, hermite_join, limit_joints_over, solve_joints
+from percussion_gym.reproduction.chain import (
+    bridge_unreachable,
+    fit_gp,
+    hermite_join,
+    limit_joints_from,
+    limit_joints_over,
+    solve_joints,
+)
 from percussion_gym.reproduction.config import SOUND_BASELINE
-from percussion_gym.robot.retarget import Placement
+from percussion_gym.reproduction.placement import place
+from percussion_gym.robot.retarget import Placement, invert
 from percussion_gym.sim.camera import model_fingerprint
 from percussion_gym.sim.events import ImpactEvents
 from percussion_gym.sim.impacts import impacts_of_window
 from percussion_gym.sim.runner import ShakerSim
-from percussion_gym.sim.scene import DEFAULT_N_SEEDS
+from percussion_gym.sim.scene import DEFAULT_N_SEEDS, seat_robot
 from percussion_gym.trajectory.gp import GAP_PRIOR_WEIGHT, GPTrajectory
 
 # IK/limit stretch around the window: before it, the joints already played (the join
@@ -49,7 +57,8 @@ from percussion_gym.trajectory.gp import GAP_PRIOR_WEIGHT, GPTrajectory
 # QP's cost grows with the stretch (51 ms for 2 s, 34 ms for 1.2 s): keep it short.
 CONTEXT_BEFORE_S = 0.1
 CONTEXT_AFTER_S = 0.3
-BLEND_S = 0.1  # join onto the joints already played over this time
+BLEND_S = 0.1  # join onto the joints already played over this time (join="hermite", v0-v6)
+JOINS = ("hermite", "qp")
 CACHE_SIZE = 8  # demonstrations kept per process (a training set of several fits)
 # zero-action baselines kept per demonstration: the reference states, and with
 # baseline="state" the latest episodes' own states (every episode draws a new one)
@@ -77,10 +86,18 @@ class DemoContext:
     # (seed-state id, lead-in s, accel scale, model hash) -> Baseline, the MAX_BASELINES latest
     baselines: OrderedDict = field(default_factory=OrderedDict)
     stored_at: Path | None = None  # its file in the context store (envs.context_store), if on
+    placement_report: dict = field(default_factory=dict)  # how the placement was chosen (reproduction.placement.place)
 
     @property
     def n_windows(self) -> int:
         return self.target.n_windows
+
+    def seat(self, model) -> None:
+        """Seat the robot scene's UR3 for this context: an optimised placement puts the
+        base so that the world is the performer's frame (:func:`percussion_gym.sim.scene.seat_robot`);
+        the default placement keeps it at the origin, as v0-v6 simulated it."""
+        optimised = self.placement_report.get("placement", "default") != "default"
+        seat_robot(model, invert(self.placement.base_from_shoulder) if optimised else None)
 
     @property
     def per_window(self) -> int:
@@ -111,7 +128,8 @@ def demo_context(demo: Demonstration, *, window_s: float, inducing_dt_s: float, 
                  window_rhythm_lag_s: float, n_target_renders: int, n_seeds: int = DEFAULT_N_SEEDS,
                  target_seed: int = 0, show_progress: bool = False, target_audio=None,
                  audio_offset_s: float | None = None, calibration="fit",
-                 robot_prior_weight: float = GAP_PRIOR_WEIGHT) -> DemoContext:
+                 robot_prior_weight: float = GAP_PRIOR_WEIGHT, placement: str = "default",
+                 accel_limits_rad_s2=None) -> DemoContext:
     """The cached :class:`DemoContext` of ``demo`` (built on first use, a few seconds
     per target render): the robot's GP has inducing values every ``inducing_dt_s`` (the
     sound baseline's kernel, prior ridge ``robot_prior_weight``), the target's motion is
@@ -121,7 +139,9 @@ def demo_context(demo: Demonstration, *, window_s: float, inducing_dt_s: float, 
     a progress bar over them when it is built). ``target_audio``: a
     :class:`~percussion_gym.audio.recording.Recording` of the performance, the target
     instead of the simulation (:meth:`TargetSound.from_recording`, with ``audio_offset_s``
-    and ``calibration``)."""
+    and ``calibration``). ``placement``: "default" (the fixed shoulder and mounting of
+    v0-v6) or "optimised" (:func:`percussion_gym.reproduction.placement.place`, chosen by
+    what the limit stage at ``accel_limits_rad_s2`` would cut from the robot GP's IK)."""
     heard = None
     if target_audio is not None:
         calibration_key = calibration if calibration in ("fit", None) else json.dumps(calibration.as_dict(), sort_keys=True)
@@ -129,6 +149,11 @@ def demo_context(demo: Demonstration, *, window_s: float, inducing_dt_s: float, 
         heard = (target_audio.path, hashlib.sha1(target_audio.samples.tobytes()).hexdigest(), offset, calibration_key)
     key = (demo_key(demo), float(window_s), int(n_seeds), int(target_seed), float(inducing_dt_s), target_fit,
            float(window_rhythm_lag_s), int(n_target_renders), heard, float(robot_prior_weight))
+    if placement != "default":  # (the key of v0-v6 contexts stays as it was)
+        if accel_limits_rad_s2 is None:
+            raise PercussionGymError(f"placement {placement!r} needs the limit stage's accel_limits_rad_s2")
+        accel_limits_rad_s2 = tuple(float(v) for v in accel_limits_rad_s2)
+        key = key + (str(placement), accel_limits_rad_s2)
     if key in _CACHE:
         _CACHE.move_to_end(key)
         return _CACHE[key]
@@ -137,7 +162,7 @@ def demo_context(demo: Demonstration, *, window_s: float, inducing_dt_s: float, 
     if context is None:
         context = _build_context(demo, window_s, inducing_dt_s, target_fit, window_rhythm_lag_s, n_target_renders,
                                  n_seeds, target_seed, show_progress, target_audio, audio_offset_s, calibration,
-                                 robot_prior_weight)
+                                 robot_prior_weight, placement, accel_limits_rad_s2)
         context.stored_at = path
         context_store.store(path, context)
     _CACHE[key] = context
@@ -148,7 +173,7 @@ def demo_context(demo: Demonstration, *, window_s: float, inducing_dt_s: float, 
 
 def _build_context(demo, window_s, inducing_dt_s, target_fit, window_rhythm_lag_s, n_target_renders, n_seeds,
                    target_seed, show_progress, target_audio, audio_offset_s, calibration,
-                   robot_prior_weight) -> DemoContext:
+                   robot_prior_weight, placement="default", accel_limits_rad_s2=None) -> DemoContext:
     """A new :class:`DemoContext` (:func:`demo_context`'s arguments)."""
     config = replace(SOUND_BASELINE, inducing_dt_s=float(inducing_dt_s), prior_weight=float(robot_prior_weight))
     # the robot's GP and the target's motion: two independent fits, side by side
@@ -167,7 +192,11 @@ def _build_context(demo, window_s, inducing_dt_s, target_fit, window_rhythm_lag_
     for lo in target.edges_s[:-1]:
         first = int(np.searchsorted(z, lo - 1e-9))
         windows.append(np.arange(first, min(first + per_window, z.size)))
-    return DemoContext(demo, gp, Placement(), target, int(n_seeds), windows)
+    if placement == "default":
+        chosen, report = Placement(), {"placement": "default"}
+    else:
+        chosen, report = place(placement, demo.t, *gp.predict(demo.t), accel_limits_rad_s2)
+    return DemoContext(demo, gp, chosen, target, int(n_seeds), windows, placement_report=report)
 
 
 @dataclass
@@ -191,9 +220,13 @@ class Performance:
     """One performance on the robot scene, played window by window."""
 
     def __init__(self, context: DemoContext, model, state_index: int, *, lead_in_s: float, accel_limit_scale: float,
-                 blend_s: float = BLEND_S):
+                 blend_s: float = BLEND_S, join: str = "hermite"):
+        if join not in JOINS:
+            raise PercussionGymError(f"join must be one of {JOINS}, got {join!r}")
+        self.join = join
         self.context = context
         self.timings_s: dict[str, float] = defaultdict(float)  # wall time per stage, summed over windows
+        context.seat(model)
         self.sim = ShakerSim(model)
         self.state_index = int(state_index)
         self.blend_s = float(blend_s)
@@ -238,14 +271,33 @@ class Performance:
         q_start = self.q_played[a] if i > 0 and np.all(np.isfinite(self.q_played[a])) else None
         t, q_ik, unreachable = self._solve(gp, a, b, q_start)
         clock = time.perf_counter()
+        inside = slice(w0 - a, w1 - a)
+        if self.join == "qp":  # the QP from the state already played (at rest at the start)
+            q_lim, qd = self._limited_from(i, w0, t[w0 - a :], q_ik[w0 - a :])
+            q_lim, qd = q_lim[: w1 - w0], qd[: w1 - w0]
+            deviation = float(np.sqrt(np.mean((q_lim - q_ik[inside]) ** 2)))
+            self._tick("limits", clock)
+            return t[inside], q_lim, qd, deviation, unreachable
         q_lim = limit_joints_over(t, q_ik, self.accel_limits_rad_s2)
         if i > 0:  # continue from the joints already played
             q_lim = hermite_join(t, q_lim, self.t[w0], self.q_played[w0], self.qd_played[w0], self.blend_s)
-        inside = slice(w0 - a, w1 - a)
         deviation = float(np.sqrt(np.mean((q_lim[inside] - q_ik[inside]) ** 2)))
         qd = np.gradient(q_lim, t, axis=0)
         self._tick("limits", clock)
         return t[inside], q_lim[inside], qd[inside], deviation, unreachable
+
+    def _limited_from(self, i: int, w0: int, t: np.ndarray, q_ik: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(q, qd) from sample ``w0`` on: the limit QP started from the joints played up to
+        it (window 0: at rest at the start), so that every step of the program meets the
+        limits; qd by central differences with the sample before ``w0``."""
+        if i == 0:
+            q_before, q_start = self.q_start, self.q_start
+        else:
+            q_before, q_start = self.q_played[w0 - 1], self.q_played[w0]
+        dt = float(self.t[1] - self.t[0])
+        q_lim = limit_joints_from(t, q_ik, q_start, (q_start - q_before) / dt, self.accel_limits_rad_s2)
+        qd = np.gradient(np.vstack([q_before, q_lim]), dt, axis=0)[1:]
+        return q_lim, qd
 
     def play_window(self, i: int, gp: GPTrajectory) -> WindowResult:
         """Simulate window ``i`` (the next one) following ``gp``; see the module docstring."""
@@ -302,24 +354,28 @@ class Baseline:
     clip_features: object = None  # AudioFeatures of the whole clip
 
 
-def baseline(context: DemoContext, model, state_index: int, *, lead_in_s: float, accel_limit_scale: float) -> Baseline:
+def baseline(context: DemoContext, model, state_index: int, *, lead_in_s: float, accel_limit_scale: float,
+             join: str = "hermite") -> Baseline:
     """The zero-action performance for a seed state (computed once per model, cached in the context)."""
     return baselines(context, model, [state_index], lead_in_s=lead_in_s, accel_limit_scale=accel_limit_scale,
-                     workers=1)[0]
+                     workers=1, join=join)[0]
 
 
 def baselines(context: DemoContext, model, state_indices, *, lead_in_s: float, accel_limit_scale: float,
-              workers: int | None = None) -> list[Baseline]:
+              workers: int | None = None, join: str = "hermite") -> list[Baseline]:
     """:func:`baseline` of each seed state; those not cached yet are played by ``workers``
     processes at once (default one per core, :func:`percussion_gym.parallel.fork_map`:
     each state's episode is its own, so the numbers are the serial loop's)."""
+    context.seat(model)  # (the fingerprint is the seated model's)
     fingerprint = model_fingerprint(model)
     keys = [(int(i), float(lead_in_s), float(accel_limit_scale), fingerprint) for i in state_indices]
+    if join != "hermite":  # (v0-v6's keys stay as they were)
+        keys = [key + (join,) for key in keys]
     missing = list(dict.fromkeys(key for key in keys if key not in context.baselines))
 
     def play(k: int) -> Baseline:
         performance = Performance(context, model, missing[k][0], lead_in_s=lead_in_s,
-                                  accel_limit_scale=accel_limit_scale)
+                                  accel_limit_scale=accel_limit_scale, join=join)
         results = [performance.play_window(i, context.gp) for i in range(context.n_windows)]
         audio = np.concatenate([r.audio for r in results])
         clip = context.target.score(audio)[0]

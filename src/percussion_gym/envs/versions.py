@@ -21,10 +21,14 @@ class EnvConfig:
     ``mode`` and ``render_mode``; see the env's docstring for each)."""
 
     window_s: float = 1.0
-    dofs: str = "position"
-    # (m, rad) per unit action: v1's 2 mm / 0.01 rad at 0.05 s spacing, scaled by the
-    # spacing squared so that a unit action changes the acceleration as much at 0.025 s
-    action_scale: tuple[float, float] = (0.0005, 0.0025)
+    dofs: str = "all"
+    # (m, rad) per unit action: v7's smooth bumps reach what v6's limit stage took away
+    # from tilt (p95 12 mm, 38 mrad; docs/results/reach.md). v2-v6: v1's 2 mm / 0.01 rad at
+    # 0.05 s spacing, scaled by the spacing squared (0.5 mm, 2.5 mrad per inducing point)
+    action_scale: tuple[float, float] = (0.004, 0.016)
+    # smooth bumps per window that the action weighs (envs.task.smooth_basis, a partition
+    # of unity over the window's inducing points); None (v0-v6): one value per point
+    action_basis: int | None = 10
     n_seeds: int = 6  # simulated seeds in the caxixi (sim.scene.DEFAULT_N_SEEDS)
     n_seed_states: int = 8
     target_seed: int = 0
@@ -54,6 +58,14 @@ class EnvConfig:
     # λ of both GPs' prior ridge (the robot's and the target's, trajectory.gp.GAP_PRIOR_WEIGHT):
     # it bridges occlusion gaps; v0-v5's 1e-6 let a long gap swing by up to 27 cm
     gp_prior_weight: float = 1e-4
+    # where the performer's frame sits and how the caxixi is mounted (reproduction.placement):
+    # "optimised" (v7) chooses both by what the limit stage would cut; "default" (v0-v6)
+    # the fixed shoulder at (0, 0, 0.35) m and the handle on the flange's axis
+    placement: str = "optimised"
+    # how a window joins the joints already played: "qp" (v7) re-solves the limit QP from
+    # the played position and speed, so that the whole program meets the limits; "hermite"
+    # (v0-v6) blends the window's own solution in over 0.1 s, which can break them
+    join: str = "qp"
 
     def changes_from(self, other: EnvConfig) -> dict:
         """The settings that differ from ``other``'s, as env kwargs."""
@@ -70,7 +82,8 @@ class EnvConfig:
                 "target_fit": TargetFit(self.target_kernel, self.target_inducing_dt_s, self.gp_prior_weight),
                 "robot_prior_weight": self.gp_prior_weight,
                 "window_rhythm_lag_s": self.window_rhythm_lag_s, "n_target_renders": self.n_target_renders,
-                "n_seeds": self.n_seeds, "target_seed": self.target_seed}
+                "n_seeds": self.n_seeds, "target_seed": self.target_seed, "placement": self.placement,
+                "accel_limits_rad_s2": tuple(float(a) for a in self.accel_limits_rad_s2)}
 
     def reproduction_config(self):
         """The whole-piece :class:`~percussion_gym.reproduction.ReproductionConfig` with this
@@ -78,7 +91,8 @@ class EnvConfig:
         from percussion_gym.reproduction import SOUND_BASELINE
 
         return replace(SOUND_BASELINE, inducing_dt_s=self.inducing_dt_s, prior_weight=self.gp_prior_weight,
-                       accel_limit_rad_s2=tuple(float(a) for a in self.accel_limits_rad_s2))
+                       accel_limit_rad_s2=tuple(float(a) for a in self.accel_limits_rad_s2),
+                       placement_search=self.placement)
 
     def describe(self) -> dict:
         """The sound settings as a report names them (``listen``, ``demo``, ``refine``)."""
@@ -87,7 +101,18 @@ class EnvConfig:
                 "target_renders": self.n_target_renders,
                 "robot_gp": {"kernel": "matern52", "inducing_dt_s": self.inducing_dt_s, "prior_weight": self.gp_prior_weight},
                 "accel_limits_rad_s2": [float(a) for a in self.accel_limits_rad_s2],
-                "accel_limit_scale": self.accel_limit_scale, "window_s": self.window_s, "n_seeds": self.n_seeds}
+                "accel_limit_scale": self.accel_limit_scale, "window_s": self.window_s, "n_seeds": self.n_seeds,
+                "placement": self.placement, "join": self.join}
+
+    def robot_model(self):
+        """The MuJoCo UR3 scene of this version: its seeds, and the caxixi on the flange by
+        the mounting of its ``placement`` (:func:`percussion_gym.reproduction.placement.mounting_of`)."""
+        from percussion_gym.reproduction.placement import mounting_of
+        from percussion_gym.sim.scene import robot_scene
+
+        if self.placement == "default":
+            return robot_scene(n_seeds=self.n_seeds)
+        return robot_scene(n_seeds=self.n_seeds, tool=mounting_of(self.placement).tool)
 
     @property
     def accel_limits_rad_s2(self) -> np.ndarray:
@@ -97,9 +122,12 @@ class EnvConfig:
         return self.accel_limit_scale * np.asarray(ur3.PLAYING_ACCEL_LIMIT_RAD_S2)
 
 
+# v7: the performer's frame and the caxixi's mounting chosen by what the limit stage would
+# cut, windows joined within the limits (a QP from the played state)
+V7 = EnvConfig()
 # v6: both GPs bridge occlusion gaps with a 100x stronger prior ridge (v5's let the
 # human's fitted motion swing through long gaps, and the target's seeds out of the basket)
-V6 = EnvConfig()
+V6 = replace(V7, placement="default", join="hermite", dofs="position", action_scale=(0.0005, 0.0025), action_basis=None)
 # v5: fresh seed states from the train/test splits, the observation's zero-action error
 # from fixed reference states, the target the mean of 8 renders
 V5 = replace(V6, gp_prior_weight=1e-6)
@@ -115,5 +143,5 @@ V1 = replace(V2, inducing_dt_s=0.05, target_kernel="se", target_inducing_dt_s=1.
 # v0: no lead-in, no error slices in the observation, 1 cm actions
 V0 = replace(V1, lead_in_s=0.0, observe_errors=False, action_scale=(0.01, 0.05))
 
-VERSIONS: dict[int, EnvConfig] = {0: V0, 1: V1, 2: V2, 3: V3, 4: V4, 5: V5, 6: V6}
+VERSIONS: dict[int, EnvConfig] = {0: V0, 1: V1, 2: V2, 3: V3, 4: V4, 5: V5, 6: V6, 7: V7}
 LATEST = max(VERSIONS)

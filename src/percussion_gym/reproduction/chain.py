@@ -73,6 +73,29 @@ def limit_joints_over(t: np.ndarray, q: np.ndarray, accel_limits_rad_s2: np.ndar
     return out
 
 
+def limit_joints_from(t: np.ndarray, q: np.ndarray, q_start: np.ndarray, qd_start: np.ndarray,
+                      accel_limits_rad_s2: np.ndarray) -> np.ndarray:
+    """The QP limit stage on a stretch that continues a motion already played: the
+    result starts at ``q_start`` moving at ``qd_start`` (its last step, rad/s; clipped to
+    the speed limit, a rounding-sized change) and every step from there, the join's
+    included, meets the speed and acceleration limits
+    (:func:`~percussion_gym.robot.limits.enforce_limits_qp` with ``qd_start``). A joint
+    whose reference already does is its own optimum; the others are solved."""
+    v = np.asarray(ur3.MAX_JOINT_SPEED_RAD_S, dtype=np.float64)
+    a = np.asarray(accel_limits_rad_s2, dtype=np.float64)
+    dt = float(t[1] - t[0])
+    q_start = np.asarray(q_start, dtype=np.float64)
+    qd_start = np.clip(np.asarray(qd_start, dtype=np.float64), -v, v)
+    out = np.vstack([q_start, q[1:]])
+    padded = np.vstack([q_start - qd_start * dt, out])
+    fast = (np.abs(np.diff(padded, axis=0)[1:]) > v * dt).any(axis=0)
+    over = fast | (np.abs(np.diff(padded, 2, axis=0)) > a * dt * dt).any(axis=0)
+    if over.any():
+        out[:, over] = limits.enforce_limits_qp(t, q[:, over], v[over], a[over], q_start=q_start[over],
+                                                qd_start=qd_start[over])
+    return out
+
+
 def hermite_join(t: np.ndarray, q: np.ndarray, t0: float, q0: np.ndarray, qd0: np.ndarray, blend_s: float) -> np.ndarray:
     """``q`` (N, 6) on ``t`` changed over [t0, t0 + blend_s] so that it starts at (q0, qd0)
     at t0 with continuous position and velocity, unchanged after the blend."""

@@ -22,8 +22,11 @@ class ReproductionConfig:
     """Settings of :func:`~percussion_gym.reproduction.reproduce`; defaults work for the built-ins."""
 
     limits: str = "qp"
-    placement: Placement | None = None  # None: the default placement; see auto_place
+    placement: Placement | None = None  # None: the default placement; see auto_place and placement_search
     auto_place: bool = False
+    # "optimised": the performer's frame placed, and the caxixi mounted, by what the limit
+    # stage would cut (reproduction.placement); "default": ``placement`` as given
+    placement_search: str = "default"
     moving_average_window: int = DEFAULT_MOVING_AVERAGE_WINDOW  # paper method, samples
     accel_limit_rad_s2: float | tuple[float, ...] | None = None  # None: ur3.PLAYING_ACCEL_LIMIT_RAD_S2
     inducing_dt_s: float = 0.1
@@ -35,6 +38,10 @@ class ReproductionConfig:
     def __post_init__(self) -> None:
         if self.limits not in LIMIT_METHODS:
             raise PercussionGymError(f"limits must be one of {LIMIT_METHODS}, got {self.limits!r}")
+        if self.placement_search not in ("default", "optimised"):
+            raise PercussionGymError(f"placement_search must be 'default' or 'optimised', got {self.placement_search!r}")
+        if self.placement_search == "optimised" and (self.placement is not None or self.auto_place):
+            raise PercussionGymError("placement_search='optimised' chooses the placement: give no placement or auto_place")
 
     @property
     def accel_limits(self) -> np.ndarray:

@@ -25,6 +25,7 @@ from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.errors import UnreachablePoseError
 from percussion_gym.reproduction.chain import apply_limits, bridge_unreachable, fit_gp, solve_joints
 from percussion_gym.reproduction.config import ReproductionConfig
+from percussion_gym.reproduction.placement import mounting_named, place
 from percussion_gym.robot import limits, ur3
 from percussion_gym.robot.joint_path import IKResult
 from percussion_gym.robot.kinematics import fk, reach_margin
@@ -68,6 +69,9 @@ def reproduce(demo: Demonstration, config: ReproductionConfig | None = None, *, 
     t = demo.t.copy()
     position, rotation = gp.predict(t)
     placement = config.placement or Placement()
+    placement_report = {}
+    if config.placement_search == "optimised":
+        placement, placement_report = place("optimised", t, position, rotation, config.accel_limits)
     if config.auto_place:
         placement, _ = auto_place(position, rotation, tool=placement.tool, scale=placement.scale)
     targets, ik = solve_joints(position, rotation, placement)
@@ -96,6 +100,7 @@ def reproduce(demo: Demonstration, config: ReproductionConfig | None = None, *, 
         "reachable_fraction": float(keep.mean()),
         "unreachable_ranges_s": dropped,
         "placement": placement.as_dict(),
+        **({"placement_search": placement_report} if placement_report else {}),
         "reach_margin": reach_margin(ik.q[keep]),
         "branch_switches": int(np.size(ik.branch_switches)),
         "max_velocity_ratio": float(v_ratio),
@@ -150,7 +155,9 @@ def export_reproduction(reproduction: Reproduction, out_dir, *, controller: str 
                 "max_accel_rad_s2": report.get("accel_limits_rad_s2"),
             },
             "base_transform": reproduction.placement.as_dict(),
+            "mounting": mounting_named(reproduction.placement.tool),
         },
     )
-    script = write_urscript(out / "trajectory.script", reproduction.t_ref_s, reproduction.q_ref, controller=controller)
+    script = write_urscript(out / "trajectory.script", reproduction.t_ref_s, reproduction.q_ref, controller=controller,
+                            tcp=mounting_named(reproduction.placement.tool)["urscript_tcp"])
     return {"csv": str(csv_path), "sidecar": str(sidecar), "urscript": str(script)}

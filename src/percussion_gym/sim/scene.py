@@ -176,23 +176,50 @@ def robot_scene(
     timestep_s: float = DEFAULT_TIMESTEP_S,
     handle_m: float | None = None,
     seed_joint: str = DEFAULT_SEED_JOINT,
+    tool=None,
 ):
     """UR3 + caxixi on the flange, ``n_seeds`` seeds (parked away until
     :func:`initial_seed_state` places them). ``seed_joint``: ``"slide"`` (default: three
-    slide joints, no rotation, about 1.6x faster) or ``"free"`` (a free joint). Returns a
-    compiled ``MjModel``."""
+    slide joints, no rotation, about 1.6x faster) or ``"free"`` (a free joint). ``tool``:
+    the flange → instrument transform (4, 4) the caxixi is mounted by
+    (:class:`percussion_gym.reproduction.placement.Mounting`'s ``tool``; default the
+    handle ``handle_m`` up the flange's axis). Returns a compiled ``MjModel``."""
     mujoco = import_mujoco()
     from scipy.spatial.transform import Rotation
 
     from percussion_gym.robot.retarget import DEFAULT_HANDLE_M, default_tool
 
     spec = mujoco.MjSpec.from_file(str(asset_path("ur3_mjcf", "ur3.xml")))
-    tool = default_tool(DEFAULT_HANDLE_M if handle_m is None else handle_m)
+    if tool is None:
+        tool = default_tool(DEFAULT_HANDLE_M if handle_m is None else handle_m)
+    elif handle_m is not None:
+        raise ValueError("give handle_m or tool, not both")
+    tool = np.asarray(tool, dtype=np.float64)
     xyzw = Rotation.from_matrix(tool[:3, :3]).as_quat()
     frame = spec.body("tool").add_frame(pos=tool[:3, 3].tolist(), quat=[xyzw[3], xyzw[0], xyzw[1], xyzw[2]])
     _compose(spec, n_seeds, seed_collisions, timestep_s, frame, seed_joint)
     _add_view(spec)
     return _compile(spec)
+
+
+def seat_robot(model, world_from_base=None) -> None:
+    """Put the robot scene's UR3 base at ``world_from_base`` (4, 4; None: the world origin,
+    as compiled), in place. The refinement env (v7) seats the robot so that the world is
+    the performer's frame: the caxixi then moves through the world exactly as the target's
+    free caxixi does. MuJoCo's pyramidal friction cones are not invariant under a turn about
+    the vertical (a 136° turn of samba's motion gave 37 % more seed impacts; a quarter turn
+    none), so a placement's yaw must not turn the simulated world."""
+    from scipy.spatial.transform import Rotation
+
+    base = model.body("base").id
+    if world_from_base is None:
+        model.body_pos[base] = 0.0
+        model.body_quat[base] = (1.0, 0.0, 0.0, 0.0)
+        return
+    transform = np.asarray(world_from_base, dtype=np.float64)
+    xyzw = Rotation.from_matrix(transform[:3, :3]).as_quat()
+    model.body_pos[base] = transform[:3, 3]
+    model.body_quat[base] = (xyzw[3], xyzw[0], xyzw[1], xyzw[2])
 
 
 def _add_view(spec) -> None:

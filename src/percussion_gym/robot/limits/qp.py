@@ -112,6 +112,37 @@ def _shrink_into_limits(p: np.ndarray, scale: np.ndarray, centre: float) -> np.n
     return np.full_like(p, centre)  # pragma: no cover - the constant meets every limit
 
 
+def _braking_path(prefix: np.ndarray, n: int, c2: np.ndarray) -> np.ndarray:
+    """(J, n) samples after a moving ``prefix`` (J, 2) that slow its last step down by half
+    the acceleration limit per step (``c2`` = a·dt²) until at rest: strictly inside every
+    row that involves them when the prefix's own step is within its speed limit."""
+    step = prefix[:, 1] - prefix[:, 0]
+    k = np.arange(1, n + 1)
+    size = np.maximum(np.abs(step)[:, None] - 0.5 * c2[:, None] * k, 0.0)
+    return prefix[:, 1:2] + np.cumsum(np.sign(step)[:, None] * size, axis=1)
+
+
+def _shrink_towards(p: np.ndarray, base: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """Exact feasibility repair of one padded trajectory ``p`` towards ``base``, a
+    trajectory with the same fixed prefix that is strictly inside every row (the braking
+    path): rows are linear, so ``base + θ (p − base)`` meets row i for every θ up to
+    (±1 − g_i(base)) / (g_i(p) − g_i(base)); the smallest such θ, less a rounding margin
+    doubled until it holds, is taken. The move is rounding-sized when the violations are."""
+    g_base = _g_rows(base, scale)
+    noise = _row_noise(float(max(np.abs(p).max(), np.abs(base).max())), scale)
+    margin = 1.0
+    for _ in range(60):
+        g = _g_rows(p, scale)
+        over = np.abs(g) > 1.0
+        if not over.any():
+            return p
+        bound = np.sign(g[over]) * (1.0 - noise[over] * margin)
+        theta = float(np.min((bound - g_base[over]) / (g[over] - g_base[over])))
+        p = base + (p - base) * max(theta, 0.0)
+        margin *= 2.0
+    return base  # pragma: no cover - the base meets every row
+
+
 def _band_cholesky(ab_lower: np.ndarray) -> np.ndarray:
     """LAPACK dpbtrf on lower band storage (ab[d, i] = A[i + d, i])."""
     factor, status = dpbtrf(ab_lower, lower=1)
@@ -136,7 +167,7 @@ class _BandedQP:
     Newton systems of all joints form one block-diagonal banded matrix.
     """
 
-    def __init__(self, r: np.ndarray, prefix: np.ndarray, c1: np.ndarray, c2: np.ndarray):
+    def __init__(self, r: np.ndarray, prefix: np.ndarray, c1: np.ndarray, c2: np.ndarray, moving: bool = False):
         self.r = r  # (J, n)
         self.prefix = prefix  # (J, k)
         self.J, self.n = r.shape
@@ -146,6 +177,12 @@ class _BandedQP:
         self.scale = np.empty((self.J, self.mm))
         self.scale[:, 0::2] = c1[:, None]
         self.scale[:, 1::2] = c2[:, None]
+        # a moving prefix (J, 2): its own step (row 0) is fixed and constrains nothing; it is
+        # rescaled to sit at half its limit so that the interior point keeps a positive slack
+        self.moving = bool(moving)
+        if self.moving:
+            self.scale[:, 0] = np.maximum(c1, 2.0 * np.abs(prefix[:, 1] - prefix[:, 0]))
+            self.brake = _braking_path(prefix, self.n, c2)
         self.ggt = self._ggt_band()
 
     def full(self, y: np.ndarray) -> np.ndarray:
@@ -193,6 +230,12 @@ class _BandedQP:
     def strictly_feasible_start(self) -> np.ndarray:
         """The reference shrunk about its first sample (or the start pose) until every
         scaled constraint is at most 0.9 in magnitude: strictly inside the limits."""
+        if self.moving:  # the braking path plus a fraction of the reference's own motion
+            gb = np.abs(self.g(self.full(self.brake))).max(axis=1, keepdims=True)
+            motion = self.r - self.r[:, :1]
+            worst = np.abs(self.g_dir(motion)).max(axis=1, keepdims=True)
+            theta = np.minimum(0.99, 0.9 * (1.0 - gb) / np.maximum(worst, 1e-300))
+            return self.brake + theta * motion
         if self.k:
             p_ref = np.concatenate([self.r[:, :1], self.r[:, :1], self.r], axis=1)  # at rest before sample 1
             base = self.prefix[:, :1]
@@ -289,7 +332,11 @@ class _BandedQP:
         return None, n_act
 
     def repair(self, j: int, y: np.ndarray) -> np.ndarray:
-        """:func:`_shrink_into_limits` on this joint (about the start pose or the mean)."""
+        """:func:`_shrink_into_limits` on this joint (about the start pose or the mean;
+        towards the braking path after a moving start)."""
+        if self.moving:
+            base = np.concatenate([self.prefix[j], self.brake[j]])
+            return _shrink_towards(np.concatenate([self.prefix[j], y]), base, self.scale[j])[self.k :]
         if self.k:
             p = _shrink_into_limits(np.concatenate([self.prefix[j], y]), self.scale[j], float(self.prefix[j, 0]))
             return p[self.k :]
@@ -483,6 +530,7 @@ def enforce_limits_qp(
     a_max=DEFAULT_MAX_JOINT_ACCEL_RAD_S2,
     *,
     q_start=None,
+    qd_start=None,
     return_info: bool = False,
 ):
     """Joint trajectory closest to ``q_ref`` (least squares) that meets the velocity and
@@ -498,6 +546,14 @@ def enforce_limits_qp(
     there before ``t_s[0]`` (a virtual ``x_{−1} = q_start``, so also
     ``|x_1 − q_start| ≤ a_max·dt²``). Every such start is reachable (staying at rest is
     feasible), so only a malformed ``q_start`` is an error.
+
+    ``qd_start`` (J,) rad/s, with ``q_start``: the robot is moving there instead, its
+    last step before ``t_s[0]`` being ``qd_start·dt`` (a virtual ``x_{−1} = q_start −
+    qd_start·dt``): the first output steps meet the acceleration limit across that step, so
+    that a stretch re-solved from a point of a trajectory already played joins it within
+    the limits (the refinement env's windows). Every such start with
+    ``|qd_start| ≤ v_max`` is feasible (braking at the acceleration limit); a faster one
+    is a :class:`KinematicsError`.
 
     Time grid: ``t_s`` must be uniform to ``UNIFORM_DT_RTOL`` (1e-6 relative; arange or
     linspace rounding passes); otherwise a :class:`KinematicsError` asks to resample
@@ -554,6 +610,15 @@ def enforce_limits_qp(
         if bad.size:
             raise KinematicsError(f"q_start[{bad[0]}] is {qs[bad[0]]}: joint angles must be finite")
         prefix = np.stack([qs, qs], axis=1)
+        if qd_start is not None:
+            qd = _float_array(qd_start, "qd_start")
+            if qd.shape != (n_j,) or not np.all(np.isfinite(qd)):
+                raise KinematicsError(f"qd_start must be one finite speed per joint, shape ({n_j},) (rad/s), got {qd!r}")
+            fast = np.flatnonzero(np.abs(qd) > v * (1.0 + QP_FEASIBILITY_RTOL))
+            if fast.size:
+                j = int(fast[0])
+                raise KinematicsError(f"qd_start[{j}] is {qd[j]!r} rad/s, beyond joint {j}'s speed limit {v[j]!r} rad/s")
+            prefix[:, 0] = qs - qd * dt
         r = x[1:].T.copy()
     else:
         prefix = np.zeros((n_j, 0))
@@ -563,7 +628,10 @@ def enforce_limits_qp(
         raise KinematicsError(f"a_max·dt² underflows or overflows for dt = {dt!r} s: rescale the time axis")
     # offsets about the first reference sample keep the numbers small (the QP is shift-invariant)
     offset = x[0][:, None]
-    qp = _BandedQP(r - offset, prefix - offset, c1, c2)
+    if qd_start is not None and q_start is None:
+        raise KinematicsError("qd_start needs q_start (the start pose it moves from)")
+    moving = qd_start is not None and bool(np.any(prefix[:, 0] != prefix[:, 1]))
+    qp = _BandedQP(r - offset, prefix - offset, c1, c2, moving=moving)
     y, info = qp.solve()
     out = np.empty_like(x)
     if q_start is not None:
@@ -576,9 +644,12 @@ def enforce_limits_qp(
     scale = qp.scale
     viol = np.empty(n_j)
     for j in range(n_j):
-        p = np.concatenate([[qs[j], qs[j]], out[1:, j]]) if q_start is not None else out[:, j].copy()
-        centre = float(qs[j]) if q_start is not None else float(np.mean(p))
-        fixed = _shrink_into_limits(p, scale[j], centre)
+        p = np.concatenate([prefix[j], out[1:, j]]) if q_start is not None else out[:, j].copy()
+        if moving:
+            fixed = _shrink_towards(p, np.concatenate([prefix[j], qp.brake[j] + offset[j]]), scale[j])
+        else:
+            centre = float(qs[j]) if q_start is not None else float(np.mean(p))
+            fixed = _shrink_into_limits(p, scale[j], centre)
         moved = float(np.abs(fixed - p).max())
         if moved > 0.0:
             out[:, j] = np.concatenate([[qs[j]], fixed[2:]]) if q_start is not None else fixed

@@ -1,0 +1,65 @@
+"""The reach table (docs/results/reach.md) from the measurements' files: the zero action's
+rows (zero_action.py's JSON lines) and per-piece CMA-ES (``percussion-gym refine ... --method
+cmaes --json`` reports, one folder per performance).
+
+    .venv/bin/python scripts/experiments/reach/table.py --zero runs/reach_zero.jsonl --refine runs/reach
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def ci(values) -> str:
+    return "—" if not values else f"[{values[0]:.2f}, {values[1]:.2f}]"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--zero", type=Path, required=True)
+    parser.add_argument("--refine", type=Path, required=True)
+    args = parser.parse_args()
+    rows = {}
+    for line in args.zero.read_text().splitlines():
+        r = json.loads(line)
+        rows[(r["performance"], r["version"])] = r  # the last measurement of a row counts
+    performances = sorted({p for p, _ in rows}, key=lambda p: (p.split("/")[0], p))
+    print("| performance | zero action v6: window / clip | v7: window / clip | ceiling (clip) | "
+          "v6 program: speed / accel / torque | v7 program: speed / accel / torque |")
+    print("|---|---|---|---:|---|---|")
+    for p in performances:
+        cells = []
+        for v in (6, 7):
+            r = rows.get((p, v))
+            cells.append("—" if r is None else f"{r['window_similarity']:.3f} {ci(r['window_similarity_ci95'])} / "
+                                               f"{r['clip_similarity']:.3f} {ci(r['clip_similarity_ci95'])}")
+        ceiling = rows.get((p, 7), rows.get((p, 6)))["clip_ceiling"]
+        limits = []
+        for v in (6, 7):
+            r = rows.get((p, v))
+            limits.append("—" if r is None else f"{r['max_velocity_ratio']:.3f} / {r['max_acceleration_ratio']:.3f} / "
+                                                f"{r['max_torque_ratio']:.2f}")
+        print(f"| {p} | {cells[0]} | {cells[1]} | {ceiling:.3f} | {limits[0]} | {limits[1]} |")
+    print()
+    print("| performance | CMA-ES 6000 windows, v7: window G [95 % CI] | clip G [95 % CI] | clip before → after | "
+          "better on | refined program: speed / accel / torque peak / saturated | recommended | wall time |")
+    print("|---|---|---|---|---:|---|---|---:|")
+    for folder in sorted(args.refine.iterdir()):
+        report_path = folder / "report.json"
+        if not report_path.is_file():
+            continue
+        r = json.loads(report_path.read_text())
+        c = r["checks"]["refined"]
+        g_w = "undefined" if r["window_gap_closure"] is None else f"{r['window_gap_closure']:.2f}"
+        g = "undefined" if r["gap_closure"] is None else f"{r['gap_closure']:.2f}"
+        print(f"| {r['demo']} | {g_w} {ci(r['window_gap_closure_ci95'])} | {g} {ci(r['gap_closure_ci95'])} | "
+              f"{r['similarity_before']:.3f} → {r['similarity_after']:.3f} | {r['after_better_on']} of {r['n_states']} | "
+              f"{c['max_velocity_ratio']:.3f} / {c['max_acceleration_ratio']:.3f} / "
+              f"{c.get('max_torque_ratio', float('nan')):.2f} / {c.get('torque_saturated_fraction', float('nan')):.4f} | "
+              f"{r['recommended']} | {r['wall_time_s']:.0f} s |")
+
+
+if __name__ == "__main__":
+    main()
