@@ -295,6 +295,7 @@ def compare(before: list, after: list, ceiling_clip: float, ceiling_window: floa
         "terms_before": {k: mean([s.clip_terms.get(k, 0.0) for s in before]) for k in terms},
         "terms_after": {k: mean([s.clip_terms.get(k, 0.0) for s in after]) for k in terms},
         "window_similarity_before": mean([s.window_similarity for s in before]),
+        "window_ceiling_similarity": float(ceiling_window),
         "window_similarity_after": mean([s.window_similarity for s in after]),
         "window_gap_closure": g_w, "window_gap_closure_ci95": ci_w,
         "after_better_on": int(sum(a > b for a, b in zip(clip_a, clip_b))),

@@ -26,12 +26,13 @@ from percussion_gym.demo.synthetic import perform  # noqa: E402
 from percussion_gym.envs.caxixi_refine import CaxixiRefineEnv  # noqa: E402
 
 SHORT = perform("samba", 0, duration_s=3.0).measured  # 3 windows of 1 s
-QUICK = {"n_seed_states": 2, "n_reference_states": 1, "n_target_renders": 2, "action_basis": None, "dofs": "position"}
+QUICK = {"n_seed_states": 2, "n_reference_states": 1, "n_target_renders": 2}  # the v6 ids' settings for the command
+PLAIN = {"action_basis": None, "dofs": "position"}  # the newest env with one action per inducing position
 
 
 @pytest.fixture(scope="module")
 def env():
-    return CaxixiRefineEnv(demo=SHORT, **QUICK)
+    return CaxixiRefineEnv(demo=SHORT, **QUICK, **PLAIN)
 
 
 def test_window_correction_is_each_gain_times_its_feature():
@@ -75,7 +76,7 @@ def test_policy_refuses_envs_it_cannot_play():
     with pytest.raises(ValueError, match="window-mode"):
         feedforward_policy(CaxixiRefineEnv(demo=SHORT, mode="full", **QUICK), FeedforwardGains())
     with pytest.raises(ValueError, match="action_basis=None"):
-        feedforward_policy(CaxixiRefineEnv(demo=SHORT, **{**QUICK, "action_basis": 4}), FeedforwardGains())
+        feedforward_policy(CaxixiRefineEnv(demo=SHORT, **{**QUICK, **PLAIN, "action_basis": 4}), FeedforwardGains())
 
 
 def test_gains_file_round_trips_and_bad_files_are_named(tmp_path):

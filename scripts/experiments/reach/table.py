@@ -43,19 +43,25 @@ def main() -> None:
                                                 f"{r['max_torque_ratio']:.2f}")
         print(f"| {p} | {cells[0]} | {cells[1]} | {ceiling:.3f} | {limits[0]} | {limits[1]} |")
     print()
-    print("| performance | CMA-ES 6000 windows, v7: window G [95 % CI] | clip G [95 % CI] | clip before → after | "
-          "better on | refined program: speed / accel / torque peak / saturated | recommended | wall time |")
-    print("|---|---|---|---|---:|---|---|---:|")
+    print("| performance | CMA-ES 6000 windows, v7: window G [95 % CI] | window before → after (ceiling) | clip G [95 % CI] | "
+          "clip before → after (ceiling) | better on | refined program: speed / accel / torque peak / saturated | "
+          "recommended | wall time |")
+    print("|---|---|---|---|---|---:|---|---|---:|")
     for folder in sorted(args.refine.iterdir()):
         report_path = folder / "report.json"
         if not report_path.is_file():
             continue
         r = json.loads(report_path.read_text())
         c = r["checks"]["refined"]
+        if "window_ceiling_similarity" not in r:  # reports written before refine named it: from G's definition
+            b, a, g_window = r["window_similarity_before"], r["window_similarity_after"], r["window_gap_closure"]
+            r["window_ceiling_similarity"] = b + (a - b) / g_window if g_window else float("nan")
         g_w = "undefined" if r["window_gap_closure"] is None else f"{r['window_gap_closure']:.2f}"
         g = "undefined" if r["gap_closure"] is None else f"{r['gap_closure']:.2f}"
-        print(f"| {r['demo']} | {g_w} {ci(r['window_gap_closure_ci95'])} | {g} {ci(r['gap_closure_ci95'])} | "
-              f"{r['similarity_before']:.3f} → {r['similarity_after']:.3f} | {r['after_better_on']} of {r['n_states']} | "
+        print(f"| {r['demo']} | {g_w} {ci(r['window_gap_closure_ci95'])} | {r['window_similarity_before']:.3f} → "
+              f"{r['window_similarity_after']:.3f} ({r['window_ceiling_similarity']:.3f}) | {g} {ci(r['gap_closure_ci95'])} | "
+              f"{r['similarity_before']:.3f} → {r['similarity_after']:.3f} ({r['ceiling_similarity']:.3f}) | "
+              f"{r['after_better_on']} of {r['n_states']} | "
               f"{c['max_velocity_ratio']:.3f} / {c['max_acceleration_ratio']:.3f} / "
               f"{c.get('max_torque_ratio', float('nan')):.2f} / {c.get('torque_saturated_fraction', float('nan')):.4f} | "
               f"{r['recommended']} | {r['wall_time_s']:.0f} s |")
