@@ -81,7 +81,17 @@ def default_method(policy: str | Path | None, demo_source: str | None, demo_name
     except PercussionGymError:
         return "cmaes"
     trained_on = run.get("env_kwargs", {}).get("demo")
-    return "policy" if trained_on is not None and trained_on in (demo_source, demo_name) else "cmaes"
+    if not isinstance(trained_on, str):
+        return "cmaes"
+    if trained_on in (demo_source, demo_name):
+        return "policy"
+    from percussion_gym.demo.loading import load_demonstration
+
+    try:  # the same demonstration under its loaded name (a Demonstration passed without its source)
+        same = load_demonstration(trained_on).name == demo_name
+    except Exception:  # noqa: BLE001 - a source that no longer loads is not this demonstration
+        same = False
+    return "policy" if same else "cmaes"
 
 
 def played_version(policy: str | Path | None, method: str | None) -> int:
