@@ -71,11 +71,11 @@ def _policy_run(policy: str | Path | None) -> tuple[Path, Path | None, dict]:
     return zip_path, stats, json.loads(run_json.read_text()) if run_json else {}
 
 
-def default_method(policy: str | Path | None, demo_source: str | None, demo_name: str) -> str:
+def default_method(policy: str | Path | None, demo_source: str | None, demo) -> str:
     """``policy`` when the policy (default the shipped one) was trained on this
-    demonstration (its run.json's demo is ``demo_source`` or ``demo_name``), else
-    ``cmaes``: a policy from another piece is no default refiner (on eighths the samba
-    policy made the program worse)."""
+    demonstration (its run.json's demo is ``demo_source``, or loads as the same recording:
+    the same content hash), else ``cmaes``: a policy from another piece is no default
+    refiner (on eighths the samba policy made the program worse)."""
     try:
         run = _policy_run(policy)[2]
     except PercussionGymError:
@@ -83,12 +83,13 @@ def default_method(policy: str | Path | None, demo_source: str | None, demo_name
     trained_on = run.get("env_kwargs", {}).get("demo")
     if not isinstance(trained_on, str):
         return "cmaes"
-    if trained_on in (demo_source, demo_name):
+    if trained_on == demo_source:
         return "policy"
     from percussion_gym.demo.loading import load_demonstration
+    from percussion_gym.envs.performance import demo_key
 
-    try:  # the same demonstration under its loaded name (a Demonstration passed without its source)
-        same = load_demonstration(trained_on).name == demo_name
+    try:  # the same demonstration passed without its source
+        same = demo_key(load_demonstration(trained_on)) == demo_key(demo)
     except Exception:  # noqa: BLE001 - a source that no longer loads is not this demonstration
         same = False
     return "policy" if same else "cmaes"
@@ -362,8 +363,9 @@ def refine(demo, out, *, demo_source: str | None = None, method: str | None = No
     start = time.perf_counter()
     overrides = dict(env_overrides or {})
     env_kwargs = {"demo": demo, **overrides}
+    explicit = method is not None  # a default policy that does not fit gives way to the search
     if method is None:
-        method = default_method(policy, demo_source, demo.name)
+        method = default_method(policy, demo_source, demo)
         say(f"  method {method}: " + ("the policy was trained on this demonstration" if method == "policy" else
                                       "no policy was trained on this demonstration (--method policy plays one anyway)"))
     version = played_version(policy, method)
@@ -389,7 +391,7 @@ def refine(demo, out, *, demo_source: str | None = None, method: str | None = No
                 act, details = _load_policy(env, policy, window_id)
                 chosen = "policy"
             except PercussionGymError as exc:
-                if method == "policy":
+                if explicit:
                     raise
                 chosen, policy_error = "cmaes", str(exc)
                 say(f"  the policy does not fit ({exc}); refining with CMA-ES instead")

@@ -201,10 +201,14 @@ def test_refine_plays_the_version_its_policy_was_trained_on(tmp_path):
 
 
 def test_the_default_method_is_the_policy_only_on_the_demo_it_was_trained_on():
-    assert refine_module.default_method(None, "builtin:samba", "samba/0") == "policy"  # the shipped policy's demo
-    assert refine_module.default_method(None, None, "samba/0 (measured)") == "policy"  # load_demonstration's name
-    assert refine_module.default_method(None, "builtin:eighths", "eighths/0") == "cmaes"
-    assert refine_module.default_method("nosuch", "builtin:samba", "samba/0") == "cmaes"
+    from percussion_gym.demo.loading import load_demonstration
+
+    samba = load_demonstration("builtin:samba")
+    assert refine_module.default_method(None, "builtin:samba", samba) == "policy"  # the shipped policy's demo
+    assert refine_module.default_method(None, None, samba) == "policy"  # the same recording, passed without its source
+    assert refine_module.default_method(None, None, SHORT) == "cmaes"  # the same name, another (3 s) take
+    assert refine_module.default_method(None, "builtin:eighths", load_demonstration("builtin:eighths")) == "cmaes"
+    assert refine_module.default_method("nosuch", "builtin:samba", samba) == "cmaes"
 
 
 @pytest.fixture(scope="module")
