@@ -95,13 +95,17 @@ def default_method(policy: str | Path | None, demo_source: str | None, demo) -> 
     return "policy" if same else "cmaes"
 
 
-def played_version(policy: str | Path | None, method: str | None) -> int:
-    """The env version refine plays: the policy's own (the window id in its run.json), so
-    that a policy hears what it was trained on, when a policy is to be played; else, or
-    when the policy names no window version, the newest."""
+def played_version(policy: str | Path | None, method: str | None, version: int | None = None) -> int:
+    """The env version refine plays: ``version`` when given; else the policy's own (the
+    window id in its run.json), so that a policy hears what it was trained on, when a
+    policy is to be played; else, or when the policy names no window version, the newest."""
     from percussion_gym.envs import id_version
     from percussion_gym.envs.versions import LATEST, VERSIONS
 
+    if version is not None:
+        if version not in VERSIONS:
+            raise PercussionGymError(f"--env-version must be one of {sorted(VERSIONS)}, got {version!r}")
+        return int(version)
     if method not in (None, "policy"):
         return LATEST
     try:
@@ -334,14 +338,16 @@ def _build_target(demo, config, overrides: dict, show_progress: bool) -> None:
 def refine(demo, out, *, demo_source: str | None = None, method: str | None = None, policy=None,
            budget: int | None = None, workers: int = 1, seed: int = 0, n_states: int = DEFAULT_STATES,
            strict: bool = False, track: bool = True, meet_limits: bool = False, env_overrides: dict | None = None, say=print,
-           show_progress: bool = True) -> dict[str, Any]:
+           show_progress: bool = True, env_version: int | None = None) -> dict[str, Any]:
     """Refine ``demo`` (a Demonstration), export and check the programs, hear them; see the module docstring.
 
     ``demo_source``: how a training subprocess can load the demo again (``ppo``; default
     a copy written into ``out``); ``env_overrides``: env kwargs changed from the newest
     version's (tests use fewer target renders); ``track``: run the MuJoCo tracking check;
     ``meet_limits``: the played program passes the limit QP once more before it is
-    exported and heard (the env's joins between windows can exceed the acceleration limit).
+    exported and heard (the env's joins between windows can exceed the acceleration limit);
+    ``env_version``: play an older env version's settings (e.g. 6: v6's fixed placement and
+    Hermite joins) instead of the policy's or the newest.
     """
     from agents.common import make_env, provenance
     from agents.refine_plot import plot_before_after
@@ -368,7 +374,7 @@ def refine(demo, out, *, demo_source: str | None = None, method: str | None = No
         method = default_method(policy, demo_source, demo)
         say(f"  method {method}: " + ("the policy was trained on this demonstration" if method == "policy" else
                                       "no policy was trained on this demonstration (--method policy plays one anyway)"))
-    version = played_version(policy, method)
+    version = played_version(policy, method, env_version)
     window_id, full_id = versioned_id("CaxixiRefine", version), versioned_id("CaxixiRefineFull", version)
     config = VERSIONS[version]
     settings = {**config.describe(), **{k: v for k, v in overrides.items() if not isinstance(v, (list, dict))},

@@ -4,7 +4,7 @@
 # (parsed safely, no eval). learning_rate may be "lin_3e-4" (linear decay).
 
 # Window mode: one step per 1 s window, an episode is the whole piece (~20 steps).
-PercussionGym/CaxixiRefine-v7: &window
+PercussionGym/CaxixiRefine-v6: &window
   n_timesteps: 20000        # each step is a simulated + synthesised window: expensive
   policy: MlpPolicy
   n_envs: 2                 # the box has 2 cores; one SubprocVecEnv worker each
@@ -26,7 +26,10 @@ PercussionGym/CaxixiRefine-v7: &window
   # and PPO had not shrunk it after 6k steps (docs/results/refinement.md)
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-2.0)"
 
-PercussionGym/CaxixiRefine-v6: *window
+PercussionGym/CaxixiRefine-v7:
+  <<: *window
+  target_kl: 0.03           # PPO's updates on these envs are far larger than PPO intends
+                            # (approx_kl 1-16): the KL stop that lifted v3 and trained v5's policy
 PercussionGym/CaxixiRefine-v5: *window
 PercussionGym/CaxixiRefine-v4: *window
 # the suite of performances (the generalist): the v7 (v1: v6, v0: v5) window env over a pool, same settings

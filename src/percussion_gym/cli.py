@@ -408,7 +408,7 @@ def cmd_refine(args: argparse.Namespace) -> int:
     report = run_refine(demo, out, say=say, demo_source=args.demo if not args.option else None, method=args.method,
                         policy=args.policy, budget=args.budget, workers=args.workers, seed=args.seed,
                         n_states=args.states, strict=args.strict, track=not args.no_track, meet_limits=args.meet_limits,
-                        env_overrides=recording_env_kwargs(args))
+                        env_overrides=recording_env_kwargs(args), env_version=args.env_version)
     print(json.dumps(report, indent=2) if args.json else format_report(report))
     problems = list(report["warnings"])
     if report["recommended"] != "refined":
@@ -585,6 +585,8 @@ def build_parser() -> argparse.ArgumentParser:
     ref.add_argument("--meet-limits", action="store_true",
                      help="limit the played program once more (the window joins may exceed the acceleration limit)")
     ref.add_argument("--no-track", action="store_true", help="skip the MuJoCo tracking check of the programs")
+    ref.add_argument("--env-version", type=int, metavar="N",
+                     help="play env vN's settings (default: the policy's version, else the newest)")
     _add_demo_arguments(ref)
     ref.set_defaults(func=cmd_refine)
 

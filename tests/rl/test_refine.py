@@ -200,6 +200,16 @@ def test_refine_plays_the_version_its_policy_was_trained_on(tmp_path):
     assert refine_module.played_version(tmp_path / "missing", None) == LATEST  # refine's policy loading says why
 
 
+def test_an_asked_env_version_wins_and_an_unknown_one_is_named(tmp_path):
+    """--env-version plays an older version's settings (the reach table's v6 column)
+    whatever the method or the policy; a version that does not exist is a clear error."""
+    assert refine_module.played_version(None, "cmaes", 6) == refine_module.played_version(None, None, 6) == 6
+    with pytest.raises(PercussionGymError, match="--env-version must be one of"):
+        refine_module.played_version(None, "cmaes", 99)
+    with pytest.raises(SystemExit):
+        main(["refine", "builtin:samba", "--out", str(tmp_path / "r"), "--env-version", "v6"])
+
+
 def test_the_default_method_is_the_policy_only_on_the_demo_it_was_trained_on():
     from percussion_gym.demo.loading import load_demonstration
 
