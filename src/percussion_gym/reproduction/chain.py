@@ -59,6 +59,13 @@ def apply_limits(t: np.ndarray, q: np.ndarray, config: ReproductionConfig) -> tu
     return grid, played, {"removed_waypoints": int(removed.size), "moving_average_window": config.moving_average_window}
 
 
+def _joints_over_limits(path: np.ndarray, v: np.ndarray, a: np.ndarray, dt: float, first_step: int = 0) -> np.ndarray:
+    """Which joints (columns of ``path``) have a step faster than ``v`` (from step
+    ``first_step`` on) or a second difference beyond ``a``: the ones the QP must solve."""
+    fast = (np.abs(np.diff(path, axis=0)[first_step:]) > v * dt).any(axis=0)
+    return fast | (np.abs(np.diff(path, 2, axis=0)) > a * dt * dt).any(axis=0)
+
+
 def limit_joints_over(t: np.ndarray, q: np.ndarray, accel_limits_rad_s2: np.ndarray) -> np.ndarray:
     """The QP limit stage on the joints that need it: the joints are independent and a
     joint already within its limits is its own optimum, so only the others are solved
@@ -66,7 +73,7 @@ def limit_joints_over(t: np.ndarray, q: np.ndarray, accel_limits_rad_s2: np.ndar
     v = np.asarray(ur3.MAX_JOINT_SPEED_RAD_S, dtype=np.float64)
     a = np.asarray(accel_limits_rad_s2, dtype=np.float64)
     dt = float(t[1] - t[0])
-    over = (np.abs(np.diff(q, axis=0)) > v * dt).any(axis=0) | (np.abs(np.diff(q, 2, axis=0)) > a * dt * dt).any(axis=0)
+    over = _joints_over_limits(q, v, a, dt)
     out = q.copy()
     if over.any():
         out[:, over] = limits.enforce_limits_qp(t, q[:, over], v[over], a[over])
@@ -88,8 +95,7 @@ def limit_joints_from(t: np.ndarray, q: np.ndarray, q_start: np.ndarray, qd_star
     qd_start = np.clip(np.asarray(qd_start, dtype=np.float64), -v, v)
     out = np.vstack([q_start, q[1:]])
     padded = np.vstack([q_start - qd_start * dt, out])
-    fast = (np.abs(np.diff(padded, axis=0)[1:]) > v * dt).any(axis=0)
-    over = fast | (np.abs(np.diff(padded, 2, axis=0)) > a * dt * dt).any(axis=0)
+    over = _joints_over_limits(padded, v, a, dt, first_step=1)  # the padded step is qd_start itself
     if over.any():
         out[:, over] = limits.enforce_limits_qp(t, q[:, over], v[over], a[over], q_start=q_start[over],
                                                 qd_start=qd_start[over])
