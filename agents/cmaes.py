@@ -46,9 +46,9 @@ from __future__ import annotations
 
 import argparse
 import csv
+import io
 import json
 import math
-import os
 import pickle
 import time
 from pathlib import Path
@@ -57,12 +57,14 @@ from typing import Any
 import numpy as np
 
 from agents.common import (
+    claim_run_dir,
     constant_policy,
     emit,
     make_env,
     out_dir,
     paired_summary,
     parse_env_kwargs,
+    remove_artefacts,
     report,
     run_episodes,
     zero_policy,
@@ -70,6 +72,7 @@ from agents.common import (
 from agents.parallel import make_pool, one_step_similarity
 from percussion_gym.envs import FULL_ID
 from percussion_gym.envs.seed_states import evaluation_states
+from percussion_gym.fileio import atomic_output, save_atomically, write_text_atomic
 
 METHODS = ("cmaes", "random_search")
 ANSWERS = {  # what each method's answer (the action evaluated on the test states) is
@@ -115,8 +118,8 @@ class SearchState:
     """The resumable state of a search in ``path``: per method, what its loop needs to go on.
 
     ``config`` (every argument but the budget) must match the saved run's on resume.
-    Writes are atomic (a temporary file, then ``os.replace``), so a process killed
-    mid-write leaves the previous state."""
+    Writes are atomic (a temporary file of its own beside it, then ``os.replace``), so a
+    process killed mid-write leaves the previous state and two processes never share one."""
 
     def __init__(self, path: Path, config: dict[str, Any], resume: bool):
         self.path, self.config, self.methods = path, config, {}
@@ -138,11 +141,8 @@ class SearchState:
         # pickled now: the loop goes on mutating the optimiser and the curve, and a later
         # save of the other method must not store their state after a partial generation
         self.methods[method] = pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = self.path.with_suffix(".tmp")
-        with tmp.open("wb") as fh:
+        with atomic_output(self.path) as fh:
             pickle.dump({"config": self.config, "methods": self.methods}, fh, protocol=pickle.HIGHEST_PROTOCOL)
-        os.replace(tmp, self.path)
 
 
 def check_one_step(env, env_id: str, seed: int) -> None:
@@ -252,12 +252,24 @@ def choose_methods(text: str, no_random_search: bool) -> tuple[str, ...]:
 
 
 def write_curve(path: Path, rows: list[tuple]) -> None:
-    """The learning curves of both methods as CSV."""
-    with path.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(["method", "env_steps", "best_similarity", "mean_similarity"])
-        for method, steps, best, mean in rows:
-            w.writerow([method, steps, f"{best:.6f}", f"{mean:.6f}"])
+    """The learning curves of both methods as CSV (atomically)."""
+    text = io.StringIO(newline="")
+    w = csv.writer(text)
+    w.writerow(["method", "env_steps", "best_similarity", "mean_similarity"])
+    for method, steps, best, mean in rows:
+        w.writerow([method, steps, f"{best:.6f}", f"{mean:.6f}"])
+    write_text_atomic(path, text.getvalue())
+
+
+def search_artefacts(out: Path) -> list[str]:
+    """What a search writes into ``out`` (a fresh search refuses a folder holding any)."""
+    fixed = ["search_state.pkl", "result.json", "curve.csv", "best_action.npy", "random_best_action.npy"]
+    return fixed + sorted(p.name for p in out.glob("cmaes_mean_*.npy"))
+
+
+def save_action(path: Path, action: np.ndarray) -> None:
+    """An answer as float32 ``.npy``, atomically."""
+    save_atomically(path, lambda tmp: np.save(tmp, action.astype(np.float32)))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -282,6 +294,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--resume", action="store_true",
                    help="continue from DIR/search_state.pkl (saved after every generation / batch) up to --budget")
+    p.add_argument("--overwrite", action="store_true", help="replace the search --out holds (else a fresh one refuses)")
     p.add_argument("--json", action="store_true", help="print the JSON report (table to stderr)")
     return p
 
@@ -304,6 +317,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if env_kwargs.get("seed_states", "train") != "train":
         raise SystemExit("--env-kwargs seed_states: the search runs on the train split (the evaluation on test)")
     out: Path = out_dir(args.out)
+    replaced = claim_run_dir(out, search_artefacts(out), resume=args.resume, overwrite=args.overwrite, what="search")
     env = make_env(args.env_id, {**env_kwargs, "seed_states": "train"})
     test_env = make_env(args.env_id, {**env_kwargs, "seed_states": "test"})
     states = evaluation_states(args.eval_episodes, args.eval_seed, "test")
@@ -312,6 +326,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     state = SearchState(out / "search_state.pkl", config, args.resume)
     pool = make_pool(args.backend, args.env_id, {**env_kwargs, "seed_states": "train"}, args.workers, args.address)
     try:
+        remove_artefacts(replaced)  # --overwrite: the old search goes once the new one is ready to write
         check_one_step(env, args.env_id, args.seed)
         dim = int(np.prod(env.action_space.shape))
         start = time.time()
@@ -357,11 +372,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
     write_curve(out / "curve.csv", cma_curve + rs_curve)
     if cma_x is not None:
-        np.save(out / "best_action.npy", cma_x.reshape(shape).astype(np.float32))
+        save_action(out / "best_action.npy", cma_x.reshape(shape))
     for steps, mean in kept.items():
-        np.save(out / f"cmaes_mean_{steps}.npy", mean.reshape(shape).astype(np.float32))
+        save_action(out / f"cmaes_mean_{steps}.npy", mean.reshape(shape))
     if rs_x is not None:
-        np.save(out / "random_best_action.npy", rs_x.reshape(shape).astype(np.float32))
+        save_action(out / "random_best_action.npy", rs_x.reshape(shape))
     result = report(args.env_id, env_kwargs, args.eval_episodes, policies, split="test", seed_states=states)
     result["search"] = {
         "methods": list(methods), "budget": args.budget, "sigma0": args.sigma0, "popsize": popsize, "seed": args.seed,
@@ -369,7 +384,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "bounds": "cma BoundTransform [-1, 1] + clip", "wall_time_s": round(wall, 3), "resumed": bool(args.resume),
         "backend": args.backend, "workers": 1 if args.backend == "serial" else args.workers,
     }
-    (out / "result.json").write_text(json.dumps(result, indent=2))
+    write_text_atomic(out / "result.json", json.dumps(result, indent=2))
     emit(result, args.json)
     return result
 

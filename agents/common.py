@@ -67,16 +67,45 @@ def parse_env_kwargs(pairs: Iterable[str] | None, flag: str = "--env-kwargs") ->
     return kwargs
 
 
-def out_dir(path: Path, flag: str = "--out") -> Path:
+def out_dir(path: Path, flag: str = "--out", overwrite: bool | None = None) -> Path:
     """The scripts' output folder, made now: an existing file or an unwritable folder
-    there stops the script before any work (``percussion_gym.fileio.prepare_out_dir``)."""
+    there (and with ``overwrite=False`` a folder holding files) stops the script before
+    any work (``percussion_gym.fileio.prepare_out_dir``)."""
     from percussion_gym.errors import PercussionGymError
     from percussion_gym.fileio import prepare_out_dir
 
     try:
-        return prepare_out_dir(path, flag)
+        return prepare_out_dir(path, flag, overwrite)
     except PercussionGymError as exc:
         raise SystemExit(str(exc)) from None
+
+
+def claim_run_dir(out: Path, artefacts: Sequence[str], *, resume: bool, overwrite: bool, what: str) -> list[Path]:
+    """Refuse, before any work, a fresh ``what`` (a training run, a search) into ``out``
+    when it already holds one: any of ``artefacts`` (file names, or folders that are not
+    empty) there. ``resume`` continues it; ``overwrite`` replaces it. Returns what
+    ``overwrite`` is to remove (:func:`remove_artefacts`, once the new work is ready to
+    write), else []."""
+    if resume and overwrite:
+        raise SystemExit("--resume continues what --out holds and --overwrite replaces it: pick one")
+    found = [out / name for name in artefacts
+             if (out / name).is_file() or ((out / name).is_dir() and any((out / name).iterdir()))]
+    if found and not (resume or overwrite):
+        names = ", ".join(p.name + ("/" if p.is_dir() else "") for p in found)
+        raise SystemExit(f"--out {out} already holds a {what} ({names}): --resume continues it, --overwrite "
+                         "replaces it, or choose another folder")
+    return found if overwrite else []
+
+
+def remove_artefacts(paths: Iterable[Path]) -> None:
+    """Delete the files and folders of a replaced run (``--overwrite``)."""
+    import shutil
+
+    for path in paths:
+        if path.is_dir():
+            shutil.rmtree(path)
+        elif path.exists():
+            path.unlink()
 
 
 # ----------------------------------------------------------------- env making
@@ -278,27 +307,36 @@ def _interval(values: np.ndarray) -> list[float]:
     return [float(lo), float(hi)]
 
 
-def paired_gap_closure(policy: Sequence[float], zero: Sequence[float], ceiling: Sequence[float],
+def paired_gap_closure_counted(policy: Sequence[float], zero: Sequence[float], ceiling: Sequence[float],
                        seed: int = 0, groups: Sequence[Any] | None = None) -> tuple[float | None, list[float] | None]:
     """G = (mean S_policy − mean S_zero) / (mean S_ceiling − mean S_zero) over the same
     states (index i is one state for all three), and its 95 % bootstrap interval
     (:func:`bootstrap_indices`: states resampled, within resampled ``groups`` when
-    given), keeping each state's three scores together. ``(None, None)`` when G is undefined."""
+    given), keeping each state's three scores together, and how many resamples had no G
+    (their ceiling at or below the zero action: left out of the interval, counted here).
+    ``(None, None, 0)`` when G is undefined."""
     p, z, c = (np.asarray(x, dtype=float) for x in (policy, zero, ceiling))
     if not (p.size == z.size == c.size) or p.size == 0:
         raise ValueError(f"paired scores need the same states: {p.size}, {z.size}, {c.size}")
     g, _ = gap_closure(float(p.mean()), float(z.mean()), float(c.mean()))
     if math.isnan(g):
-        return None, None
+        return None, None, 0
     if p.size == 1:
-        return g, None
+        return g, None, 0
     resamples = bootstrap_indices(p.size, seed, groups)
     gain = np.array([(p[i] - z[i]).mean() for i in resamples])
     span = np.array([(c[i] - z[i]).mean() for i in resamples])
     ok = span > 1e-12  # resamples whose ceiling lies at or below the zero action have no G
+    dropped = int((~ok).sum())
     if not ok.any():
-        return g, None
-    return g, _interval(gain[ok] / span[ok])
+        return g, None, dropped
+    return g, _interval(gain[ok] / span[ok]), dropped
+
+
+def paired_gap_closure(policy: Sequence[float], zero: Sequence[float], ceiling: Sequence[float],
+                       seed: int = 0, groups: Sequence[Any] | None = None) -> tuple[float | None, list[float] | None]:
+    """G and its 95 % interval (:func:`paired_gap_closure_counted` without the count)."""
+    return paired_gap_closure_counted(policy, zero, ceiling, seed, groups)[:2]
 
 
 def paired_difference(a: Sequence[float], b: Sequence[float], seed: int = 0,
@@ -324,10 +362,10 @@ def paired_summary(episodes: Sequence[dict[str, float]], zero: Sequence[dict[str
     targets = [e.get("target_seed") for e in episodes]
     groups = targets if len(set(targets)) > 1 and None not in targets else None
     entry = summarise(episodes, **extra)
-    g, ci = paired_gap_closure([e["similarity"] for e in episodes], [e["similarity"] for e in zero],
-                               [e["ceiling_similarity"] for e in episodes], seed, groups)
+    g, ci, dropped = paired_gap_closure_counted([e["similarity"] for e in episodes], [e["similarity"] for e in zero],
+                                               [e["ceiling_similarity"] for e in episodes], seed, groups)
     entry.update(baseline_similarity=float(np.mean([e["similarity"] for e in zero])), gap_closure=g,
-                 gap_closure_ci95=ci, paired_with="zero",
+                 gap_closure_ci95=ci, gap_closure_ci95_dropped=dropped, paired_with="zero",
                  interval="target draws, then states within each" if groups else "states")
     if groups:  # how far one target draw alone would have put G
         entry["gap_closure_by_target"] = {
@@ -338,11 +376,11 @@ def paired_summary(episodes: Sequence[dict[str, float]], zero: Sequence[dict[str
     if g is not None:
         entry.pop("gap_closure_note", None)
     if all(key in e for e in list(episodes) + list(zero) for key in CLIP_KEYS):
-        g_clip, ci_clip = paired_gap_closure([e["clip_similarity"] for e in episodes],
-                                             [e["clip_similarity"] for e in zero],
-                                             [e["clip_ceiling_similarity"] for e in episodes], seed + 1, groups)
+        g_clip, ci_clip, dropped_clip = paired_gap_closure_counted(
+            [e["clip_similarity"] for e in episodes], [e["clip_similarity"] for e in zero],
+            [e["clip_ceiling_similarity"] for e in episodes], seed + 1, groups)
         entry.update(clip_baseline_similarity=float(np.mean([e["clip_similarity"] for e in zero])),
-                     clip_gap_closure=g_clip, clip_gap_closure_ci95=ci_clip)
+                     clip_gap_closure=g_clip, clip_gap_closure_ci95=ci_clip, clip_gap_closure_ci95_dropped=dropped_clip)
     if "torque_saturated_fraction" in entry and all("torque_saturated_fraction" in e for e in zero):
         zero_saturated = float(np.mean([e["torque_saturated_fraction"] for e in zero]))
         entry["saturates_more_than_zero"] = bool(entry["torque_saturated_fraction"] > zero_saturated + 1e-9)

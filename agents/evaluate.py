@@ -82,6 +82,10 @@ def resolve_model(path: Path) -> tuple[Path, Path | None, Path | None]:
     stats = vecnormalize_for(zip_path)
     run_json = next((p / "run.json" for p in (zip_path.parent, zip_path.parent.parent)
                      if (p / "run.json").is_file()), None)
+    if stats is None and run_json is not None and json.loads(run_json.read_text()).get("normalize"):
+        raise SystemExit(f"--model {zip_path}: its run ({run_json}) normalised the observations, but the "
+                         "statistics saved with the model (vecnormalize.pkl or the checkpoint's "
+                         "*_vecnormalize_*_steps.pkl) are missing: it cannot be played as trained")
     return zip_path, stats, run_json
 
 

@@ -55,8 +55,9 @@ from typing import Any
 import numpy as np
 import yaml
 
-from agents.common import env_factory, lookup_id, out_dir, parse_env_kwargs
+from agents.common import claim_run_dir, env_factory, lookup_id, out_dir, parse_env_kwargs, remove_artefacts
 from percussion_gym.envs import WINDOW_ID, is_suite_id
+from percussion_gym.fileio import atomic_files, write_text_atomic
 
 HERE = Path(__file__).resolve().parent
 DEFAULT_HYPERPARAMS = HERE / "hyperparams" / "ppo.yml"
@@ -66,6 +67,9 @@ ACTIVATIONS = ("Tanh", "ReLU", "ELU", "LeakyReLU", "GELU", "SiLU")
 # the learners: SB3's PPO and SAC, sb3-contrib's TQC and CrossQ (off-policy, more sample-efficient)
 ALGORITHMS = ("ppo", "sac", "tqc", "crossq")
 CHECKPOINT_RE = re.compile(r"(?:ppo|sac|tqc|crossq)_(\d+)_steps\.zip$")
+# what a training run writes into --out: a fresh run refuses a folder holding any of them
+RUN_ARTEFACTS = ("run.json", "model.zip", "vecnormalize.pkl", "replay_buffer.pkl", "curve.csv", "checkpoints",
+                 "best", "eval", "tb")
 
 
 def algorithm_class(name: str):
@@ -279,24 +283,95 @@ def initial_model(path: Path) -> Path:
     return path
 
 
+def saved_steps(model_path: Path) -> int | None:
+    """The step count a saved model holds (``num_timesteps`` in its zip's ``data``), or
+    None when the file is not a whole SB3 model (cut off mid-write, or another file)."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(model_path) as archive:
+            if archive.testzip() is not None:
+                return None
+            return int(json.loads(archive.read("data"))["num_timesteps"])
+    except (OSError, zipfile.BadZipFile, KeyError, ValueError, TypeError):
+        return None
+
+
 def latest_model(out: Path) -> tuple[Path, int]:
-    """The newest model in ``out`` (final ``model.zip`` or a checkpoint) and its step count."""
+    """The newest whole model in ``out`` (final ``model.zip`` or a checkpoint) and its
+    step count, read from the model itself. A damaged one (cut off mid-write) is skipped
+    with a warning; so is a checkpoint whose count disagrees with its name."""
+    import warnings
+
     candidates: list[tuple[int, Path]] = []
-    for ckpt in (out / "checkpoints").glob("*_steps.zip"):
-        m = CHECKPOINT_RE.search(ckpt.name)
-        if m:
-            candidates.append((int(m.group(1)), ckpt))
-    final = out / "model.zip"
-    if final.is_file():
-        steps = -1
-        run_json = out / "run.json"
-        if run_json.is_file():
-            steps = int(json.loads(run_json.read_text()).get("num_timesteps", -1))
-        candidates.append((steps, final))
+    paths = [p for p in (out / "checkpoints").glob("*_steps.zip") if CHECKPOINT_RE.search(p.name)]
+    paths += [out / "model.zip"] if (out / "model.zip").is_file() else []
+    for path in paths:
+        steps = saved_steps(path)
+        named = CHECKPOINT_RE.search(path.name)
+        if steps is None or (named and int(named.group(1)) != steps):
+            warnings.warn(f"{path}: a damaged or mislabelled model (cut off mid-write?); skipped", stacklevel=2)
+            continue
+        candidates.append((steps, path))
     if not candidates:
-        raise SystemExit(f"--resume: no model.zip or checkpoints/ppo_*_steps.zip in {out}")
+        raise SystemExit(f"--resume: no whole model.zip or checkpoints/ppo_*_steps.zip in {out}")
     steps, path = max(candidates, key=lambda c: (c[0], c[1].name == "model.zip"))
     return path, steps
+
+
+def check_resume_matches(out: Path, env_id: str, env_kwargs: dict[str, Any], algo: str) -> dict | None:
+    """The run.json of the run ``--resume`` continues (None for a run that wrote none),
+    after checking that it trained the same env id, env kwargs and learner: a clear
+    error on a mismatch (continuing another demonstration's run is --init-from's job)."""
+    path = out / "run.json"
+    if not path.is_file():
+        return None
+    try:
+        previous = json.loads(path.read_text())
+    except ValueError as exc:
+        raise SystemExit(f"--resume: {path} cannot be read ({exc})") from None
+    mismatched = [f"{name} {was!r} (asked: {now!r})" for name, was, now in (
+        ("env id", lookup_id(str(previous.get("env_id", env_id))), lookup_id(env_id)),
+        ("env kwargs", previous.get("env_kwargs", env_kwargs), env_kwargs),
+        ("algo", previous.get("algo", "ppo"), algo)) if was != now]
+    if mismatched:
+        raise SystemExit(f"--resume: the run in {out} was trained with another " + "; ".join(mismatched)
+                         + ". Resume with its own settings, or start a new run from it with --init-from")
+    return previous
+
+
+# ------------------------------------------------------------ saving
+def save_run_files(model, folder: Path, names: dict[str, str]) -> Path:
+    """The model and what goes with it into ``folder`` as one consistent set
+    (:func:`~percussion_gym.fileio.atomic_files`: all files or none). ``names`` maps
+    "model", "vecnormalize", "replay_buffer" to file names; the last two are written only
+    when the model has them. Returns the model's path."""
+    venv = model.get_vec_normalize_env()
+    with atomic_files(folder) as stage:
+        if venv is not None:
+            venv.save(str(stage(names["vecnormalize"])))
+        if "replay_buffer" in names and getattr(model, "replay_buffer", None) is not None:
+            model.save_replay_buffer(str(stage(names["replay_buffer"])))
+        model.save(str(stage(names["model"])))  # renamed last: a model on disk has its twins
+    return folder / names["model"]
+
+
+def save_checkpoint(model, folder: Path, prefix: str, steps: int, replay_buffer: bool) -> Path:
+    """SB3's checkpoint names: ``<prefix>_<steps>_steps.zip`` and its
+    ``<prefix>_vecnormalize_…`` (and ``_replay_buffer_…``) twins, as one set."""
+    names = {"model": f"{prefix}_{steps}_steps.zip", "vecnormalize": f"{prefix}_vecnormalize_{steps}_steps.pkl"}
+    if replay_buffer:
+        names["replay_buffer"] = f"{prefix}_replay_buffer_{steps}_steps.pkl"
+    return save_run_files(model, folder, names)
+
+
+def save_final(model, out: Path, algo: str) -> None:
+    """The final model, its statistics (and replay buffer: what --resume continues from)
+    into ``out`` as one set; run.json, written after, names its step count."""
+    names = {"model": "model.zip", "vecnormalize": "vecnormalize.pkl"}
+    if algo != "ppo":
+        names["replay_buffer"] = "replay_buffer.pkl"
+    save_run_files(model, out, names)
 
 
 # ------------------------------------------------------------ callbacks
@@ -329,7 +404,7 @@ def build_callbacks(args, out: Path, eval_env, n_envs: int):
             # the curve goes on from the model's step count (0 for a new run): rows past it
             # (logged after the checkpoint a run resumes from) are not this model's history
             kept = [r for r in rows if r.strip() and int(r.split(",")[0]) <= self.num_timesteps]
-            self.path.write_text("env_steps,similarity,baseline_similarity,n\n" + "".join(r + "\n" for r in kept))
+            write_text_atomic(self.path, "env_steps,similarity,baseline_similarity,n\n" + "".join(r + "\n" for r in kept))
 
         def _on_step(self) -> bool:
             for info in self.locals.get("infos", []):
@@ -344,9 +419,19 @@ def build_callbacks(args, out: Path, eval_env, n_envs: int):
                     f.write(f"{self.num_timesteps},{np.mean(self.sims):.6f},{np.mean(self.bases):.6f},{len(self.sims)}\n")
             self.sims, self.bases = [], []
 
+    class AtomicCheckpoint(CheckpointCallback):
+        """SB3's checkpoints (same names), each file written beside and renamed into place,
+        the model last: a checkpoint whose zip is there is whole, statistics included."""
+
+        def _on_step(self) -> bool:
+            if self.n_calls % self.save_freq == 0:
+                save_checkpoint(self.model, Path(self.save_path), self.name_prefix, self.num_timesteps,
+                                self.save_replay_buffer)
+            return True
+
     callbacks = [SimilarityCurve()]
     if args.checkpoint_freq > 0:
-        callbacks.append(CheckpointCallback(
+        callbacks.append(AtomicCheckpoint(
             save_freq=max(1, args.checkpoint_freq // n_envs), save_path=str(out / "checkpoints"),
             name_prefix=getattr(args, "algo", "ppo"), save_vecnormalize=True,
             save_replay_buffer=getattr(args, "algo", "ppo") != "ppo",
@@ -403,7 +488,9 @@ def build_parser() -> argparse.ArgumentParser:
                                      "default: a local Ray")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, required=True, help="run directory")
-    p.add_argument("--resume", action="store_true", help="continue the newest model in --out")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the newest model in --out (the same env id, env kwargs and --algo)")
+    p.add_argument("--overwrite", action="store_true", help="replace the run --out holds (else a fresh run refuses it)")
     p.add_argument("--init-from", type=Path, metavar="MODEL",
                    help="start from this trained model (run directory or .zip, with its normalisation stats) in a "
                         "new run, e.g. to fine-tune a generalist on one performance; its steps count from 0")
@@ -440,13 +527,17 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
     set_random_seed(args.seed)
     out: Path = out_dir(args.out)
-    resumed_from = initialised_from = None
+    resumed_from = initialised_from = previous = None
     env_seed = args.seed
     start = time.time()
     if args.resume and args.init_from:
         raise SystemExit("--resume continues --out's own model; --init-from starts a new run from another: pick one")
+    source = initial_model(args.init_from) if args.init_from else None
+    replaced = claim_run_dir(out, RUN_ARTEFACTS, resume=args.resume, overwrite=args.overwrite, what="training run")
+    if args.resume:
+        previous = check_resume_matches(out, args.env_id, env_kwargs, args.algo)
     if args.resume or args.init_from:
-        model_path = latest_model(out)[0] if args.resume else initial_model(args.init_from)
+        model_path = latest_model(out)[0] if args.resume else source
         flag = "--resume" if args.resume else "--init-from"
         stats = vecnormalize_for(model_path)
         if normalize is not None and stats is None:
@@ -465,8 +556,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             if args.algo != "ppo" and buffer is not None:
                 model.load_replay_buffer(str(buffer))
             resumed_from = {"model": str(model_path), "num_timesteps": int(model.num_timesteps)}
-            if (out / "run.json").is_file():
-                resumed_from["previous_run"] = json.loads((out / "run.json").read_text())
+            if previous is not None:
+                resumed_from["previous_run"] = previous
         else:  # a fine-tuning run: the steps count from 0, its own samples only
             initialised_from = {"model": str(model_path), "num_timesteps": int(model.num_timesteps)}
     else:
@@ -479,43 +570,46 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if args.eval_freq > 0:
         # own process-free copy; EvalCallback syncs its obs stats from the training env
         eval_env = make_vec(args.env_id, env_kwargs, 1, args.seed + 10_000, normalize, gamma, False)
+
+    def record_of(status: str) -> dict[str, Any]:
+        """run.json: what trained this run and how far (``status`` "training" while it runs)."""
+        return {
+            "status": status,
+            "args": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
+            "algo": args.algo,
+            "env_id": args.env_id,
+            "env_kwargs": env_kwargs,
+            "hyperparams_file": str(args.hyperparams),
+            "hyperparams_key": hp_key,
+            "hyperparams": {**hp, "n_envs": n_envs, "n_timesteps": timesteps},
+            "normalize": normalize,
+            "seed": args.seed,
+            "env_seeds": {"train": [env_seed + i for i in range(n_envs)], "eval": args.seed + 10_000},
+            "trained_on": trained_on(args.env_id, env_kwargs),
+            "timesteps_this_run": timesteps,
+            "num_timesteps": int(model.num_timesteps),
+            "resumed_from": resumed_from,
+            "initialised_from": initialised_from,
+            "wall_time_s": round(time.time() - start, 3),
+            "total_wall_time_s": round(time.time() - start + _previous_wall_s(resumed_from), 3),
+            "versions": library_versions(),
+            "platform": platform.platform(),
+        }
+
     try:
+        remove_artefacts(replaced)  # --overwrite: the old run goes once the new one is ready to write
+        # written first, so that a run killed before its end can still be resumed and checked
+        write_text_atomic(out / "run.json", json.dumps(record_of("training"), indent=2, default=str))
         model.learn(total_timesteps=timesteps, callback=build_callbacks(args, out, eval_env, n_envs),
                     progress_bar=args.progress, reset_num_timesteps=not args.resume,
                     tb_log_name=args.algo.upper())
-        model.save(str(out / "model.zip"))
-        if args.algo != "ppo":  # what --resume continues from, beside the model
-            model.save_replay_buffer(str(out / "replay_buffer.pkl"))
-        venv = model.get_vec_normalize_env()
-        if venv is not None:
-            venv.save(str(out / "vecnormalize.pkl"))
+        save_final(model, out, args.algo)
     finally:
         env.close()
         if eval_env is not None:
             eval_env.close()
-
-    record = {
-        "args": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
-        "algo": args.algo,
-        "env_id": args.env_id,
-        "env_kwargs": env_kwargs,
-        "hyperparams_file": str(args.hyperparams),
-        "hyperparams_key": hp_key,
-        "hyperparams": {**hp, "n_envs": n_envs, "n_timesteps": timesteps},
-        "normalize": normalize,
-        "seed": args.seed,
-        "env_seeds": {"train": [env_seed + i for i in range(n_envs)], "eval": args.seed + 10_000},
-        "trained_on": trained_on(args.env_id, env_kwargs),
-        "timesteps_this_run": timesteps,
-        "num_timesteps": int(model.num_timesteps),
-        "resumed_from": resumed_from,
-        "initialised_from": initialised_from,
-        "wall_time_s": round(time.time() - start, 3),
-        "total_wall_time_s": round(time.time() - start + _previous_wall_s(resumed_from), 3),
-        "versions": library_versions(),
-        "platform": platform.platform(),
-    }
-    (out / "run.json").write_text(json.dumps(record, indent=2, default=str))
+    record = record_of("complete")
+    write_text_atomic(out / "run.json", json.dumps(record, indent=2, default=str))
     print(f"saved {out / 'model.zip'} after {model.num_timesteps} steps "
           f"({record['wall_time_s']:.1f} s)", file=sys.stderr)
     return record

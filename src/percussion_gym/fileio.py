@@ -52,6 +52,42 @@ def temporary_beside(path: str | os.PathLike, filename: str | None = None) -> It
         shutil.rmtree(folder, ignore_errors=True)
 
 
+@contextlib.contextmanager
+def atomic_files(folder: str | os.PathLike) -> Iterator:
+    """Write a consistent set of files into ``folder``: ``stage(name)`` gives the
+    temporary path to write the file ``name`` to (a library may write it itself); when
+    the block ends without an error every staged file is renamed into place, in the order
+    staged, else none is. The staging folder is removed either way."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=".staging.", dir=folder))
+    staged: list[tuple[Path, Path]] = []
+
+    def stage(name: str) -> Path:
+        staged.append((staging / name, folder / name))
+        return staging / name
+
+    try:
+        yield stage
+        missing = [final.name for tmp, final in staged if not tmp.is_file()]
+        if missing:
+            raise FileNotFoundError(f"{folder}: the writer made no file for {', '.join(missing)}")
+        for tmp, final in staged:
+            os.replace(tmp, final)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+
+
+def save_atomically(path: str | os.PathLike, save) -> Path:
+    """Have ``save(temporary_path)`` (a library that writes to a path itself: a model's
+    ``save``, ``np.save``) write the file, then rename it onto ``path``: a crash mid-write
+    leaves the previous file. Returns the path."""
+    path = Path(path)
+    with atomic_files(path.parent) as stage:
+        save(str(stage(path.name)))
+    return path
+
+
 def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
     """Write ``text`` (UTF-8) to ``path`` through :func:`atomic_output`; returns the path."""
     path = Path(path)
@@ -60,14 +96,21 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
     return path
 
 
-def prepare_out_dir(path: str | os.PathLike, flag: str = "--out") -> Path:
+def prepare_out_dir(path: str | os.PathLike, flag: str = "--out", overwrite: bool | None = None) -> Path:
     """The output folder ``path``, created if absent; a clear error before any work when
-    it is an existing file or cannot be written to."""
+    it is an existing file or cannot be written to. ``overwrite=False`` (a command's
+    export without ``--overwrite``) also refuses a folder that already holds files, so
+    that an earlier export is never replaced by mistake; ``None`` does not look."""
     from percussion_gym.errors import PercussionGymError
 
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise PercussionGymError(f"{flag} {path}: is an existing file, not a folder; choose another path")
+    held = sorted(p.name for p in path.iterdir())[:4] if overwrite is False and path.is_dir() else []
+    if held:
+        raise PercussionGymError(f"{flag} {path}: already holds an export ({', '.join(held)}"
+                                 f"{', ...' if len(list(path.iterdir())) > 4 else ''}): --overwrite replaces the "
+                                 "files of the same names, or choose another folder")
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

@@ -67,6 +67,10 @@ def test_gap_closure_edge_cases():
     assert common.paired_gap_closure([0.4, 0.45], [0.8, 0.8], [0.6, 0.55]) == (None, None)
     g, ci = common.paired_gap_closure([0.6, 0.7, 0.5], [0.5, 0.5, 0.5], [1.0, 1.0, 0.3])
     assert g == pytest.approx(0.1 / (0.8 / 3)) and ci is not None  # one state without a gap: G of the means
+    # resamples drawing only that state have no G: left out of the interval, and counted
+    _, _, dropped = common.paired_gap_closure_counted([0.6, 0.7, 0.5], [0.5, 0.5, 0.5], [1.0, 1.0, 0.3])
+    assert 0 < dropped < common.N_BOOTSTRAP
+    assert common.paired_gap_closure_counted([0.6, 0.7, 0.5], [0.5, 0.5, 0.5], [1.0, 1.0, 1.0])[2] == 0
     g, note = common.gap_closure(float("nan"), 0.5, 1.0)
     assert math.isnan(g) and "non-finite" in note
     entry = common.summarise([{"similarity": 0.5, "baseline_similarity": 0.5,
@@ -571,7 +575,7 @@ def test_an_off_policy_learner_trains_resumes_with_its_buffer_and_evaluates(tmp_
     assert type(train_ppo.load_model(out / "model.zip")).__name__.lower() == algo
     second = train_ppo.main([*args, "--timesteps", "100", "--resume"])
     assert second["num_timesteps"] == 400 and second["resumed_from"]["num_timesteps"] == 300
-    with pytest.raises(SystemExit, match="trained by"):
+    with pytest.raises(SystemExit, match="trained with another algo"):
         other = "sac" if algo != "sac" else "tqc"
         train_ppo.main([*args[:2], "--algo", other, *args[4:], "--timesteps", "10", "--resume"])
     capsys.readouterr()
