@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -55,3 +57,105 @@ def test_a_damaged_store_file_is_rebuilt_with_a_warning(tmp_path, monkeypatch):
     path.write_bytes(b"not a pickle")
     with pytest.warns(UserWarning, match="cannot load the stored context"):
         assert context_store.load(path) is None
+
+
+def _fingerprint_of(context) -> tuple:
+    """Numbers that tell two builds of a context apart."""
+    return (float(context.target.ceiling_similarity), context.target.features.onset.tobytes(),
+            context.gp.inducing_values_.tobytes())
+
+
+def _build_in_child(folder: str, builds: str, queue) -> None:
+    """A process that asks the store for SHORT's context and reports its numbers."""
+    import os
+
+    os.environ[context_store.CACHE_VARIABLE] = folder
+    perf._CACHE.clear()
+    real = perf._build_context
+
+    def counted(*args, **kwargs):
+        with open(builds, "a") as handle:
+            handle.write(f"{os.getpid()}\n")
+        return real(*args, **kwargs)
+
+    perf._build_context = counted
+    queue.put(_fingerprint_of(perf.demo_context(SHORT, **SETTINGS)))
+
+
+def test_two_processes_building_one_key_at_once_get_the_numbers_of_a_serial_build(tmp_path, monkeypatch):
+    import multiprocessing
+
+    monkeypatch.delenv(context_store.CACHE_VARIABLE, raising=False)
+    monkeypatch.setattr(perf, "_CACHE", type(perf._CACHE)())
+    serial = _fingerprint_of(perf.demo_context(SHORT, **SETTINGS))
+    store, builds = tmp_path / "store", tmp_path / "builds.txt"
+    fork = multiprocessing.get_context("fork")
+    queue = fork.Queue()
+    children = [fork.Process(target=_build_in_child, args=(str(store), str(builds), queue)) for _ in range(2)]
+    for child in children:
+        child.start()
+    answers = [queue.get(timeout=300) for _ in children]
+    for child in children:
+        child.join(timeout=60)
+        assert child.exitcode == 0
+    assert answers[0] == answers[1] == serial
+    assert len(builds.read_text().split()) == 1  # the loser waited and loaded the winner's file
+    assert len([p for p in store.iterdir() if p.is_file()]) == len(list(store.glob("context_*.pkl"))) == 1
+    assert not list(store.glob("*.lock")) and not list(store.glob(".*"))  # no lock or temporary left
+
+
+def test_a_lock_left_by_a_dead_writer_is_taken_over(tmp_path):
+    path = tmp_path / "context_x.pkl"
+    import socket
+
+    (tmp_path / "context_x.pkl.lock").write_text(f"{socket.gethostname()} 999999999\n")  # no such process
+    with pytest.warns(UserWarning, match="writer is gone"):
+        built = context_store.load_or_build(path, lambda: _Entry(7))
+    assert built == _Entry(7) and context_store.load(path) == _Entry(7) and not (tmp_path / "context_x.pkl.lock").exists()
+
+
+@dataclasses.dataclass
+class _Entry:
+    """A stand-in for a context: a value, its baselines and where it is stored."""
+
+    value: int
+    baselines: dict = dataclasses.field(default_factory=dict)
+    stored_at: object = None
+
+
+def test_baselines_played_by_two_processes_are_merged_not_replaced(tmp_path, monkeypatch):
+    """Each baseline has its own once-written file: a process that plays state 3 does not
+    erase the state 5 another process stored, and a third finds both."""
+    monkeypatch.setenv(context_store.CACHE_VARIABLE, str(tmp_path))
+    monkeypatch.setattr(perf, "_CACHE", type(perf._CACHE)())
+    model = robot_scene()
+    context = perf.demo_context(SHORT, **SETTINGS)
+    five = perf.baselines(context, model, [5], lead_in_s=0.05, accel_limit_scale=1.5, workers=1)[0]
+    monkeypatch.setattr(perf, "_CACHE", type(perf._CACHE)())  # another process: state 3 only
+    other = perf.demo_context(SHORT, **SETTINGS)
+    three = perf.baselines(other, model, [3], lead_in_s=0.05, accel_limit_scale=1.5, workers=1)[0]
+    monkeypatch.setattr(perf, "_CACHE", type(perf._CACHE)())
+    third = perf.demo_context(SHORT, **SETTINGS)
+    monkeypatch.setattr(perf, "Performance", lambda *a, **k: pytest.fail("a stored baseline was played again"))
+    both = perf.baselines(third, model, [3, 5], lead_in_s=0.05, accel_limit_scale=1.5, workers=1)
+    assert [b.clip_similarity for b in both] == [three.clip_similarity, five.clip_similarity]
+    assert third.stored_at == context.stored_at and len(list(context.stored_at.with_suffix(".baselines").iterdir())) == 2
+
+
+def test_the_key_holds_the_thread_settings_and_the_assets(tmp_path, monkeypatch):
+    import shutil
+
+    from percussion_gym import assets
+
+    monkeypatch.setenv(context_store.CACHE_VARIABLE, str(tmp_path))
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "1")
+    one = context_store.stored_path(("demo", 1.0))
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "2")
+    assert context_store.stored_path(("demo", 1.0)) != one
+    copy = tmp_path / "assets"
+    shutil.copytree(assets.assets_dir(), copy)
+    monkeypatch.setattr(assets, "assets_dir", lambda: copy)
+    before = context_store.code_fingerprint.__wrapped__()
+    scene = next(copy.rglob("*.xml"))
+    scene.write_text(scene.read_text() + "\n<!-- another scene -->\n")
+    assert context_store.code_fingerprint.__wrapped__() != before

@@ -1,45 +1,67 @@
 """An opt-in disk store of demonstration contexts, shared by processes and runs.
 
-A context (the robot's GP, the target's renders, features and normalisers, the zero-action
-baselines played so far) costs 13–26 s to build and about 50 MB to keep; a training run
-over a pool of performances builds one per performance in every worker process, and
-again in the next run. With ``PERCUSSION_GYM_CONTEXT_CACHE=DIR`` each context is stored
-in DIR once built (and again when new baselines were played) and loaded by any later
-process that asks for the same one.
+A context (the robot's GP, the target's renders, features and normalisers) costs 13–26 s
+to build and about 50 MB to keep; a training run over a pool of performances builds one
+per performance in every worker process, and again in the next run. With
+``PERCUSSION_GYM_CONTEXT_CACHE=DIR`` each context is stored in DIR once built and loaded
+by any later process that asks for the same one; the zero-action baselines played on it
+are stored beside it, one file per baseline.
 
 The file name hashes the context's key (demonstration content, every setting) together
-with a fingerprint of the code that computes it (every source file of the package and
-the versions of numpy, scipy and MuJoCo), so that a changed program never reads an old
-context. Off unless the variable is set: a stored context is only as trustworthy as the
-folder it lies in (it is a pickle).
+with a fingerprint of what computes it: every source file of the package, the MJCF and
+mesh assets the target is rendered from, the versions of numpy, scipy and MuJoCo, and the
+BLAS thread settings (another thread count sums in another order, and the seeds' chaos
+turns that into another target draw). A changed program never reads an old context.
+
+Every entry is written once. The first process to ask for a key takes its lock file by
+exclusive create (``O_EXCL``), builds and publishes the entry; a process that loses the
+race waits for the winner's file and loads it, so that processes sharing a store get the
+numbers of a serial build. A baseline is published by a hard link that fails if the file
+exists (the first writer's stays). Off unless the variable is set: a stored context is
+only as trustworthy as the folder it lies in (it is a pickle).
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import pickle
+import socket
+import time
 import warnings
 from functools import lru_cache
 from pathlib import Path
 
 CACHE_VARIABLE = "PERCUSSION_GYM_CONTEXT_CACHE"
+THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+WAIT_POLL_S = 0.2
+WAIT_LIMIT_S = 3600.0  # a winner that holds its lock longer is taken as stuck
+
+
+def thread_settings() -> str:
+    """The BLAS thread settings as they shape a float path: the variables and the cores."""
+    return " ".join(f"{name}={os.environ.get(name, '')}" for name in THREAD_VARIABLES) + f" cores={os.cpu_count()}"
 
 
 @lru_cache(maxsize=1)
 def code_fingerprint() -> str:
-    """A hash of the package's source files and the numerical libraries' versions."""
+    """A hash of the package's source files, its assets and the numerical libraries' versions."""
     import numpy
     import scipy
 
+    from percussion_gym.assets import assets_dir
     from percussion_gym.sim.ur3_model import import_mujoco
 
     mujoco = import_mujoco()
 
-    root = Path(__file__).resolve().parents[1]
     h = hashlib.sha256(f"{numpy.__version__} {scipy.__version__} {mujoco.__version__}".encode())
-    for path in sorted(root.rglob("*.py")):
-        h.update(str(path.relative_to(root)).encode())
+    root = Path(__file__).resolve().parents[1]
+    assets = assets_dir()
+    files = [(root, p) for p in sorted(root.rglob("*.py"))]
+    files += [(assets, p) for p in sorted(assets.rglob("*")) if p.is_file() and "__pycache__" not in p.parts]
+    for base, path in files:
+        h.update(str(path.relative_to(base)).encode())
         h.update(path.read_bytes())
     return h.hexdigest()
 
@@ -49,8 +71,8 @@ def stored_path(key) -> Path | None:
     folder = os.environ.get(CACHE_VARIABLE)
     if not folder:
         return None
-    digest = hashlib.sha256(repr(key).encode() + code_fingerprint().encode()).hexdigest()[:32]
-    return Path(folder) / f"context_{digest}.pkl"
+    digest = hashlib.sha256(repr(key).encode() + code_fingerprint().encode() + thread_settings().encode())
+    return Path(folder) / f"context_{digest.hexdigest()[:32]}.pkl"
 
 
 def load(path: Path | None):
@@ -66,11 +88,123 @@ def load(path: Path | None):
         return None
 
 
+def _lock_path(path: Path) -> Path:
+    return path.with_name(path.name + ".lock")
+
+
+def _take_lock(lock: Path) -> bool:
+    """Take ``lock`` by exclusive create (True), or find it held (False)."""
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+    except FileExistsError:
+        return False
+    with os.fdopen(fd, "w") as handle:
+        handle.write(f"{socket.gethostname()} {os.getpid()}\n")
+    return True
+
+
+def _holder_gone(lock: Path) -> bool:
+    """True when ``lock``'s holder is a process of this host that no longer runs."""
+    try:
+        host, pid = lock.read_text().split()
+        if host != socket.gethostname():
+            return False
+        os.kill(int(pid), 0)
+    except ProcessLookupError:
+        return True
+    except (OSError, ValueError):
+        return False  # unreadable yet (being written) or not ours to judge
+    return False
+
+
+def load_or_build(path: Path | None, build):
+    """The context stored at ``path``, else ``build()``'s, published once for every
+    process: the lock's winner builds and stores it, the others wait and load the
+    winner's file (a winner that died is replaced). ``build`` alone when the store is off."""
+    if path is None:
+        return build()
+    lock = _lock_path(path)
+    waited = time.monotonic()
+    while True:
+        context = load(path)
+        if context is not None:
+            return context
+        if _take_lock(lock):
+            try:
+                context = load(path)  # published between our look and our lock
+                if context is None:
+                    context = build()
+                    store(path, context)
+                return context
+            finally:
+                with contextlib.suppress(FileNotFoundError):
+                    lock.unlink()
+        if _holder_gone(lock) or time.monotonic() - waited > WAIT_LIMIT_S:
+            warnings.warn(f"{lock}: its writer is gone; taking the entry over", stacklevel=2)
+            with contextlib.suppress(FileNotFoundError):
+                lock.unlink()
+            waited = time.monotonic()
+            continue
+        time.sleep(WAIT_POLL_S)
+
+
 def store(path: Path | None, context) -> None:
-    """Write ``context`` to ``path`` atomically (nothing when the store is off)."""
+    """Write ``context`` to ``path`` atomically, without its baselines (they have their
+    own files: :func:`store_baseline`); nothing when the store is off."""
     if path is None:
         return
+    import dataclasses
+    from collections import OrderedDict
+
     from percussion_gym.fileio import atomic_output
 
+    bare = dataclasses.replace(context, baselines=OrderedDict(), stored_at=None)
     with atomic_output(path) as handle:
-        pickle.dump(context, handle, protocol=pickle.HIGHEST_PROTOCOL)
+        pickle.dump(bare, handle, protocol=pickle.HIGHEST_PROTOCOL)
+
+
+def baseline_path(context_path: Path, key) -> Path:
+    """Where the baseline of ``key`` played on the context at ``context_path`` is stored."""
+    digest = hashlib.sha256(repr(key).encode()).hexdigest()[:32]
+    return context_path.with_suffix(".baselines") / f"baseline_{digest}.pkl"
+
+
+def load_baseline(context_path: Path | None, key):
+    """The stored baseline of ``key`` on that context, or None (off, absent, unreadable)."""
+    if context_path is None:
+        return None
+    path = baseline_path(context_path, key)
+    if not path.is_file():
+        return None
+    try:
+        with path.open("rb") as handle:
+            return pickle.load(handle)
+    except Exception as error:
+        warnings.warn(f"{path}: cannot load the stored baseline ({type(error).__name__}: {error}); playing it again",
+                      stacklevel=2)
+        return None
+
+
+def store_baseline(context_path: Path | None, key, baseline):
+    """Publish ``baseline`` once: written beside, then hard-linked into place, which fails
+    when another process published it first; returns the stored one (the first writer's),
+    or ``baseline`` itself when the store is off."""
+    if context_path is None:
+        return baseline
+    import tempfile
+
+    path = baseline_path(context_path, key)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            pickle.dump(baseline, handle, protocol=pickle.HIGHEST_PROTOCOL)
+        os.chmod(tmp, 0o644)
+        os.link(tmp, path)
+    except FileExistsError:
+        return load_baseline(context_path, key) or baseline
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+    return baseline

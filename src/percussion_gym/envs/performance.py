@@ -158,13 +158,10 @@ def demo_context(demo: Demonstration, *, window_s: float, inducing_dt_s: float, 
         _CACHE.move_to_end(key)
         return _CACHE[key]
     path = context_store.stored_path(key)
-    context = context_store.load(path)
-    if context is None:
-        context = _build_context(demo, window_s, inducing_dt_s, target_fit, window_rhythm_lag_s, n_target_renders,
-                                 n_seeds, target_seed, show_progress, target_audio, audio_offset_s, calibration,
-                                 robot_prior_weight, placement, accel_limits_rad_s2)
-        context.stored_at = path
-        context_store.store(path, context)
+    context = context_store.load_or_build(path, lambda: _build_context(
+        demo, window_s, inducing_dt_s, target_fit, window_rhythm_lag_s, n_target_renders, n_seeds, target_seed,
+        show_progress, target_audio, audio_offset_s, calibration, robot_prior_weight, placement, accel_limits_rad_s2))
+    context.stored_at = path  # this process's store (a loaded context names where it was found, not its writer's)
     _CACHE[key] = context
     while len(_CACHE) > CACHE_SIZE:
         _CACHE.popitem(last=False)
@@ -371,6 +368,10 @@ def baselines(context: DemoContext, model, state_indices, *, lead_in_s: float, a
     keys = [(int(i), float(lead_in_s), float(accel_limit_scale), fingerprint) for i in state_indices]
     if join != "hermite":  # (v0-v6's keys stay as they were)
         keys = [key + (join,) for key in keys]
+    for key in dict.fromkeys(key for key in keys if key not in context.baselines):
+        stored = context_store.load_baseline(context.stored_at, key)  # played by an earlier process
+        if stored is not None:
+            context.baselines[key] = stored
     missing = list(dict.fromkeys(key for key in keys if key not in context.baselines))
 
     def play(k: int) -> Baseline:
@@ -385,9 +386,8 @@ def baselines(context: DemoContext, model, state_indices, *, lead_in_s: float, a
         return Baseline(results, float(clip), clip_features)
 
     for key, played in zip(missing, fork_map(play, len(missing), workers)):
-        context.baselines[key] = played
-    if missing:
-        context_store.store(context.stored_at, context)  # the next process finds them played
+        # the next process finds it played; one that published it first wins (the same numbers)
+        context.baselines[key] = context_store.store_baseline(context.stored_at, key, played)
     found = []
     for key in keys:
         context.baselines.move_to_end(key)
