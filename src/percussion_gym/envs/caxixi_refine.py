@@ -373,7 +373,9 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
                              f"this env has {self.observation_space.shape}")
         onset_max = max(float(context.target.features.onset.max()), 1e-9)
         return {"demo": demo, "context": context, "action_shape": shape, "n_obs": n_obs, "onset_max": onset_max,
-                "target_seed": int(target_seed), "basis": basis}
+                "target_seed": int(target_seed), "basis": basis,
+                "target_obs": [encode_sound(w.features, onset_max) for w in context.target.windows],
+                "whole_obs": encode_sound(context.target.features, onset_max)}
 
     def _window_basis(self, context) -> np.ndarray:
         """(points, coefficients): ``action_basis`` smooth bumps over each window's inducing
@@ -389,22 +391,25 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         return basis
 
     def _apply(self, prepared: dict[str, Any]) -> None:
+        """Switch the env to ``prepared`` (assignments only: nothing here can fail halfway)."""
         self.demo, self.context = prepared["demo"], prepared["context"]
         self.episode_target_seed = prepared["target_seed"]  # the target draw this episode is heard against
         self.action_space = spaces.Box(-1.0, 1.0, prepared["action_shape"], dtype=np.float32)
         self._basis = prepared["basis"]  # (points, action_basis) or None: one action per inducing point
         self.observation_space = spaces.Box(-np.inf, np.inf, (prepared["n_obs"],), dtype=np.float32)
         self._onset_max = prepared["onset_max"]
-        self._target_obs = [self._sound_features(w.features) for w in self.context.target.windows]
-        self._whole_obs = self._sound_features(self.context.target.features)
+        self._target_obs, self._whole_obs = prepared["target_obs"], prepared["whole_obs"]
         # one step plays window_s of music (full mode: the whole piece): a video of the
         # rendered frames at this rate runs in real time
         step_s = self.context.target.duration_s if self.mode == "full" else self.window_s
         self.metadata = {**type(self).metadata, "render_fps": 1.0 / step_s}
 
-    def _error_of(self, features, target: np.ndarray) -> np.ndarray:
-        """A sound's observation numbers minus the target's (zeros if it was not heard: unstable)."""
-        return np.zeros(N_SOUND_FEATURES) if features is None else self._sound_features(features) - target
+    def _error_of(self, features, target: np.ndarray, onset_max: float | None = None) -> np.ndarray:
+        """A sound's observation numbers minus the target's (zeros if it was not heard:
+        unstable), encoded with ``onset_max`` (default the current demonstration's)."""
+        if features is None:
+            return np.zeros(N_SOUND_FEATURES)
+        return encode_sound(features, self._onset_max if onset_max is None else onset_max) - target
 
     def _sound_features(self, features) -> np.ndarray:
         """One window's (or the clip's) sound as the observation encodes it."""
@@ -446,18 +451,24 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         if prepared is None and (len(self._demo_choices) > 1 or len(self._target_choices) > 1):
             prepared = self._drawn_choice()  # one of several performances or target draws, per episode
         prepared = prepared or self._default
+        drawn = states.draw_state(self.np_random, self.seed_states, self.n_seed_states)
+        state_index = drawn if pinned is None else pinned
+        # built first, assigned after: an error or Ctrl-C while the baselines play leaves the env as it was
+        try:
+            performance = Performance(prepared["context"], self.model, state_index, lead_in_s=self.lead_in_s,
+                                      accel_limit_scale=self.accel_limit_scale, join=self.join)
+            baseline = self._zero_action_baseline(prepared, state_index)
+        except BaseException:
+            self.context.seat(self.model)  # the robot back where the env's own performance plays it
+            raise
         if prepared["context"] is not self.context or prepared["demo"] is not self.demo:
             self._apply(prepared)
-        drawn = states.draw_state(self.np_random, self.seed_states, self.n_seed_states)
-        self.state_index = drawn if pinned is None else pinned
-        self._performance = Performance(self.context, self.model, self.state_index, lead_in_s=self.lead_in_s,
-                                        accel_limit_scale=self.accel_limit_scale, join=self.join)
+        self.state_index, self._performance, self._baseline = state_index, performance, baseline
         self._gamma = np.array(self.context.gp.inducing_values_, dtype=np.float64)
         self._last_terms = np.zeros(5)
         self._last_error = np.zeros(N_SOUND_FEATURES)
         self.last_audio = np.zeros(0, dtype=np.float32)
         self._episode_audio: list[np.ndarray] = []
-        self._baseline = self._zero_action_baseline()
         info = {"seed_state": self.state_index, "split": self.seed_states,
                 "n_windows": self.n_steps, "demo": self.demo.name, "target_seed": self.episode_target_seed}
         return self._observation(), info
@@ -473,19 +484,21 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
             self._prepared[key] = self._prepare(self._demo_choices[demo_index], target)
         return self._prepared[key]
 
-    def _zero_action_baseline(self) -> dict[str, Any]:
+    def _zero_action_baseline(self, prepared: dict[str, Any], state_index: int) -> dict[str, Any]:
         """What the zero action plays, per window (full mode: for the clip): its similarity
         and its sound features minus the target's (the observation's first error slice).
         ``baseline="state"``: on this episode's seed state (one more simulated episode per
         new state); ``"reference"``: the mean over the fixed reference states, the same
         for every episode, so that the observation does not tell the state."""
-        ids = [self.state_index] if self.baseline_source == "state" else states.reference_states(self.n_reference_states)
-        runs = baselines(self.context, self.model, ids, lead_in_s=self.lead_in_s, accel_limit_scale=self.accel_limit_scale,
-                         join=self.join)
+        ids = [state_index] if self.baseline_source == "state" else states.reference_states(self.n_reference_states)
+        runs = baselines(prepared["context"], self.model, ids, lead_in_s=self.lead_in_s,
+                         accel_limit_scale=self.accel_limit_scale, join=self.join)
+        onset_max, target_obs = prepared["onset_max"], prepared["target_obs"]
         if self.mode == "full":
-            errors = [[self._sound_features(r.clip_features) - self._whole_obs] for r in runs]
+            errors = [[self._error_of(r.clip_features, prepared["whole_obs"], onset_max)] for r in runs]
         else:
-            errors = [[self._error_of(w.features, self._target_obs[k]) for k, w in enumerate(r.windows)] for r in runs]
+            errors = [[self._error_of(w.features, target_obs[k], onset_max) for k, w in enumerate(r.windows)]
+                      for r in runs]
         return {
             "windows": np.mean([[w.similarity for w in r.windows] for r in runs], axis=0),
             "clip": float(np.mean([r.clip_similarity for r in runs])),
