@@ -67,11 +67,12 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--seed", type=int, default=0, help="draws the test seed states (as evaluate.py --seed)")
     p.add_argument("--states", type=int, default=1, help="distinct test seed states to play (default 1)")
     p.add_argument("--truth-seed", type=int, default=TRUTH_SEED, help="the true sound's random stream")
-    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--out", type=Path, required=True, help="output folder (new or empty, unless --overwrite)")
+    p.add_argument("--overwrite", action="store_true", help="write into a folder that holds an earlier listen")
     args = p.parse_args(argv)
     if args.states < 1:
         raise SystemExit("--states must be >= 1")
-    out_dir(args.out)
+    out_dir(args.out, overwrite=args.overwrite)
     from percussion_gym.audio.compare_plot import plot_comparison
     from percussion_gym.audio.features import compute_features
     from percussion_gym.audio.synthesis import RATE, write_wav

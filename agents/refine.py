@@ -13,7 +13,7 @@
    inducing values as a :class:`~percussion_gym.trajectory.gp.GPTrajectory`.
 3. **Check** each program on the MuJoCo UR3 from rest (tracking, torque) and against the
    joint limits the env uses; a limit the refined program exceeds and the baseline meets
-   is a warning (with ``--strict`` an error, exit 1).
+   is a warning (with ``--strict`` an error, exit 1, and the refined program is not written).
 4. **Hear** both programs from ``--states`` test-split seed states (never used in
    training or in the search), the same states for both: the whole clip's similarity to
    the target before and after, its terms, and the gap closure
@@ -179,9 +179,10 @@ def _cmaes_program(env_kwargs: dict, budget_windows: int, workers: int, seed: in
 
 
 def _ppo_program(env, env_kwargs: dict, demo_source: str, budget: int, seed: int, state: int, out: Path, say,
-                 show_progress: bool):
-    """PPO trained up to ``budget`` steps in all into ``out/ppo`` (a run there, or its
-    checkpoints, is resumed: only the steps still missing are trained), then one episode."""
+                 show_progress: bool, resume: bool = True):
+    """PPO trained up to ``budget`` steps in all into ``out/ppo`` (``resume``: a run there,
+    or its checkpoints, goes on: only the steps still missing are trained; else it is
+    replaced by a new one), then one episode."""
     import sys
 
     from agents import train_ppo
@@ -190,14 +191,15 @@ def _ppo_program(env, env_kwargs: dict, demo_source: str, budget: int, seed: int
     run_dir = out / "ppo"
     pairs = [f"demo={demo_source}", *(f"{k}={json.dumps(v)}" for k, v in env_kwargs.items() if k != "demo")]
     try:
-        _, done = train_ppo.latest_model(run_dir)
+        _, done = train_ppo.latest_model(run_dir) if resume else (None, None)
     except SystemExit:  # nothing to resume
         done = None
     remaining = budget - max(done or 0, 0)
     if remaining > 0:
         argv = ["--env-id", WINDOW_ID, "--env-kwargs", *pairs, "--timesteps", str(remaining), "--seed", str(seed),
                 "--out", str(run_dir), "--eval-freq", "0", "--checkpoint-freq", str(max(1000, budget // 4))]
-        argv += ["--resume"] if done is not None else []
+        # no whole model to resume (a run cut off before its first checkpoint): start again
+        argv += ["--resume"] if done is not None else ["--overwrite"]
         argv += [] if show_progress and sys.stderr.isatty() else ["--no-progress"]
         say(f"  PPO: training {remaining} steps into {run_dir}" + (f" (resumed at {done})" if done is not None else ""))
         train_ppo.main(argv)
@@ -294,25 +296,26 @@ def hear(env, programs: dict, states: list[int], say, show_progress: bool = True
 
 def compare(before: list, after: list, ceiling_clip: float, ceiling_window: float, seed: int) -> dict[str, Any]:
     """Before/after similarity means, terms and the paired gap closure with its 95 % interval."""
-    from agents.common import paired_gap_closure
+    from agents.common import paired_gap_closure_counted
 
     def mean(values):
         return float(np.mean(values))
 
     clip_b, clip_a = [s.clip_similarity for s in before], [s.clip_similarity for s in after]
-    g, ci = paired_gap_closure(clip_a, clip_b, [ceiling_clip] * len(clip_a), seed)
-    g_w, ci_w = paired_gap_closure([s.window_similarity for s in after], [s.window_similarity for s in before],
-                                   [ceiling_window] * len(after), seed + 1)
+    g, ci, dropped = paired_gap_closure_counted(clip_a, clip_b, [ceiling_clip] * len(clip_a), seed)
+    g_w, ci_w, dropped_w = paired_gap_closure_counted([s.window_similarity for s in after],
+                                                      [s.window_similarity for s in before],
+                                                      [ceiling_window] * len(after), seed + 1)
     terms = sorted({k for s in before + after for k in s.clip_terms})
     return {
         "similarity_before": mean(clip_b), "similarity_after": mean(clip_a), "ceiling_similarity": float(ceiling_clip),
-        "gap_closure": g, "gap_closure_ci95": ci,
+        "gap_closure": g, "gap_closure_ci95": ci, "gap_closure_ci95_dropped": dropped,
         "terms_before": {k: mean([s.clip_terms.get(k, 0.0) for s in before]) for k in terms},
         "terms_after": {k: mean([s.clip_terms.get(k, 0.0) for s in after]) for k in terms},
         "window_similarity_before": mean([s.window_similarity for s in before]),
         "window_ceiling_similarity": float(ceiling_window),
         "window_similarity_after": mean([s.window_similarity for s in after]),
-        "window_gap_closure": g_w, "window_gap_closure_ci95": ci_w,
+        "window_gap_closure": g_w, "window_gap_closure_ci95": ci_w, "window_gap_closure_ci95_dropped": dropped_w,
         "after_better_on": int(sum(a > b for a, b in zip(clip_a, clip_b))),
         "unstable_replays": int(sum(s.unstable for s in before + after)),
         "similarity_per_state": {"before": clip_b, "after": clip_a},
@@ -338,7 +341,7 @@ def _build_target(demo, config, overrides: dict, show_progress: bool) -> None:
 def refine(demo, out, *, demo_source: str | None = None, method: str | None = None, policy=None,
            budget: int | None = None, workers: int = 1, seed: int = 0, n_states: int = DEFAULT_STATES,
            strict: bool = False, track: bool = True, meet_limits: bool = False, env_overrides: dict | None = None, say=print,
-           show_progress: bool = True, env_version: int | None = None) -> dict[str, Any]:
+           show_progress: bool = True, env_version: int | None = None, resume: bool = True) -> dict[str, Any]:
     """Refine ``demo`` (a Demonstration), export and check the programs, hear them; see the module docstring.
 
     ``demo_source``: how a training subprocess can load the demo again (``ppo``; default
@@ -347,7 +350,8 @@ def refine(demo, out, *, demo_source: str | None = None, method: str | None = No
     ``meet_limits``: the played program passes the limit QP once more before it is
     exported and heard (the env's joins between windows can exceed the acceleration limit);
     ``env_version``: play an older env version's settings (e.g. 6: v6's fixed placement and
-    Hermite joins) instead of the policy's or the newest.
+    Hermite joins) instead of the policy's or the newest; ``resume``: ``ppo`` goes on with
+    the training run in ``out/ppo`` (else it starts a new one there).
     """
     from agents.common import make_env, provenance
     from agents.refine_plot import plot_before_after
@@ -416,7 +420,8 @@ def refine(demo, out, *, demo_source: str | None = None, method: str | None = No
                 from percussion_gym.demo.readers.native import write_npz
 
                 demo_source = str(write_npz(demo, out / "demonstration.npz"))
-            refined, details = _ppo_program(env, overrides, demo_source, budget, seed, state, out, say, show_progress)
+            refined, details = _ppo_program(env, overrides, demo_source, budget, seed, state, out, say, show_progress,
+                                            resume)
         zero = np.zeros(env.action_space.shape, np.float32)  # the baseline: the zero action
         baseline = _finish_episode(env, lambda obs: zero, seed, state)
         if np.array_equal(refined.q_rad, baseline.q_rad):
@@ -433,12 +438,16 @@ def refine(demo, out, *, demo_source: str | None = None, method: str | None = No
         say("[check] limits and MuJoCo tracking of both programs from rest")
         checks = {name: _limit_check(p, accel, track) for name, p in (("baseline", baseline), ("refined", refined))}
         warnings = limit_warnings(checks["baseline"], checks["refined"])
-
-        say("[export] the refined and the baseline programs")
+        withheld = strict and bool(warnings)  # --strict: a program over a limit the baseline meets is never written
         files = {}
-        for name, program in (("refined", refined), ("baseline", baseline)):
-            files.update(_export(program, name, out, demo.name, settings, chosen, raw.context.placement))
-        files["refined_inducing"] = str(refined.gp(raw.context.gp).save(out / "refined_inducing.npz"))
+        if withheld:
+            say("[export] the baseline program only (--strict: the refined program is not written: "
+                + "; ".join(warnings) + ")")
+        else:
+            say("[export] the refined and the baseline programs")
+            files.update(_export(refined, "refined", out, demo.name, settings, chosen, raw.context.placement))
+            files["refined_inducing"] = str(refined.gp(raw.context.gp).save(out / "refined_inducing.npz"))
+        files.update(_export(baseline, "baseline", out, demo.name, settings, chosen, raw.context.placement))
 
         states = evaluation_states(n_states, seed, "test")
         say(f"[listen] both programs on {n_states} held-out (test) seed states")
@@ -447,7 +456,7 @@ def refine(demo, out, *, demo_source: str | None = None, method: str | None = No
         ceiling_window = float(np.mean([w.ceiling_similarity for w in target.windows]))
         result = compare(heard["baseline"], heard["refined"], target.ceiling_similarity, ceiling_window, seed)
         result["verdict"] = verdict(result["gap_closure"], result["gap_closure_ci95"])
-        result["recommended"] = "refined" if result["verdict"] == "better" else "baseline"
+        result["recommended"] = "refined" if result["verdict"] == "better" and not withheld else "baseline"
         if result["verdict"] != "better":
             say(f"  note: on the held-out states the refined program is {result['verdict']} than the baseline, so the "
                 "baseline is the recommended program (trajectory_csv, urscript); "
@@ -488,6 +497,7 @@ def refine(demo, out, *, demo_source: str | None = None, method: str | None = No
         "n_states": n_states, "split": "test", "seed_states": [int(s) for s in states],
         "interval": "95 % paired bootstrap over the test seed states",
         "checks": checks, "warnings": warnings, "strict": bool(strict), "meet_limits": bool(meet_limits),
+        "refined_exported": not withheld,
         "placement": raw.context.placement_report or {"placement": "default"},
         "settings": settings, "files": files, "wall_time_s": time.perf_counter() - start, "provenance": provenance(),
         **target_info,

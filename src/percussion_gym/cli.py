@@ -52,7 +52,9 @@ def _reader_options(pairs: Sequence[str]) -> dict[str, Any]:
 def _add_job_arguments(parser: argparse.ArgumentParser) -> None:
     """DEMO, --out and --json, shared by the commands that write a folder."""
     parser.add_argument("demo", metavar="DEMO", help="a recording path or builtin:NAME[/SEED]")
-    parser.add_argument("--out", required=True, help="output folder")
+    parser.add_argument("--out", required=True, help="output folder (new or empty, unless --overwrite)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="write into a folder that holds an earlier export (its files of the same names are replaced)")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
 
 
@@ -196,7 +198,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     from percussion_gym.reproduction import ReproductionConfig, export_reproduction, reproduce, track_reproduction
     from percussion_gym.robot.retarget import Placement
 
-    out = prepare_out_dir(args.out)
+    out = prepare_out_dir(args.out, overwrite=args.overwrite)
     (demo,) = _load(args, args.demo)
     placement = Placement(scale=args.scale) if args.shoulder is None else Placement(tuple(args.shoulder), scale=args.scale)
     config = ReproductionConfig(
@@ -377,7 +379,7 @@ def _format_listen(report: dict) -> str:
 
 def cmd_listen(args: argparse.Namespace) -> int:
     """Render the target (human motion) and the robot's baseline, compare them."""
-    out = prepare_out_dir(args.out)
+    out = prepare_out_dir(args.out, overwrite=args.overwrite)
     recording = recorded_target(args)  # bad audio: nothing written
     (demo,) = _load(args, args.demo)
     say = (lambda text: None) if args.json else (lambda text: print(text, flush=True))
@@ -402,13 +404,17 @@ def cmd_refine(args: argparse.Namespace) -> int:
     """Refine a demonstration, export the refined and the baseline programs, hear both."""
     from agents.refine import format_report
 
-    out = prepare_out_dir(args.out)
+    if args.resume and args.overwrite:
+        raise PercussionGymError("--resume goes on with the training run in --out and --overwrite starts it again: "
+                                 "pick one")
+    out = prepare_out_dir(args.out, overwrite=args.overwrite or args.resume)
     (demo,) = _load(args, args.demo)
     say = (lambda text: print(text, file=sys.stderr, flush=True)) if args.json else (lambda text: print(text, flush=True))
     report = run_refine(demo, out, say=say, demo_source=args.demo if not args.option else None, method=args.method,
                         policy=args.policy, budget=args.budget, workers=args.workers, seed=args.seed,
                         n_states=args.states, strict=args.strict, track=not args.no_track, meet_limits=args.meet_limits,
-                        env_overrides=recording_env_kwargs(args), env_version=args.env_version)
+                        env_overrides=recording_env_kwargs(args), env_version=args.env_version,
+                        resume=not args.overwrite)
     print(json.dumps(report, indent=2) if args.json else format_report(report))
     problems = list(report["warnings"])
     if report["recommended"] != "refined":
@@ -432,7 +438,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from percussion_gym.trajectory.compare import compare_models
     from percussion_gym.trajectory.plot import plot_fit
 
-    out = prepare_out_dir(args.out)
+    out = prepare_out_dir(args.out, overwrite=args.overwrite)
     settings = sound_settings()
     print(f"[1/6] loading {args.demo}", flush=True)
     (demo,) = _load(args, args.demo)
@@ -500,7 +506,7 @@ def cmd_cube(args: argparse.Namespace) -> int:
     """The marker cube's board file and its faces to print."""
     from percussion_gym.demo.readers.marker_board import cube_board, write_printable_faces
 
-    out = prepare_out_dir(args.out)
+    out = prepare_out_dir(args.out, overwrite=args.overwrite)
     board = cube_board(args.edge, args.marker, dictionary=args.dictionary, first_id=args.first_id)
     board.save(out / "cube.json")
     faces = write_printable_faces(board, out, args.edge, args.marker, dpi=args.dpi)
@@ -585,6 +591,9 @@ def build_parser() -> argparse.ArgumentParser:
     ref.add_argument("--meet-limits", action="store_true",
                      help="limit the played program once more (the window joins may exceed the acceleration limit)")
     ref.add_argument("--no-track", action="store_true", help="skip the MuJoCo tracking check of the programs")
+    ref.add_argument("--resume", action="store_true",
+                     help="write into --out again: --method ppo goes on with its training run there (--overwrite "
+                          "starts it again); the exports are replaced")
     ref.add_argument("--env-version", type=int, metavar="N",
                      help="play env vN's settings (default: the policy's version, else the newest)")
     _add_demo_arguments(ref)
@@ -604,12 +613,15 @@ def build_parser() -> argparse.ArgumentParser:
     cube.add_argument("--dictionary", default="DICT_4X4_50", help="OpenCV ArUco dictionary (default DICT_4X4_50)")
     cube.add_argument("--first-id", type=int, default=0, help="the first marker id (default 0)")
     cube.add_argument("--dpi", type=int, default=600, help="print resolution of the faces (default 600)")
-    cube.add_argument("--out", required=True, help="output folder")
+    cube.add_argument("--out", required=True, help="output folder (new or empty, unless --overwrite)")
+    cube.add_argument("--overwrite", action="store_true", help="write into a folder that holds earlier files")
     cube.set_defaults(func=cmd_cube)
 
     demo = sub.add_parser("demo", help="run the main job on a built-in demonstration")
     demo.add_argument("--demo", default=DEFAULT_DEMO, help=f"demonstration to use (default {DEFAULT_DEMO})")
-    demo.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
+    demo.add_argument("--out", default="out/demo", help="output folder (default out/demo; new or empty, unless --overwrite)")
+    demo.add_argument("--overwrite", action="store_true",
+                      help="write into a folder that holds an earlier run (its files of the same names are replaced)")
     _add_recording_arguments(demo)
     _add_demo_arguments(demo)
     demo.set_defaults(func=cmd_demo)

@@ -149,8 +149,30 @@ def test_strict_exits_1_when_the_refined_program_breaks_a_limit(tmp_path, capsys
     monkeypatch.setattr(refine_module, "limit_warnings", lambda baseline, refined: ["the refined program reaches 2x"])
     demo = write_npz(SHORT, tmp_path / "short.npz")
     assert main(["refine", str(demo), "--out", str(tmp_path / "out"), "--states", "2", "--no-track", "--strict",
-                 "--method", "policy"]) == 1
-    assert "--strict" in capsys.readouterr().err
+                 "--method", "policy", "--json"]) == 1
+    captured = capsys.readouterr()
+    assert "--strict" in captured.err
+    report = json.loads(captured.out)
+    # the offending program is never written; the baseline is, and it is the recommended one
+    assert report["refined_exported"] is False and report["recommended"] == "baseline"
+    assert not list((tmp_path / "out").glob("refined*.csv")) and not (tmp_path / "out" / "refined_inducing.npz").exists()
+    assert report["files"]["trajectory_csv"] == report["files"]["baseline_csv"]
+    assert (tmp_path / "out" / "report.json").is_file()
+
+
+def test_an_export_folder_is_never_replaced_without_overwrite(tmp_path, capsys):
+    demo = write_npz(SHORT, tmp_path / "short.npz")
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "report.json").write_text("an earlier export")
+    assert main(["refine", str(demo), "--out", str(out), "--states", "2", "--no-track", "--method", "policy"]) == 2
+    assert "already holds an export (report.json)" in capsys.readouterr().err
+    assert (out / "report.json").read_text() == "an earlier export"
+    assert main(["refine", str(demo), "--out", str(out), "--states", "2", "--no-track", "--method", "policy",
+                 "--overwrite"]) == 0
+    assert json.loads((out / "report.json").read_text())["demo"]
+    assert main(["refine", str(demo), "--out", str(out), "--resume", "--overwrite"]) == 2
+    assert "pick one" in capsys.readouterr().err
 
 
 def test_ppo_trains_to_its_budget_and_resumes(tmp_path):
@@ -164,6 +186,10 @@ def test_ppo_trains_to_its_budget_and_resumes(tmp_path):
     assert again["method_details"]["resumed_at"] == 128
     run = json.loads((tmp_path / "out" / "ppo" / "run.json").read_text())
     assert run["num_timesteps"] == 256
+    # resume=False (the command's --overwrite): the run there is replaced by a new one
+    anew = refine_module.refine(SHORT, tmp_path / "out", budget=128, resume=False, **options)
+    assert anew["method_details"]["resumed_at"] is None
+    assert json.loads((tmp_path / "out" / "ppo" / "run.json").read_text())["num_timesteps"] == 128
 
 
 def test_the_figures_are_pngs(refined):
