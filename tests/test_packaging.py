@@ -52,3 +52,18 @@ def test_import_is_light():
     code = "import sys, percussion_gym; print(sorted(m for m in ('scipy', 'matplotlib', 'torch', 'mujoco') if m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_sdist_holds_the_agents_and_the_scripts(tmp_path):
+    """A wheel built from the sdist needs agents/ (refine, the shipped policy); its tests need scripts/."""
+    pytest.importorskip("hatchling")
+    import tarfile
+
+    subprocess.run([sys.executable, "-m", "hatchling", "build", "-t", "sdist", "-d", str(tmp_path)],
+                   cwd=ROOT, check=True, capture_output=True)
+    (path,) = tmp_path.glob("percussion_gym-*.tar.gz")
+    names = {name.split("/", 1)[1] for name in tarfile.open(path).getnames() if "/" in name}
+    for needed in ("agents/refine.py", "agents/pretrained/ppo_samba/model.zip", "scripts/setup_env.sh",
+                   "src/percussion_gym/cli.py", "assets/ur3_mjcf/ur3.xml", "tests/conftest.py"):
+        assert needed in names, needed
+    assert not any(name.startswith("agents/checkpoints/") for name in names)

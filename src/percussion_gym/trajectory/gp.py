@@ -25,6 +25,7 @@ banded product, O(N · band) instead of O(N · M).
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from collections import OrderedDict
@@ -81,7 +82,10 @@ class _Basis:
 
     def kernel_at(self, t_s: np.ndarray, order: int = 0, cache: bool = True) -> sparse.csr_matrix:
         """∂ᵒk(t, Z)/∂tᵒ, banded (exact to 1e-16), cached per query grid."""
-        key = (t_s.size, hash(t_s.tobytes()), order)
+        # a content hash: Python's hash() of bytes differs per process, and a basis (with
+        # its cache) travels between processes in the context store
+        key = (t_s.size, t_s.dtype.str, hashlib.blake2b(np.ascontiguousarray(t_s).tobytes(), digest_size=16).digest(),
+               order)
         if cache and key in self._cache:
             self._cache.move_to_end(key)
             return self._cache[key]
