@@ -1,8 +1,9 @@
 """The reach table (docs/results/reach.md) from the measurements' files: the zero action's
 rows (zero_action.py's JSON lines) and per-piece CMA-ES (``percussion-gym refine ... --method
-cmaes --json`` reports, one folder per performance).
+cmaes --json`` reports, one folder per performance; one table per env version, read from
+each report's settings: ``--env-version 6`` gives the v6 column).
 
-    .venv/bin/python scripts/experiments/reach/table.py --zero runs/reach_zero.jsonl --refine runs/reach
+    .venv/bin/python scripts/experiments/reach/table.py --zero runs/reach_zero.jsonl --refine runs/reach runs/reach_v6
 """
 
 from __future__ import annotations
@@ -18,11 +19,22 @@ def ci(values) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--zero", type=Path, required=True)
-    parser.add_argument("--refine", type=Path, required=True)
+    parser.add_argument("--zero", type=Path, help="zero_action.py's JSON lines (the zero-action table)")
+    parser.add_argument("--refine", type=Path, nargs="+", required=True, help="folders of refine report folders")
     args = parser.parse_args()
+    if args.zero is not None:
+        zero_table(args.zero)
+    reports = [json.loads((folder / "report.json").read_text()) for parent in args.refine
+               for folder in sorted(parent.iterdir()) if (folder / "report.json").is_file()]
+    for version in sorted({r["settings"]["env_id"].rsplit("-", 1)[1] for r in reports}):
+        print()
+        refine_table([r for r in reports if r["settings"]["env_id"].endswith("-" + version)], version)
+
+
+def zero_table(path: Path) -> None:
+    """The zero action on v6 and v7: sound and the program's limits, per performance."""
     rows = {}
-    for line in args.zero.read_text().splitlines():
+    for line in path.read_text().splitlines():
         r = json.loads(line)
         rows[(r["performance"], r["version"])] = r  # the last measurement of a row counts
     performances = sorted({p for p, _ in rows}, key=lambda p: (p.split("/")[0], p))
@@ -42,16 +54,15 @@ def main() -> None:
             limits.append("—" if r is None else f"{r['max_velocity_ratio']:.3f} / {r['max_acceleration_ratio']:.3f} / "
                                                 f"{r['max_torque_ratio']:.2f}")
         print(f"| {p} | {cells[0]} | {cells[1]} | {ceiling:.3f} | {limits[0]} | {limits[1]} |")
-    print()
-    print("| performance | CMA-ES 6000 windows, v7: window G [95 % CI] | window before → after (ceiling) | clip G [95 % CI] | "
-          "clip before → after (ceiling) | better on | refined program: speed / accel / torque peak / saturated | "
-          "recommended | wall time |")
+
+
+def refine_table(reports: list[dict], version: str) -> None:
+    """Per-piece CMA-ES on one env version: G, similarities, the refined program's limits."""
+    print(f"| performance | CMA-ES 6000 windows, {version}: window G [95 % CI] | window before → after (ceiling) | "
+          "clip G [95 % CI] | clip before → after (ceiling) | better on | refined program: speed / accel / torque "
+          "peak / saturated | recommended | wall time |")
     print("|---|---|---|---|---|---:|---|---|---:|")
-    for folder in sorted(args.refine.iterdir()):
-        report_path = folder / "report.json"
-        if not report_path.is_file():
-            continue
-        r = json.loads(report_path.read_text())
+    for r in reports:
         c = r["checks"]["refined"]
         if "window_ceiling_similarity" not in r:  # reports written before refine named it: from G's definition
             b, a, g_window = r["window_similarity_before"], r["window_similarity_after"], r["window_gap_closure"]
