@@ -181,3 +181,24 @@ def test_builtins_meet_the_papers_accuracy(name):
     truth = model_errors(gp, load_demonstration(f"builtin:{name}", truth=True))
     assert truth.orientation_rmse_rad <= 1.25 * np.radians(0.5)  # at the 0.5° noise level
     assert truth.position_rmse_m < raw.position_rmse_m  # the fit removes noise rather than following it
+
+
+def test_the_kernel_cache_is_found_again_in_another_process(tmp_path):
+    """A fitted GP travels between processes (the context store): its banded kernel
+    cache is keyed by content, not by the per-process hash() of bytes, so the same grid
+    hits the same entry after unpickling elsewhere."""
+    import pickle
+    import subprocess
+    import sys
+
+    gp = GPTrajectory(0.1, 0.2).fit(make_demo(duration_s=1.0))
+    grid = np.linspace(0.0, 1.0, 301)
+    gp._basis.kernel_at(grid)
+    path = tmp_path / "gp.pkl"
+    path.write_bytes(pickle.dumps((gp, grid)))
+    code = ("import pickle, sys; gp, grid = pickle.load(open(sys.argv[1], 'rb')); n = len(gp._basis._cache); "
+            "gp._basis.kernel_at(grid); print(n, len(gp._basis._cache))")
+    done = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True, text=True, check=True,
+                          env={"PYTHONHASHSEED": "random", "PATH": "/usr/bin:/bin", "PYTHONPATH": ":".join(sys.path)})
+    before, after = map(int, done.stdout.split())
+    assert before >= 1 and after == before  # a hit: nothing new computed
