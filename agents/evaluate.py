@@ -82,7 +82,16 @@ def resolve_model(path: Path) -> tuple[Path, Path | None, Path | None]:
     stats = vecnormalize_for(zip_path)
     run_json = next((p / "run.json" for p in (zip_path.parent, zip_path.parent.parent)
                      if (p / "run.json").is_file()), None)
-    if stats is None and run_json is not None and json.loads(run_json.read_text()).get("normalize"):
+    run = json.loads(run_json.read_text()) if run_json is not None else {}
+    if zip_path.name == "model.zip" and run_json is not None and run_json.parent == zip_path.parent \
+            and run.get("status", "complete") == "complete" and "num_timesteps" in run:
+        from agents.train_ppo import saved_steps
+
+        held = saved_steps(zip_path)
+        if held != int(run["num_timesteps"]):
+            raise SystemExit(f"--model {zip_path}: the model holds {held} steps but its run.json says "
+                             f"{run['num_timesteps']}: not one run's set (a copy mixed from two runs?)")
+    if stats is None and run.get("normalize"):
         raise SystemExit(f"--model {zip_path}: its run ({run_json}) normalised the observations, but the "
                          "statistics saved with the model (vecnormalize.pkl or the checkpoint's "
                          "*_vecnormalize_*_steps.pkl) are missing: it cannot be played as trained")

@@ -166,6 +166,15 @@ def test_a_final_save_that_fails_midway_leaves_the_previous_model(run, monkeypat
     assert train_ppo.latest_model(out) == (out / "model.zip", 64)
 
 
+def test_a_model_that_is_not_its_run_jsons_is_refused(run, tmp_path):
+    out, hp = run
+    other = tmp_path / "other"
+    train(other, hp, "--timesteps", "32")
+    (out / "model.zip").write_bytes((other / "model.zip").read_bytes())  # a set mixed from two runs
+    with pytest.raises(SystemExit, match="holds 32 steps but its run.json says 64"):
+        evaluate.resolve_model(out)
+
+
 def test_a_normalised_run_without_its_statistics_is_refused(run, capsys):
     out, _ = run
     (out / "vecnormalize.pkl").unlink()
