@@ -22,7 +22,7 @@ and a policy that saturates the motors more often than the zero action is flagge
 ``--model`` takes a run directory (``model.zip`` + ``vecnormalize.pkl``) or a
 ``.zip`` (its VecNormalize stats are looked up beside it); observations are
 normalised with the saved stats (training=False). ``--pretrained [NAME]`` is
-``--model agents/pretrained/NAME`` (default ``ppo_samba``). When ``--env-id`` is
+``--model agents/pretrained/NAME`` (default ``ppo_samba_v7``). When ``--env-id`` is
 omitted it is read from the model's ``run.json``. ``--action FILE.npy`` (repeatable) also plays
 a fixed action every step, e.g. a CMA-ES answer (``cmaes.py``'s ``best_action.npy``) on a
 full-mode env, under the same protocol as the policies.
@@ -158,8 +158,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="where the seed states come from (default test: never seen in training)")
     src = p.add_mutually_exclusive_group()
     src.add_argument("--model", type=Path, help="run directory or model .zip")
-    src.add_argument("--pretrained", nargs="?", const="ppo_samba", metavar="NAME",
-                     help="agents/pretrained/NAME (default ppo_samba)")
+    src.add_argument("--pretrained", nargs="?", const="ppo_samba_v7", metavar="NAME",
+                     help="agents/pretrained/NAME (default ppo_samba_v7; ppo_samba: the v5 policy)")
     p.add_argument("--targets", type=int,
                    help="fresh target draws (env kwarg target_seed) the states are spread over "
                         f"(default {DEFAULT_TARGETS}, at most --episodes)")

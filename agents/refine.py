@@ -2,7 +2,7 @@
 
 1. **Refine** (``--method``) on the newest window env, or with ``policy`` on the version
    the policy was trained on (its run.json's id): ``policy`` plays one deterministic
-   episode of a trained policy (default the shipped ``agents/pretrained/ppo_samba``) on a
+   episode of a trained policy (default the shipped ``agents/pretrained/ppo_samba_v7``) on a
    train-split seed state drawn from ``--seed``; ``cmaes`` searches the full-mode env for
    ``--budget`` simulated windows (populations over ``--workers`` processes) and plays its
    answer; ``ppo`` trains a policy for ``--budget`` steps (resumable: ``DIR/ppo``), then
@@ -41,7 +41,7 @@ from percussion_gym.progress import progress
 
 METHODS = ("policy", "cmaes", "ppo")
 HERE = Path(__file__).resolve().parent
-DEFAULT_POLICY = HERE / "pretrained" / "ppo_samba"
+DEFAULT_POLICY = HERE / "pretrained" / "ppo_samba_v7"  # v7; ppo_samba is the v5 policy
 DEFAULT_STATES = 16  # held-out seed states the before/after is heard on
 DEFAULT_BUDGET = {"cmaes": 6000, "ppo": 20000}  # simulated windows / training steps
 LIMIT_TOLERANCE = 1e-3  # a ratio to its limit above 1 + this is over the limit (the QP meets it to ~1e-5)

@@ -99,7 +99,8 @@ def test_demo_writes_plot_and_report(tmp_path):
     assert report["reproduction"]["placement_search"]["placement"] == "optimised"
     assert "set_tcp(p[" in (out / "trajectory.script").read_text()
     refine = report["refine"]  # the shipped policy, heard on held-out seed states, on the version it was trained on
-    assert refine["settings"]["env_id"] == "PercussionGym/CaxixiRefine-v5" and refine["settings"]["robot_gp"]["prior_weight"] == 1e-6
+    assert refine["settings"]["env_id"] == "PercussionGym/CaxixiRefine-v7" and refine["settings"]["robot_gp"]["prior_weight"] == 1e-4
+    assert "out of date" not in result.stderr  # the main job plays the newest ids: no deprecation warning
     assert refine["method"] == "policy" and refine["similarity_after"] > refine["similarity_before"]
     assert refine["gap_closure_ci95"][0] > 0 and refine["warnings"] == []
     for key in ("trajectory_csv", "baseline_csv", "urscript", "refined_wav", "baseline_wav"):
@@ -110,5 +111,6 @@ def test_demo_writes_plot_and_report(tmp_path):
     assert refined.shape == baseline.shape and not np.allclose(refined[:, 1:7], baseline[:, 1:7])
     assert (np.abs(refined[:, 7:]) <= ur3.MAX_JOINT_SPEED_RAD_S * 1.001).all()  # the UR3's joint speed limits
     assert refine["checks"]["refined"]["max_velocity_ratio"] <= 1.001
-    # the listen stage hears the baseline as the newest env (v7) plays it, the refine stage as the policy's (v5)
-    assert refine["settings"]["placement"] == "default" and 0 < refine["similarity_before"] < 1
+    # both stages hear the newest env (v7), so the programs are within the limits without --meet-limits
+    assert refine["settings"]["placement"] == "optimised" and 0 < refine["similarity_before"] < 1
+    assert refine["meet_limits"] is False and refine["checks"]["refined"]["max_acceleration_ratio"] <= 1.001

@@ -461,12 +461,12 @@ def cmd_demo(args: argparse.Namespace) -> int:
     say = lambda text: print(text, flush=True)  # noqa: E731
     sound = listen_to(demo, out, say=say, recording=recorded_target(args))
     print(_format_listen(sound))
-    print("[5/6] refining with the shipped policy, exporting the refined program (limited once more after the "
-          "window joins: refine --meet-limits), hearing it on held-out seed states", flush=True)
+    print("[5/6] refining with the shipped policy (v7: every program within the UR3's limits, joins included), "
+          "exporting the refined program, hearing it on held-out seed states", flush=True)
     from agents.refine import format_report
 
     refined = run_refine(demo, out / "refine", say=say, demo_source=args.demo if not args.option else None,
-                         method="policy", n_states=DEMO_REFINE_STATES, meet_limits=True,
+                         method="policy", n_states=DEMO_REFINE_STATES,
                          env_overrides=recording_env_kwargs(args))
     print(format_report(refined))
     print("[6/6] report", flush=True)
@@ -582,7 +582,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="policy: one episode of a trained policy (default when it fits); cmaes: a black-box search "
                           "within --budget windows; ppo: train --budget steps, then act")
     ref.add_argument("--policy", metavar="NAME_or_PATH", help="a pretrained name or a run folder / model zip "
-                                                               "(default: agents/pretrained/ppo_samba)")
+                                                               "(default: agents/pretrained/ppo_samba_v7)")
     ref.add_argument("--budget", type=int, help="cmaes: simulated windows (default 6000); ppo: training steps (default 20000)")
     ref.add_argument("--workers", type=int, default=1, help="cmaes: processes evaluating a population (default 1)")
     ref.add_argument("--seed", type=int, default=0, help="draws the train seed state played and the test states heard")

@@ -22,7 +22,7 @@ SHIPPED = sorted(p.name for p in PRETRAINED.iterdir() if (p / "model.zip").is_fi
 
 
 def test_the_main_job_has_a_shipped_policy():
-    assert "ppo_samba" in SHIPPED
+    assert {"ppo_samba", "ppo_samba_v7"} <= set(SHIPPED)  # the v5 policy stays, for the figures measured with it
 
 
 @pytest.mark.parametrize("name", SHIPPED)

@@ -58,7 +58,7 @@ def test_the_shipped_policy_refines_and_exports_both_programs(refined):
         assert os.path.isfile(report["files"][key]), key
     assert (out / "refined_trajectory.script").read_text().startswith("def ")
     sidecar = json.loads((out / "refined_trajectory.json").read_text())
-    assert sidecar["sound_settings"]["env_id"] == "PercussionGym/CaxixiRefine-v5"
+    assert sidecar["sound_settings"]["env_id"] == "PercussionGym/CaxixiRefine-v7"  # the shipped policy's version
     assert json.loads((out / "report.json").read_text())["gap_closure"] == report["gap_closure"]
 
 
@@ -210,11 +210,13 @@ def test_the_agent_scripts_refuse_an_out_that_is_a_file_before_any_work(tmp_path
 
 
 def test_refine_plays_the_version_its_policy_was_trained_on(tmp_path):
-    """A policy hears the env it learned on: the shipped samba policy's run names v5, so
-    refine plays v5; a search (or a policy that names no window version) plays the newest."""
+    """A policy hears the env it learned on: the shipped samba policy's run names v7, the
+    older one's v5, so refine plays those; a search (or a policy that names no window
+    version) plays the newest."""
     from percussion_gym.envs.versions import LATEST
 
-    assert refine_module.played_version(None, None) == refine_module.played_version(None, "policy") == 5
+    assert refine_module.played_version(None, None) == refine_module.played_version(None, "policy") == 7
+    assert refine_module.played_version("ppo_samba", None) == 5
     assert refine_module.played_version(None, "cmaes") == refine_module.played_version(None, "ppo") == LATEST
     suite_run = tmp_path / "suite_run"
     suite_run.mkdir()
