@@ -39,17 +39,24 @@ def atomic_output(path: str | os.PathLike) -> Iterator[BinaryIO]:
 
 
 @contextlib.contextmanager
+def _staging_folder(parent: Path, prefix: str) -> Iterator[Path]:
+    """A fresh hidden folder in ``parent`` (made if absent), removed with whatever is left in it."""
+    parent.mkdir(parents=True, exist_ok=True)
+    folder = Path(tempfile.mkdtemp(prefix=prefix, dir=parent))
+    try:
+        yield folder
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+@contextlib.contextmanager
 def temporary_beside(path: str | os.PathLike, filename: str | None = None) -> Iterator[Path]:
     """A path (named ``filename`` or like ``path``) in a fresh temporary folder next
     to ``path``, for libraries that write to a path themselves; rename it onto
     ``path`` inside the block. The folder and whatever is left in it are removed."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    folder = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
-    try:
+    with _staging_folder(path.parent, f".{path.name}.") as folder:
         yield folder / (filename or path.name)
-    finally:
-        shutil.rmtree(folder, ignore_errors=True)
 
 
 @contextlib.contextmanager
@@ -59,23 +66,19 @@ def atomic_files(folder: str | os.PathLike) -> Iterator:
     the block ends without an error every staged file is renamed into place, in the order
     staged, else none is. The staging folder is removed either way."""
     folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=".staging.", dir=folder))
     staged: list[tuple[Path, Path]] = []
+    with _staging_folder(folder, ".staging.") as staging:
 
-    def stage(name: str) -> Path:
-        staged.append((staging / name, folder / name))
-        return staging / name
+        def stage(name: str) -> Path:
+            staged.append((staging / name, folder / name))
+            return staging / name
 
-    try:
         yield stage
         missing = [final.name for tmp, final in staged if not tmp.is_file()]
         if missing:
             raise FileNotFoundError(f"{folder}: the writer made no file for {', '.join(missing)}")
         for tmp, final in staged:
             os.replace(tmp, final)
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
 
 
 def save_atomically(path: str | os.PathLike, save) -> Path:
@@ -106,10 +109,10 @@ def prepare_out_dir(path: str | os.PathLike, flag: str = "--out", overwrite: boo
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise PercussionGymError(f"{flag} {path}: is an existing file, not a folder; choose another path")
-    held = sorted(p.name for p in path.iterdir())[:4] if overwrite is False and path.is_dir() else []
+    held = sorted(p.name for p in path.iterdir()) if overwrite is False and path.is_dir() else []
     if held:
-        raise PercussionGymError(f"{flag} {path}: already holds an export ({', '.join(held)}"
-                                 f"{', ...' if len(list(path.iterdir())) > 4 else ''}): --overwrite replaces the "
+        raise PercussionGymError(f"{flag} {path}: already holds an export ({', '.join(held[:4])}"
+                                 f"{', ...' if len(held) > 4 else ''}): --overwrite replaces the "
                                  "files of the same names, or choose another folder")
     try:
         path.mkdir(parents=True, exist_ok=True)
