@@ -86,25 +86,30 @@ class Evaluator:
     similarity. With a ``pool`` (:class:`agents.parallel.EnvPool`) a batch runs over its
     workers; the reset seeds are drawn here, in order, so the numbers do not depend on it."""
 
-    def __init__(self, env, seed: int, pool=None):
+    def __init__(self, env, seed: int, pool=None, shared_state: bool = False):
         self.env = env
         self.rng = np.random.default_rng(seed)
         self.steps = 0
         self.pool = pool
+        self.shared_state = shared_state  # one seed for a whole batch: its members are ranked on the same state
         low, high = env.action_space.low, env.action_space.high
         self.clip = lambda x: np.clip(np.asarray(x, dtype=np.float32), low, high)
 
     def __call__(self, action: np.ndarray) -> float:
         return self.many([action])[0]
 
-    def many(self, actions) -> list[float]:
-        """The similarities of a batch of actions, each on its own fresh seed."""
-        seeds = [int(self.rng.integers(2**31 - 1)) for _ in actions]
+    def many(self, actions, per_window: bool = False) -> list:
+        """The similarities of a batch of actions, each on its own fresh seed (``shared_state``:
+        all on one fresh seed); ``per_window``: each one's window similarities (arrays)."""
+        if self.shared_state:
+            seeds = [int(self.rng.integers(2**31 - 1))] * len(actions)
+        else:
+            seeds = [int(self.rng.integers(2**31 - 1)) for _ in actions]
         clipped = [self.clip(a) for a in actions]
         self.steps += len(clipped)
         if self.pool is None:
-            return [one_step_similarity(self.env, s, a) for s, a in zip(seeds, clipped)]
-        return self.pool.map(seeds, clipped)
+            return [one_step_similarity(self.env, s, a, per_window) for s, a in zip(seeds, clipped)]
+        return self.pool.map(seeds, clipped, per_window)
 
     def state(self) -> dict[str, Any]:
         """Where the fitness stream is (for a resumable search)."""
@@ -198,6 +203,61 @@ def run_cmaes(evaluate: Evaluator, dim: int, budget: int, sigma0: float, popsize
     return np.array(es.result.xfavorite, dtype=float), best_sim, curve, es.popsize, kept
 
 
+def run_windowed_cmaes(evaluate: Evaluator, n_windows: int, budget: int, sigma0: float, popsize: int | None,
+                       seed: int, snapshots: tuple[int, ...] = (), state: SearchState | None = None,
+                       on_generation=None) -> tuple[np.ndarray, float, list[tuple], int, dict[int, np.ndarray]]:
+    """One CMA-ES per window over that window's block of the action (a full-mode action whose
+    coefficients are window by window, as v7's basis is), all sampled together: each episode
+    plays one candidate of every window's search, and each window's search is told its own
+    window's similarity. Credit goes where the sound was made, so a 60-dim search per window
+    takes about 20 times the generations of one 1,200-dim search in the same budget. Returns as
+    :func:`run_cmaes` (the answer is the windows' means side by side; the best similarity is the
+    best clip's)."""
+    import cma
+
+    dim = int(np.prod(evaluate.env.action_space.shape))
+    if dim % n_windows:
+        raise SystemExit(f"the action's {dim} values do not split into {n_windows} windows")
+    block = dim // n_windows
+    saved = state.get("cmaes") if state else None
+    if saved is None:
+        opts = {"bounds": [-1.0, 1.0], "verbose": -9, "CMA_diagonal": False}
+        if popsize:
+            opts["popsize"] = popsize
+        searches = [cma.CMAEvolutionStrategy(np.zeros(block), sigma0, {**opts, "seed": seed + 1 + i})
+                    for i in range(n_windows)]
+        best_sim, curve, kept = -np.inf, [], {}
+    else:
+        searches, best_sim, curve, kept = saved["es"], saved["best_sim"], saved["curve"], saved["kept"]
+        evaluate.restore(saved)
+        np.random.set_state(saved["np_random"])
+    size = searches[0].popsize
+    pending = sorted(int(n) for n in snapshots if evaluate.steps < int(n) < budget and int(n) not in kept)
+
+    def mean_action() -> np.ndarray:
+        return np.concatenate([np.asarray(es.result.xfavorite, dtype=float) for es in searches])
+
+    while evaluate.steps < budget:
+        blocks = [es.ask() for es in searches]  # n_windows lists of size candidates
+        n = min(size, budget - evaluate.steps)
+        xs = [np.concatenate([blocks[w][k] for w in range(n_windows)]) for k in range(n)]
+        scores = evaluate.many(xs, per_window=True)
+        clips = [clip for clip, _ in scores]
+        best_sim = max(best_sim, max(clips))
+        curve.append(("cmaes", evaluate.steps, best_sim, float(np.mean(clips))))
+        if on_generation is not None:
+            on_generation(evaluate.steps, float(np.mean(clips)))
+        if n == size:
+            for w, es in enumerate(searches):
+                es.tell(blocks[w], [-windows[w] for _, windows in scores])
+        while pending and evaluate.steps >= pending[0]:
+            kept[pending.pop(0)] = mean_action()
+        if state and n == size:
+            state.save("cmaes", {**evaluate.state(), "es": searches, "best_sim": best_sim, "curve": curve,
+                                 "kept": kept, "np_random": np.random.get_state()})
+    return mean_action(), best_sim, curve, size, kept
+
+
 def run_random_search(evaluate: Evaluator, space, budget: int, batch: int,
                       state: SearchState | None = None) -> tuple[np.ndarray, float, list[tuple]]:
     """Uniform random actions until ``budget``; best kept; curve logged every ``batch``
@@ -281,6 +341,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sigma0", type=float, default=0.3)
     p.add_argument("--popsize", type=int, help="default: cma's 4 + 3 ln(dim)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--per-window", action="store_true",
+                   help="one CMA-ES per window, each told its own window's similarity (actions with a window basis)")
+    p.add_argument("--shared-state", action="store_true",
+                   help="all of a generation's episodes on one fresh seed state (ranked on the same seeds)")
     p.add_argument("--snapshots", default="", help="comma list of env steps at which to keep CMA-ES's mean too")
     p.add_argument("--eval-episodes", type=int, default=16, help="distinct test seed states for the evaluation")
     p.add_argument("--eval-seed", type=int, default=0, help="draws the test states (as evaluate.py --seed)")
@@ -322,7 +386,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     test_env = make_env(args.env_id, {**env_kwargs, "seed_states": "test"})
     states = evaluation_states(args.eval_episodes, args.eval_seed, "test")
     config = {"env_id": args.env_id, "env_kwargs": env_kwargs, "sigma0": args.sigma0, "popsize": args.popsize,
-              "seed": args.seed, "methods": list(methods)}
+              "seed": args.seed, "methods": list(methods), "per_window": args.per_window,
+              "shared_state": args.shared_state}
     state = SearchState(out / "search_state.pkl", config, args.resume)
     pool = make_pool(args.backend, args.env_id, {**env_kwargs, "seed_states": "train"}, args.workers, args.address)
     try:
@@ -333,10 +398,15 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         cma_x, cma_curve, kept, cma_eval = None, [], {}, None
         popsize = args.popsize or default_popsize(dim)
         if "cmaes" in methods:
-            cma_eval = Evaluator(env, args.seed, pool)
-            cma_x, cma_sim, cma_curve, popsize, kept = run_cmaes(cma_eval, dim, args.budget, args.sigma0,
-                                                                 args.popsize, args.seed, snapshots, state,
-                                                                 on_generation=generation_line(args.budget, start))
+            cma_eval = Evaluator(env, args.seed, pool, shared_state=args.shared_state)
+            if args.per_window:
+                cma_x, cma_sim, cma_curve, popsize, kept = run_windowed_cmaes(
+                    cma_eval, env.unwrapped.n_windows, args.budget, args.sigma0, args.popsize, args.seed,
+                    snapshots, state, on_generation=generation_line(args.budget, start))
+            else:
+                cma_x, cma_sim, cma_curve, popsize, kept = run_cmaes(cma_eval, dim, args.budget, args.sigma0,
+                                                                     args.popsize, args.seed, snapshots, state,
+                                                                     on_generation=generation_line(args.budget, start))
         rs_x, rs_curve, rs_eval = None, [], None
         if "random_search" in methods:
             space = env.action_space.__class__(env.action_space.low, env.action_space.high,
@@ -380,6 +450,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     result = report(args.env_id, env_kwargs, args.eval_episodes, policies, split="test", seed_states=states)
     result["search"] = {
         "methods": list(methods), "budget": args.budget, "sigma0": args.sigma0, "popsize": popsize, "seed": args.seed,
+        "per_window": args.per_window, "shared_state": args.shared_state,
         "eval_seed": args.eval_seed, "split": "train", "answers": {name: ANSWERS[name] for name in methods},
         "bounds": "cma BoundTransform [-1, 1] + clip", "wall_time_s": round(wall, 3), "resumed": bool(args.resume),
         "backend": args.backend, "workers": 1 if args.backend == "serial" else args.workers,

@@ -29,15 +29,21 @@ def _start_worker(env_id: str, env_kwargs: dict) -> None:
     _WORKER_ENV = make_env(env_id, env_kwargs)
 
 
-def one_step_similarity(env, seed: int, action: np.ndarray) -> float:
-    """``reset(seed)`` then one ``step(action)``: the similarity (0 if not finite)."""
+def one_step_similarity(env, seed: int, action: np.ndarray, per_window: bool = False):
+    """``reset(seed)`` then one ``step(action)``: the similarity (0 if not finite); with
+    ``per_window``, the pair (similarity, each window's own similarity: an array, 0 where
+    not finite)."""
     env.reset(seed=int(seed))
     info = env.step(action)[4]
     sim = float(contract_value(info, "similarity"))
-    return sim if math.isfinite(sim) else 0.0
+    sim = sim if math.isfinite(sim) else 0.0
+    if per_window:
+        sims = np.asarray(env.unwrapped.last_window_similarities, dtype=float)
+        return sim, np.where(np.isfinite(sims), sims, 0.0)
+    return sim
 
 
-def _evaluate(job: tuple[int, np.ndarray]) -> float:
+def _evaluate(job: tuple[int, np.ndarray, bool]):
     return one_step_similarity(_WORKER_ENV, *job)
 
 
@@ -52,8 +58,8 @@ class EnvPool:
         self._executor = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context(method),
                                              initializer=_start_worker, initargs=(env_id, dict(env_kwargs)))
 
-    def map(self, seeds: Sequence[int], actions: Sequence[np.ndarray]) -> list[float]:
-        jobs = list(zip((int(s) for s in seeds), actions))
+    def map(self, seeds: Sequence[int], actions: Sequence[np.ndarray], per_window: bool = False) -> list:
+        jobs = [(int(s), a, per_window) for s, a in zip(seeds, actions)]
         chunk = max(1, math.ceil(len(jobs) / self.workers))
         return list(self._executor.map(_evaluate, jobs, chunksize=chunk))
 
@@ -82,10 +88,10 @@ class RayEnvPool:
         remote = ray.remote(num_cpus=1)(_RayEvaluator)
         self._actors = [remote.remote(env_id, dict(env_kwargs)) for _ in range(int(workers))]
 
-    def map(self, seeds: Sequence[int], actions: Sequence[np.ndarray]) -> list[float]:
+    def map(self, seeds: Sequence[int], actions: Sequence[np.ndarray], per_window: bool = False) -> list:
         import ray
 
-        jobs = list(zip((int(s) for s in seeds), actions))
+        jobs = [(int(s), a, per_window) for s, a in zip(seeds, actions)]
         chunk = max(1, math.ceil(len(jobs) / len(self._actors)))
         parts = [jobs[k : k + chunk] for k in range(0, len(jobs), chunk)]
         refs = [actor.evaluate.remote(part) for actor, part in zip(self._actors, parts)]
@@ -110,8 +116,8 @@ class _RayEvaluator:
     def __init__(self, env_id: str, env_kwargs: dict):
         self.env = make_env(env_id, env_kwargs)
 
-    def evaluate(self, jobs: Sequence[tuple[int, np.ndarray]]) -> list[float]:
-        return [one_step_similarity(self.env, seed, action) for seed, action in jobs]
+    def evaluate(self, jobs: Sequence[tuple[int, np.ndarray, bool]]) -> list:
+        return [one_step_similarity(self.env, *job) for job in jobs]
 
 
 POOL_BACKENDS = ("serial", "process", "ray")

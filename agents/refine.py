@@ -146,8 +146,11 @@ def _finish_episode(env, act, seed: int, state: int):
 
 def _cmaes_program(env_kwargs: dict, budget_windows: int, workers: int, seed: int, state: int, n_windows: int, say,
                    full_id: str):
-    """CMA-ES on the full-mode env ``full_id`` within ``budget_windows``; its answer's program from ``state``."""
-    from agents.cmaes import Evaluator, run_cmaes
+    """CMA-ES on the full-mode env ``full_id`` within ``budget_windows``; its answer's program from ``state``.
+    An action with a window basis (v7) gets one search per window, each told its own window's
+    similarity (:func:`agents.cmaes.run_windowed_cmaes`: tilt/1000 clip G 0.27 against 0.11
+    for one search over the whole action, docs/results/reach.md)."""
+    from agents.cmaes import Evaluator, run_cmaes, run_windowed_cmaes
     from agents.common import make_env
     from agents.parallel import make_pool
 
@@ -166,7 +169,12 @@ def _cmaes_program(env_kwargs: dict, budget_windows: int, workers: int, seed: in
             say(f"  CMA-ES: {steps}/{episodes} episodes ({steps * n_windows} windows), "
                 f"population mean similarity {mean:.3f}, {time.perf_counter() - started:.0f} s")
 
-        answer, _, _, popsize, _ = run_cmaes(evaluate, dim, episodes, 0.3, None, seed, on_generation=report)
+        per_window = getattr(env.unwrapped, "action_basis", None) is not None
+        if per_window:
+            answer, _, _, popsize, _ = run_windowed_cmaes(evaluate, n_windows, episodes, 0.3, None, seed,
+                                                          on_generation=report)
+        else:
+            answer, _, _, popsize, _ = run_cmaes(evaluate, dim, episodes, 0.3, None, seed, on_generation=report)
         env.reset(seed=seed, options={"seed_state": int(state)})
         env.step(np.clip(answer, -1.0, 1.0).astype(np.float32).reshape(env.action_space.shape))
         program = env.unwrapped.played_program()
@@ -174,8 +182,10 @@ def _cmaes_program(env_kwargs: dict, budget_windows: int, workers: int, seed: in
         env.close()
         if pool is not None:
             pool.close()
+    search = f"one CMA-ES per window ({n_windows} of {dim // n_windows} values)" if per_window else \
+        f"one CMA-ES over the whole action ({dim} values)"
     return program, {"episodes": episodes, "windows": episodes * n_windows, "popsize": popsize, "workers": workers,
-                     "answer": "CMA-ES distribution mean (xfavorite)"}
+                     "search": search, "answer": "CMA-ES distribution mean (xfavorite)"}
 
 
 def _ppo_program(env, env_kwargs: dict, demo_source: str, budget: int, seed: int, state: int, out: Path, say,

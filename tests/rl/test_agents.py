@@ -28,6 +28,7 @@ agent_contract_env.register_envs()  # double registration is a no-op
 
 WINDOW = "agent_contract_env:" + agent_contract_env.WINDOW_ID
 ONE_STEP = "agent_contract_env:" + agent_contract_env.ONE_STEP_ID
+ONE_STEP_WINDOWS = "agent_contract_env:" + agent_contract_env.ONE_STEP_WINDOWS_ID
 
 TEST_HYPERPARAMS = """
 AgentContract/Window-v0:
@@ -425,6 +426,57 @@ def test_cmaes_resumes_with_the_numbers_of_an_uninterrupted_run(tmp_path):
         run("resumed", 130, "--resume", "--sigma0", "0.5")
     with pytest.raises(SystemExit, match="no search state"):
         run("empty", 20, "--resume")
+
+
+def _windowed(out: Path, seed: int, *extra: str, budget: int = 120) -> dict:
+    return cmaes.main(["--env-id", ONE_STEP_WINDOWS, "--env-kwargs", "action_dim=8", "--budget", str(budget),
+                       "--seed", str(seed), "--eval-episodes", "5", "--no-random-search", "--out", str(out), *extra])
+
+
+def test_a_search_per_window_beats_one_search_over_all_windows_at_the_same_budget(tmp_path):
+    """5 windows of 8 values: five 8-dim searches, each told its own window's similarity, get
+    further in 120 episodes than one 40-dim search told only the mean."""
+    wins = 0
+    for seed in range(3):
+        joint = _windowed(tmp_path / f"joint{seed}", seed)["policies"]["cmaes"]
+        split = _windowed(tmp_path / f"split{seed}", seed, "--per-window")
+        assert split["search"]["per_window"] is True and split["search"]["popsize"] == 10  # 4 + 3 ln 8
+        wins += split["policies"]["cmaes"]["gap_closure"] > joint["gap_closure"] + 0.2  # measured: 0.89-0.93 against 0.46-0.56
+    assert wins == 3
+
+
+def test_a_per_window_search_resumes_with_the_numbers_of_an_uninterrupted_run(tmp_path):
+    straight = _windowed(tmp_path / "straight", 4, "--per-window", budget=60)
+    _windowed(tmp_path / "resumed", 4, "--per-window", budget=25)
+    resumed = _windowed(tmp_path / "resumed", 4, "--per-window", "--resume", budget=60)
+    assert resumed["policies"]["cmaes"]["similarity"] == straight["policies"]["cmaes"]["similarity"]
+    assert (tmp_path / "resumed" / "best_action.npy").read_bytes() == \
+        (tmp_path / "straight" / "best_action.npy").read_bytes()
+    with pytest.raises(SystemExit, match=r"other arguments \(per_window\)"):
+        _windowed(tmp_path / "resumed", 4, "--resume", budget=70)
+
+
+def test_a_per_window_search_needs_an_action_that_splits_into_the_windows(tmp_path):
+    with pytest.raises(SystemExit, match="do not split into"):
+        cmaes.run_windowed_cmaes(cmaes.Evaluator(common.make_env(ONE_STEP_WINDOWS, {"action_dim": 3}), 0), 4, 10,
+                                 0.3, None, 0)
+
+
+def test_a_shared_state_search_ranks_each_generation_on_one_fresh_state():
+    seen = []
+
+    class Pool:
+        def map(self, seeds, actions, per_window=False):
+            seen.append(list(seeds))
+            return [0.0] * len(actions)
+
+    env = common.make_env(ONE_STEP, {"action_dim": 2})
+    shared = cmaes.Evaluator(env, 0, Pool(), shared_state=True)
+    shared.many([np.zeros(2)] * 4)
+    shared.many([np.zeros(2)] * 4)
+    assert len(set(seen[0])) == 1 and len(set(seen[1])) == 1 and seen[0][0] != seen[1][0]
+    cmaes.Evaluator(env, 0, Pool()).many([np.zeros(2)] * 4)
+    assert len(set(seen[2])) == 4 and seen[2][0] == seen[0][0]  # the same stream, one seed per episode
 
 
 def test_cmaes_refuses_multi_step_env(tmp_path):

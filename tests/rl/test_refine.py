@@ -260,6 +260,7 @@ def searched_v7(tmp_path_factory):
 def test_the_newest_env_exports_programs_within_the_limits_without_meet_limits(searched_v7):
     _, report = searched_v7
     assert report["settings"]["env_id"].endswith("-v7") and report["meet_limits"] is False
+    assert report["method_details"]["search"].startswith("one CMA-ES per window")  # v7's action has a window basis
     for name in ("baseline", "refined"):
         assert report["checks"][name]["max_velocity_ratio"] <= 1 + 1e-6
         assert report["checks"][name]["max_acceleration_ratio"] <= 1 + 1e-6

@@ -334,6 +334,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         self.model = replace(NEWEST, n_seeds=self.n_seeds, placement=self.placement).robot_model()
         self._renderer = None
         self.last_audio = np.zeros(0, dtype=np.float32)
+        self.last_window_similarities = np.zeros(0)
         self._demo_choices = list(demo) if isinstance(demo, (list, tuple)) else [demo]
         if not self._demo_choices:
             raise ValueError("demo must be a demonstration or a non-empty list of them")
@@ -433,6 +434,11 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     def n_steps(self) -> int:
         return 1 if self.mode == "full" else self.context.n_windows
 
+    @property
+    def n_windows(self) -> int:
+        """The windows of the demonstration (a full-mode step plays them all)."""
+        return self.context.n_windows
+
     # ------------------------------------------------------------ Gymnasium API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """``options``: ``{"demo": ...}`` plays another demonstration for this episode
@@ -524,6 +530,9 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
                 break
         self.last_audio = np.concatenate([r.audio for r in results])
         self._episode_audio.append(self.last_audio)
+        # each played window's own similarity (0 for those a failure cut off): per-window credit for a search
+        self.last_window_similarities = np.array([0.0 if r.unstable or r.n_escaped_seeds else r.similarity
+                                                  for r in results] + [0.0] * (len(windows) - len(results)))
         unstable = any(r.unstable or r.n_escaped_seeds for r in results)
         if self.mode == "full":
             similarity, terms = (0.0, {t: 0.0 for t in TERMS}) if unstable else self.context.target.score(self.last_audio)
