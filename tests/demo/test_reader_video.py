@@ -129,6 +129,52 @@ def test_a_take_with_an_imu_meets_the_accuracy_goal(take):
     assert quality["imu"]["offset_s"] == demo.metadata["imu_offset_s"]
 
 
+SHAKE = TakeSettings(duration_s=5.0, shake_hz=3.5, drift_rad=0.25, shake_start_s=-5.0, imu_offset_s=1000.0,
+                     imu_span_s=(-2.0, 7.0))  # a steady 3.5 Hz shake; the IMU's clock counts from its power-on
+
+
+@pytest.fixture(scope="module")
+def shake_take(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("shake")
+    truth = render_take(folder / "take.mp4", SHAKE, seed=3, imu=folder / "imu.csv")
+    SHAKE.camera().save(folder / "camera.yaml")
+    SHAKE.board().save(folder / "cube.json")
+    return folder, truth
+
+
+def test_a_periodic_shake_with_an_imu_clock_1000_s_ahead_meets_the_accuracy_goal(shake_take):
+    folder, truth = shake_take
+    demo = load_demonstration(folder / "take.mp4", camera=str(folder / "camera.yaml"), board=str(folder / "cube.json"),
+                              imu=str(folder / "imu.csv"))
+    assert demo.metadata["imu_offset_s"] == pytest.approx(1000.0, abs=0.005)
+    imu = demo.metadata["quality"]["imu"]
+    assert imu["offset_confidence"] >= 0.5 and imu["method"] == "rotation fit"
+    assert len(imu["candidates"]) >= 2  # the half-period twins were judged, and lost
+    assert all(abs(c["offset_s"] - 1000.0) > 0.1 for c in imu["candidates"][1:])
+    position, rotation = errors(demo, truth)
+    assert np.percentile(rotation, 99) <= 0.5
+    poses = detect_poses(folder / "take.mp4", SHAKE.camera(), SHAKE.board())
+    true_position, _ = truth.at(poses.t_s[poses.detected])
+    pnp = 1e3 * np.linalg.norm(poses.position_m[poses.detected] - true_position, axis=1)
+    assert np.percentile(position, 50) <= 1.1 * np.percentile(pnp, 50)
+
+
+def test_a_given_imu_offset_is_used_as_given(shake_take):
+    folder, _ = shake_take
+    demo = load_demonstration(folder / "take.mp4", camera=str(folder / "camera.yaml"), board=str(folder / "cube.json"),
+                              imu=str(folder / "imu.csv"), imu_offset_s="1000.0")  # as -o imu_offset_s=1000.0 gives it
+    assert demo.metadata["imu_offset_s"] == 1000.0 and demo.metadata["quality"]["imu"]["method"] == "given"
+
+
+def test_a_camera_take_without_its_board_names_the_fix(shake_take):
+    folder, _ = shake_take
+    with pytest.raises(DemonstrationError, match="needs board=.*percussion-gym cube writes cube.json"):
+        load_demonstration(folder / "take.mp4", camera=str(folder / "camera.yaml"))
+    with pytest.raises(DemonstrationError, match="imu_offset_s must be a number"):
+        load_demonstration(folder / "take.mp4", camera=str(folder / "camera.yaml"), board=str(folder / "cube.json"),
+                           imu=str(folder / "imu.csv"), imu_offset_s="soon")
+
+
 def test_without_an_imu_the_camera_gives_poses_at_the_video_rate(take, capsys):
     from percussion_gym.cli import main
 

@@ -50,6 +50,14 @@ class TakeSettings:
     imu_world_rotvec: tuple[float, float, float] = (0.4, -1.1, 0.3)  # camera <- IMU world
     imu_mount_rotvec: tuple[float, float, float] = (0.2, 0.15, -0.5)  # IMU <- object
     dictionary: str = "DICT_4X4_50"
+    # a periodic shake instead of the performer (None: the performer): a sinusoidal turn about
+    # one axis of the object at shake_hz, shake_rad in amplitude, from shake_start_s on
+    shake_hz: float | None = None
+    shake_rad: float = 0.3
+    shake_start_s: float = 0.0
+    drift_rad: float = 0.0  # slow turns about the other two axes (periods 5.3 s and 7.1 s) under the shake
+    tap_at_s: float | None = None  # a sharp tap at this time: a 0.5 rad turn within about 30 ms, then still
+    imu_span_s: tuple[float, float] | None = None  # the IMU records over this video-time span (default: the video's)
 
     def camera(self) -> CameraCalibration:
         k = np.array([[self.focal_px, 0, self.width / 2 - 0.5], [0, self.focal_px, self.height / 2 - 0.5], [0, 0, 1]])
@@ -79,6 +87,8 @@ def take_motion(settings: TakeSettings, t_s: np.ndarray) -> tuple[np.ndarray, Ro
     """The object's pose in the camera frame at ``t_s``: the built-in performer's instrument
     motion about its mean, at ``distance_m`` in front of the camera, turned so that three
     faces look at it."""
+    if settings.shake_hz is not None:
+        return shake_motion(settings, t_s)
     from percussion_gym.demo.synthetic import perform
 
     demo = perform(settings.style, settings.performer, duration_s=settings.duration_s + 1.0).truth
@@ -89,6 +99,28 @@ def take_motion(settings: TakeSettings, t_s: np.ndarray) -> tuple[np.ndarray, Ro
     facing = Rotation.from_euler("xyz", [180 + 35, 35, 0], degrees=True)
     return (position - position.mean(axis=0)) @ facing.as_matrix().T + [0, 0, settings.distance_m], \
         facing * mean.inv() * rotation
+
+
+def shake_motion(settings: TakeSettings, t_s: np.ndarray) -> tuple[np.ndarray, Rotation]:
+    """A periodic shake in front of the camera (``TakeSettings.shake_hz``): a sinusoidal turn
+    about the object's x axis and a 15 mm stroke, ramped in over 0.3 s from ``shake_start_s``,
+    with ``drift_rad`` slow turns about y and z and a slow 20 mm sway, and an optional tap."""
+    t = np.asarray(t_s, dtype=float)
+    ramp = np.clip((t - settings.shake_start_s) / 0.3, 0.0, 1.0)
+    phase = 2 * np.pi * settings.shake_hz * np.maximum(t - settings.shake_start_s, 0.0)
+    angles = np.zeros((t.size, 3))
+    angles[:, 0] = settings.shake_rad * ramp * np.sin(phase)
+    angles[:, 1] = settings.drift_rad * np.sin(2 * np.pi * t / 5.3 + 0.4)
+    angles[:, 2] = settings.drift_rad * np.sin(2 * np.pi * t / 7.1 + 1.9)
+    if settings.tap_at_s is not None:
+        angles[:, 2] += 0.25 * (1.0 + np.tanh((t - settings.tap_at_s) / 0.008))  # turned 0.5 rad, and stopped
+    motion = Rotation.from_rotvec(angles[:, 1:2] * [0, 1, 0]) * Rotation.from_rotvec(angles[:, 2:3] * [0, 0, 1]) \
+        * Rotation.from_rotvec(angles[:, 0:1] * [1, 0, 0])
+    position = np.zeros((t.size, 3))
+    position[:, 1] = 0.015 * ramp * np.sin(phase)
+    position[:, 0] = 0.02 * np.sin(2 * np.pi * t / 6.1) * (settings.drift_rad > 0)
+    facing = Rotation.from_euler("xyz", [180 + 35, 35, 0], degrees=True)
+    return position @ facing.as_matrix().T + [0, 0, settings.distance_m], facing * motion
 
 
 def _face_texture(board: MarkerBoard, marker: int, settings: TakeSettings) -> np.ndarray:
@@ -179,7 +211,8 @@ def render_take(video: str | Path, settings: TakeSettings = TakeSettings(), *, s
 
 def write_imu(path: str | Path, settings: TakeSettings, truth: TakeTruth, rng: np.random.Generator) -> None:
     """The IMU's CSV: orientation (IMU world <- IMU) and gyro (IMU frame, rad/s) on the IMU's clock."""
-    t_video = np.arange(0.0, settings.duration_s, 1.0 / settings.imu_rate_hz)
+    first, last = settings.imu_span_s or (0.0, settings.duration_s)
+    t_video = first + np.arange(0.0, last - first, 1.0 / settings.imu_rate_hz)
     _, camera_object = take_motion(settings, t_video)
     world_imu = truth.imu_world.inv() * camera_object * truth.imu_mount.inv()  # IMU world <- IMU
     noise = Rotation.from_rotvec(rng.normal(0, np.deg2rad(settings.imu_noise_deg), (t_video.size, 3)))

@@ -72,15 +72,29 @@ class CameraCalibration:
             raise DemonstrationError(f"{path}: no such camera calibration file")
         try:
             storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-        except cv2.error as error:
-            raise DemonstrationError(f"{path}: not an OpenCV calibration file ({error.msg.strip()})") from None
+        except (cv2.error, SystemError) as error:  # an empty file: OpenCV raises a SystemError around its own error
+            cause = error.__cause__ if isinstance(error, SystemError) and error.__cause__ else error
+            message = getattr(cause, "msg", str(cause)).strip().splitlines()[-1]
+            raise DemonstrationError(f"{path}: not an OpenCV calibration file ({message})") from None
+        if not storage.isOpened():
+            raise DemonstrationError(f"{path}: not an OpenCV calibration file (OpenCV cannot open it)")
         try:
             values = {}
             for name in ("camera_matrix", "distortion_coefficients"):
                 node = storage.getNode(name)
                 if node.empty():
                     raise DemonstrationError(f"{path}: no {name!r} (expected OpenCV's calibration output)")
-                values[name] = node.mat()
+                if not node.isMap():  # a plain list or a number: node.mat() would fail inside OpenCV
+                    kind = "list" if node.isSeq() else "single value" if node.isReal() or node.isInt() else "text"
+                    raise DemonstrationError(
+                        f"{path}: {name} is a {kind}, not an OpenCV matrix; OpenCV writes it as "
+                        f"'{name}: !!opencv-matrix' with rows, cols, dt: d and data: [...] "
+                        "(percussion-gym calibrate writes such a file)")
+                try:
+                    values[name] = node.mat()
+                except cv2.error:
+                    raise DemonstrationError(f"{path}: {name} is not a readable OpenCV matrix (rows, cols, dt, data)") \
+                        from None
             size = [storage.getNode(n).real() for n in ("image_width", "image_height")]
             if not all(s > 0 for s in size):
                 raise DemonstrationError(f"{path}: no image_width / image_height (the size the camera was calibrated at)")

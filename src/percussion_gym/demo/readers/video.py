@@ -14,14 +14,14 @@ orientation; the two clocks and rates are reconciled from the data.
    or, with a single marker seen (a planar target, where PnP has two mirror solutions),
    when its orientation flips by more than ``max_flip_deg`` from the previous frame.
 4. **IMU** (``imu=``: CSV ``t_s,qx,qy,qz,qw`` [+ ``gx,gy,gz``], IMU world <- IMU, on the
-   IMU's clock): the clock offset from the data, by matching the angle turned between
-   consecutive frames (frame-independent, so no rotation need be known) as the camera
-   and the IMU see it, over lags within ``max_imu_offset_s``, refined by a parabola:
-   ``metadata["imu_offset_s"]`` = IMU clock time − video time of the same instant. Then
-   the IMU mounting (IMU <- object) from the relative rotations (a hand-eye problem: the
-   axes of the camera's and the IMU's relative rotations, aligned by SVD) and the IMU
-   world's orientation in the camera frame (the chordal mean), both then refined by
-   least squares on every detected frame's rotation. The output carries the
+   IMU's clock, any epoch): the clock offset from the data, jointly with the IMU's mounting
+   (IMU <- object) and the IMU world's orientation in the camera frame
+   (:mod:`.imu_sync`: the speed correlation's peaks over every lag, each judged by how well
+   one constant world and mounting carry the IMU's rotations onto the camera's, so that a
+   periodic shake's half- and whole-period twins are told apart or, when they cannot be,
+   the reader asks for ``imu_offset_s=`` instead of guessing; ``sync="tap"`` uses a sync tap
+   at the start): ``metadata["imu_offset_s"]`` = IMU clock time − video time of the same
+   instant. The output carries the
    IMU's orientation (its rate and precision) and the camera's position, interpolated
    (cubic) between detected frames, missing across gaps longer than ``max_gap_s``.
 
@@ -40,6 +40,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.demo.readers.camera_calibration import CameraCalibration, import_cv2
+from percussion_gym.demo.readers.imu_sync import estimate_imu_offset, fit_at_offset
 from percussion_gym.demo.readers.marker_board import MarkerBoard
 from percussion_gym.errors import DemonstrationError
 
@@ -183,10 +184,13 @@ def read_imu_csv(path: str | Path) -> tuple[np.ndarray, Rotation]:
     """(IMU clock times, IMU world <- IMU) from ``t_s,qx,qy,qz,qw[,gx,gy,gz...]``."""
     path = Path(path)
     try:
-        with open(path, newline="") as handle:
+        with open(path, newline="", encoding="utf-8") as handle:
             rows = list(csv.reader(handle))
     except OSError as error:
         raise DemonstrationError(f"{path}: cannot be read ({error.strerror})") from None
+    except (UnicodeDecodeError, csv.Error) as error:
+        raise DemonstrationError(f"{path}: not a text CSV file ({error}); expected t_s,qx,qy,qz,qw (+ gx,gy,gz)") \
+            from None
     if not rows:
         raise DemonstrationError(f"{path}: empty IMU file")
     header = [c.strip() for c in rows[0]]
@@ -210,93 +214,34 @@ def read_imu_csv(path: str | Path) -> tuple[np.ndarray, Rotation]:
     return values[:, 0], Rotation.from_quat(values[:, 1:])
 
 
-def _frame_turns(t: np.ndarray, rotation: Rotation) -> tuple[np.ndarray, np.ndarray]:
-    """Angle turned between consecutive samples (rad) and the interval midpoints."""
-    return (rotation[:-1].inv() * rotation[1:]).magnitude(), 0.5 * (t[:-1] + t[1:])
+def _number(name: str, value) -> float | None:
+    """A reader option as a float (options may come as text, ``-o KEY=VALUE``), None kept."""
+    if value is None or (isinstance(value, str) and value.strip().lower() in ("", "none")):
+        return None
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise DemonstrationError(f"{name} must be a number, got {value!r}") from None
 
 
-def estimate_imu_offset(poses: FramePoses, imu_t: np.ndarray, imu_rotation: Rotation,
-                        max_offset_s: float = 2.0) -> tuple[float, float]:
-    """(imu_offset_s, confidence): the lag at which the IMU turns as the camera sees the
-    object turn between consecutive detected frames (module docstring, step 4)."""
-    both = poses.detected[:-1] & poses.detected[1:]
-    if both.sum() < 20:
-        raise DemonstrationError("fewer than 20 pairs of consecutive detected frames: cannot align the IMU's clock")
-    rot = Rotation.from_quat(np.where(poses.detected[:, None], poses.quat_xyzw, [0, 0, 0, 1]))
-    seen, _ = _frame_turns(poses.t_s, rot)
-    seen = seen[both]
-    t0, t1 = poses.t_s[:-1][both], poses.t_s[1:][both]
-    slerp = Slerp(imu_t, imu_rotation)
-
-    def correlation(lag: float) -> float:
-        a, b = t0 + lag, t1 + lag
-        inside = (a >= imu_t[0]) & (b <= imu_t[-1])
-        if inside.sum() < 0.5 * inside.size:
-            return -1.0
-        turned = (slerp(a[inside]).inv() * slerp(b[inside])).magnitude()
-        return float(np.corrcoef(seen[inside], turned)[0, 1])
-
-    coarse = np.arange(-max_offset_s, max_offset_s + 1e-9, 0.005)
-    values = np.array([correlation(lag) for lag in coarse])
-    best = coarse[int(np.argmax(values))]
-    fine = best + np.arange(-0.01, 0.0101, 0.0005)
-    fine_values = np.array([correlation(lag) for lag in fine])
-    k = int(np.argmax(fine_values))
-    lag = float(fine[k])
-    if 0 < k < fine.size - 1:
-        y0, y1, y2 = fine_values[k - 1 : k + 2]
-        if y0 - 2 * y1 + y2 < 0:
-            lag += 0.5 * (y0 - y2) / (y0 - 2 * y1 + y2) * 0.0005
-    far = np.abs(coarse - best) > 0.1
-    second = float(values[far].max()) if far.any() else 0.0
-    peak = float(fine_values[k])
-    confidence = float(np.clip(1.0 - max(second, 0.0) / peak, 0.0, 1.0)) if peak > 0 else 0.0
-    return lag, confidence
-
-
-def calibrate_imu(poses: FramePoses, imu_t: np.ndarray, imu_rotation: Rotation, offset_s: float,
-                  pair_s: float = 0.2) -> tuple[Rotation, Rotation]:
-    """(camera <- IMU world, IMU <- object) so that camera <- object = world · imu(t) · mount."""
-    slerp = Slerp(imu_t, imu_rotation)
-    t = poses.t_s[poses.detected]
-    inside = (t + offset_s >= imu_t[0]) & (t + offset_s <= imu_t[-1])
-    t = t[inside]
-    camera = Rotation.from_quat(poses.quat_xyzw[poses.detected][inside])
-    imu = slerp(t + offset_s)
-    step = max(1, int(round(pair_s / np.median(np.diff(t)))))
-    a = (camera[:-step].inv() * camera[step:]).as_rotvec()  # object frame
-    b = (imu[:-step].inv() * imu[step:]).as_rotvec()  # IMU frame: a = mount^-1 b
-    keep = np.linalg.norm(b, axis=1) > np.deg2rad(2.0)
-    if keep.sum() < 10:
-        raise DemonstrationError("the take turns too little to find the IMU's mounting (need turns of a few degrees)")
-    mount_inv, _ = Rotation.align_vectors(a[keep], b[keep])  # rotates IMU-frame axes into object-frame axes
-    mount = mount_inv.inv()
-    world = (camera * mount.inv() * imu.inv()).mean()
-    return _refine_imu_rotations(camera, imu, world, mount)
-
-
-def _refine_imu_rotations(camera: Rotation, imu: Rotation, world: Rotation, mount: Rotation) -> tuple[Rotation, Rotation]:
-    """World and mount refined together by least squares on every frame's rotation error
-    camera^-1 · world · imu · mount (robust: a soft L1 loss at 1 degree), from the
-    hand-eye start, which uses only relative rotations and so averages less."""
-    from scipy.optimize import least_squares
-
-    def residuals(x: np.ndarray) -> np.ndarray:
-        w = world * Rotation.from_rotvec(x[:3])
-        m = Rotation.from_rotvec(x[3:]) * mount
-        return (camera.inv() * w * imu * m).as_rotvec().ravel()
-
-    fit = least_squares(residuals, np.zeros(6), loss="soft_l1", f_scale=np.deg2rad(1.0))
-    return world * Rotation.from_rotvec(fit.x[:3]), Rotation.from_rotvec(fit.x[3:]) * mount
-
-
-def read_video(video: str | Path, *, camera: str | Path | CameraCalibration, board: str | Path | MarkerBoard,
-               imu: str | Path | None = None, frames: str | Path | None = None, rate_hz: float | None = None,
-               max_gap_s: float = 0.1, max_imu_offset_s: float = 2.0, name: str | None = None) -> Demonstration:
+def read_video(video: str | Path, *, camera: str | Path | CameraCalibration | None = None,
+               board: str | Path | MarkerBoard | None = None, imu: str | Path | None = None,
+               frames: str | Path | None = None, rate_hz: float | None = None, max_gap_s: float = 0.1,
+               imu_offset_s: float | None = None, max_imu_offset_s: float | None = None, sync: str | None = None,
+               name: str | None = None) -> Demonstration:
     """A demonstration from a filmed take (module docstring): poses in the camera frame,
-    at the IMU's rate with an IMU (``rate_hz`` to choose), else at the video's."""
-    rate_hz = None if rate_hz is None else float(rate_hz)  # reader options may come as text (-o KEY=VALUE)
-    max_gap_s, max_imu_offset_s = float(max_gap_s), float(max_imu_offset_s)
+    at the IMU's rate with an IMU (``rate_hz`` to choose), else at the video's.
+    ``imu_offset_s``: the IMU's clock offset, when known (no search); ``max_imu_offset_s``:
+    a bound on it (None: any epoch); ``sync="tap"``: the take starts with a sync tap."""
+    if camera is None or board is None:
+        missing = " and ".join(n for n, v in (("camera=", camera), ("board=", board)) if v is None)
+        raise DemonstrationError(
+            f"{video}: a camera take needs {missing}: the camera's calibration (percussion-gym calibrate "
+            "writes camera.yaml) and the marker board on the instrument (percussion-gym cube writes cube.json); "
+            "on the CLI: -o camera=camera.yaml -o board=cube.json")
+    rate_hz, max_gap_s = _number("rate_hz", rate_hz), float(_number("max_gap_s", max_gap_s))
+    imu_offset_s, max_imu_offset_s = _number("imu_offset_s", imu_offset_s), _number("max_imu_offset_s", max_imu_offset_s)
+    sync = None if sync in (None, "", "none") else sync
     if rate_hz is not None and not rate_hz > 0:
         raise DemonstrationError(f"rate_hz must be a positive rate (Hz), got {rate_hz}")
     camera = camera if isinstance(camera, CameraCalibration) else CameraCalibration.load(camera)
@@ -314,15 +259,20 @@ def read_video(video: str | Path, *, camera: str | Path | CameraCalibration, boa
         rotation = Slerp(t_d, Rotation.from_quat(poses.quat_xyzw[poses.detected]))(np.clip(t_out, t_d[0], t_d[-1]))
     else:
         imu_t, imu_rotation = read_imu_csv(imu)
-        offset, confidence = estimate_imu_offset(poses, imu_t, imu_rotation, max_imu_offset_s)
-        world, mount = calibrate_imu(poses, imu_t, imu_rotation, offset)
+        camera_rotation = Rotation.from_quat(poses.quat_xyzw[poses.detected])
+        if imu_offset_s is not None:
+            found = fit_at_offset(t_d, camera_rotation, imu_t, imu_rotation, imu_offset_s)
+        else:
+            found = estimate_imu_offset(t_d, camera_rotation, imu_t, imu_rotation, sync=sync,
+                                        max_offset_s=max_imu_offset_s)
+        offset, world, mount = found.offset_s, found.world, found.mount
         rate = 1.0 / float(np.median(np.diff(imu_t))) if rate_hz is None else float(rate_hz)
         start, stop = max(imu_t[0] - offset, t_d[0]), min(imu_t[-1] - offset, t_d[-1])
         t_out = start + np.arange(int(np.floor((stop - start) * rate)) + 1) / rate
         rotation = world * Slerp(imu_t, imu_rotation)(t_out + offset) * mount
         metadata.update({"imu": str(imu), "imu_offset_s": float(offset), "imu_world_rotvec": world.as_rotvec().tolist(),
                          "imu_mount_rotvec": mount.as_rotvec().tolist()})
-        quality["imu"] = {"offset_s": float(offset), "offset_confidence": float(confidence), "rate_hz": float(rate)}
+        quality["imu"] = {**found.report(), "rate_hz": float(rate)}
     from scipy.interpolate import CubicSpline
 
     spline = CubicSpline(t_d, p_d, axis=0)

@@ -1,0 +1,87 @@
+"""The IMU's clock offset on periodic shakes, at any epoch (pose level: the camera's rotations
+with PnP-like noise, no video rendered; the filmed take is in test_reader_video.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from percussion_gym.demo.readers.imu_sync import estimate_imu_offset, fit_at_offset
+from percussion_gym.demo.readers.video import read_imu_csv
+from percussion_gym.demo.synthetic_take import TakeSettings, TakeTruth, take_motion, write_imu
+from percussion_gym.errors import DemonstrationError
+
+
+def shake(tmp_path, seed: int = 0, noise_deg: float = 0.3, **settings):
+    """(settings, detected frame times, camera <- object with noise, IMU times, IMU rotations) of a
+    10 s shake whose IMU records from 3 s before the video to 3 s after it."""
+    s = TakeSettings(duration_s=10.0, imu_span_s=(-3.0, 13.0), **settings)
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(round(s.duration_s * s.fps))) / s.fps
+    _, rotation = take_motion(s, t)
+    camera = rotation * Rotation.from_rotvec(rng.normal(0.0, np.deg2rad(noise_deg), (t.size, 3)))
+    truth = TakeTruth(t, None, rotation, Rotation.from_rotvec(s.imu_world_rotvec),
+                      Rotation.from_rotvec(s.imu_mount_rotvec), s)
+    write_imu(tmp_path / "imu.csv", s, truth, rng)
+    imu_t, imu_rotation = read_imu_csv(tmp_path / "imu.csv")
+    return s, t, camera, imu_t, imu_rotation
+
+
+@pytest.mark.parametrize(("hz", "clock_s", "drift_rad", "start_s"), [
+    (1.0, 0.1, 0.25, -5.0),  # drifts under a shake that runs through the whole take
+    (3.5, 7.0, 0.25, -5.0),
+    (8.0, 3600.0, 0.25, -5.0),
+    (1.0, 3600.0, 0.0, 1.0),  # no drift: the shake's start, in the video, tells the lags apart
+    (3.5, 0.1, 0.0, 1.0),
+    (8.0, 7.0, 0.0, 1.0),
+])
+def test_the_offset_is_found_within_5_ms_at_any_clock_and_shake_frequency(tmp_path, hz, clock_s, drift_rad, start_s):
+    s, t, camera, imu_t, imu_rotation = shake(tmp_path, shake_hz=hz, drift_rad=drift_rad, shake_start_s=start_s,
+                                              imu_offset_s=clock_s)
+    found = estimate_imu_offset(t, camera, imu_t, imu_rotation)
+    assert found.offset_s == pytest.approx(clock_s, abs=0.005)
+    assert found.confidence >= 0.5 and found.method == "rotation fit"
+    # the half- and whole-period twins are among the candidates, and worse
+    twins = [lag for lag, _ in found.candidates[1:]]
+    assert twins and all(abs(lag - clock_s) > 0.05 for lag in twins)
+    assert found.residual_deg < 0.7  # the rotation noise (0.3 deg per axis: 0.52 deg RMS)
+    if drift_rad == 0:  # a turn about one axis leaves the mounting free about that axis: only the product counts
+        return
+    # the fitted rotations are the take's
+    assert np.degrees((found.mount * Rotation.from_rotvec(s.imu_mount_rotvec).inv()).magnitude()) < 0.5
+    assert np.degrees((found.world * Rotation.from_rotvec(s.imu_world_rotvec).inv()).magnitude()) < 0.5
+
+
+def test_a_truly_periodic_take_asks_for_the_offset_instead_of_guessing(tmp_path):
+    """One axis, no drift, shaking all through: every half period explains the take as well."""
+    _, t, camera, imu_t, imu_rotation = shake(tmp_path, shake_hz=3.5, shake_start_s=-5.0, imu_offset_s=1000.0)
+    with pytest.raises(DemonstrationError, match=r"ambiguous \(confidence 0\.\d\d\).*imu_offset_s=.*sync=tap"):
+        estimate_imu_offset(t, camera, imu_t, imu_rotation)
+    given = fit_at_offset(t, camera, imu_t, imu_rotation, 1000.0)  # the answer to the question
+    assert given.method == "given" and given.offset_s == 1000.0 and given.residual_deg < 0.7
+    with pytest.raises(DemonstrationError, match="does not cover the video"):
+        fit_at_offset(t, camera, imu_t, imu_rotation, 50.0)
+
+
+def test_a_sync_tap_pins_the_offset(tmp_path):
+    _, t, camera, imu_t, imu_rotation = shake(tmp_path, shake_hz=8.0, shake_start_s=1.0, tap_at_s=0.5,
+                                              imu_offset_s=7.0)
+    found = estimate_imu_offset(t, camera, imu_t, imu_rotation, sync="tap")
+    assert found.method == "sync tap" and found.offset_s == pytest.approx(7.0, abs=0.005)
+    assert all(abs(lag - 7.0) < 2 / 30 for lag, _ in found.candidates)  # only lags within the tap's frames
+    _, t, camera, imu_t, imu_rotation = shake(tmp_path, shake_hz=3.5, shake_start_s=-5.0, imu_offset_s=7.0)
+    with pytest.raises(DemonstrationError, match="no tap found in the video.*hold the instrument still"):
+        estimate_imu_offset(t, camera, imu_t, imu_rotation, sync="tap")
+    with pytest.raises(DemonstrationError, match="sync must be"):
+        estimate_imu_offset(t, camera, imu_t, imu_rotation, sync="clap")
+
+
+def test_a_bound_on_the_offset_and_streams_that_never_meet_are_clear(tmp_path):
+    _, t, camera, imu_t, imu_rotation = shake(tmp_path, shake_hz=3.5, drift_rad=0.25, imu_offset_s=0.137)
+    bounded = estimate_imu_offset(t, camera, imu_t, imu_rotation, max_offset_s=2.0)
+    assert bounded.offset_s == pytest.approx(0.137, abs=0.005)
+    with pytest.raises(DemonstrationError, match="do not overlap at any allowed offset"):
+        estimate_imu_offset(t, camera, imu_t - 500.0, imu_rotation, max_offset_s=2.0)
+    with pytest.raises(DemonstrationError, match="fewer than 20 detected frames"):
+        estimate_imu_offset(t[:10], camera[:10], imu_t, imu_rotation)
