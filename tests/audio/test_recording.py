@@ -78,6 +78,39 @@ def test_a_recording_shorter_than_the_motion_is_refused():
         rec.motion_segment(0.5, 1.6)
 
 
+def test_a_recording_missing_a_little_of_the_motion_is_filled_with_its_room_tone():
+    rng = np.random.default_rng(0)
+    samples = (0.001 * rng.standard_normal(RATE * 2)).astype(np.float32)  # the room
+    samples[RATE // 2 : RATE] += 0.3  # something played in the middle
+    rec = Recording(samples, RATE, RATE, 1, "trimmed.wav")
+    with pytest.warns(UserWarning, match=r"trimmed.wav: the recording misses 0.0 ms .* start and 30.0 ms at the end"):
+        segment = rec.motion_segment(0.53, 1.5)  # the motion ends 30 ms after the recording
+    tail = segment[-int(0.03 * RATE) :]
+    assert np.sqrt(np.mean(tail**2)) == pytest.approx(0.001, rel=0.3)  # the room, not silence, not the playing
+    with pytest.warns(UserWarning, match=r"misses 20.0 ms of the motion at the start"):
+        head = rec.motion_segment(-0.02, 1.0)[: int(0.02 * RATE)]
+    assert np.sqrt(np.mean(head**2)) == pytest.approx(0.001, rel=0.3)
+    with pytest.raises(AudioError, match="trimmed.wav.*by more than the 50 ms"):
+        rec.motion_segment(0.58, 1.5)  # 80 ms missing
+    assert rec.motion_segment(0.58, 1.5, tolerance_s=0.1).size == int(1.5 * RATE)  # a documented parameter
+
+
+@pytest.mark.parametrize("lead_s, trim_start_s", [(0.283, 0.0), (0.0, 0.02)])
+def test_a_recording_trimmed_to_the_take_aligns_within_5_ms(renders, lead_s, trim_start_s):
+    """Ends with the motion (tail 0), and (second case) starts 20 ms after the motion does."""
+    heard = standin_recording(SHORT, np.random.default_rng(9), StandInSettings(audio_offset_s=lead_s, tail_s=0.0,
+                                                                              rate=RATE))
+    heard = heard[int(round(trim_start_s * RATE)) :]
+    estimate = estimate_audio_offset(heard, [r.audio for r in renders], RATE)
+    assert abs(estimate.audio_offset_s - (lead_s - trim_start_s)) < 0.005
+    assert estimate.confidence > 0.3 and estimate.candidates[0][0] == estimate.audio_offset_s
+    assert all(c <= estimate.correlation for _, c in estimate.candidates)  # the best first
+    rec = Recording(heard, RATE, RATE, 1, "trimmed.flac")
+    with pytest.warns(UserWarning, match="room tone"):
+        segment = rec.motion_segment(estimate.audio_offset_s + 0.002, renders[0].duration_s)  # 2 ms late
+    assert segment.size == int(round(renders[0].duration_s * RATE))
+
+
 @pytest.mark.parametrize("offset_s, snr_db, rate", [(0.137, 20.0, 48000), (0.421, 30.0, 44100)])
 def test_the_offset_is_recovered_within_5_ms(renders, offset_s, snr_db, rate):
     # another seed state, another instrument, reverb, microphone colouring, hum, noise, gain, another rate
@@ -90,7 +123,7 @@ def test_the_offset_is_recovered_within_5_ms(renders, offset_s, snr_db, rate):
     estimate = estimate_audio_offset(heard, [r.audio for r in renders], RATE)
     assert abs(estimate.audio_offset_s - offset_s) < 0.005
     assert estimate.confidence > 0.3
-    with pytest.raises(AudioError, match="shorter than the motion"):
+    with pytest.raises(AudioError, match="shorter than the motion .* by more than the 50 ms"):
         estimate_audio_offset(heard[: RATE], [r.audio for r in renders], RATE)
 
 
@@ -210,3 +243,26 @@ def test_listen_hears_the_robot_against_a_recording(tmp_path, standin_flac, caps
                  "--out", str(tmp_path / "out2")]) != 0
     assert not any((tmp_path / "out2").glob("*"))
     assert "noise.wav" in capsys.readouterr().err
+
+
+def test_listen_aligns_a_recording_trimmed_to_the_take_and_hears_it_as_the_untrimmed_one(tmp_path, standin_flac,
+                                                                                       capsys):
+    """The stand-in (motion from 0.3 s, 0.5 s of room after it) cut to start 0.283 s before the
+    motion and to end with it: the same offset (within 5 ms) and the same figures."""
+    from percussion_gym.cli import main
+    from percussion_gym.demo.readers.native import write_npz
+
+    samples, rate = sf.read(standin_flac, dtype="float32")
+    trimmed = tmp_path / "trimmed.flac"
+    sf.write(trimmed, samples[int(round(0.017 * rate)) : int(round(6.3 * rate))], rate, subtype="PCM_24")
+    write_npz(SHORT, tmp_path / "short.npz")
+    reports = {}
+    for name, path in (("untrimmed", standin_flac), ("trimmed", trimmed)):
+        assert main(["listen", str(tmp_path / "short.npz"), "--audio", str(path), "--out", str(tmp_path / name),
+                     "--json"]) == 0
+        reports[name] = json.loads(capsys.readouterr().out)
+    assert reports["trimmed"]["audio_offset_s"] == pytest.approx(0.283, abs=0.005)
+    assert reports["trimmed"]["audio_offset_s"] - reports["untrimmed"]["audio_offset_s"] == pytest.approx(-0.017,
+                                                                                                         abs=0.002)
+    for key in ("similarity", "ceiling_similarity", "random_motion_similarity"):
+        assert reports["trimmed"][key] == pytest.approx(reports["untrimmed"][key], abs=0.02), key

@@ -22,6 +22,7 @@ import numpy as np
 import scipy.fft
 
 from percussion_gym.audio.features import compute_features
+from percussion_gym.audio.recording import TRIM_TOLERANCE_S
 from percussion_gym.errors import AudioError
 
 HOP_S = 0.002
@@ -37,10 +38,12 @@ class AudioOffset:
     confidence: float
     correlation: float
     method: str = "onset cross-correlation"
+    candidates: tuple = ()  # ((audio_offset_s, correlation), ...): the highest peaks, best first
 
     def as_dict(self) -> dict:
         return {"audio_offset_s": self.audio_offset_s, "confidence": self.confidence,
-                "correlation": self.correlation, "method": self.method}
+                "correlation": self.correlation, "method": self.method,
+                "candidates": [{"audio_offset_s": lag, "correlation": c} for lag, c in self.candidates]}
 
 
 def onset_envelope(audio: np.ndarray, rate: int, hop_s: float = HOP_S, fmin_hz: float = FMIN_HZ) -> np.ndarray:
@@ -50,17 +53,24 @@ def onset_envelope(audio: np.ndarray, rate: int, hop_s: float = HOP_S, fmin_hz: 
 
 
 def estimate_audio_offset(recording: np.ndarray, simulated: list[np.ndarray], rate: int, *,
-                          exclusion_s: float = 0.1, hop_s: float = HOP_S) -> AudioOffset:
+                          exclusion_s: float = 0.1, hop_s: float = HOP_S,
+                          trim_tolerance_s: float = TRIM_TOLERANCE_S) -> AudioOffset:
     """The offset of ``recording`` (mono, ``rate`` Hz) against the sound simulated along
     the motion (``simulated``: one or more renders from motion time 0, their envelopes
-    averaged: the sound the motion makes in expectation), module docstring."""
+    averaged: the sound the motion makes in expectation), module docstring. The motion may
+    stick out of the recording by up to ``trim_tolerance_s`` at either end (a recording
+    trimmed to the take)."""
     if not simulated:
         raise AudioError("estimating the offset needs at least one simulated render of the motion")
     reference = np.mean([onset_envelope(np.asarray(a, np.float32), rate, hop_s) for a in simulated], axis=0)
     heard = onset_envelope(np.asarray(recording, np.float32), rate, hop_s)
+    pad = int(round(trim_tolerance_s / hop_s))
+    heard = np.concatenate([np.zeros(pad), heard, np.zeros(pad)])  # the envelope's mean: neither onset nor quiet
     n_ref, n_rec = reference.size, heard.size
     if n_rec < n_ref:
-        raise AudioError(f"the recording ({n_rec * hop_s:.2f} s) is shorter than the motion ({n_ref * hop_s:.2f} s)")
+        raise AudioError(f"the recording ({(n_rec - 2 * pad) * hop_s:.2f} s) is shorter than the motion "
+                         f"({n_ref * hop_s:.2f} s) by more than the {1e3 * trim_tolerance_s:.0f} ms a trimmed "
+                         "recording may miss")
     size = scipy.fft.next_fast_len(n_rec + n_ref)
     spectrum = scipy.fft.rfft(heard, size) * np.conj(scipy.fft.rfft(reference, size))
     correlation = scipy.fft.irfft(spectrum, size)[: n_rec - n_ref + 1]  # lag k: the motion starts k hops in
@@ -80,4 +90,12 @@ def estimate_audio_offset(recording: np.ndarray, simulated: list[np.ndarray], ra
     second = float(normalised[far].max()) if far.any() else 0.0
     confidence = float(np.clip(1.0 - max(second, 0.0) / peak, 0.0, 1.0)) if peak > 0 else 0.0
     exact_hop_s = max(1, int(round(hop_s * rate))) / rate
-    return AudioOffset((k + shift) * exact_hop_s, confidence, peak)
+    # the other peaks (local maxima farther than exclusion_s from every higher one): a steady beat's twins
+    order, kept = np.argsort(normalised)[::-1], [k]
+    for j in order[: min(order.size, 20000)]:
+        if len(kept) == 4:
+            break
+        if all(abs(int(j) - i) * hop_s > exclusion_s for i in kept):
+            kept.append(int(j))
+    candidates = tuple(((i - pad + (shift if i == k else 0.0)) * exact_hop_s, float(normalised[i])) for i in kept)
+    return AudioOffset((k - pad + shift) * exact_hop_s, confidence, peak, candidates=candidates)

@@ -22,6 +22,8 @@ import numpy as np
 from percussion_gym.audio.synthesis import RATE
 from percussion_gym.errors import AudioError
 
+TRIM_TOLERANCE_S = 0.05  # a recording trimmed to the take may miss this much of the motion at either end
+ROOM_TONE_FRAME_S = 0.02  # the room tone: the recording's quietest frames of this length
 SILENT_PEAK = 10.0 ** (-90.0 / 20.0)  # a peak below -90 dBFS: nothing was recorded
 FULL_SCALE = 0.999  # |x| at or above this (of full scale 1) counts as clipped
 CLIPPED_FRACTION = 0.05  # more than this share of clipped samples: clipped throughout
@@ -41,20 +43,50 @@ class Recording:
     def duration_s(self) -> float:
         return self.samples.size / self.rate
 
-    def motion_segment(self, audio_offset_s: float, duration_s: float) -> np.ndarray:
+    def motion_segment(self, audio_offset_s: float, duration_s: float,
+                       tolerance_s: float = TRIM_TOLERANCE_S) -> np.ndarray:
         """The samples heard over motion time [0, ``duration_s``) (audio time from
-        ``audio_offset_s``); an :class:`AudioError` if the recording does not cover it."""
+        ``audio_offset_s``). A recording trimmed to the take may miss up to ``tolerance_s``
+        of the motion at either end: that part is filled with the recording's own room tone
+        (:meth:`room_tone`), with a warning naming the amount; more is an :class:`AudioError`."""
+        import warnings
+
         start, stop = audio_offset_s, audio_offset_s + duration_s
-        if start < -0.5 / self.rate or stop > self.duration_s + 0.5 / self.rate:
+        before, after = max(0.0, -start), max(0.0, stop - self.duration_s)  # seconds of motion not recorded
+        slack = 0.5 / self.rate + float(tolerance_s)
+        if before > slack or after > slack:
             raise AudioError(f"{self.path}: the recording covers motion time {-audio_offset_s:.3f} to "
                              f"{self.duration_s - audio_offset_s:.3f} s; the motion needs 0 to {duration_s:.3f} s "
-                             f"(audio_offset_s {audio_offset_s:+.3f} s): shorter than the motion")
+                             f"(audio_offset_s {audio_offset_s:+.3f} s): shorter than the motion by more than "
+                             f"the {1e3 * tolerance_s:.0f} ms a trimmed recording may miss")
         a = int(round(start * self.rate))
         n = int(round(duration_s * self.rate))
         out = np.zeros(n, dtype=np.float32)
-        part = self.samples[max(a, 0) : a + n]
-        out[: part.size] = part
+        part = self.samples[max(a, 0) : max(a + n, 0)]
+        first = max(-a, 0)  # output samples before the recording's first
+        out[first : first + part.size] = part
+        missing_start, missing_end = first, n - first - part.size
+        if missing_start + missing_end > 0:
+            tone = self.room_tone(missing_start + missing_end)
+            out[:missing_start] = tone[:missing_start]
+            out[first + part.size :] = tone[missing_start:]
+            if before * 1e3 >= 0.5 or after * 1e3 >= 0.5:
+                warnings.warn(f"{self.path}: the recording misses {1e3 * before:.1f} ms of the motion at the start and "
+                              f"{1e3 * after:.1f} ms at the end (trimmed to the take?); filled with its own room tone",
+                              stacklevel=2)
         return out
+
+    def room_tone(self, n: int) -> np.ndarray:
+        """``n`` samples of the room with nothing played: the recording's quietest tenth of
+        ``ROOM_TONE_FRAME_S`` frames (by RMS), joined in time order and repeated as needed."""
+        frame = max(1, int(round(ROOM_TONE_FRAME_S * self.rate)))
+        count = self.samples.size // frame
+        if count == 0 or n <= 0:
+            return np.zeros(max(n, 0), dtype=np.float32)
+        frames = self.samples[: count * frame].reshape(count, frame)
+        quiet = np.sort(np.argsort(np.sqrt(np.mean(frames.astype(np.float64) ** 2, axis=1)))[: max(1, count // 10)])
+        pool = frames[quiet].ravel()
+        return np.resize(pool, n).astype(np.float32)
 
 
 def _librosa():
