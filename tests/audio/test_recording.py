@@ -111,6 +111,22 @@ def test_a_recording_trimmed_to_the_take_aligns_within_5_ms(renders, lead_s, tri
     assert segment.size == int(round(renders[0].duration_s * RATE))
 
 
+def test_a_steady_loop_asks_for_the_offset_instead_of_guessing(renders):
+    """A recording that repeats one bar (a loop, or tiled, as a sample pack's is) fits every
+    bar's lag alike: a low confidence, the candidates named, and a request for the offset."""
+    from percussion_gym.audio.alignment import require_confident
+
+    heard = standin_recording(SHORT, np.random.default_rng(9), StandInSettings(rate=RATE))
+    bar = heard[int(1.3 * RATE) : int(2.3 * RATE)]
+    loop = np.tile(bar, 9)
+    estimate = estimate_audio_offset(loop, [r.audio for r in renders], RATE)
+    assert estimate.confidence < 0.1 and len(estimate.candidates) == 4
+    with pytest.raises(AudioError, match=r"loop.wav: the recording's offset is ambiguous .*--audio-offset SECONDS"):
+        require_confident(estimate, "loop.wav")
+    good = estimate_audio_offset(heard, [r.audio for r in renders], RATE)
+    assert require_confident(good, "take.wav") is good
+
+
 @pytest.mark.parametrize("offset_s, snr_db, rate", [(0.137, 20.0, 48000), (0.421, 30.0, 44100)])
 def test_the_offset_is_recovered_within_5_ms(renders, offset_s, snr_db, rate):
     # another seed state, another instrument, reverb, microphone colouring, hum, noise, gain, another rate

@@ -8,24 +8,15 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from percussion_gym.demo.readers.imu_sync import estimate_imu_offset, fit_at_offset
-from percussion_gym.demo.readers.video import read_imu_csv
-from percussion_gym.demo.synthetic_take import TakeSettings, TakeTruth, take_motion, write_imu
+from percussion_gym.demo.synthetic_take import TakeSettings, pose_level_take
 from percussion_gym.errors import DemonstrationError
 
 
-def shake(tmp_path, seed: int = 0, noise_deg: float = 0.3, **settings):
-    """(settings, detected frame times, camera <- object with noise, IMU times, IMU rotations) of a
-    10 s shake whose IMU records from 3 s before the video to 3 s after it."""
+def shake(tmp_path, **settings):
+    """(settings, frame times, camera <- object, IMU times, IMU rotations) of a 10 s shake whose
+    IMU records from 3 s before the video to 3 s after it."""
     s = TakeSettings(duration_s=10.0, imu_span_s=(-3.0, 13.0), **settings)
-    rng = np.random.default_rng(seed)
-    t = np.arange(int(round(s.duration_s * s.fps))) / s.fps
-    _, rotation = take_motion(s, t)
-    camera = rotation * Rotation.from_rotvec(rng.normal(0.0, np.deg2rad(noise_deg), (t.size, 3)))
-    truth = TakeTruth(t, None, rotation, Rotation.from_rotvec(s.imu_world_rotvec),
-                      Rotation.from_rotvec(s.imu_mount_rotvec), s)
-    write_imu(tmp_path / "imu.csv", s, truth, rng)
-    imu_t, imu_rotation = read_imu_csv(tmp_path / "imu.csv")
-    return s, t, camera, imu_t, imu_rotation
+    return (s, *pose_level_take(s, tmp_path / "imu.csv"))
 
 
 @pytest.mark.parametrize(("hz", "clock_s", "drift_rad", "start_s"), [

@@ -86,7 +86,9 @@ def main() -> None:
         f"{percentiles(fused_rotation)} |",
         "",
         f"IMU clock offset: {demo.metadata['imu_offset_s']:.4f} s (error {offset_error_ms:+.2f} ms, confidence "
-        f"{quality['imu']['offset_confidence']:.2f}: the shaking is periodic, so lags a beat away fit nearly as well). "
+        f"{quality['imu']['offset_confidence']:.2f}, residual {quality['imu']['residual_deg']:.2f}° after the world "
+        f"and mounting fit; the runner-up {runner_up(quality['imu'], settings.imu_offset_s)}; periodic shakes at "
+        "other clocks: [imu_sync.md](imu_sync.md)). "
         f"Coverage {100 * ok.mean():.1f} % of the output samples; detection in {100 * quality['detection_rate']:.1f} % "
         f"of the frames, {quality['markers_per_frame']:.2f} markers per frame, reprojection "
         f"{quality['reprojection_px']['median']:.2f} px median ({quality['reprojection_px']['p95']:.2f} p95).",
@@ -96,6 +98,14 @@ def main() -> None:
         "",
     ]
     write_document(args.out, "\n".join(lines))
+
+
+def runner_up(imu: dict, true_offset_s: float) -> str:
+    """The second candidate offset, relative to the truth, and its residual."""
+    if len(imu["candidates"]) < 2:
+        return "none"
+    second = imu["candidates"][1]
+    return f"{1e3 * (second['offset_s'] - true_offset_s):+.0f} ms away at {second['residual_deg']:.2f}°"
 
 
 if __name__ == "__main__":

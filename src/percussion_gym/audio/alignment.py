@@ -11,7 +11,15 @@ recording, and the peak, refined by a parabola through its neighbours, is
 
 ``confidence``: 1 − (the highest correlation farther than ``exclusion_s`` from the
 peak) / (the peak): 0 when another lag (a beat earlier or later, in a steady rhythm)
-explains the recording as well; ``correlation``: the peak's normalised value.
+explains the recording as well; ``correlation``: the peak's normalised value;
+``candidates``: the highest peaks (the beat's twins). Below ``LOW_CONFIDENCE`` the target
+asks for the offset instead of guessing (:func:`require_confident`). On the built-in
+styles' 20 s takes the twins correlate 0.10–0.18 against the peak's 0.54–0.78 (confidence
+0.74–0.83, error under 2 ms, trimmed or not: scripts/experiments/sync/audio_offsets.py).
+
+A recording may miss up to ``TRIM_TOLERANCE_S`` of the motion at either end (trimmed to
+the take): those lags are searched too, and :meth:`.Recording.motion_segment` fills the
+missing part with the recording's room tone.
 """
 
 from __future__ import annotations
@@ -99,3 +107,16 @@ def estimate_audio_offset(recording: np.ndarray, simulated: list[np.ndarray], ra
             kept.append(int(j))
     candidates = tuple(((i - pad + (shift if i == k else 0.0)) * exact_hop_s, float(normalised[i])) for i in kept)
     return AudioOffset((k - pad + shift) * exact_hop_s, confidence, peak, candidates=candidates)
+
+
+def require_confident(offset: AudioOffset, path: str) -> AudioOffset:
+    """``offset`` if its confidence is at least ``LOW_CONFIDENCE``; otherwise an
+    :class:`AudioError` naming the candidate offsets and asking for the offset rather than
+    guessing (a steady loop, or a recording of something else, fits many lags alike)."""
+    if offset.method == "given" or offset.confidence >= LOW_CONFIDENCE:
+        return offset
+    listed = ", ".join(f"{lag:+.3f} s ({c:.2f})" for lag, c in offset.candidates[:4])
+    raise AudioError(f"{path}: the recording's offset is ambiguous (confidence {offset.confidence:.2f}): the offsets "
+                     f"{listed} fit about equally well (a steady rhythm repeats itself, or the recording is of "
+                     "another performance). Give it: --audio-offset SECONDS on the CLI, audio_offset_s= in the env, "
+                     "or start the take with a sync tap")

@@ -36,7 +36,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from percussion_gym.audio.alignment import LOW_CONFIDENCE, AudioOffset, estimate_audio_offset
+from percussion_gym.audio.alignment import AudioOffset, estimate_audio_offset, require_confident
 from percussion_gym.audio.calibration import FMAX_HZ, FMIN_HZ, SoundCalibration, fit_calibration
 from percussion_gym.audio.features import AudioFeatures, compute_features, mean_features
 from percussion_gym.audio.recording import Recording
@@ -265,10 +265,7 @@ class TargetSound:
             offset = estimate_audio_offset(recording.samples, [r.audio for r in simulated], recording.rate)
         else:
             offset = AudioOffset(float(audio_offset_s), float("nan"), float("nan"), "given")
-        if offset.method != "given" and offset.confidence < LOW_CONFIDENCE:
-            warnings.warn(f"{recording.path}: the offset {offset.audio_offset_s:+.3f} s is uncertain (confidence "
-                          f"{offset.confidence:.2f}): another lag fits almost as well; pass audio_offset_s if known",
-                          stacklevel=2)
+        require_confident(offset, recording.path)
         segment = recording.motion_segment(offset.audio_offset_s, duration)
         segment = sosfiltfilt(butter(4, FMIN_HZ, "highpass", fs=recording.rate, output="sos"), segment)
         segment = segment.astype(np.float32)

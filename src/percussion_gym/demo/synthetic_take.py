@@ -229,6 +229,23 @@ def write_imu(path: str | Path, settings: TakeSettings, truth: TakeTruth, rng: n
                           *(f"{v:.6f}" for v in gyro[k])])
 
 
+def pose_level_take(settings: TakeSettings, imu_csv: str | Path, *, seed: int = 0, noise_deg: float = 0.3):
+    """A take without the video: (frame times, camera <- object with ``noise_deg`` of PnP-like
+    rotation noise per axis, the IMU's times and rotations as read back from ``imu_csv``),
+    for measuring the clock sync on many takes quickly."""
+    from percussion_gym.demo.readers.video import read_imu_csv
+
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(round(settings.duration_s * settings.fps))) / settings.fps
+    _, rotation = take_motion(settings, t)
+    camera = rotation * Rotation.from_rotvec(rng.normal(0.0, np.deg2rad(noise_deg), (t.size, 3)))
+    truth = TakeTruth(t, None, rotation, Rotation.from_rotvec(settings.imu_world_rotvec),
+                      Rotation.from_rotvec(settings.imu_mount_rotvec), settings)
+    write_imu(imu_csv, settings, truth, rng)
+    imu_t, imu_rotation = read_imu_csv(imu_csv)
+    return t, camera, imu_t, imu_rotation
+
+
 def render_checkerboards(folder: str | Path, settings: TakeSettings = TakeSettings(), *, pattern: tuple[int, int] = (9, 6),
                          square_m: float = 0.025, n_images: int = 12, seed: int = 0) -> list[Path]:
     """Photos of a checkerboard (``pattern`` inner corners, ``square_m`` squares) held at
