@@ -18,6 +18,16 @@ generation is evaluated but not told). A one-step probe with the zero action,
 used to check the episode length, is not counted in the budget. ``--snapshots``
 keeps CMA-ES's mean at smaller budgets too, for curves at equal simulated windows.
 
+``--per-window`` (what ``refine`` uses on v7): one CMA-ES per window over that window's
+block of the action (v7's full-mode action is 10 bumps x 6 dofs per window, window by window),
+all sampled together; each episode plays one candidate of every window's search and each
+search is told its own window's similarity (``CaxixiRefine.last_window_similarities``). The
+credit goes where the sound was made, and a 60-dim search gets about 18 generations in 300
+episodes where one 1,200-dim search gets 12: on tilt/1000 clip G 0.27 [0.23, 0.31] against
+0.11 (docs/results/reach.md). A window's sound also depends a little on the windows before it
+(the seeds' state, the join), which each search hears as noise. ``--shared-state`` plays all
+of a generation's episodes on one fresh seed state, so they are ranked on the same seeds.
+
 A long search resumes: after every CMA-ES generation and random-search batch the
 search's whole state (the optimiser, every random stream, the curve, the snapshots)
 goes to ``DIR/search_state.pkl``. ``--resume`` continues from it, up to a ``--budget``

@@ -44,6 +44,7 @@ from scipy.spatial.transform import Rotation, Slerp
 from percussion_gym.errors import DemonstrationError
 
 CANDIDATE_RATIO = 0.6  # a peak of the speed correlation within this fraction of the highest is a candidate
+MAX_PEAKS = 400  # at most this many peaks of the speed correlation are judged (about 1 s of work)
 MAX_CANDIDATES = 6  # the peaks with the best hand-eye residual that get the full fit
 LOW_CONFIDENCE = 0.5  # below: ask for the offset instead of guessing
 TAP_THRESHOLD = 8.0  # a tap: the angular speed above this many times its median over the moment before
@@ -241,6 +242,7 @@ def estimate_imu_offset(t_video: np.ndarray, camera: Rotation, imu_t: np.ndarray
     values = np.where(allowed, ncc, -np.inf)
     peaks = np.flatnonzero((values >= np.roll(values, 1)) & (values >= np.roll(values, -1)) & allowed)
     peaks = peaks[values[peaks] >= CANDIDATE_RATIO * values[peaks].max()] if values[peaks].max() > 0 else peaks
+    peaks = peaks[np.argsort(values[peaks])[::-1][:MAX_PEAKS]]  # an hour of IMU: the highest peaks only
     # every peak, cheaply, at its own sub-frame lag: the two grids' phases differ by up to half a frame,
     # where a fast shake is already several degrees off
     located = [_sub_frame(streams, lags, values, k) for k in peaks]
