@@ -144,7 +144,8 @@ class SearchState:
             with path.open("rb") as fh:
                 saved = pickle.load(fh)
             if saved["config"] != config:
-                changed = sorted(k for k in config if saved["config"].get(k) != config[k])
+                changed = sorted(k for k in set(config) | set(saved["config"])
+                                 if saved["config"].get(k) != config.get(k))
                 raise SystemExit(f"--resume: {path} was saved with other arguments ({', '.join(changed)}); "
                                  "only --budget, --snapshots and the evaluation's may change")
             self.methods = saved["methods"]
@@ -181,36 +182,7 @@ def run_cmaes(evaluate: Evaluator, dim: int, budget: int, sigma0: float, popsize
     With ``state``, it goes on from the saved generation and saves after each one
     (cma samples from numpy's global generator, so that is saved too). ``on_generation(steps,
     mean similarity)`` is called after each generation (progress)."""
-    import cma
-
-    saved = state.get("cmaes") if state else None
-    if saved is None:
-        opts = {"bounds": [-1.0, 1.0], "seed": seed + 1, "verbose": -9, "CMA_diagonal": False}
-        if popsize:
-            opts["popsize"] = popsize
-        es = cma.CMAEvolutionStrategy(np.zeros(dim), sigma0, opts)
-        best_sim, curve, kept = -np.inf, [], {}
-    else:
-        es, best_sim, curve, kept = saved["es"], saved["best_sim"], saved["curve"], saved["kept"]
-        evaluate.restore(saved)
-        np.random.set_state(saved["np_random"])
-    pending = sorted(int(n) for n in snapshots if evaluate.steps < int(n) < budget and int(n) not in kept)
-    while evaluate.steps < budget:
-        xs = es.ask()
-        xs = xs[: budget - evaluate.steps]
-        sims = evaluate.many(xs)
-        best_sim = max(best_sim, max(sims))
-        curve.append(("cmaes", evaluate.steps, best_sim, float(np.mean(sims))))
-        if on_generation is not None:
-            on_generation(evaluate.steps, float(np.mean(sims)))
-        if len(xs) == es.popsize:
-            es.tell(xs, [-s for s in sims])
-        while pending and evaluate.steps >= pending[0]:
-            kept[pending.pop(0)] = np.array(es.result.xfavorite, dtype=float)
-        if state and len(xs) == es.popsize:
-            state.save("cmaes", {**evaluate.state(), "es": es, "best_sim": best_sim, "curve": curve, "kept": kept,
-                                 "np_random": np.random.get_state()})
-    return np.array(es.result.xfavorite, dtype=float), best_sim, curve, es.popsize, kept
+    return _run_searches(evaluate, dim, 1, budget, sigma0, popsize, seed, snapshots, state, on_generation)
 
 
 def run_windowed_cmaes(evaluate: Evaluator, n_windows: int, budget: int, sigma0: float, popsize: int | None,
@@ -219,26 +191,36 @@ def run_windowed_cmaes(evaluate: Evaluator, n_windows: int, budget: int, sigma0:
     """One CMA-ES per window over that window's block of the action (a full-mode action whose
     coefficients are window by window, as v7's basis is), all sampled together: each episode
     plays one candidate of every window's search, and each window's search is told its own
-    window's similarity. Credit goes where the sound was made, so a 60-dim search per window
-    takes about 20 times the generations of one 1,200-dim search in the same budget. Returns as
+    window's similarity. Credit goes where the sound was made, and a 60-dim search gets about
+    18 generations in 300 episodes where one 1,200-dim search gets 12. Returns as
     :func:`run_cmaes` (the answer is the windows' means side by side; the best similarity is the
     best clip's)."""
-    import cma
-
     dim = int(np.prod(evaluate.env.action_space.shape))
     if dim % n_windows:
         raise SystemExit(f"the action's {dim} values do not split into {n_windows} windows")
-    block = dim // n_windows
+    return _run_searches(evaluate, dim, n_windows, budget, sigma0, popsize, seed, snapshots, state, on_generation)
+
+
+def _run_searches(evaluate: Evaluator, dim: int, n_blocks: int, budget: int, sigma0: float, popsize: int | None,
+                  seed: int, snapshots: tuple[int, ...], state: SearchState | None, on_generation,
+                  ) -> tuple[np.ndarray, float, list[tuple], int, dict[int, np.ndarray]]:
+    """``n_blocks`` CMA-ES side by side over consecutive blocks of the action: one (told the
+    similarity) for :func:`run_cmaes`, one per window (each told its window's) for
+    :func:`run_windowed_cmaes`."""
+    import cma
+
+    per_window = n_blocks > 1
     saved = state.get("cmaes") if state else None
     if saved is None:
         opts = {"bounds": [-1.0, 1.0], "verbose": -9, "CMA_diagonal": False}
         if popsize:
             opts["popsize"] = popsize
-        searches = [cma.CMAEvolutionStrategy(np.zeros(block), sigma0, {**opts, "seed": seed + 1 + i})
-                    for i in range(n_windows)]
+        searches = [cma.CMAEvolutionStrategy(np.zeros(dim // n_blocks), sigma0, {**opts, "seed": seed + 1 + i})
+                    for i in range(n_blocks)]
         best_sim, curve, kept = -np.inf, [], {}
     else:
         searches, best_sim, curve, kept = saved["es"], saved["best_sim"], saved["curve"], saved["kept"]
+        searches = searches if isinstance(searches, list) else [searches]  # one search's state: its optimiser
         evaluate.restore(saved)
         np.random.set_state(saved["np_random"])
     size = searches[0].popsize
@@ -248,23 +230,25 @@ def run_windowed_cmaes(evaluate: Evaluator, n_windows: int, budget: int, sigma0:
         return np.concatenate([np.asarray(es.result.xfavorite, dtype=float) for es in searches])
 
     while evaluate.steps < budget:
-        blocks = [es.ask() for es in searches]  # n_windows lists of size candidates
+        blocks = [es.ask() for es in searches]  # per search, size candidates
         n = min(size, budget - evaluate.steps)
-        xs = [np.concatenate([blocks[w][k] for w in range(n_windows)]) for k in range(n)]
-        scores = evaluate.many(xs, per_window=True)
-        clips = [clip for clip, _ in scores]
+        xs = [np.concatenate([candidates[k] for candidates in blocks]) for k in range(n)]
+        scores = evaluate.many(xs, per_window=per_window)
+        clips = [clip for clip, _ in scores] if per_window else scores
+        fitness = [windows for _, windows in scores] if per_window else [[sim] for sim in scores]
         best_sim = max(best_sim, max(clips))
         curve.append(("cmaes", evaluate.steps, best_sim, float(np.mean(clips))))
         if on_generation is not None:
             on_generation(evaluate.steps, float(np.mean(clips)))
         if n == size:
-            for w, es in enumerate(searches):
-                es.tell(blocks[w], [-windows[w] for _, windows in scores])
+            for b, es in enumerate(searches):
+                es.tell(blocks[b], [-f[b] for f in fitness])
         while pending and evaluate.steps >= pending[0]:
             kept[pending.pop(0)] = mean_action()
         if state and n == size:
-            state.save("cmaes", {**evaluate.state(), "es": searches, "best_sim": best_sim, "curve": curve,
-                                 "kept": kept, "np_random": np.random.get_state()})
+            state.save("cmaes", {**evaluate.state(), "es": searches if per_window else searches[0],
+                                 "best_sim": best_sim, "curve": curve, "kept": kept,
+                                 "np_random": np.random.get_state()})
     return mean_action(), best_sim, curve, size, kept
 
 
@@ -396,8 +380,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     test_env = make_env(args.env_id, {**env_kwargs, "seed_states": "test"})
     states = evaluation_states(args.eval_episodes, args.eval_seed, "test")
     config = {"env_id": args.env_id, "env_kwargs": env_kwargs, "sigma0": args.sigma0, "popsize": args.popsize,
-              "seed": args.seed, "methods": list(methods), "per_window": args.per_window,
-              "shared_state": args.shared_state}
+              "seed": args.seed, "methods": list(methods),
+              # only when set, so that a search saved before these options existed still resumes
+              **{k: True for k in ("per_window", "shared_state") if getattr(args, k)}}
     state = SearchState(out / "search_state.pkl", config, args.resume)
     pool = make_pool(args.backend, args.env_id, {**env_kwargs, "seed_states": "train"}, args.workers, args.address)
     try:

@@ -21,13 +21,17 @@ from percussion_gym.errors import DemonstrationError  # noqa: E402
 TAKE = TakeSettings(duration_s=2.5)  # the goal's camera, board and distance (1080p, 30 fps, 0.6 m, 50 mm markers)
 
 
+def film(folder, settings: TakeSettings, seed: int):
+    """(folder, truth): the take filmed into ``folder`` with its IMU, camera and board files."""
+    truth = render_take(folder / "take.mp4", settings, seed=seed, imu=folder / "imu.csv")
+    settings.camera().save(folder / "camera.yaml")
+    settings.board().save(folder / "cube.json")
+    return folder, truth
+
+
 @pytest.fixture(scope="module")
 def take(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("take")
-    truth = render_take(folder / "take.mp4", TAKE, seed=1, imu=folder / "imu.csv")
-    TAKE.camera().save(folder / "camera.yaml")
-    TAKE.board().save(folder / "cube.json")
-    return folder, truth
+    return film(tmp_path_factory.mktemp("take"), TAKE, seed=1)
 
 
 def errors(demo, truth) -> tuple[np.ndarray, np.ndarray]:
@@ -135,11 +139,7 @@ SHAKE = TakeSettings(duration_s=5.0, shake_hz=3.5, drift_rad=0.25, shake_start_s
 
 @pytest.fixture(scope="module")
 def shake_take(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("shake")
-    truth = render_take(folder / "take.mp4", SHAKE, seed=3, imu=folder / "imu.csv")
-    SHAKE.camera().save(folder / "camera.yaml")
-    SHAKE.board().save(folder / "cube.json")
-    return folder, truth
+    return film(tmp_path_factory.mktemp("shake"), SHAKE, seed=3)
 
 
 def test_a_periodic_shake_with_an_imu_clock_1000_s_ahead_meets_the_accuracy_goal(shake_take):
