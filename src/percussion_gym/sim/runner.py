@@ -16,7 +16,11 @@ Time convention
 
 How the references reach the physics
     Robot scene: ctrl = [q_ref, qd_ref] (the UR3's servos, see sim.tracking); qd_ref
-    defaults to the slope of q_ref between its samples. Target scene: the mocap body
+    defaults to the slope of q_ref between its samples. A scene with the torque
+    feedforward motors (:mod:`percussion_gym.sim.feedforward`) also gets the
+    reference's inverse dynamics at its samples, interpolated to the steps; its
+    acceleration is a finite difference within the window (one-sided at the window's
+    ends, so only without the feedforward is a window cut bit for bit the whole). Target scene: the mocap body
     ``caxixi_target`` follows the pose reference, played ``scene.weld_lead_s()`` ahead
     (extrapolated on the current sample interval) to cancel the weld's velocity lag; the
     free basket is pulled along by the weld. Both go through ``mujoco.rollout.rollout``
@@ -41,6 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from percussion_gym.errors import TrajectoryError
+from percussion_gym.sim.feedforward import InverseDynamics, feedforward_actuator_ids
 from percussion_gym.sim.rollout import rollout_steps
 from percussion_gym.sim.scene import scene_info, weld_lead_s
 from percussion_gym.sim.tracking import sensor_columns, torque_use
@@ -168,6 +173,8 @@ class ShakerSim:
             self._vel_act = velocity_actuator_ids(model)
             self._control_spec = mujoco.mjtState.mjSTATE_CTRL
             self._torque_cols = sensor_columns(model, TORQUE_SENSORS)
+            self._feedforward_act = feedforward_actuator_ids(model)
+            self._inverse = None if self._feedforward_act is None else InverseDynamics(model)
         else:
             self._control_spec = mujoco.mjtState.mjSTATE_MOCAP_POS | mujoco.mjtState.mjSTATE_MOCAP_QUAT
             self._torque_cols = None
@@ -242,6 +249,9 @@ class ShakerSim:
             control = np.zeros((t_steps.size, self.model.nu))
             control[:, self._pos_act] = q_steps
             control[:, self._vel_act] = qd_steps
+            if self._inverse is not None:  # the reference's torque, fed forward
+                tau = self._inverse.torques(t, q, qd if qd is not None else np.gradient(q, t, axis=0))
+                control[:, self._feedforward_act] = joint_controls(t_steps, t, tau, None)[0]
         else:
             if poses is None:
                 raise TrajectoryError("the target scene needs poses (N, 4, 4) or (N, 7)")

@@ -177,13 +177,16 @@ def robot_scene(
     handle_m: float | None = None,
     seed_joint: str = DEFAULT_SEED_JOINT,
     tool=None,
+    feedforward: bool = False,
 ):
     """UR3 + caxixi on the flange, ``n_seeds`` seeds (parked away until
     :func:`initial_seed_state` places them). ``seed_joint``: ``"slide"`` (default: three
     slide joints, no rotation, about 1.6x faster) or ``"free"`` (a free joint). ``tool``:
     the flange → instrument transform (4, 4) the caxixi is mounted by
     (:class:`percussion_gym.reproduction.placement.Mounting`'s ``tool``; default the
-    handle ``handle_m`` up the flange's axis). Returns a compiled ``MjModel``."""
+    handle ``handle_m`` up the flange's axis). ``feedforward``: six more actuators, torque
+    motors the runner fills with the reference's inverse dynamics
+    (:mod:`percussion_gym.sim.feedforward`; off by default). Returns a compiled ``MjModel``."""
     mujoco = import_mujoco()
     from scipy.spatial.transform import Rotation
 
@@ -198,6 +201,10 @@ def robot_scene(
     xyzw = Rotation.from_matrix(tool[:3, :3]).as_quat()
     frame = spec.body("tool").add_frame(pos=tool[:3, 3].tolist(), quat=[xyzw[3], xyzw[0], xyzw[1], xyzw[2]])
     _compose(spec, n_seeds, seed_collisions, timestep_s, frame, seed_joint)
+    if feedforward:
+        from percussion_gym.sim.feedforward import add_feedforward_actuators
+
+        add_feedforward_actuators(spec)
     _add_view(spec)
     return _compile(spec)
 

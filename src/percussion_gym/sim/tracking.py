@@ -3,7 +3,8 @@
 ``track(t_s, q_ref)`` starts the arm on the reference's first state
 (``qpos = q_ref[0]``, ``qvel = qd_ref[0]``), feeds the whole reference to the joint
 servos of ``ur3.xml`` (``ctrl = [q_ref, qd_ref]``: PD on the error, reference velocity
-fed forward, gravity compensated) and reports joint and flange errors, actuator
+fed forward, gravity compensated; a scene with the torque feedforward motors of
+:mod:`percussion_gym.sim.feedforward` also gets the reference's inverse dynamics) and reports joint and flange errors, actuator
 effort against the torque limits, and whether the simulation stayed sane.
 
 How the reference reaches the physics steps
@@ -42,6 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from percussion_gym.errors import TrajectoryError
+from percussion_gym.sim.feedforward import InverseDynamics, feedforward_actuator_ids
 from percussion_gym.sim.ur3_model import (
     ARM_JOINTS,
     CONTACT_SENSOR,
@@ -260,6 +262,9 @@ def track(
     ctrl = np.zeros((n_steps, model.nu))
     ctrl[:, pos_act] = _interp_rows(t_steps, t, q)
     ctrl[:, vel_act] = _interp_rows(t_steps, t, qd)
+    feedforward_act = feedforward_actuator_ids(model)
+    if feedforward_act is not None:  # a scene with the motors: the reference's torque, fed forward
+        ctrl[:, feedforward_act] = _interp_rows(t_steps, t, InverseDynamics(model).torques(t, q, qd))
 
     data = mujoco.MjData(model)
     mujoco.mj_resetData(model, data)
