@@ -220,9 +220,10 @@ def _ppo_program(env, env_kwargs: dict, demo_source: str, budget: int, seed: int
                                                     "resumed_at": done}
 
 
-def _limit_check(program, accel_limits: np.ndarray, track: bool) -> dict[str, Any]:
+def _limit_check(program, accel_limits: np.ndarray, track: bool, tracking: str = "pd") -> dict[str, Any]:
     """The program's joint speed and acceleration against the limits, and (``track``) its
-    MuJoCo tracking from rest: error, torque use, stability."""
+    MuJoCo tracking from rest: error, torque use, stability, by the version's servo
+    (``tracking``: "feedforward" adds the torque feedforward, as v8 plays it)."""
     from percussion_gym.robot import limits, ur3
 
     v_ratio, a_ratio = limits.limit_ratios(program.t_s, program.q_rad, ur3.MAX_JOINT_SPEED_RAD_S, accel_limits)
@@ -230,7 +231,12 @@ def _limit_check(program, accel_limits: np.ndarray, track: bool) -> dict[str, An
     if track:
         from percussion_gym.sim.tracking import track as simulate
 
-        result = simulate(program.t_s, program.q_rad, program.qd_rad_s)
+        model = None
+        if tracking == "feedforward":
+            from percussion_gym.sim.feedforward import ur3_with_feedforward
+
+            model = ur3_with_feedforward()
+        result = simulate(program.t_s, program.q_rad, program.qd_rad_s, model=model)
         out.update(tracking_rms_rad=result.rms_error_rad, tracking_max_rad=result.max_error_rad,
                    pose_rms_m=result.rms_flange_position_error_m, max_torque_ratio=result.max_force_ratio,
                    torque_saturated_fraction=result.saturated_fraction, sim_unstable=bool(result.unstable))
@@ -348,7 +354,19 @@ def _build_target(demo, config, overrides: dict, show_progress: bool) -> None:
     demo_context(demo, **settings.context_kwargs(), show_progress=show_progress, **recording)
 
 
-def refine(demo, out, *, demo_source: str | None = None, method: str | None = None, policy=None,
+def refine(demo, out, **options) -> dict[str, Any]:
+    """Refine ``demo`` (a Demonstration), export and check the programs, hear them; see
+    :func:`_refine` for the options. An older env version is only ever played on purpose
+    (the policy's own, or ``env_version``), and the report names it: Gymnasium's
+    "out of date" warning is not shown for it."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=r".*is out of date.*", category=DeprecationWarning)
+        return _refine(demo, out, **options)
+
+
+def _refine(demo, out, *, demo_source: str | None = None, method: str | None = None, policy=None,
            budget: int | None = None, workers: int = 1, seed: int = 0, n_states: int = DEFAULT_STATES,
            strict: bool = False, track: bool = True, meet_limits: bool = False, env_overrides: dict | None = None, say=print,
            show_progress: bool = True, env_version: int | None = None, resume: bool = True) -> dict[str, Any]:
@@ -369,7 +387,7 @@ def refine(demo, out, *, demo_source: str | None = None, method: str | None = No
     from percussion_gym.audio.synthesis import RATE, write_wav
     from percussion_gym.envs import versioned_id
     from percussion_gym.envs.seed_states import evaluation_states
-    from percussion_gym.envs.versions import VERSIONS
+    from percussion_gym.envs.versions import LATEST, VERSIONS
 
     if method is not None and method not in METHODS:
         raise PercussionGymError(f"--method must be one of {METHODS}, got {method!r}")
@@ -390,6 +408,9 @@ def refine(demo, out, *, demo_source: str | None = None, method: str | None = No
                                       "no policy was trained on this demonstration (--method policy plays one anyway)"))
     version = played_version(policy, method, env_version)
     window_id, full_id = versioned_id("CaxixiRefine", version), versioned_id("CaxixiRefineFull", version)
+    if version != LATEST:
+        why = "--env-version" if env_version is not None else "the version the policy was trained on"
+        say(f"  playing {window_id}: {why} (the newest is v{LATEST})")
     config = VERSIONS[version]
     settings = {**config.describe(), **{k: v for k, v in overrides.items() if not isinstance(v, (list, dict))},
                 "env_id": window_id}
@@ -446,7 +467,7 @@ def refine(demo, out, *, demo_source: str | None = None, method: str | None = No
             say(f"  --meet-limits: both played programs limited afterwards (RMS change {change:.2e} rad refined, "
                 f"{baseline_change:.2e} rad baseline); what is exported and heard")
         say("[check] limits and MuJoCo tracking of both programs from rest")
-        checks = {name: _limit_check(p, accel, track) for name, p in (("baseline", baseline), ("refined", refined))}
+        checks = {name: _limit_check(p, accel, track, raw.tracking) for name, p in (("baseline", baseline), ("refined", refined))}
         warnings = limit_warnings(checks["baseline"], checks["refined"])
         withheld = strict and bool(warnings)  # --strict: a program over a limit the baseline meets is never written
         files = {}

@@ -93,8 +93,8 @@ def test_demo_writes_plot_and_report(tmp_path):
     sound = report["sound"]
     assert sound["random_motion_similarity"] < sound["similarity"] < sound["ceiling_similarity"]
     assert (out / "target.wav").stat().st_size > 44100 * 4 * 19 and (out / "robot.wav").stat().st_size > 44100 * 4 * 19
-    assert "PercussionGym/CaxixiRefine-v7" in result.stdout and sound["settings"]["target_fit"]["kernel"] == "matern52"
-    assert sound["settings"]["env_id"] == "PercussionGym/CaxixiRefine-v7" and sound["settings"]["target_fit"]["prior_weight"] == 1e-4
+    assert "PercussionGym/CaxixiRefine-v8" in result.stdout and sound["settings"]["target_fit"]["kernel"] == "matern52"
+    assert sound["settings"]["env_id"] == "PercussionGym/CaxixiRefine-v8" and sound["settings"]["target_fit"]["prior_weight"] == 1e-4
     assert sound["settings"]["placement"] == "optimised" and sound["settings"]["join"] == "qp"
     assert report["reproduction"]["placement_search"]["placement"] == "optimised"
     assert "set_tcp(p[" in (out / "trajectory.script").read_text()
@@ -111,6 +111,6 @@ def test_demo_writes_plot_and_report(tmp_path):
     assert refined.shape == baseline.shape and not np.allclose(refined[:, 1:7], baseline[:, 1:7])
     assert (np.abs(refined[:, 7:]) <= ur3.MAX_JOINT_SPEED_RAD_S * 1.001).all()  # the UR3's joint speed limits
     assert refine["checks"]["refined"]["max_velocity_ratio"] <= 1.001
-    # both stages hear the newest env (v7), so the programs are within the limits without --meet-limits
+    # both stages play env v7 or newer (the sound v8, the policy v7), so the programs are within the limits without --meet-limits
     assert refine["settings"]["placement"] == "optimised" and 0 < refine["similarity_before"] < 1
     assert refine["meet_limits"] is False and refine["checks"]["refined"]["max_acceleration_ratio"] <= 1.001

@@ -28,12 +28,12 @@ from percussion_gym.envs import (  # noqa: E402
 )
 from percussion_gym.envs.caxixi_refine import CaxixiRefineEnv  # noqa: E402
 from percussion_gym.envs.seed_states import TEST_RANGE, TRAIN_RANGE  # noqa: E402
-from percussion_gym.envs.versions import V5, V6, V7  # noqa: E402
+from percussion_gym.envs.versions import LATEST, V5, V6, VERSIONS  # noqa: E402
 from percussion_gym.envs.wrappers import EpisodeAudioRecorder  # noqa: E402
 from percussion_gym.errors import PercussionGymError  # noqa: E402
 
 SHORT = perform("samba", 0, duration_s=3.0).measured  # 3 windows of 1 s
-V6_CHANGES = V6.changes_from(V7)  # v6's placement, joins and action (what the older ids' tests compare with)
+V6_CHANGES = V6.changes_from(VERSIONS[LATEST])  # v6's placement, joins, action and servo (what the older ids' tests compare with)
 N_OBS = 31 + 6 * 40 + 18 + 62  # v2, v3: 40 inducing points per 1 s window
 ERRORS = 31 + 6 * 40 + 18  # where the two error slices start
 

@@ -1,5 +1,5 @@
-"""Env v7: the optimised placement and mounting, windows joined within the limits, the
-per-window action basis."""
+"""Env v7 (and v8, which keeps it): the optimised placement and mounting, windows joined
+within the limits, the per-window action basis; v8's torque feedforward."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ gym = pytest.importorskip("gymnasium")
 pytest.importorskip("mujoco")
 
 from percussion_gym.demo.synthetic import perform  # noqa: E402
-from percussion_gym.envs import FULL_ID, WINDOW_ID, WINDOW_ID_V6  # noqa: E402
+from percussion_gym.envs import FULL_ID, WINDOW_ID, WINDOW_ID_V6, WINDOW_ID_V7  # noqa: E402
 from percussion_gym.envs.caxixi_refine import CaxixiRefineEnv  # noqa: E402
 from percussion_gym.reproduction.placement import OPTIMISED_MOUNTING  # noqa: E402
 from percussion_gym.robot import limits, ur3  # noqa: E402
@@ -40,8 +40,9 @@ def v7():
     return gym.make(WINDOW_ID, demo=TILT, **QUICK)
 
 
-def test_v7_ids_are_the_newest_and_name_their_settings():
-    assert WINDOW_ID.endswith("-v7") and FULL_ID.endswith("-v7")
+def test_the_newest_ids_are_v8_and_the_older_name_their_settings():
+    assert WINDOW_ID.endswith("-v8") and FULL_ID.endswith("-v8")
+    assert gym.spec(WINDOW_ID_V7).kwargs == {"mode": "window", "tracking": "pd"}
     spec = gym.spec(WINDOW_ID_V6)
     assert spec.kwargs["placement"] == "default" and spec.kwargs["join"] == "hermite"
     assert spec.kwargs["action_basis"] is None and spec.kwargs["dofs"] == "position"
@@ -119,3 +120,13 @@ def test_the_robot_is_seated_so_that_the_world_is_the_performers_frame(v7):
     np.testing.assert_array_equal(v6.model.body("base").pos if hasattr(v6.model.body("base"), "pos") else
                                   v6.model.body_pos[v6.model.body("base").id], [0.0, 0.0, 0.0])
     v6.close()
+
+
+def test_v8_feeds_the_torque_forward_and_v7_does_not(v7):
+    from percussion_gym.sim.feedforward import feedforward_actuator_ids
+
+    assert v7.unwrapped.tracking == "feedforward" and feedforward_actuator_ids(v7.unwrapped.model) is not None
+    older = CaxixiRefineEnv(demo=TILT, tracking="pd", **QUICK)
+    assert feedforward_actuator_ids(older.model) is None
+    with pytest.raises(ValueError, match="tracking must be one of"):
+        CaxixiRefineEnv(demo=TILT, tracking="computed-torque", **QUICK)

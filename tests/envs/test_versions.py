@@ -12,7 +12,7 @@ import pytest
 gym = pytest.importorskip("gymnasium")
 pytest.importorskip("mujoco")
 
-from percussion_gym.envs.versions import LATEST, V1, V2, V3, V4, V5, V6, V7, VERSIONS, EnvConfig  # noqa: E402
+from percussion_gym.envs.versions import LATEST, V1, V2, V3, V4, V5, V6, V7, V8, VERSIONS, EnvConfig  # noqa: E402
 
 
 def test_the_class_defaults_are_the_newest_version():
@@ -29,19 +29,21 @@ def test_every_id_registers_its_version_as_the_changes_from_the_newest():
     for version, config in VERSIONS.items():
         for name, mode in (("CaxixiRefine", "window"), ("CaxixiRefineFull", "full")):
             kwargs = gym.spec(f"PercussionGym/{name}-v{version}").kwargs
-            assert kwargs == {"mode": mode, **config.changes_from(V7)}
-            assert dataclasses.replace(V7, **{k: v for k, v in kwargs.items() if k != "mode"}) == config
+            assert kwargs == {"mode": mode, **config.changes_from(VERSIONS[LATEST])}
+            assert dataclasses.replace(VERSIONS[LATEST], **{k: v for k, v in kwargs.items() if k != "mode"}) == config
 
 
 def test_each_suite_id_is_its_window_version_over_a_pool():
     import percussion_gym  # noqa: F401
 
-    assert gym.spec("PercussionGym/CaxixiSuite-v2").kwargs == {}
-    assert gym.spec("PercussionGym/CaxixiSuite-v1").kwargs == V6.changes_from(V7)
-    assert gym.spec("PercussionGym/CaxixiSuite-v0").kwargs == V5.changes_from(V7)
+    assert gym.spec("PercussionGym/CaxixiSuite-v3").kwargs == {}
+    assert gym.spec("PercussionGym/CaxixiSuite-v2").kwargs == V7.changes_from(V8) == {"tracking": "pd"}
+    assert gym.spec("PercussionGym/CaxixiSuite-v1").kwargs == V6.changes_from(V8)
+    assert gym.spec("PercussionGym/CaxixiSuite-v0").kwargs == V5.changes_from(V8)
 
 
 def test_each_version_is_the_next_one_changed():
+    assert V7.changes_from(V8) == {"tracking": "pd"}
     assert V6.changes_from(V7) == {"placement": "default", "join": "hermite", "dofs": "position",
                                    "action_scale": (0.0005, 0.0025), "action_basis": None}
     assert V5.changes_from(V6) == {"gp_prior_weight": 1e-6}

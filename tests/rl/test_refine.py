@@ -250,25 +250,26 @@ def test_the_default_method_is_the_policy_only_on_the_demo_it_was_trained_on():
 
 
 @pytest.fixture(scope="module")
-def searched_v7(tmp_path_factory):
-    """A tiny CMA-ES search on the newest env (v7): the program it exports, as played."""
-    out = tmp_path_factory.mktemp("v7")
+def searched_newest(tmp_path_factory):
+    """A tiny CMA-ES search on the newest env (v8): the program it exports, as played."""
+    out = tmp_path_factory.mktemp("newest")
     return out, refine_module.refine(SHORT, out, method="cmaes", budget=12, n_states=2, env_overrides=QUICK, say=quiet,
                                      show_progress=False, track=False)
 
 
-def test_the_newest_env_exports_programs_within_the_limits_without_meet_limits(searched_v7):
-    _, report = searched_v7
-    assert report["settings"]["env_id"].endswith("-v7") and report["meet_limits"] is False
-    assert report["method_details"]["search"].startswith("one CMA-ES per window")  # v7's action has a window basis
+def test_the_newest_env_exports_programs_within_the_limits_without_meet_limits(searched_newest):
+    _, report = searched_newest
+    assert report["settings"]["env_id"].endswith("-v8") and report["meet_limits"] is False
+    assert report["settings"]["tracking"] == "feedforward"
+    assert report["method_details"]["search"].startswith("one CMA-ES per window")  # v7's and v8's action has a window basis
     for name in ("baseline", "refined"):
         assert report["checks"][name]["max_velocity_ratio"] <= 1 + 1e-6
         assert report["checks"][name]["max_acceleration_ratio"] <= 1 + 1e-6
     assert not any("limit" in w for w in report["warnings"])
 
 
-def test_the_exported_program_names_the_placement_and_the_mounting(searched_v7):
-    out, report = searched_v7
+def test_the_exported_program_names_the_placement_and_the_mounting(searched_newest):
+    out, report = searched_newest
     sidecar = json.loads((out / "refined_trajectory.json").read_text())
     assert sidecar["mounting"]["name"] == "optimised"
     assert len(sidecar["mounting"]["urscript_tcp"]) == 6 and "yaw_rad" in sidecar["base_transform"]
@@ -278,8 +279,8 @@ def test_the_exported_program_names_the_placement_and_the_mounting(searched_v7):
     assert f"set_tcp(p[{tcp}])" in script and script.index("set_tcp") < script.index("servoj")
 
 
-def test_a_program_not_shown_better_is_not_recommended(searched_v7):
-    _, report = searched_v7
+def test_a_program_not_shown_better_is_not_recommended(searched_newest):
+    _, report = searched_newest
     expected = "refined" if report["verdict"] == "better" else "baseline"
     assert report["recommended"] == expected
     assert report["files"]["trajectory_csv"] == report["files"][f"{expected}_csv"]
@@ -301,3 +302,18 @@ def test_an_undefined_gap_closure_is_reported_not_a_crash(refined):
     _, report = refined
     text = refine_module.format_report({**report, "gap_closure": None, "gap_closure_ci95": None})
     assert "undefined" in text
+
+
+def test_the_tracking_check_plays_the_versions_servo():
+    """v8's programs are checked as v8 plays them: with the torque feedforward, which follows
+    a fast shake far closer than v7's PD alone (same limits, same torque clamp)."""
+    from types import SimpleNamespace
+
+    t = np.arange(0.0, 1.5, 1.0 / 300.0)
+    home = np.array([np.pi, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0])
+    q = home + np.array([0.02, 0.02, 0.02, 0.12, 0.12, 0.12]) * np.minimum(t / 0.3, 1)[:, None] * np.sin(8 * np.pi * t)[:, None]
+    program = SimpleNamespace(t_s=t, q_rad=q, qd_rad_s=np.gradient(q, t, axis=0))
+    limits = np.full(6, 1e3)
+    pd = refine_module._limit_check(program, limits, True, "pd")
+    fed = refine_module._limit_check(program, limits, True, "feedforward")
+    assert fed["tracking_rms_rad"] < 0.2 * pd["tracking_rms_rad"] and fed["torque_saturated_fraction"] == 0

@@ -15,7 +15,7 @@ from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.envs import seed_states as states
 from percussion_gym.envs.performance import JOINS, Performance, baselines, demo_context, recorded_target
 from percussion_gym.envs.task import N_SOUND_FEATURES, TERMS, RefineTask, encode_sound, observation_slices, smooth_basis
-from percussion_gym.envs.versions import LATEST, VERSIONS
+from percussion_gym.envs.versions import LATEST, TRACKINGS, VERSIONS
 from percussion_gym.errors import AudioError
 from percussion_gym.reproduction.placement import PLACEMENTS
 from percussion_gym.robot.ur3 import PLAYING_ACCEL_LIMIT_RAD_S2
@@ -168,7 +168,8 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     piece): the action becomes K × the dofs (v7: 10 × 6 = 60 per window), still a
     perturbation of the inducing values; ``reward_action`` is charged on the perturbation
     it makes. ``placement`` ("optimised"; v0-v6 "default": the fixed shoulder and mounting)
-    and ``join`` ("qp"; v0-v6 "hermite"): see v7 in the Version History;
+    and ``join`` ("qp"; v0-v6 "hermite"): see v7 in the Version History; ``tracking``
+    ("feedforward"; v0-v7 "pd"): see v8;
     ``env.unwrapped.context.placement_report`` says how the placement was chosen.
 
     A recording of the performance as the target (not a version setting: any id takes
@@ -189,6 +190,15 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     Settings per version: :mod:`percussion_gym.envs.versions`; measured results:
     docs/results/refinement.md and refinement_history.md.
 
+    * v8: the simulated UR3 feeds the program's inverse dynamics forward
+      (``tracking="feedforward"``; v7 "pd"): six torque motors beside the PD servos carry
+      ``M(q) qdd + c(q, qd) + b qd`` of the joint reference (:mod:`percussion_gym.sim.feedforward`),
+      as a real UR controller feeds its dynamic model forward. With the PD alone (an
+      11-32 Hz loop) the caxixi left the commanded path by 0.4-0.5 mm RMS and lost half its
+      peak acceleration at the reversals, where the seeds' impacts are made: on v7 that
+      lag was nearly all of the gap between the zero action and the ceiling. The torque
+      limits hold as before (the joints' ``actuatorfrcrange`` clamps the sum). Spaces,
+      placement, joins and limits unchanged. Measured: docs/results/reach.md.
     * v7: a robot set up to carry the performer's fastest motion, and an env that plays only
       what a UR3 may play. The performer's frame is placed in the UR3's workspace (a shift
       and a turn about the vertical, per demonstration) and the caxixi mounted on the
@@ -270,12 +280,13 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         gp_prior_weight: float = NEWEST.gp_prior_weight,
         placement: str = NEWEST.placement,
         join: str = NEWEST.join,
+        tracking: str = NEWEST.tracking,
     ):
         EzPickle.__init__(self, demo, mode, window_s, dofs, action_scale, n_seeds, n_seed_states, target_seed,
                           limit_weight, unreachable_weight, action_weight, render_mode, lead_in_s, observe_errors,
                           accel_limit_scale, inducing_dt_s, target_kernel, target_inducing_dt_s, window_rhythm_lag_s,
                           seed_states, baseline, n_reference_states, n_target_renders, target_audio, audio_offset_s,
-                          calibration, action_basis, gp_prior_weight, placement, join)
+                          calibration, action_basis, gp_prior_weight, placement, join, tracking)
         if mode not in ("window", "full"):
             raise ValueError(f"mode must be 'window' or 'full', got {mode!r}")
         if render_mode not in (None, "rgb_array"):
@@ -331,7 +342,10 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
             raise ValueError(f"join must be one of {JOINS}, got {join!r}")
         self.placement, self.join = str(placement), str(join)
         self.render_mode = render_mode
-        self.model = replace(NEWEST, n_seeds=self.n_seeds, placement=self.placement).robot_model()
+        if tracking not in TRACKINGS:
+            raise ValueError(f"tracking must be one of {TRACKINGS}, got {tracking!r}")
+        self.tracking = str(tracking)
+        self.model = replace(NEWEST, n_seeds=self.n_seeds, placement=self.placement, tracking=self.tracking).robot_model()
         self._renderer = None
         self.last_audio = np.zeros(0, dtype=np.float32)
         self.last_window_similarities = np.zeros(0)

@@ -14,6 +14,8 @@ import numpy as np
 
 # (this module is imported on ``import percussion_gym`` to register the ids: numpy only)
 
+TRACKINGS = ("pd", "feedforward")
+
 
 @dataclass(frozen=True)
 class EnvConfig:
@@ -66,6 +68,10 @@ class EnvConfig:
     # the played position and speed, so that the whole program meets the limits; "hermite"
     # (v0-v6) blends the window's own solution in over 0.1 s, which can break them
     join: str = "qp"
+    # how the simulated UR3 follows the program: "feedforward" (v8) adds the reference's
+    # inverse dynamics to the PD servo (sim.feedforward), "pd" (v0-v7) the PD alone, whose
+    # 11-32 Hz loop rounded off the strokes' reversals (docs/results/reach.md)
+    tracking: str = "feedforward"
 
     def changes_from(self, other: EnvConfig) -> dict:
         """The settings that differ from ``other``'s, as env kwargs."""
@@ -102,17 +108,21 @@ class EnvConfig:
                 "robot_gp": {"kernel": "matern52", "inducing_dt_s": self.inducing_dt_s, "prior_weight": self.gp_prior_weight},
                 "accel_limits_rad_s2": [float(a) for a in self.accel_limits_rad_s2],
                 "accel_limit_scale": self.accel_limit_scale, "window_s": self.window_s, "n_seeds": self.n_seeds,
-                "placement": self.placement, "join": self.join}
+                "placement": self.placement, "join": self.join, "tracking": self.tracking}
 
     def robot_model(self):
-        """The MuJoCo UR3 scene of this version: its seeds, and the caxixi on the flange by
-        the mounting of its ``placement`` (:func:`percussion_gym.reproduction.placement.mounting_of`)."""
+        """The MuJoCo UR3 scene of this version: its seeds, the caxixi on the flange by
+        the mounting of its ``placement`` (:func:`percussion_gym.reproduction.placement.mounting_of`),
+        and the torque feedforward motors when ``tracking`` is "feedforward"."""
         from percussion_gym.reproduction.placement import mounting_of
         from percussion_gym.sim.scene import robot_scene
 
+        if self.tracking not in TRACKINGS:
+            raise ValueError(f"tracking must be one of {TRACKINGS}, got {self.tracking!r}")
+        feedforward = self.tracking == "feedforward"
         if self.placement == "default":
-            return robot_scene(n_seeds=self.n_seeds)
-        return robot_scene(n_seeds=self.n_seeds, tool=mounting_of(self.placement).tool)
+            return robot_scene(n_seeds=self.n_seeds, feedforward=feedforward)
+        return robot_scene(n_seeds=self.n_seeds, tool=mounting_of(self.placement).tool, feedforward=feedforward)
 
     @property
     def accel_limits_rad_s2(self) -> np.ndarray:
@@ -122,9 +132,12 @@ class EnvConfig:
         return self.accel_limit_scale * np.asarray(ur3.PLAYING_ACCEL_LIMIT_RAD_S2)
 
 
+# v8: the simulated UR3 feeds the program's inverse dynamics forward (the PD alone lagged
+# the strokes' reversals: on samba that was the whole gap to the ceiling)
+V8 = EnvConfig()
 # v7: the performer's frame and the caxixi's mounting chosen by what the limit stage would
 # cut, windows joined within the limits (a QP from the played state)
-V7 = EnvConfig()
+V7 = replace(V8, tracking="pd")
 # v6: both GPs bridge occlusion gaps with a 100x stronger prior ridge (v5's let the
 # human's fitted motion swing through long gaps, and the target's seeds out of the basket)
 V6 = replace(V7, placement="default", join="hermite", dofs="position", action_scale=(0.0005, 0.0025), action_basis=None)
@@ -143,5 +156,5 @@ V1 = replace(V2, inducing_dt_s=0.05, target_kernel="se", target_inducing_dt_s=1.
 # v0: no lead-in, no error slices in the observation, 1 cm actions
 V0 = replace(V1, lead_in_s=0.0, observe_errors=False, action_scale=(0.01, 0.05))
 
-VERSIONS: dict[int, EnvConfig] = {0: V0, 1: V1, 2: V2, 3: V3, 4: V4, 5: V5, 6: V6, 7: V7}
+VERSIONS: dict[int, EnvConfig] = {0: V0, 1: V1, 2: V2, 3: V3, 4: V4, 5: V5, 6: V6, 7: V7, 8: V8}
 LATEST = max(VERSIONS)
