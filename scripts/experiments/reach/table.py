@@ -20,7 +20,7 @@ def ci(values) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--zero", type=Path, help="zero_action.py's JSON lines (the zero-action table)")
-    parser.add_argument("--refine", type=Path, nargs="+", required=True, help="folders of refine report folders")
+    parser.add_argument("--refine", type=Path, nargs="*", default=[], help="folders of refine report folders")
     args = parser.parse_args()
     if args.zero is not None:
         zero_table(args.zero)
@@ -32,28 +32,27 @@ def main() -> None:
 
 
 def zero_table(path: Path) -> None:
-    """The zero action on v6 and v7: sound and the program's limits, per performance."""
+    """The zero action per env version found in ``path``: sound and the program's limits,
+    per performance."""
     rows = {}
     for line in path.read_text().splitlines():
         r = json.loads(line)
         rows[(r["performance"], r["version"])] = r  # the last measurement of a row counts
     performances = sorted({p for p, _ in rows}, key=lambda p: (p.split("/")[0], p))
-    print("| performance | zero action v6: window / clip | v7: window / clip | ceiling (clip) | "
-          "v6 program: speed / accel / torque | v7 program: speed / accel / torque |")
-    print("|---|---|---|---:|---|---|")
+    versions = sorted({v for _, v in rows})
+    print("| performance | " + " | ".join(f"zero action v{v}: window / clip" for v in versions) + " | ceiling (clip) | "
+          + " | ".join(f"v{v} program: speed / accel / torque" for v in versions) + " |")
+    print("|---|" + "---|" * len(versions) + "---:|" + "---|" * len(versions))
     for p in performances:
-        cells = []
-        for v in (6, 7):
+        cells, limits = [], []
+        for v in versions:
             r = rows.get((p, v))
             cells.append("—" if r is None else f"{r['window_similarity']:.3f} {ci(r['window_similarity_ci95'])} / "
                                                f"{r['clip_similarity']:.3f} {ci(r['clip_similarity_ci95'])}")
-        ceiling = rows.get((p, 7), rows.get((p, 6)))["clip_ceiling"]
-        limits = []
-        for v in (6, 7):
-            r = rows.get((p, v))
             limits.append("—" if r is None else f"{r['max_velocity_ratio']:.3f} / {r['max_acceleration_ratio']:.3f} / "
                                                 f"{r['max_torque_ratio']:.2f}")
-        print(f"| {p} | {cells[0]} | {cells[1]} | {ceiling:.3f} | {limits[0]} | {limits[1]} |")
+        ceiling = next(rows[(p, v)]["clip_ceiling"] for v in reversed(versions) if (p, v) in rows)
+        print(f"| {p} | " + " | ".join(cells) + f" | {ceiling:.3f} | " + " | ".join(limits) + " |")
 
 
 def refine_table(reports: list[dict], version: str) -> None:

@@ -45,6 +45,7 @@ def row(spec: str, version: int, episodes: int, targets: int, seed: int) -> dict
     for k, state in enumerate(states):
         draws[k % targets].append(state)
     window, clip, ceiling, speed, accel, torque, saturated = [], [], [], [], [], [], []
+    window_ceiling, played_states, played_draws = [], [], []
     for draw, chunk in enumerate(draws):
         env = gym.make(versioned_id("CaxixiRefine", version), demo=spec, seed_states="test", target_seed=target_seeds[draw],
                        disable_env_checker=True)
@@ -52,16 +53,20 @@ def row(spec: str, version: int, episodes: int, targets: int, seed: int) -> dict
         a_max = raw.accel_limit_scale * np.asarray(ur3.PLAYING_ACCEL_LIMIT_RAD_S2)
         for state in chunk:
             env.reset(seed=seed, options={"seed_state": int(state)})
-            done, sims = False, []
+            done, sims, ceilings = False, [], []
             while not done:
                 _, _, terminated, truncated, info = env.step(np.zeros(env.action_space.shape, np.float32))
                 done = terminated or truncated
                 sims.append(info["similarity"])
+                ceilings.append(info["ceiling_similarity"])
                 torque.append(info["max_torque_ratio"])
                 saturated.append(info["torque_saturated_fraction"])
             window.append(float(np.mean(sims)))
             clip.append(float(info["clip_similarity"]))
             ceiling.append(float(info["clip_ceiling_similarity"]))
+            window_ceiling.append(float(np.mean(ceilings)))
+            played_states.append(int(state))
+            played_draws.append(int(target_seeds[draw]))
             program = raw.played_program()
             v, a = limits.limit_ratios(program.t_s, program.q_rad, ur3.MAX_JOINT_SPEED_RAD_S, a_max)
             speed.append(v)
@@ -74,7 +79,10 @@ def row(spec: str, version: int, episodes: int, targets: int, seed: int) -> dict
             "window_similarity": w, "window_similarity_ci95": w_ci, "clip_similarity": c, "clip_similarity_ci95": c_ci,
             "clip_ceiling": float(np.mean(ceiling)), "max_velocity_ratio": float(max(speed)),
             "max_acceleration_ratio": float(max(accel)), "max_torque_ratio": float(max(torque)),
-            "torque_saturated_fraction": float(np.mean(saturated)), "wall_time_s": time.perf_counter() - clock}
+            "torque_saturated_fraction": float(np.mean(saturated)), "wall_time_s": time.perf_counter() - clock,
+            # per state, in play order (paired across versions: scripts/experiments/reach/version_gain.py)
+            "per_state": {"state": played_states, "target_seed": played_draws, "window": window, "clip": clip,
+                          "window_ceiling": window_ceiling, "clip_ceiling": ceiling}}
 
 
 def main() -> None:
