@@ -1,0 +1,67 @@
+"""The real shaker recordings shipped for issue #36: complete, intact, licensed, readable."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import struct
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from percussion_gym.audio.recording import read_recording
+from scripts.experiments.real_shakers.extract import WANTED, read_samples
+
+HERE = Path(__file__).parent
+MANIFEST = json.loads((HERE / "manifest.json").read_text())["recordings"]
+
+
+def test_every_recording_is_listed_intact_and_licensed():
+    listed = {entry["file"] for entry in MANIFEST}
+    assert listed == {p.name for p in HERE.glob("*.wav")} == {f for f, _ in WANTED.values()}
+    for entry in MANIFEST:
+        data = (HERE / entry["file"]).read_bytes()
+        assert hashlib.sha256(data).hexdigest() == entry["sha256"], entry["file"]
+        assert entry["licence"].startswith("MIT") and entry["package"] and entry["version"] and entry["path"]
+    assert "Frank Wen" in (HERE / "LICENSE-FluidR3.txt").read_text()
+    assert sum(p.stat().st_size for p in HERE.iterdir()) < 2_000_000
+
+
+def test_each_instrument_keeps_a_held_out_take():
+    splits = {}
+    for entry in MANIFEST:
+        splits.setdefault(entry["sample"].split("(")[0].strip(), set()).add(entry["split"])
+    assert splits and all(s == {"train", "held_out"} for s in splits.values()), splits
+
+
+@pytest.mark.parametrize("entry", MANIFEST, ids=lambda e: e["file"])
+def test_the_recordings_read_as_broadband_shaker_sound(entry):
+    recording = read_recording(HERE / entry["file"])
+    x = np.asarray(recording.samples, dtype=np.float64).reshape(-1)
+    assert recording.rate == entry["rate_hz"] and x.size == entry["n_samples"]
+    spectrum = np.abs(np.fft.rfft(x)) ** 2
+    freqs = np.fft.rfftfreq(x.size, 1.0 / recording.rate)
+    assert 2_000 < float((freqs * spectrum).sum() / spectrum.sum()) < 16_000  # a grain, not a tone or a thump
+
+
+def test_the_extractor_reads_a_soundfonts_samples(tmp_path):
+    """A minimal SoundFont 2: two named samples in smpl, found by their headers."""
+    pcm = np.arange(-50, 50, dtype="<i2")
+
+    def chunk(cid: bytes, payload: bytes) -> bytes:
+        return cid + struct.pack("<I", len(payload)) + payload + (b"\0" if len(payload) % 2 else b"")
+
+    def header(name: str, start: int, end: int) -> bytes:
+        return name.encode().ljust(20, b"\0") + struct.pack("<5I", start, end, start, end, 22050) + b"\0" * 6
+
+    sdta = chunk(b"LIST", b"sdta" + chunk(b"smpl", pcm.tobytes()))
+    pdta = chunk(b"LIST", b"pdta" + chunk(b"shdr", header("A", 0, 40) + header("B", 40, 100) + header("EOS", 0, 0)))
+    path = tmp_path / "tiny.sf2"
+    path.write_bytes(chunk(b"RIFF", b"sfbk" + sdta + pdta))
+    data, headers = read_samples(path)
+    assert headers["A"] == (0, 40, 22050) and headers["B"] == (40, 100, 22050)
+    np.testing.assert_array_equal(data[40:100], pcm[40:100])
+    (tmp_path / "not.sf2").write_bytes(b"RIFF\0\0\0\0WAVE")
+    with pytest.raises(SystemExit, match="not a SoundFont 2 file"):
+        read_samples(tmp_path / "not.sf2")
