@@ -177,6 +177,8 @@ def skip_render_draws(rng: np.random.Generator, t_s: np.ndarray, *, model, sound
     for code in range(len(params.surfaces)):
         if code in sounding and n > 0:
             rng.random(n, dtype=np.float32)
+            if params.grain is not None:  # the seed of the surface's grains (synthesis.synthesize)
+                rng.integers(2**63)
 
 
 def render_random_motion(demo: Demonstration, rng: np.random.Generator, **options) -> Render:

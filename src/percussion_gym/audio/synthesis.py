@@ -31,7 +31,8 @@ from __future__ import annotations
 
 import os
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from functools import lru_cache
 
 import numpy as np
 from scipy.signal import lfilter
@@ -131,6 +132,110 @@ def _default_surfaces() -> tuple[SurfaceSound, ...]:
 
 
 @dataclass(frozen=True)
+class GrainSound:
+    """Many-particle grain: the real seeds one simulated impact stands for (PhISEM's
+    statistics, Cook 1997), each exciting the resonances a little differently.
+
+    Every simulated impact of impulse J becomes ``grains_per_impact`` collisions at
+    exponentially distributed delays (mean ``spread_s``) with random shares of the
+    impulse (exponential weights scaled so that their energies sum to J², the energy
+    of the one impact they replace). Their noise bursts are independent noises, so the
+    gate is the square root of the summed burst powers (overlapping gates of one noise
+    would add coherently and make a cluster louder than its parts). Each collision rings one of ``variants`` copies of
+    the surface's resonator bank whose frequencies are scaled by exp(``resonance_spread``
+    z), z the variants' equally spaced normal quantiles: the resonance varies from
+    impact to impact as a seed strikes another spot of the basket, which smears the
+    narrow lines into the broad hump a real shaker has.
+    """
+
+    grains_per_impact: int = 8
+    spread_s: float = 3.0e-3
+    resonance_spread: float = 0.08
+    variants: int = 4
+
+    def __post_init__(self) -> None:
+        if isinstance(self.grains_per_impact, bool) or int(self.grains_per_impact) != self.grains_per_impact \
+                or self.grains_per_impact < 1:
+            raise AudioError(f"grains_per_impact must be an integer >= 1, got {self.grains_per_impact!r}")
+        if not (np.isfinite(self.spread_s) and self.spread_s > 0):
+            raise AudioError(f"grain spread_s must be a positive number of seconds, got {self.spread_s!r}")
+        if not (np.isfinite(self.resonance_spread) and 0 <= self.resonance_spread <= 1):
+            raise AudioError(f"resonance_spread must be in [0, 1] (std of log frequency), got {self.resonance_spread!r}")
+        if isinstance(self.variants, bool) or int(self.variants) != self.variants or not 1 <= self.variants <= 16:
+            raise AudioError(f"grain variants must be an integer in 1..16, got {self.variants!r}")
+
+    def frequency_scales(self) -> np.ndarray:
+        """exp(resonance_spread z_k) of the ``variants`` banks (z_k: normal quantiles (k + 1/2) / K)."""
+        from scipy.stats import norm
+
+        z = norm.ppf((np.arange(self.variants) + 0.5) / self.variants)
+        return np.exp(self.resonance_spread * z)
+
+
+@dataclass(frozen=True)
+class MicRoom:
+    """The microphone and the room, as part of the calibrated chain.
+
+    eq_hz, eq_db: the microphone's (and the room's average) colouring, gains in dB at
+        these frequencies, linear in log frequency between them and flat beyond; a
+        linear-phase FIR of ``EQ_TAPS`` taps, centred, so that it delays nothing.
+    rt60_s, wet: the room's reverberation, an exponentially decaying noise tail (60 dB
+        in ``rt60_s``; a fixed draw, so that it is the same room every time) mixed in
+        with power share ``wet`` (0: dry).
+    """
+
+    eq_hz: tuple[float, ...] = ()
+    eq_db: tuple[float, ...] = ()
+    rt60_s: float = 0.0
+    wet: float = 0.0
+
+    def __post_init__(self) -> None:
+        if len(self.eq_hz) != len(self.eq_db):
+            raise AudioError(f"MicRoom needs one eq_db per eq_hz (got {len(self.eq_hz)} and {len(self.eq_db)})")
+        if any(not (np.isfinite(f) and f > 0) for f in self.eq_hz) or list(self.eq_hz) != sorted(set(self.eq_hz)):
+            raise AudioError(f"eq_hz must be increasing positive frequencies, got {self.eq_hz}")
+        if any(not np.isfinite(g) for g in self.eq_db):
+            raise AudioError(f"eq_db must be finite gains in dB, got {self.eq_db}")
+        if not (np.isfinite(self.rt60_s) and self.rt60_s >= 0) or not 0.0 <= self.wet <= 1.0:
+            raise AudioError(f"rt60_s must be >= 0 and wet in [0, 1], got {self.rt60_s!r}, {self.wet!r}")
+
+    def apply(self, audio: np.ndarray, rate: int) -> np.ndarray:
+        """``audio`` (float64) through the microphone's colouring and the room."""
+        from scipy.signal import oaconvolve
+
+        out = audio
+        if self.eq_hz and audio.size:
+            out = oaconvolve(out, _eq_fir(self.eq_hz, self.eq_db, int(rate)), mode="same")
+        if self.rt60_s > 0 and self.wet > 0 and audio.size:
+            tail = oaconvolve(out, _room_tail(self.rt60_s, int(rate)))[: out.size]
+            out = np.sqrt(1.0 - self.wet) * out + np.sqrt(self.wet) * tail
+        return out
+
+
+EQ_TAPS = 511
+
+
+@lru_cache(maxsize=32)
+def _eq_fir(eq_hz: tuple[float, ...], eq_db: tuple[float, ...], rate: int) -> np.ndarray:
+    from scipy.signal import firwin2
+
+    nyquist = rate / 2.0
+    grid = np.geomspace(20.0, nyquist * 0.999, 256)
+    gain_db = np.interp(np.log(grid), np.log(np.asarray(eq_hz)), np.asarray(eq_db))
+    freq = np.concatenate([[0.0], grid, [nyquist]])
+    gain = 10.0 ** (np.concatenate([[gain_db[0]], gain_db, [gain_db[-1]]]) / 20.0)
+    return firwin2(EQ_TAPS, freq, gain, fs=rate)
+
+
+@lru_cache(maxsize=8)
+def _room_tail(rt60_s: float, rate: int) -> np.ndarray:
+    n = max(1, int(round(rt60_s * rate)))
+    t = np.arange(n) / rate
+    tail = np.random.default_rng(0x500D).standard_normal(n) * np.exp(-6.91 * t / rt60_s)
+    return tail / np.linalg.norm(tail)
+
+
+@dataclass(frozen=True)
 class ShakerSoundParams:
     """Parameters of :func:`synthesize`; starting values, to be calibrated against
     a recording (caxixi resonances are not published).
@@ -143,12 +248,17 @@ class ShakerSoundParams:
         (about -28 dB energy re full scale for one second), leaving headroom for
         hundreds of overlapping impacts
     rate: sample rate, Hz
+    grain: the many-particle grain (:class:`GrainSound`); None: each simulated impact
+        rings once (the plain synthesis)
+    mic: the microphone and room (:class:`MicRoom`); None: heard dry and flat
     """
 
     surfaces: tuple[SurfaceSound, ...] = field(default_factory=_default_surfaces)
     seeds_per_simulated_seed: float = 1.0
     level: float = 1.0e4
     rate: int = RATE
+    grain: GrainSound | None = None
+    mic: MicRoom | None = None
 
     def __post_init__(self) -> None:
         if len(self.surfaces) != len(SURFACES):
@@ -196,13 +306,22 @@ def synthesize(
     for code, sound in enumerate(params.surfaces):
         mask = keep & (surface == code)
         if mask.any():
-            jobs.append((sound, idx[mask], impulse[mask], rng.random(n, dtype=np.float32)))
+            noise = rng.random(n, dtype=np.float32)
+            if params.grain is None:
+                jobs.append((sound, idx[mask], impulse[mask], noise))
+            else:  # one more draw per surface: the seed of its grains' own generator
+                grains = np.random.default_rng(int(rng.integers(2**63)))
+                jobs.extend(_grain_jobs(sound, params.grain, idx[mask], impulse[mask], noise, n, rate, grains))
 
     def render(job) -> np.ndarray:
-        sound, at, weights, noise = job
+        sound, at, weights, noise, *grains = job
         a = np.bincount(at, weights=weights, minlength=n)
         q = np.exp(-1.0 / (sound.noise_decay_s * rate))
-        env = lfilter([np.sqrt(1.0 - q * q)], [1.0, -q], a)
+        if grains:  # many collisions' bursts are independent noises: their powers add, not their gates
+            env = np.sqrt(np.maximum(lfilter([1.0 - q * q], [1.0, -q * q], np.bincount(at, weights=weights**2,
+                                                                                   minlength=n)), 0.0))
+        else:
+            env = lfilter([np.sqrt(1.0 - q * q)], [1.0, -q], a)
         # unit-variance uniform noise 2 sqrt(3) (u - 1/2): 4x cheaper to draw than
         # Gaussian, and a gated, resonator-filtered noise need not be Gaussian.
         # Computed in place: x = (1 - mix) a + mix w env.
@@ -221,8 +340,32 @@ def synthesize(
         parts = [render(job) for job in jobs]
     for part in parts:
         out += part
+    if params.mic is not None:
+        out = params.mic.apply(out, rate)
     out *= params.level * np.sqrt(params.seeds_per_simulated_seed)
     return out.astype(np.float32)
+
+
+def _grain_jobs(sound: SurfaceSound, grain: GrainSound, at: np.ndarray, impulse: np.ndarray, noise: np.ndarray,
+                n: int, rate: int, rng: np.random.Generator) -> list:
+    """The render jobs of one surface's impacts split into grains (:class:`GrainSound`):
+    one job per resonator variant, each with its share of the grains."""
+    m = int(grain.grains_per_impact)
+    delay = rng.exponential(grain.spread_s * rate, (at.size, m))
+    share = rng.exponential(1.0, (at.size, m))
+    variant = rng.integers(grain.variants, size=(at.size, m))
+    share *= impulse[:, None] / np.sqrt(np.sum(share**2, axis=1, keepdims=True))
+    when = at[:, None] + np.rint(delay).astype(np.int64)
+    inside = when < n
+    jobs = []
+    for k, scale in enumerate(grain.frequency_scales()):
+        pick = inside & (variant == k)
+        if pick.any():
+            freqs = tuple(float(min(f * scale, 0.45 * rate)) for f in sound.frequencies_hz)
+            # the render centres its noise in place: every variant its own copy
+            jobs.append((replace(sound, frequencies_hz=freqs), when[pick], share[pick],
+                         noise if not jobs else noise.copy(), "grains"))
+    return jobs
 
 
 def write_wav(path: str | os.PathLike, audio: np.ndarray, rate: int = RATE) -> None:
