@@ -8,6 +8,7 @@
     percussion-gym listen DEMO --out DIR [--json]   target vs robot sound, similarity
     percussion-gym refine DEMO --out DIR [--method policy|cmaes|ppo] [--json]   a refined robot program
     percussion-gym calibrate IMAGE... --pattern COLSxROWS --square M --out camera.yaml   camera intrinsics
+    percussion-gym sound-calibrate RECORDING --out calibration.json [--json]   the synthesis, from the instrument alone
     percussion-gym cube --out DIR [--edge M] [--marker M]   a marker cube's board file and faces to print
 
 ``listen``, ``refine`` and ``demo`` take ``--audio FILE [--audio-offset S] [--calibration JSON|none]``:
@@ -354,6 +355,14 @@ def listen_to(demo, out: Path, *, seed: int = 0, n_seeds: int | None = None, say
     return report
 
 
+def _calibration_line(report: dict) -> str:
+    """The calibration's spectrum error before and after, as ``listen`` prints it."""
+    error = report["spectrum_error_db"]
+    before = error.get("before_gains", error.get("before"))  # the plain model's, or the grain model's
+    model = "grain, microphone and room" if "eq" in report else "plain"
+    return f"{model} model, spectrum error {before:.1f} dB -> {error['fitted']:.1f} dB"
+
+
 def _format_listen(report: dict) -> str:
     if report.get("target") == "recording":
         cal = report["calibration"]
@@ -362,9 +371,10 @@ def _format_listen(report: dict) -> str:
                 f"{report['random_motion_similarity']:.3f}, silence {report['silence_similarity']:.3f})",
                 f"  audio_offset_s {report['audio_offset_s']:+.4f} s ({report['offset_method']}, confidence "
                 f"{report['offset_confidence']:.2f})",
-                "  calibration: " + ("none (the default synthesis)" if cal is None else
-                                     f"spectrum error {cal['report']['spectrum_error_db']['before_gains']:.1f} dB -> "
-                                     f"{cal['report']['spectrum_error_db']['fitted']:.1f} dB")]
+                "  calibration: " + ("none (the default synthesis)" if cal is None else _calibration_line(cal["report"]))]
+        undefined = report["recording"].get("undefined_terms") or []
+        if undefined:
+            head.insert(1, f"  undefined (ceiling not above chance: left out of the similarity): {', '.join(undefined)}")
         impacts = f"  robot impacts per s {report['events_per_s']['robot']:.0f}; "
     else:
         head = [f"{report['demo']}: similarity of the robot to the target {report['similarity']:.3f} "
@@ -502,6 +512,36 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sound_calibrate(args: argparse.Namespace) -> int:
+    """The synthesis fitted to a recording of the instrument alone (no motion needed)."""
+    from percussion_gym.audio.instrument import calibrate_instrument
+    from percussion_gym.audio.recording import read_recording
+
+    out = Path(args.out)
+    if out.is_dir():
+        raise PercussionGymError(f"--out {out}: is a folder; give the calibration file's path, e.g. calibration.json")
+    if out.exists() and not args.overwrite:
+        raise PercussionGymError(f"--out {out} exists: give --overwrite to replace it, or another path")
+    recording = read_recording(args.recording)
+    calibration = calibrate_instrument(recording.samples, recording.rate, path=str(args.recording), seed=args.seed,
+                                       max_evaluations=args.evaluations)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    calibration.save(out)
+    report = {**calibration.report, "file": str(out)}
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        error = report["spectrum_error_db"]
+        texture = report["texture"]
+        print(f"calibrated the synthesis to {args.recording}: long-term spectrum error {error['before']:.1f} dB "
+              f"(default synthesis) -> {error['fitted']:.2f} dB fitted ({error['source_only']:.1f} dB without the "
+              f"microphone's colouring); wrote {out}")
+        for name in ("quiet_frame_fraction", "grain_rate_hz", "ridge_height_db"):
+            print(f"  {name}: recording {texture['recording'][name]:.3f}, default {texture['before'][name]:.3f}, "
+                  f"fitted {texture['fitted'][name]:.3f}")
+    return 0
+
+
 def cmd_cube(args: argparse.Namespace) -> int:
     """The marker cube's board file and its faces to print."""
     from percussion_gym.demo.readers.marker_board import cube_board, write_printable_faces
@@ -606,6 +646,16 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("--out", required=True, help="the calibration file to write (camera.yaml or .json)")
     cal.add_argument("--json", action="store_true", help="print the report as JSON")
     cal.set_defaults(func=cmd_calibrate)
+
+    snd = sub.add_parser("sound-calibrate", help="fit the shaker synthesis to a recording of the instrument alone "
+                                                 "(no motion needed); use the result as --calibration")
+    snd.add_argument("recording", help="a recording of the instrument shaken in any way (WAV/FLAC/OGG/MP3)")
+    snd.add_argument("--out", required=True, help="the calibration file to write (JSON)")
+    snd.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
+    snd.add_argument("--seed", type=int, default=0, help="the generic shake's seed states (default 0)")
+    snd.add_argument("--evaluations", type=int, default=160, help="the source search's budget (default 160)")
+    snd.add_argument("--json", action="store_true", help="print the report as JSON")
+    snd.set_defaults(func=cmd_sound_calibrate)
 
     cube = sub.add_parser("cube", help="a marker cube for the camera reader: its board file and faces to print")
     cube.add_argument("--edge", type=float, default=0.06, help="the cube's edge, m (default 0.06)")

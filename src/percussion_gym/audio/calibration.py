@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from percussion_gym.audio.features import compute_features
-from percussion_gym.audio.synthesis import RATE, ShakerSoundParams, SurfaceSound, synthesize
+from percussion_gym.audio.synthesis import RATE, GrainSound, MicRoom, ShakerSoundParams, SurfaceSound, synthesize
 from percussion_gym.errors import AudioError
 from percussion_gym.sim.events import BOTTOM, SEED, SURFACES, TOP, WALL, ImpactEvents
 
@@ -85,8 +85,11 @@ class SoundCalibration:
             raw = data["sound"]
             surfaces = tuple(SurfaceSound(**{k: tuple(v) if isinstance(v, list) else v for k, v in s.items()})
                              for s in raw["surfaces"])
+            grain = None if raw.get("grain") is None else GrainSound(**raw["grain"])
+            mic = None if raw.get("mic") is None else MicRoom(**{k: tuple(v) if isinstance(v, list) else v
+                                                                  for k, v in raw["mic"].items()})
             sound = ShakerSoundParams(surfaces, float(raw["seeds_per_simulated_seed"]), float(raw["level"]),
-                                      int(raw["rate"]))
+                                      int(raw["rate"]), grain, mic)
         except (KeyError, TypeError, AudioError) as error:
             raise AudioError(f"{path}: the calibration's sound parameters are malformed ({error})") from None
         return cls(sound, dict(data.get("scales", {})), data.get("noise_mix"), dict(data.get("report", {})))

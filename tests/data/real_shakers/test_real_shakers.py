@@ -65,3 +65,23 @@ def test_the_extractor_reads_a_soundfonts_samples(tmp_path):
     (tmp_path / "not.sf2").write_bytes(b"RIFF\0\0\0\0WAVE")
     with pytest.raises(SystemExit, match="not a SoundFont 2 file"):
         read_samples(tmp_path / "not.sf2")
+
+
+def test_the_calibrated_synthesis_reaches_a_held_out_real_maracas():
+    """Issue #36's goal, as ``sound-calibrate`` runs it: on the held-out maracas take, never
+    tuned on, the fitted long-term spectrum is within 3 dB and the fitted texture lies
+    within the real recordings' spread (widened by the fitted model's render-to-render sd:
+    the left and right takes of a sample are near copies, so the spread alone is narrow)."""
+    from percussion_gym.audio.instrument import calibrate_instrument
+    from percussion_gym.audio.texture import FIGURES, texture
+
+    held_out = next(e for e in MANIFEST if e["sample"].startswith("Maracas") and e["split"] == "held_out")
+    recording = read_recording(HERE / held_out["file"])
+    report = calibrate_instrument(recording.samples, recording.rate, path=held_out["file"]).report
+    assert report["spectrum_error_db"]["fitted"] <= 3.0, report["spectrum_error_db"]
+    assert report["spectrum_error_db"]["before"] > 15.0
+    real = [texture(read_recording(HERE / e["file"]).samples, 44100).as_dict() for e in MANIFEST]
+    for name in FIGURES:
+        lo, hi = min(t[name] for t in real), max(t[name] for t in real)
+        sd = report["texture"]["fitted_sd"][name]
+        assert lo - sd <= report["texture"]["fitted"][name] <= hi + sd, (name, report["texture"]["fitted"][name], lo, hi, sd)

@@ -1,0 +1,349 @@
+"""Calibrate the synthesis from a recording of the instrument alone, with no motion.
+
+A recording of the shaker shaken in any way (one hit, a few strokes, a take whose motion
+was never captured) cannot be lined up with simulated impacts, but its long-term
+spectrum and its texture belong to the instrument and the microphone, not to the motion.
+The simulated caxixi is shaken along a generic motion of a hand's size
+(:func:`generic_shake_poses`), and the synthesis is fitted to the recording:
+
+* the source, by Nelder-Mead (in logs, within bounds): per surface group a scale of the
+  resonance frequencies and of the ring times; the noise share (``noise_mix``); the
+  frequency dependence of the ring times (ring time x (f / ``DECAY_REFERENCE_HZ``)^-alpha:
+  high modes of a real shell die sooner); the spread of the resonances from grain to
+  grain (:class:`~percussion_gym.audio.synthesis.GrainSound`); the search's cost is the
+  spectrum error plus ``RIDGE_WEIGHT`` times the gap in ridge height (narrow resonance
+  lines are the source's, not the microphone's);
+* at every step, every resonance's gain (non-negative least squares on the band powers:
+  how strongly a mode rings depends on where the seeds strike) and
+  the microphone's colouring (:class:`~percussion_gym.audio.synthesis.MicRoom`: gains at
+  ``EQ_NODES_HZ``, half an octave apart, by ridge-regularised least squares on the dB
+  residual, within +-``EQ_LIMIT_DB``): both are linear, so they are solved, not searched;
+* then the texture, on a small grid and from its best point by Nelder-Mead: grains per
+  impact, their spread in time, the room's reverberation and the resonances' spread, the
+  point whose texture figures (:mod:`~percussion_gym.audio.texture`) are closest to the
+  recording's (:func:`texture_distance`).
+
+The level is the recording's: a take recorded at another gain differs by that gain.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from percussion_gym.audio.calibration import (
+    FLOOR_DB,
+    FMAX_HZ,
+    FMIN_HZ,
+    GROUPS,
+    MIX_BOUNDS,
+    SoundCalibration,
+    _error_db,
+    _of_surface,
+    _scaled,
+    spectrum_db,
+)
+from percussion_gym.audio.synthesis import RATE, GrainSound, MicRoom, ShakerSoundParams, synthesize
+from percussion_gym.audio.texture import FIGURES, texture
+from percussion_gym.errors import AudioError
+from percussion_gym.sim.events import SURFACES, ImpactEvents
+
+SHAKE_S = 2.0  # the generic shake's length, s
+SHAKE_HZ = 5.0  # its stroke rate: a brisk hand
+SHAKE_AMPLITUDE_M = 0.04  # its stroke amplitude along the basket's axis, m
+SHAKE_RAMP_S = 0.25  # it starts from rest over this long; the texture and spectrum skip it
+SHAKE_RENDERS = 2  # seed states whose impacts the fit hears
+SCALE_BOUNDS = (0.5, 3.0)  # frequency and ring-time scales searched within these
+ALPHA_BOUNDS = (-1.0, 2.0)
+CONTACT_BOUNDS = (0.2, 2.0)
+SPREAD_BOUNDS = (0.0, 0.3)
+DECAY_REFERENCE_HZ = 4000.0
+EQ_NODES_HZ = tuple(float(f) for f in FMIN_HZ * 2.0 ** (0.5 * np.arange(11)))  # 500 Hz .. 16 kHz
+EQ_LIMIT_DB = 20.0
+BAND_SHARE_DB = 20.0  # a recording with less of its power than this (dB) in the fitted bands is not a shaker
+EQ_SMOOTHING = 1.0  # ridge weight on the EQ's second differences (dB per node²)
+TEXTURE_GRID = {"grains_per_impact": (4, 16, 48), "spread_s": (1e-3, 2e-3, 4e-3, 8e-3, 16e-3),
+                "room": ((0.0, 0.0), (0.1, 0.03), (0.2, 0.05), (0.1, 0.1), (0.15, 0.2), (0.25, 0.3), (0.4, 0.4))}
+TEXTURE_SCALES = {"quiet_frame_fraction": 0.1, "grain_rate_hz": 10.0, "ridge_height_db": 1.0}
+RIDGE_WEIGHT = 0.5  # dB of spectrum error one dB of ridge-height gap costs in the source's search
+FORMAT_SOURCE = "instrument"  # the calibration report's "source": no motion
+
+
+def generic_shake_poses(duration_s: float = SHAKE_S, frequency_hz: float = SHAKE_HZ,
+                        amplitude_m: float = SHAKE_AMPLITUDE_M) -> tuple[np.ndarray, np.ndarray]:
+    """(t_s, poses (N, 7) [x y z qw qx qy qz]) of a caxixi shaken upright along its axis at
+    ``frequency_hz`` with ``amplitude_m`` (and a third of it sideways, out of phase, as a
+    hand does), at the physics rate, rising from rest over ``SHAKE_RAMP_S``."""
+    from percussion_gym.sim.scene import DEFAULT_TIMESTEP_S
+
+    t = np.arange(int(round(duration_s / DEFAULT_TIMESTEP_S)) + 1) * DEFAULT_TIMESTEP_S
+    stroke = amplitude_m * np.clip(t / SHAKE_RAMP_S, 0.0, 1.0)
+    poses = np.zeros((t.size, 7))
+    poses[:, 3] = 1.0
+    poses[:, 0] = 0.3 + stroke / 3.0 * np.sin(2 * np.pi * frequency_hz * t + 1.0)
+    poses[:, 2] = 0.4 + stroke * np.sin(2 * np.pi * frequency_hz * t)
+    return t, poses
+
+
+def shake_impacts(renders: int = SHAKE_RENDERS, seed: int = 0) -> list[ImpactEvents]:
+    """The impacts of ``renders`` seed states (from ``default_rng(seed)``) of the generic shake."""
+    from percussion_gym.audio.render import render_poses
+    from percussion_gym.sim.scene import target_scene
+
+    model = target_scene()
+    rng = np.random.default_rng(seed)
+    t, poses = generic_shake_poses()
+    return [render_poses(t, poses, rng, model=model).events for _ in range(int(renders))]
+
+
+def after_ramp(audio: np.ndarray) -> np.ndarray:
+    """The generic shake's audio after its ramp (what the fit hears of it)."""
+    return audio[int(round(SHAKE_RAMP_S * RATE)):]
+
+
+def _eq_basis(centres_hz: np.ndarray) -> np.ndarray:
+    """(bands, nodes): the EQ's dB at each band centre per node (linear in log f, flat beyond)."""
+    eye = np.eye(len(EQ_NODES_HZ))
+    logs = np.log(EQ_NODES_HZ)
+    return np.column_stack([np.interp(np.log(centres_hz), logs, eye[k]) for k in range(len(EQ_NODES_HZ))])
+
+
+def _solve_eq(residual_db: np.ndarray, basis: np.ndarray) -> np.ndarray:
+    """The smooth EQ (dB per node) closest to ``residual_db`` (bands), within +-EQ_LIMIT_DB."""
+    k = basis.shape[1]
+    second = np.diff(np.eye(k), 2, axis=0)
+    lhs = basis.T @ basis + EQ_SMOOTHING * second.T @ second + 1e-3 * np.eye(k)
+    return np.clip(np.linalg.solve(lhs, basis.T @ residual_db), -EQ_LIMIT_DB, EQ_LIMIT_DB)
+
+
+def _source(base: ShakerSoundParams, theta: np.ndarray, groups: list[str], grain: GrainSound) -> ShakerSoundParams:
+    """``base`` with theta's scales and mix (:func:`calibration._scaled`), then its contact
+    time scale (log), ring-time slope alpha and its grain's resonance spread."""
+    scaled = _scaled(base, theta[:-3], groups)
+    contact = float(np.exp(np.clip(theta[-3], *np.log(CONTACT_BOUNDS))))
+    alpha = float(np.clip(theta[-2], *ALPHA_BOUNDS))
+    surfaces = []
+    for s in scaled.surfaces:
+        radii = tuple(float(np.clip(1.0 - (1.0 - r) * (f / DECAY_REFERENCE_HZ) ** alpha, 0.5, 0.9995))
+                      for f, r in zip(s.frequencies_hz, s.pole_radii))
+        surfaces.append(replace(s, pole_radii=radii, contact_time_s=s.contact_time_s * contact))
+    spread = float(np.clip(theta[-1], *SPREAD_BOUNDS))
+    return replace(scaled, surfaces=tuple(surfaces), grain=replace(grain, resonance_spread=spread))
+
+
+def _band_share_db(x: np.ndarray) -> float:
+    """The power between ``FMIN_HZ`` and ``FMAX_HZ`` relative to the whole recording's, dB."""
+    power = np.abs(np.fft.rfft(x.astype(np.float64))) ** 2
+    freqs = np.fft.rfftfreq(x.size, 1.0 / RATE)
+    inside = power[(freqs >= FMIN_HZ) & (freqs <= FMAX_HZ)].sum()
+    return float(10.0 * np.log10(max(inside, 1e-30) / max(power.sum(), 1e-30)))
+
+
+def _level_matched_error(model_db: np.ndarray, target_db: np.ndarray) -> float:
+    """RMS dB difference after the best single gain (the shape's error)."""
+    d = model_db - target_db
+    return float(np.sqrt(np.mean((d - d.mean()) ** 2)))
+
+
+def texture_distance(a: dict, b: dict) -> float:
+    """Sum over the texture figures of |a - b| / ``TEXTURE_SCALES``."""
+    return float(sum(abs(a[f] - b[f]) / TEXTURE_SCALES[f] for f in FIGURES))
+
+
+def calibrate_instrument(recording: np.ndarray, rate: int = RATE, *, path: str = "recording", seed: int = 0,
+                         max_evaluations: int = 160, base: ShakerSoundParams | None = None,
+                         texture_grid: dict | None = None, texture_evaluations: int = 40) -> SoundCalibration:
+    """Fit the synthesis to ``recording`` (mono, ``rate`` Hz = the synthesis rate) of the
+    instrument alone, against the generic shake (module docstring; :func:`fit_sound`).
+    Deterministic for a ``seed`` (the generic shake's seed states)."""
+    calibration = fit_sound(recording, shake_impacts(seed=seed), SHAKE_S, rate, skip_s=SHAKE_RAMP_S, path=path,
+                            max_evaluations=max_evaluations, base=base, texture_grid=texture_grid,
+                            texture_evaluations=texture_evaluations)
+    calibration.report.update({"source": FORMAT_SOURCE, "seed": int(seed), "shake": {
+        "duration_s": SHAKE_S, "frequency_hz": SHAKE_HZ, "amplitude_m": SHAKE_AMPLITUDE_M, "renders": SHAKE_RENDERS}})
+    return calibration
+
+
+def fit_sound(recording: np.ndarray, events: list[ImpactEvents], duration_s: float, rate: int = RATE, *,
+              skip_s: float = 0.0, path: str = "recording", max_evaluations: int = 160,
+              base: ShakerSoundParams | None = None, texture_grid: dict | None = None,
+              texture_evaluations: int = 40) -> SoundCalibration:
+    """Fit the synthesis of ``events`` (one or more renders' impacts over ``duration_s``;
+    their audio from ``skip_s`` on is heard) to ``recording`` (mono, at the synthesis rate):
+    the long-term spectrum and the texture, module docstring. The report holds
+    ``spectrum_error_db`` (``before``: the default synthesis at the recording's level;
+    ``source_only``: the fitted source without the microphone's colouring; ``fitted``), the
+    texture figures of the recording, the default and the fitted model, and the EQ.
+    ``texture_grid``: the texture's grid (default ``TEXTURE_GRID``), from whose best point
+    ``texture_evaluations`` steps of Nelder-Mead refine it."""
+    from scipy.optimize import minimize, nnls
+
+    if int(rate) != RATE:
+        raise AudioError(f"{path}: calibrate at the synthesis rate {RATE} Hz (read_recording resamples), got {rate}")
+    x = np.asarray(recording, dtype=np.float32).reshape(-1)
+    target_db = spectrum_db(x, RATE)
+    heard = target_db > target_db.max() - FLOOR_DB
+    share_db = _band_share_db(x)
+    if heard.sum() < 4 or share_db < -BAND_SHARE_DB:
+        raise AudioError(f"{path}: only {share_db:.0f} dB of its power lies between {FMIN_HZ:.0f} and {FMAX_HZ:.0f} Hz "
+                         f"({int(heard.sum())} bands heard): not a shaker recording (a shaker is a broadband grain)")
+    target_db = target_db[heard]
+    target_texture = texture(x, RATE).as_dict()
+    base = replace(base or ShakerSoundParams(), grain=None, mic=None)
+    if not events or not any(len(e) for e in events):
+        raise AudioError(f"{path}: the simulated renders have no impacts: nothing to calibrate against")
+    first = int(round(skip_s * RATE))
+
+    def _after_ramp(audio: np.ndarray) -> np.ndarray:
+        return audio[first:]
+    codes = [c for c in range(len(SURFACES)) if any(len(_of_surface(e, c)) for e in events)]
+    groups = [name for name, members in GROUPS.items() if any(c in codes for c in members)]
+    parts = {c: [_of_surface(e, c) for e in events] for c in codes}
+    from percussion_gym.audio.features import compute_features
+
+    centres = compute_features(np.zeros(2048, np.float32), RATE, fmin=FMIN_HZ, fmax=FMAX_HZ, max_lag_s=0.0)
+    basis = _eq_basis(centres.mel_centres_hz[heard])
+    grain0 = GrainSound()
+
+    columns = [(c, j) for c in codes for j in range(len(base.surfaces[c].frequencies_hz))]
+
+    def one_mode(params: ShakerSoundParams, c: int, j: int) -> ShakerSoundParams:
+        s = params.surfaces[c]
+        single = replace(s, frequencies_hz=s.frequencies_hz[j:j + 1], pole_radii=s.pole_radii[j:j + 1],
+                         gains=s.gains[j:j + 1])
+        return replace(params, surfaces=tuple(single if k == c else t for k, t in enumerate(params.surfaces)))
+
+    def surface_audio(params: ShakerSoundParams) -> list[list[np.ndarray]]:
+        """Per resonance of each surface, per render: that resonance rung by that surface's
+        impacts alone, after the ramp (the same texture noise for every resonance of a
+        surface, so that they add up to the surface's sound)."""
+        return [[_after_ramp(synthesize(e, duration_s, one_mode(params, c, j), np.random.default_rng(k)))
+                 for k, e in enumerate(parts[c])] for c, j in columns]
+
+    def solve(params: ShakerSoundParams) -> tuple[float, np.ndarray, np.ndarray, float]:
+        """(spectrum error dB, resonance power weights, EQ dB, ridge height dB) of a source:
+        NNLS and the EQ, alternated; the ridge of the renders as weighted and coloured."""
+        audio = surface_audio(params)
+        bands = np.column_stack([np.mean([10.0 ** (spectrum_db(a, RATE)[heard] / 10.0) for a in per], axis=0)
+                                 for per in audio])
+        eq = np.zeros(basis.shape[1])
+        for _ in range(3):
+            goal = 10.0 ** ((target_db - basis @ eq) / 10.0)
+            weights, _ = nnls(bands / goal[:, None], np.ones(goal.size))
+            model_db = 10.0 * np.log10(np.maximum(bands @ weights, 1e-30))
+            eq = _solve_eq(target_db - model_db, basis)
+        mic = MicRoom(EQ_NODES_HZ, tuple(float(g) for g in eq))
+        mixes = [mic.apply(sum(np.sqrt(w) * per[k] for w, per in zip(weights, audio)), RATE) for k in range(len(events))]
+        ridge = float(np.mean([texture(m, RATE).ridge_height_db for m in mixes]))
+        return _error_db(10.0 ** ((model_db + basis @ eq - target_db) / 10.0)), weights, eq, ridge
+
+    lo, hi = np.log(SCALE_BOUNDS[0]), np.log(SCALE_BOUNDS[1])
+    n_scales = 2 * len(groups)
+
+    def clipped(theta: np.ndarray) -> np.ndarray:
+        out = theta.copy()
+        out[:n_scales] = np.clip(theta[:n_scales], lo, hi)
+        out[-3] = np.clip(theta[-3], *np.log(CONTACT_BOUNDS))
+        out[-2] = np.clip(theta[-2], *ALPHA_BOUNDS)
+        out[-1] = np.clip(theta[-1], *SPREAD_BOUNDS)
+        return out
+
+    def cost(theta: np.ndarray) -> float:
+        inside = clipped(theta)
+        error_db, _, _, ridge_db = solve(_source(base, inside, groups, grain0))
+        ridge_gap = abs(ridge_db - target_texture["ridge_height_db"]) / TEXTURE_SCALES["ridge_height_db"]
+        return error_db + RIDGE_WEIGHT * ridge_gap + 10.0 * float(np.sum((theta - inside) ** 2))
+
+    mix = float(np.mean([s.noise_mix for s in base.surfaces]))
+    p = (mix - MIX_BOUNDS[0]) / (MIX_BOUNDS[1] - MIX_BOUNDS[0])
+    start = np.concatenate([np.zeros(n_scales), [np.log(p / (1.0 - p)), 0.0, 0.0, grain0.resonance_spread]])
+    steps = np.concatenate([np.full(n_scales, 0.3), [0.5, 0.4, 0.5, 0.08]])
+    simplex = np.vstack([start] + [start + steps[i] * np.eye(start.size)[i] for i in range(start.size)])
+    result = minimize(cost, start, method="Nelder-Mead",
+                      options={"maxfev": int(max_evaluations), "xatol": 1e-3, "fatol": 1e-3, "initial_simplex": simplex})
+    theta = clipped(result.x)
+    source = _source(base, theta, groups, grain0)
+    _, weights, eq, _ = solve(source)
+    surfaces = list(source.surfaces)
+    for (c, j), w in zip(columns, weights):
+        gains = list(surfaces[c].gains)
+        gains[j] *= float(np.sqrt(max(w, 1e-12)))
+        surfaces[c] = replace(surfaces[c], gains=tuple(gains))
+    source = replace(source, surfaces=tuple(surfaces))
+    eq_db = tuple(float(g) for g in eq)
+
+    def full_audio(params: ShakerSoundParams) -> list[np.ndarray]:
+        return [_after_ramp(synthesize(e, duration_s, params, np.random.default_rng(k))) for k, e in enumerate(events)]
+
+    def mean_db(audios: list[np.ndarray]) -> np.ndarray:
+        return 10.0 * np.log10(np.mean([10.0 ** (spectrum_db(a, RATE)[heard] / 10.0) for a in audios], axis=0))
+
+    def mean_texture(audios: list[np.ndarray]) -> dict:
+        found = [texture(a, RATE).as_dict() for a in audios]
+        return {f: float(np.mean([t[f] for t in found])) for f in (*FIGURES, "span_s")}
+
+    grid = TEXTURE_GRID if texture_grid is None else texture_grid
+    best = None
+    for grains in grid["grains_per_impact"]:
+        for spread_s in grid["spread_s"]:
+            for rt60_s, wet in grid["room"]:
+                params = replace(source, grain=replace(source.grain, grains_per_impact=grains, spread_s=spread_s),
+                                 mic=MicRoom(EQ_NODES_HZ, eq_db, rt60_s, wet))
+                found = mean_texture(full_audio(params))
+                d = texture_distance(found, target_texture)
+                if best is None or d < best[0]:
+                    best = (d, params, found)
+    distance, fitted, _ = best
+
+    def textured(x: np.ndarray) -> ShakerSoundParams:
+        """The grid's best with x = (log grains, log spread s, room RT60 s, wet, resonance spread)."""
+        grain = replace(fitted.grain, grains_per_impact=int(np.clip(round(np.exp(x[0])), 1, 256)),
+                        spread_s=float(np.clip(np.exp(x[1]), 2e-4, 0.05)),
+                        resonance_spread=float(np.clip(x[4], *SPREAD_BOUNDS)))
+        room = replace(fitted.mic, rt60_s=float(np.clip(x[2], 0.0, 0.6)), wet=float(np.clip(x[3], 0.0, 0.6)))
+        return replace(fitted, grain=grain, mic=room)
+
+    def texture_cost(x: np.ndarray) -> float:
+        return texture_distance(mean_texture(full_audio(textured(x))), target_texture)
+
+    x0 = np.array([np.log(fitted.grain.grains_per_impact), np.log(fitted.grain.spread_s), fitted.mic.rt60_s,
+                   fitted.mic.wet, fitted.grain.resonance_spread])
+    steps = np.array([0.7, 0.5, 0.05, 0.05, 0.03])
+    local = minimize(texture_cost, x0, method="Nelder-Mead", options={
+        "maxfev": int(texture_evaluations), "xatol": 1e-3, "fatol": 1e-3,
+        "initial_simplex": np.vstack([x0] + [x0 + steps[i] * np.eye(5)[i] for i in range(5)])})
+    if local.fun < distance:
+        fitted = textured(local.x)
+    # the level and the EQ again, on the chosen texture (the grain and room move them a little)
+    audios = full_audio(fitted)
+    residual = target_db - mean_db(audios)
+    eq_db = tuple(float(g) for g in np.clip(np.asarray(eq_db) + _solve_eq(residual - residual.mean(), basis),
+                                            -EQ_LIMIT_DB, EQ_LIMIT_DB))
+    fitted = replace(fitted, mic=replace(fitted.mic, eq_db=eq_db))
+    audios = full_audio(fitted)
+    gain_db = float(np.mean(target_db - mean_db(audios)))
+    fitted = replace(fitted, level=fitted.level * 10.0 ** (gain_db / 20.0))
+    audios = full_audio(fitted)
+    fitted_db = mean_db(audios)
+    default_audio = full_audio(replace(base, grain=None, mic=None))
+    source_only = full_audio(replace(fitted, mic=replace(fitted.mic, eq_db=tuple(0.0 for _ in eq_db))))
+    report = {
+        "source": "motion", "recording": path,
+        "spectrum_error_db": {"before": _level_matched_error(mean_db(default_audio), target_db),
+                              "source_only": _level_matched_error(mean_db(source_only), target_db),
+                              "fitted": _error_db(10.0 ** ((fitted_db - target_db) / 10.0))},
+        "texture": {"recording": target_texture, "before": mean_texture(default_audio), "fitted": mean_texture(audios),
+                    "fitted_sd": {f: float(np.std([texture(a, RATE).as_dict()[f] for a in audios], ddof=1))
+                                  for f in FIGURES}},
+        "eq": {"hz": list(EQ_NODES_HZ), "db": list(eq_db)},
+        "grain": {"grains_per_impact": fitted.grain.grains_per_impact, "spread_s": fitted.grain.spread_s,
+                  "resonance_spread": fitted.grain.resonance_spread},
+        "room": {"rt60_s": fitted.mic.rt60_s, "wet": fitted.mic.wet},
+        "decay_slope_alpha": float(theta[-2]), "contact_time_scale": float(np.exp(theta[-3])),
+        "evaluations": int(result.nfev), "surfaces_heard": [SURFACES[c] for c in codes],
+        "bands_fitted": int(heard.sum()), "bands": int(heard.size), "renders": len(events),
+    }
+    scales = {name: {"frequency": float(np.exp(theta[2 * g])), "decay": float(np.exp(theta[2 * g + 1]))}
+              for g, name in enumerate(groups)}
+    return SoundCalibration(fitted, scales, float(fitted.surfaces[0].noise_mix), report)

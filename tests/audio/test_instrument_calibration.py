@@ -1,0 +1,79 @@
+"""``sound-calibrate``: the synthesis fitted to a recording of the instrument alone (issue #36)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from percussion_gym.audio.calibration import SoundCalibration
+from percussion_gym.audio.instrument import SHAKE_AMPLITUDE_M, SHAKE_HZ, calibrate_instrument, generic_shake_poses, shake_impacts
+from percussion_gym.audio.recording import read_recording
+from percussion_gym.audio.synthesis import AudioError, synthesize
+from percussion_gym.cli import main
+
+MARACAS = Path(__file__).parents[1] / "data" / "real_shakers" / "fluidr3_maracas_l.wav"  # a train recording
+SMALL_GRID = {"grains_per_impact": (4, 16), "spread_s": (4e-3,), "room": ((0.0, 0.0), (0.15, 0.2))}
+
+
+@pytest.fixture(scope="module")
+def quick():
+    recording = read_recording(MARACAS)
+    return recording, calibrate_instrument(recording.samples, recording.rate, max_evaluations=12,
+                                           texture_grid=SMALL_GRID)
+
+
+def test_the_generic_shake_is_a_hands_stroke_from_rest():
+    t, poses = generic_shake_poses()
+    z = poses[:, 2] - poses[0, 2]
+    assert abs(z[: int(0.05 / (t[1] - t[0]))]).max() < 0.25 * SHAKE_AMPLITUDE_M  # starts from rest
+    assert z.max() == pytest.approx(SHAKE_AMPLITUDE_M, rel=0.01)
+    crossings = np.sum(np.diff(np.sign(z[t > 0.5])) > 0) / (t[-1] - 0.5)
+    assert crossings == pytest.approx(SHAKE_HZ, abs=0.6)
+    np.testing.assert_allclose(np.linalg.norm(poses[:, 3:], axis=1), 1.0)
+
+
+def test_a_short_fit_already_closes_most_of_the_spectrum_gap(quick):
+    _, calibration = quick
+    error = calibration.report["spectrum_error_db"]
+    assert error["before"] > 15.0  # the default synthesis is nowhere near a real maracas
+    assert error["fitted"] < error["source_only"] < error["before"]
+    assert error["fitted"] < 0.5 * error["before"]  # 12 evaluations of 160: most of the gap already
+    texture = calibration.report["texture"]
+    assert set(texture) == {"recording", "before", "fitted", "fitted_sd"}
+    assert texture["fitted"]["quiet_frame_fraction"] < texture["before"]["quiet_frame_fraction"]  # grain, not clicks
+    assert calibration.sound.grain is not None and calibration.sound.mic is not None
+    assert all(abs(g) <= 20.0 for g in calibration.report["eq"]["db"])
+
+
+def test_the_fit_is_deterministic_and_round_trips(quick, tmp_path):
+    recording, calibration = quick
+    again = calibrate_instrument(recording.samples, recording.rate, max_evaluations=12, texture_grid=SMALL_GRID)
+    assert again.as_dict() == calibration.as_dict()
+    loaded = SoundCalibration.load(calibration.save(tmp_path / "c.json"))
+    events = shake_impacts(renders=1)[0]
+    np.testing.assert_array_equal(synthesize(events, 1.0, loaded.sound, np.random.default_rng(0)),
+                                  synthesize(events, 1.0, calibration.sound, np.random.default_rng(0)))
+
+
+def test_a_recording_at_another_rate_or_without_shaker_bands_is_refused():
+    with pytest.raises(AudioError, match="44100"):
+        calibrate_instrument(np.ones(4410, np.float32), 22050)
+    hum = np.sin(2 * np.pi * 60 * np.arange(44100) / 44100).astype(np.float32)
+    with pytest.raises(AudioError, match="bands"):
+        calibrate_instrument(hum, 44100, path="hum.wav")
+
+
+def test_the_command_writes_a_calibration_and_never_overwrites_unasked(tmp_path, capsys):
+    out = tmp_path / "calibration.json"
+    assert main(["sound-calibrate", str(MARACAS), "--out", str(out), "--evaluations", "4", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["file"] == str(out) and set(report["spectrum_error_db"]) == {"before", "source_only", "fitted"}
+    assert SoundCalibration.load(out).report["source"] == "instrument"
+    before = out.read_bytes()
+    assert main(["sound-calibrate", str(MARACAS), "--out", str(out), "--evaluations", "4"]) == 2
+    assert "--overwrite" in capsys.readouterr().err and out.read_bytes() == before
+    assert main(["sound-calibrate", str(MARACAS), "--out", str(tmp_path), "--evaluations", "4"]) == 2
+    assert "is a folder" in capsys.readouterr().err
