@@ -93,8 +93,8 @@ def test_demo_writes_plot_and_report(tmp_path):
     sound = report["sound"]
     assert sound["random_motion_similarity"] < sound["similarity"] < sound["ceiling_similarity"]
     assert (out / "target.wav").stat().st_size > 44100 * 4 * 19 and (out / "robot.wav").stat().st_size > 44100 * 4 * 19
-    assert "PercussionGym/CaxixiRefine-v8" in result.stdout and sound["settings"]["target_fit"]["kernel"] == "matern52"
-    assert sound["settings"]["env_id"] == "PercussionGym/CaxixiRefine-v8" and sound["settings"]["target_fit"]["prior_weight"] == 1e-4
+    assert "PercussionGym/CaxixiRefine-v9" in result.stdout and sound["settings"]["target_fit"]["kernel"] == "matern52"
+    assert sound["settings"]["env_id"] == "PercussionGym/CaxixiRefine-v9" and sound["settings"]["target_fit"]["prior_weight"] == 1e-4
     assert sound["settings"]["placement"] == "optimised" and sound["settings"]["join"] == "qp"
     assert report["reproduction"]["placement_search"]["placement"] == "optimised"
     assert "set_tcp(p[" in (out / "trajectory.script").read_text()

@@ -26,14 +26,16 @@ PercussionGym/CaxixiRefine-v6: &window
   # and PPO had not shrunk it after 6k steps (docs/results/refinement.md)
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-2.0)"
 
-PercussionGym/CaxixiRefine-v8: &window_kl
+PercussionGym/CaxixiRefine-v9: &window_kl
   <<: *window
   target_kl: 0.03           # PPO's updates on these envs are far larger than PPO intends
                             # (approx_kl 1-16): the KL stop that lifted v3 and trained v5's policy
+PercussionGym/CaxixiRefine-v8: *window_kl
 PercussionGym/CaxixiRefine-v7: *window_kl
 PercussionGym/CaxixiRefine-v5: *window
 PercussionGym/CaxixiRefine-v4: *window
-# the suite of performances (the generalist): the v8 (v2: v7, v1: v6, v0: v5) window env over a pool, same settings
+# the suite of performances (the generalist): the v9 (v3: v8, v2: v7, v1: v6, v0: v5) window env over a pool, same settings
+PercussionGym/CaxixiSuite-v4: *window
 PercussionGym/CaxixiSuite-v3: *window
 PercussionGym/CaxixiSuite-v2: *window
 PercussionGym/CaxixiSuite-v1: *window
@@ -46,7 +48,7 @@ PercussionGym/CaxixiRefine-v1: *window_v2
 PercussionGym/CaxixiRefine-v0: *window_v2
 
 # Full mode: one step per episode (a contextual bandit).
-PercussionGym/CaxixiRefineFull-v8: &full
+PercussionGym/CaxixiRefineFull-v9: &full
   n_timesteps: 4000         # each step renders the whole clip
   policy: MlpPolicy
   n_envs: 2
@@ -61,6 +63,7 @@ PercussionGym/CaxixiRefineFull-v8: &full
   clip_range: 0.2
   policy_kwargs: "dict(net_arch=[64, 64])"
 
+PercussionGym/CaxixiRefineFull-v8: *full
 PercussionGym/CaxixiRefineFull-v7: *full
 PercussionGym/CaxixiRefineFull-v6: *full
 PercussionGym/CaxixiRefineFull-v5: *full

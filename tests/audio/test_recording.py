@@ -25,6 +25,15 @@ from percussion_gym.sim.scene import target_scene  # noqa: E402
 SHORT = perform("samba", 0, duration_s=6.0).measured
 
 
+@pytest.fixture(autouse=True)
+def quick_grain_fit(monkeypatch):
+    """The newest env's recorded targets fit the grain model: at a fifth of its budget here
+    (CI's time; the full budget is measured in docs/results/real_sound.md)."""
+    from percussion_gym.audio import target
+
+    monkeypatch.setattr(target, "GRAIN_FIT_EVALUATIONS", (30, 6))
+
+
 @pytest.fixture(scope="module")
 def renders():
     """Three renders of the caxixi along SHORT (the simulation the recording is aligned to)."""

@@ -40,9 +40,9 @@ def v7():
     return gym.make(WINDOW_ID, demo=TILT, **QUICK)
 
 
-def test_the_newest_ids_are_v8_and_the_older_name_their_settings():
-    assert WINDOW_ID.endswith("-v8") and FULL_ID.endswith("-v8")
-    assert gym.spec(WINDOW_ID_V7).kwargs == {"mode": "window", "tracking": "pd"}
+def test_the_newest_ids_are_v9_and_the_older_name_their_settings():
+    assert WINDOW_ID.endswith("-v9") and FULL_ID.endswith("-v9")
+    assert gym.spec(WINDOW_ID_V7).kwargs == {"mode": "window", "tracking": "pd", "calibration_model": "plain"}
     spec = gym.spec(WINDOW_ID_V6)
     assert spec.kwargs["placement"] == "default" and spec.kwargs["join"] == "hermite"
     assert spec.kwargs["action_basis"] is None and spec.kwargs["dofs"] == "position"

@@ -12,7 +12,7 @@ import pytest
 gym = pytest.importorskip("gymnasium")
 pytest.importorskip("mujoco")
 
-from percussion_gym.envs.versions import LATEST, V1, V2, V3, V4, V5, V6, V7, V8, VERSIONS, EnvConfig  # noqa: E402
+from percussion_gym.envs.versions import LATEST, V1, V2, V3, V4, V5, V6, V7, V8, V9, VERSIONS, EnvConfig  # noqa: E402
 
 
 def test_the_class_defaults_are_the_newest_version():
@@ -36,13 +36,16 @@ def test_every_id_registers_its_version_as_the_changes_from_the_newest():
 def test_each_suite_id_is_its_window_version_over_a_pool():
     import percussion_gym  # noqa: F401
 
-    assert gym.spec("PercussionGym/CaxixiSuite-v3").kwargs == {}
-    assert gym.spec("PercussionGym/CaxixiSuite-v2").kwargs == V7.changes_from(V8) == {"tracking": "pd"}
-    assert gym.spec("PercussionGym/CaxixiSuite-v1").kwargs == V6.changes_from(V8)
-    assert gym.spec("PercussionGym/CaxixiSuite-v0").kwargs == V5.changes_from(V8)
+    assert gym.spec("PercussionGym/CaxixiSuite-v4").kwargs == {}
+    assert gym.spec("PercussionGym/CaxixiSuite-v3").kwargs == V8.changes_from(V9) == {"calibration_model": "plain"}
+    assert gym.spec("PercussionGym/CaxixiSuite-v2").kwargs == V7.changes_from(V9) == {"tracking": "pd",
+                                                                                    "calibration_model": "plain"}
+    assert gym.spec("PercussionGym/CaxixiSuite-v1").kwargs == V6.changes_from(V9)
+    assert gym.spec("PercussionGym/CaxixiSuite-v0").kwargs == V5.changes_from(V9)
 
 
 def test_each_version_is_the_next_one_changed():
+    assert V8.changes_from(V9) == {"calibration_model": "plain"}
     assert V7.changes_from(V8) == {"tracking": "pd"}
     assert V6.changes_from(V7) == {"placement": "default", "join": "hermite", "dofs": "position",
                                    "action_scale": (0.0005, 0.0025), "action_basis": None}

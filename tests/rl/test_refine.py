@@ -251,7 +251,7 @@ def test_the_default_method_is_the_policy_only_on_the_demo_it_was_trained_on():
 
 @pytest.fixture(scope="module")
 def searched_newest(tmp_path_factory):
-    """A tiny CMA-ES search on the newest env (v8): the program it exports, as played."""
+    """A tiny CMA-ES search on the newest env (v9): the program it exports, as played."""
     out = tmp_path_factory.mktemp("newest")
     return out, refine_module.refine(SHORT, out, method="cmaes", budget=12, n_states=2, env_overrides=QUICK, say=quiet,
                                      show_progress=False, track=False)
@@ -259,7 +259,7 @@ def searched_newest(tmp_path_factory):
 
 def test_the_newest_env_exports_programs_within_the_limits_without_meet_limits(searched_newest):
     _, report = searched_newest
-    assert report["settings"]["env_id"].endswith("-v8") and report["meet_limits"] is False
+    assert report["settings"]["env_id"].endswith("-v9") and report["meet_limits"] is False
     assert report["settings"]["tracking"] == "feedforward"
     assert report["method_details"]["search"].startswith("one CMA-ES per window")  # v7's and v8's action has a window basis
     for name in ("baseline", "refined"):

@@ -23,6 +23,13 @@ second render of the target, with other seed states, scores against the target),
 deliberate: a candidate cannot be "closer than the target is to itself" in any
 meaningful sense, and the identical render (raw above the ceiling) scores 1. The
 clip at 0 makes everything no better than chance equally bad.
+
+A term whose ceiling is not above its chance level says nothing about closeness. By
+default (``undefined_below=None``, every simulated target) it normalises to 1 if the raw
+value reaches both levels, 0 otherwise. A strict normaliser (``undefined_below``, e.g.
+``UNDEFINED_SPAN``, a recorded target's) calls a term whose ceiling − chance is below
+that margin undefined: it normalises to NaN, never 1, and :func:`similarity` averages
+the defined terms only (NaN when no weighted term is defined).
 """
 
 from __future__ import annotations
@@ -38,6 +45,13 @@ from percussion_gym.errors import AudioError
 
 TERMS = ("rhythm", "tempo", "timbre", "loudness")
 RHYTHM_MAX_LAG_S = 0.05  # the rhythm term's default lag search, +- s
+# A strict normaliser's margin on ceiling − chance (raw terms, in [0, 1]), measured on the
+# built-ins' recorded targets (8 renders, the Matérn target fit, stand-ins by audio.standin).
+# Each built-in heard by its own motion's stand-in: the smallest whole-clip span 0.27
+# (timbre; rhythm 0.67-0.78, tempo 0.75-0.99), 1-3 of the 80 window terms below 0.1.
+# Each motion heard by another's stand-in, another samba take's or a tiled FluidR3 maracas
+# hit (12 pairs): rhythm spans 0.009-0.053. The margin is about twice the largest of these.
+UNDEFINED_SPAN = 0.1
 
 
 def _check_compatible(a: AudioFeatures, b: AudioFeatures) -> None:
@@ -121,17 +135,29 @@ class Normaliser:
     is not above its chance level (span < ``min_span``) carries no information
     about closeness; it normalises to 1 if the raw value reaches both the ceiling
     and the chance level, 0 otherwise, so that a sound no better than chance never
-    gets full credit (:func:`fit_normaliser` warns about such terms)."""
+    gets full credit (:func:`fit_normaliser` warns about such terms). With
+    ``undefined_below`` (strict) a term whose span is below it is NaN instead
+    (module docstring)."""
 
     chance: Mapping[str, float]
     ceiling: Mapping[str, float]
     min_span: float = 1e-6
+    undefined_below: float | None = None
+
+    def undefined_terms(self) -> list[str]:
+        """The terms that normalise to NaN (none unless strict)."""
+        if self.undefined_below is None:
+            return []
+        return [t for t in self.ceiling if self.ceiling[t] - self.chance[t] < self.undefined_below]
 
     def normalise(self, raw: Mapping[str, float]) -> dict[str, float]:
         out = {}
+        undefined = self.undefined_terms()
         for name, value in raw.items():
             c, u = self.chance[name], self.ceiling[name]
-            if u - c < self.min_span:
+            if name in undefined:
+                out[name] = float("nan")
+            elif u - c < self.min_span:
                 out[name] = 1.0 if value >= max(u, c) else 0.0
             else:
                 out[name] = float(np.clip((value - c) / (u - c), 0.0, 1.0))
@@ -149,6 +175,7 @@ def fit_normaliser(
     chance_candidates: Sequence[AudioFeatures],
     reduce: str = "mean",
     rhythm_max_lag_s: float = RHYTHM_MAX_LAG_S,
+    undefined_below: float | None = None,
 ) -> Normaliser:
     """Ceiling = raw terms of ``second_render`` (or the mean over several renders)
     against ``target``; chance = ``reduce`` ("mean" or "max") over the chance
@@ -158,7 +185,8 @@ def fit_normaliser(
     the ceiling for some term (shuffled target events have the target's loudness
     and timbre; silence has none of them); "max" is the stricter choice when every
     candidate is a fair chance level for every term. ``rhythm_max_lag_s``: as in
-    :func:`raw_terms`; score candidates with the same value."""
+    :func:`raw_terms`; score candidates with the same value. ``undefined_below``: as in
+    :class:`Normaliser` (None: the default rule)."""
     renders = [second_render] if isinstance(second_render, AudioFeatures) else list(second_render)
     if not renders or not chance_candidates:
         raise AudioError("fit_normaliser needs at least one second render and one chance candidate")
@@ -169,12 +197,14 @@ def fit_normaliser(
     agg = np.mean if reduce == "mean" else np.max
     ceiling = {t: float(np.mean([r[t] for r in ceil_raw])) for t in TERMS}
     chance = {t: float(agg([r[t] for r in chance_raw])) for t in TERMS}
-    normaliser = Normaliser(chance, ceiling)
-    bad = [t for t in TERMS if ceiling[t] - chance[t] < normaliser.min_span]
+    normaliser = Normaliser(chance, ceiling, undefined_below=undefined_below)
+    margin = normaliser.min_span if undefined_below is None else undefined_below
+    bad = [t for t in TERMS if ceiling[t] - chance[t] < margin]
     if bad:
+        meaning = "they only tell 'at the ceiling or not'" if undefined_below is None else "they are undefined (NaN)"
         warnings.warn(
             f"similarity terms {bad} have a ceiling not above their chance level "
-            f"(chance {[chance[t] for t in bad]}, ceiling {[ceiling[t] for t in bad]}): they only tell 'at the ceiling or not'",
+            f"(chance {[chance[t] for t in bad]}, ceiling {[ceiling[t] for t in bad]}): {meaning}",
             stacklevel=2,
         )
     return normaliser
@@ -192,8 +222,10 @@ def similarity(
 ) -> tuple[float, dict[str, float]]:
     """(weighted mean of the normalised terms in [0, 1], {term: normalised value}).
     Without a normaliser the raw terms are clipped to [0, 1]. Terms with weight 0
-    or missing from ``weights`` do not count. ``rhythm_max_lag_s``: as in
-    :func:`raw_terms` (the normaliser must have been fitted with the same value)."""
+    or missing from ``weights`` do not count, nor do undefined (NaN) terms, the
+    weights of the others renormalised; NaN if no weighted term is defined.
+    ``rhythm_max_lag_s``: as in :func:`raw_terms` (the normaliser must have been
+    fitted with the same value)."""
     normaliser = normaliser or Normaliser.identity()
     weights = dict(DEFAULT_WEIGHTS if weights is None else weights)
     unknown = set(weights) - set(TERMS)
@@ -202,5 +234,8 @@ def similarity(
     if any(w < 0 for w in weights.values()) or sum(weights.values()) <= 0:
         raise AudioError(f"weights must be non-negative with a positive sum, got {weights}")
     terms = normaliser.normalise(raw_terms(target_features, candidate_features, rhythm_max_lag_s))
-    total = sum(weights.get(t, 0.0) * terms[t] for t in TERMS) / sum(weights.values())
+    counted = {t: w for t, w in weights.items() if not np.isnan(terms[t])}
+    if sum(counted.values()) <= 0:
+        return float("nan"), terms
+    total = sum(counted[t] * terms[t] for t in TERMS if t in counted) / sum(counted.values())
     return float(total), terms

@@ -66,13 +66,16 @@ def _peaking(rate: int, f0: float, gain_db: float, q: float = 1.0) -> tuple[np.n
 
 
 def standin_recording(demo, rng: np.random.Generator, settings: StandInSettings = StandInSettings(),
-                      fit: TargetFit = TARGET_FIT_MATERN) -> np.ndarray:
+                      fit: TargetFit = TARGET_FIT_MATERN, sound: ShakerSoundParams | None = None) -> np.ndarray:
     """The stand-in recording of ``demo`` (float32, mono, at ``settings.rate``): the motion
-    starts ``settings.audio_offset_s`` into it."""
+    starts ``settings.audio_offset_s`` into it. ``sound``: the instrument (e.g. a
+    calibration's, fitted to a real shaker); None: the default synthesis moved by the
+    settings' ``resonance_scale`` and ``decay_scale``."""
     s = settings
     if s.audio_offset_s < 0:
         raise AudioError(f"a stand-in starts before the motion: audio_offset_s must be >= 0, got {s.audio_offset_s}")
-    sound = other_instrument(ShakerSoundParams(), s.resonance_scale, s.decay_scale)
+    if sound is None:
+        sound = other_instrument(ShakerSoundParams(), s.resonance_scale, s.decay_scale)
     dry = render_target(demo, rng, sound=sound, fit=fit).audio.astype(np.float64)
     lead, tail = int(round(s.audio_offset_s * RATE)), int(round(s.tail_s * RATE))
     dry = np.concatenate([np.zeros(lead), dry, np.zeros(tail)])
@@ -93,9 +96,10 @@ def standin_recording(demo, rng: np.random.Generator, settings: StandInSettings 
     return heard.astype(np.float32)
 
 
-def write_standin(path: str | Path, demo, seed: int = 0, settings: StandInSettings = StandInSettings()) -> Path:
-    """Write :func:`standin_recording` of ``demo`` to ``path`` in the format its suffix
-    names (.wav, .flac, .ogg, .mp3), atomically."""
+def write_standin(path: str | Path, demo, seed: int = 0, settings: StandInSettings = StandInSettings(),
+                  sound: ShakerSoundParams | None = None) -> Path:
+    """Write :func:`standin_recording` of ``demo`` (the instrument ``sound``) to ``path`` in
+    the format its suffix names (.wav, .flac, .ogg, .mp3), atomically."""
     import soundfile as sf
 
     from percussion_gym.fileio import atomic_output
@@ -105,7 +109,7 @@ def write_standin(path: str | Path, demo, seed: int = 0, settings: StandInSettin
                ".mp3": ("MP3", "MPEG_LAYER_III")}
     if path.suffix.lower() not in formats:
         raise AudioError(f"{path}: a stand-in is written as one of {sorted(formats)}")
-    audio = standin_recording(demo, np.random.default_rng(seed), settings)
+    audio = standin_recording(demo, np.random.default_rng(seed), settings, sound=sound)
     peak = float(np.max(np.abs(audio)))
     if peak >= 1.0:
         raise AudioError(f"{path}: the stand-in peaks at {peak:.2f} of full scale: lower gain_db")

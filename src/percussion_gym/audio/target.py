@@ -41,7 +41,14 @@ from percussion_gym.audio.calibration import FMAX_HZ, FMIN_HZ, SoundCalibration,
 from percussion_gym.audio.features import AudioFeatures, compute_features, mean_features
 from percussion_gym.audio.recording import Recording
 from percussion_gym.audio.render import TARGET_FIT_SE, Render, TargetFit, render_target, skip_render_draws, target_poses
-from percussion_gym.audio.similarity import RHYTHM_MAX_LAG_S, Normaliser, fit_normaliser, similarity
+from percussion_gym.audio.similarity import (
+    DEFAULT_WEIGHTS,
+    RHYTHM_MAX_LAG_S,
+    UNDEFINED_SPAN,
+    Normaliser,
+    fit_normaliser,
+    similarity,
+)
 from percussion_gym.audio.synthesis import RATE, ShakerSoundParams
 from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.errors import AudioError
@@ -85,12 +92,22 @@ class WindowTarget:
 
 
 def _normaliser(target: AudioFeatures, second: AudioFeatures, chance: list[AudioFeatures],
-                rhythm_max_lag_s: float) -> Normaliser:
+                rhythm_max_lag_s: float, undefined_below: float | None) -> Normaliser:
     # quiet windows (the lead-in) have terms whose ceiling is not above chance:
     # expected there, and handled by Normaliser; no warning per window
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        return fit_normaliser(target, second, chance, rhythm_max_lag_s=rhythm_max_lag_s)
+        return fit_normaliser(target, second, chance, rhythm_max_lag_s=rhythm_max_lag_s,
+                              undefined_below=undefined_below)
+
+
+def _not_the_motion(path: str, normaliser: Normaliser, terms: list[str]) -> AudioError:
+    """The refusal of a recording whose whole-clip ``terms`` are undefined."""
+    levels = ", ".join(f"{t} (ceiling {normaliser.ceiling[t]:.3f}, chance {normaliser.chance[t]:.3f})" for t in terms)
+    return AudioError(f"{path}: the recording does not seem to belong to this motion (another take?): the caxixi "
+                      f"simulated along the motion comes no closer to it than silence and a random shake in {levels}, "
+                      f"ceiling - chance below {UNDEFINED_SPAN}. Give the offset (--audio-offset S on the CLI, "
+                      "audio_offset_s= in the env) to score it anyway, with those terms undefined")
 
 
 # the surface classes (sim.events codes) a render is first guessed to hit: seeds rolling on
@@ -146,6 +163,65 @@ def _heard_as(render: Render, sound: ShakerSoundParams | None, index: int) -> Re
 
     audio = synthesize(render.events, render.duration_s, sound, np.random.default_rng([0xCA11B, index]))
     return replace(render, audio=audio)
+
+
+FIT_EXCERPT_S = 4.0  # the grain model is fitted on the recording's loudest stretch this long (the fit's time)
+FIT_STEP_S = 0.5  # searched in these steps
+GRAIN_FIT_EVALUATIONS = (100, 20)  # the source's and the texture's Nelder-Mead budgets on a recorded take
+# the texture's starting grid on a recorded take (12 points; sound-calibrate's has 105): a take is
+# long, so its texture figures are steady, and the Nelder-Mead steps refine from the best point
+GRAIN_FIT_GRID = {"grains_per_impact": (4, 16), "spread_s": (2e-3, 8e-3), "room": ((0.0, 0.0), (0.15, 0.2), (0.4, 0.4))}
+
+
+def _fit_grain(segment: np.ndarray, events: list[ImpactEvents], duration_s: float, path: str) -> SoundCalibration:
+    """The grain, microphone and room model (:func:`~percussion_gym.audio.instrument.fit_sound`)
+    fitted to the loudest ``FIT_EXCERPT_S`` of the motion ``segment`` and the renders' impacts there."""
+    from percussion_gym.audio.instrument import fit_sound
+
+    length = min(FIT_EXCERPT_S, duration_s)
+    starts = np.arange(0.0, max(duration_s - length, 0.0) + 1e-9, FIT_STEP_S)
+    energy = [float(np.sum(audio_slice(segment, a, a + length).astype(np.float64) ** 2)) for a in starts]
+    start = float(starts[int(np.argmax(energy))])
+    excerpt = audio_slice(segment, start, start + length)
+    heard = [e.since(start).shifted(-start) for e in events]
+    calibration = fit_sound(excerpt, heard, length, path=path, max_evaluations=GRAIN_FIT_EVALUATIONS[0],
+                            texture_grid=GRAIN_FIT_GRID, texture_evaluations=GRAIN_FIT_EVALUATIONS[1])
+    calibration.report["excerpt_s"] = [start, start + length]
+    return calibration
+
+
+def _levelled(calibration: SoundCalibration, segment: np.ndarray, events: list[ImpactEvents],
+              duration_s: float) -> SoundCalibration:
+    """An instrument's calibration (``sound-calibrate``: the level of another recording) at
+    this recording's level: one gain, so that the renders' RMS (high-passed at ``FMIN_HZ``,
+    as the segment is) meets the segment's."""
+    from scipy.signal import butter, sosfiltfilt
+
+    from percussion_gym.audio.synthesis import synthesize
+
+    highpass = butter(4, FMIN_HZ, "highpass", fs=RATE, output="sos")
+    power = np.mean([np.mean(sosfiltfilt(highpass, synthesize(e, duration_s, calibration.sound,
+                                                                np.random.default_rng(k)).astype(np.float64)) ** 2)
+                     for k, e in enumerate(events)])
+    gain_db = float(10.0 * np.log10(np.mean(segment.astype(np.float64) ** 2) / max(power, 1e-30)))
+    sound = replace(calibration.sound, level=calibration.sound.level * 10.0 ** (gain_db / 20.0))
+    return replace(calibration, sound=sound, report={**calibration.report, "level_gain_db": gain_db})
+
+
+def _refuse_other_take(segment: np.ndarray, simulated: list[Render], random: Render, weights: Mapping[str, float],
+                       path: str) -> None:
+    """The refusal of :meth:`TargetSound.from_recording` on the timing terms (rhythm, tempo),
+    before any calibration: they hear the impacts' timing, which the synthesis's colour does
+    not move, so the default synthesis tells already whether the take is this motion's
+    (the whole clip's, as :meth:`TargetSound._assemble` scores it)."""
+    options = {"fmin": FMIN_HZ, "fmax": FMAX_HZ}
+    take = compute_features(segment, RATE, **options)
+    ceiling = [compute_features(r.audio, RATE, **options) for r in simulated[:-1]]
+    chance = [compute_features(np.zeros_like(segment), RATE, **options), compute_features(random.audio, RATE, **options)]
+    normaliser = _normaliser(take, ceiling, chance, RHYTHM_MAX_LAG_S, UNDEFINED_SPAN)
+    timing = [t for t in normaliser.undefined_terms() if t in ("rhythm", "tempo") and weights.get(t, 0.0) > 0]
+    if timing:
+        raise _not_the_motion(path, normaliser, timing)
 
 
 def _copy(rng: np.random.Generator) -> np.random.Generator:
@@ -227,6 +303,7 @@ class TargetSound:
         *,
         audio_offset_s: float | None = None,
         calibration: SoundCalibration | str | None = "fit",
+        calibration_model: str = "plain",
         window_s: float = 1.0,
         n_seeds: int = DEFAULT_N_SEEDS,
         weights: Mapping[str, float] | None = None,
@@ -242,11 +319,19 @@ class TargetSound:
         ``n_renders`` (>= 2) simulated renders of the caxixi along the motion (seed states
         from ``rng``) give the alignment (``audio_offset_s`` estimated from them when None,
         :mod:`~percussion_gym.audio.alignment`) and the calibration (``"fit"``: fitted to the
-        recording, :mod:`~percussion_gym.audio.calibration`; a :class:`SoundCalibration`;
-        None: the default synthesis). Heard through the calibrated synthesis, all renders but
+        recording, by ``calibration_model`` "plain" (:mod:`~percussion_gym.audio.calibration`)
+        or "grain" (:func:`~percussion_gym.audio.instrument.fit_sound` on the loudest
+        ``FIT_EXCERPT_S``); a :class:`SoundCalibration` (one of the instrument alone, from
+        ``sound-calibrate``, is brought to this recording's level first); None: the
+        default synthesis). Heard through the calibrated synthesis, all renders but
         the last are the normaliser's ceiling (there is no second take: the ceiling is how
         close the simulated caxixi carried along the very motion comes to the recording) and
         the last one is ``ceiling_similarity``; chance is silence and the random shake.
+        The normalisers are strict (:data:`~percussion_gym.audio.similarity.UNDEFINED_SPAN`):
+        a term whose ceiling is not above chance is undefined (NaN, left out of the mean;
+        a window without a defined term scores NaN). A weighted whole-clip term undefined
+        means the recording is not of this motion: an :class:`AudioError` when the offset
+        was estimated; with ``audio_offset_s`` given, listed in ``recording["undefined_terms"]``.
         Features use the bands from ``FMIN_HZ`` to ``FMAX_HZ`` and the recording is high-passed
         at ``FMIN_HZ``, so that hum, rumble and a lossy codec's cut-off do not count (the first
         ``CALIBRATION_RENDERS`` renders' impacts are the calibration's); candidates must use the calibrated synthesis
@@ -255,6 +340,8 @@ class TargetSound:
 
         if isinstance(n_renders, bool) or not isinstance(n_renders, (int, np.integer)) or n_renders < 2:
             raise AudioError(f"a recorded target needs n_renders >= 2 (ceiling and check), got {n_renders!r}")
+        if calibration_model not in ("plain", "grain"):
+            raise AudioError(f"calibration_model must be 'plain' or 'grain', got {calibration_model!r}")
         model = target_scene(n_seeds=n_seeds)
         poses = target_poses(demo, fit=fit) if poses is None else poses
         options = {"sound": None, "model": model, "fit": fit, "poses": poses}
@@ -269,11 +356,18 @@ class TargetSound:
         segment = recording.motion_segment(offset.audio_offset_s, duration)
         segment = sosfiltfilt(butter(4, FMIN_HZ, "highpass", fs=recording.rate, output="sos"), segment)
         segment = segment.astype(np.float32)
-        if calibration == "fit":
-            events = [r.events for r in simulated[:CALIBRATION_RENDERS]]
+        counted = DEFAULT_WEIGHTS if weights is None else weights
+        if offset.method != "given":  # another take is refused before the calibration's minute of fitting
+            _refuse_other_take(segment, simulated, random, counted, recording.path)
+        events = [r.events for r in simulated[:CALIBRATION_RENDERS]]
+        if calibration == "fit" and calibration_model == "grain":
+            calibration = _fit_grain(segment, events, duration, recording.path)
+        elif calibration == "fit":
             calibration = fit_calibration(segment, events, duration, rate=recording.rate)
         elif calibration is not None and not isinstance(calibration, SoundCalibration):
             raise AudioError(f"calibration must be 'fit', a SoundCalibration or None, got {calibration!r}")
+        elif calibration is not None and calibration.report.get("source") == "instrument":
+            calibration = _levelled(calibration, segment, events, duration)
         sound = None if calibration is None else calibration.sound
         heard = [_heard_as(r, sound, k) for k, r in enumerate(simulated)]
         shake = _heard_as(random, sound, len(simulated))
@@ -281,15 +375,22 @@ class TargetSound:
         info = {"path": recording.path, "source_rate_hz": recording.source_rate, "channels": recording.channels,
                 "duration_s": recording.duration_s, **offset.as_dict(),
                 "calibration": None if calibration is None else calibration.as_dict()}
-        return cls._assemble(demo.name, window_s, (take,), heard[:-1], heard[-1], shake, weights, window_rhythm_lag_s,
-                             feature_band_hz=(FMIN_HZ, FMAX_HZ), sound=sound, recording=info)
+        target = cls._assemble(demo.name, window_s, (take,), heard[:-1], heard[-1], shake, weights,
+                               window_rhythm_lag_s, undefined_below=UNDEFINED_SPAN,
+                               feature_band_hz=(FMIN_HZ, FMAX_HZ), sound=sound, recording=info)
+        undefined = [t for t in target.normaliser.undefined_terms() if counted.get(t, 0.0) > 0]
+        if undefined and offset.method != "given":
+            raise _not_the_motion(recording.path, target.normaliser, undefined)
+        return replace(target, recording={**info, "undefined_terms": undefined})
 
     @classmethod
     def _assemble(cls, name: str, window_s: float, renders, ceiling: list[Render], third: Render, random: Render,
-                  weights, window_rhythm_lag_s: float, **extra) -> TargetSound:
+                  weights, window_rhythm_lag_s: float, undefined_below: float | None = None,
+                  **extra) -> TargetSound:
         """Features, normalisers and ceilings of the whole clip and every window: the target
         is the mean of ``renders``' features, the ceiling the mean raw terms of ``ceiling``,
-        chance silence and ``random``; ``third`` is scored like a candidate."""
+        chance silence and ``random``; ``third`` is scored like a candidate. ``undefined_below``:
+        the normalisers' (None: the default rule, :class:`Normaliser`)."""
         options = {} if extra.get("feature_band_hz") is None else dict(zip(("fmin", "fmax"), extra["feature_band_hz"]))
         duration = renders[0].duration_s
         silence = np.zeros_like(renders[0].audio)
@@ -299,7 +400,7 @@ class TargetSound:
             b = [compute_features(audio_slice(x.audio, start, stop), RATE, **options) for x in ceiling]
             c, r, s = (compute_features(audio_slice(x, start, stop), RATE, **options)
                        for x in (third.audio, random.audio, silence))
-            normaliser = _normaliser(a, b, [s, r], lag_s)
+            normaliser = _normaliser(a, b, [s, r], lag_s, undefined_below)
             return a, normaliser, similarity(a, c, normaliser, weights, lag_s)[0]
 
         features, normaliser, ceiling_similarity = analyse(0.0, duration, RHYTHM_MAX_LAG_S)

@@ -2,12 +2,12 @@
 
 Registered on ``import percussion_gym`` (string entry points, nothing imported yet):
 
-* ``PercussionGym/CaxixiRefine-v8``: window mode, one step per window of the piece;
-* ``PercussionGym/CaxixiRefineFull-v8``: full mode, one step perturbs everything;
-* ``PercussionGym/CaxixiSuite-v3``: the v8 window env over a pool of performances of
+* ``PercussionGym/CaxixiRefine-v9``: window mode, one step per window of the piece;
+* ``PercussionGym/CaxixiRefineFull-v9``: full mode, one step perturbs everything;
+* ``PercussionGym/CaxixiSuite-v4``: the v9 window env over a pool of performances of
   the suite (:mod:`percussion_gym.envs.suite`), one drawn at every reset
-  (``CaxixiSuite-v2``: the same over v7, ``-v1`` over v6, ``-v0`` over v5);
-* the ``-v7``, ``-v6``, ``-v5``, ``-v4``, ``-v3``, ``-v2``, ``-v1`` and ``-v0`` ids: earlier versions (their settings in
+  (``CaxixiSuite-v3``: the same over v8, ``-v2`` over v7, ``-v1`` over v6, ``-v0`` over v5);
+* the ``-v8``, ``-v7``, ``-v6``, ``-v5``, ``-v4``, ``-v3``, ``-v2``, ``-v1`` and ``-v0`` ids: earlier versions (their settings in
   :mod:`percussion_gym.envs.versions`, why they changed in the Version History of
   :class:`~percussion_gym.envs.caxixi_refine.CaxixiRefineEnv`), kept so that results
   and policies trained on them stay reproducible.
@@ -15,8 +15,10 @@ Registered on ``import percussion_gym`` (string entry points, nothing imported y
 
 from __future__ import annotations
 
-WINDOW_ID = "PercussionGym/CaxixiRefine-v8"
-FULL_ID = "PercussionGym/CaxixiRefineFull-v8"
+WINDOW_ID = "PercussionGym/CaxixiRefine-v9"
+FULL_ID = "PercussionGym/CaxixiRefineFull-v9"
+WINDOW_ID_V8 = "PercussionGym/CaxixiRefine-v8"
+FULL_ID_V8 = "PercussionGym/CaxixiRefineFull-v8"
 WINDOW_ID_V7 = "PercussionGym/CaxixiRefine-v7"
 FULL_ID_V7 = "PercussionGym/CaxixiRefineFull-v7"
 WINDOW_ID_V6 = "PercussionGym/CaxixiRefine-v6"
@@ -34,12 +36,13 @@ FULL_ID_V1 = "PercussionGym/CaxixiRefineFull-v1"
 WINDOW_ID_V0 = "PercussionGym/CaxixiRefine-v0"
 FULL_ID_V0 = "PercussionGym/CaxixiRefineFull-v0"
 ENTRY_POINT = "percussion_gym.envs.caxixi_refine:CaxixiRefineEnv"
-SUITE_ID = "PercussionGym/CaxixiSuite-v3"
+SUITE_ID = "PercussionGym/CaxixiSuite-v4"
+SUITE_ID_V3 = "PercussionGym/CaxixiSuite-v3"
 SUITE_ID_V2 = "PercussionGym/CaxixiSuite-v2"
 SUITE_ID_V1 = "PercussionGym/CaxixiSuite-v1"
 SUITE_ID_V0 = "PercussionGym/CaxixiSuite-v0"
 # suite id version -> the window env version it draws performances for
-SUITE_VERSIONS = {0: 5, 1: 6, 2: 7, 3: 8}
+SUITE_VERSIONS = {0: 5, 1: 6, 2: 7, 3: 8, 4: 9}
 SUITE_ENTRY_POINT = "percussion_gym.envs.suite:make_suite_env"
 MAX_WINDOWS = 600  # max_episode_steps of the window ids: a 10-minute piece at 1 s windows
 

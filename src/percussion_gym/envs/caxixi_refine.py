@@ -15,7 +15,7 @@ from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.envs import seed_states as states
 from percussion_gym.envs.performance import JOINS, Performance, baselines, demo_context, recorded_target
 from percussion_gym.envs.task import N_SOUND_FEATURES, TERMS, RefineTask, encode_sound, observation_slices, smooth_basis
-from percussion_gym.envs.versions import LATEST, TRACKINGS, VERSIONS
+from percussion_gym.envs.versions import CALIBRATION_MODELS, LATEST, TRACKINGS, VERSIONS
 from percussion_gym.errors import AudioError
 from percussion_gym.reproduction.placement import PLACEMENTS
 from percussion_gym.robot.ur3 import PLAYING_ACCEL_LIMIT_RAD_S2
@@ -169,7 +169,8 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     perturbation of the inducing values; ``reward_action`` is charged on the perturbation
     it makes. ``placement`` ("optimised"; v0-v6 "default": the fixed shoulder and mounting)
     and ``join`` ("qp"; v0-v6 "hermite"): see v7 in the Version History; ``tracking``
-    ("feedforward"; v0-v7 "pd"): see v8;
+    ("feedforward"; v0-v7 "pd"): see v8; ``calibration_model`` ("grain"; v0-v8 "plain"):
+    see v9;
     ``env.unwrapped.context.placement_report`` says how the placement was chosen.
 
     A recording of the performance as the target (not a version setting: any id takes
@@ -185,11 +186,25 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     along the recorded motion (one take has no second take), the last of
     ``n_target_renders`` renders gives ``ceiling_similarity``, chance is silence and a
     random shake (:meth:`~percussion_gym.audio.target.TargetSound.from_recording`).
+    A recording whose whole-clip terms the simulated caxixi does not hear better than
+    chance is refused as another take's (unless ``audio_offset_s`` is given). A term whose
+    ceiling is not above chance is undefined and left out of the similarity; a window (or,
+    with the offset given, the clip) with no defined term has no similarity: it counts 0
+    in the reward, ``info``'s similarities (its own, the baseline's, the ceiling's) and the
+    observation, and ``info["similarity_undefined"]`` is True (False otherwise; the key is
+    there with a recorded target only, so that a simulated target's info is as before).
 
     ## Version History
     Settings per version: :mod:`percussion_gym.envs.versions`; measured results:
     docs/results/refinement.md and refinement_history.md.
 
+    * v9: a recorded target's fitted calibration (``calibration="fit"``) fits the grain,
+      microphone and room model of :mod:`percussion_gym.audio.instrument` to the recording
+      (``calibration_model="grain"``; v8 "plain": the resonances' frequency and ring scales,
+      surface gains and noise share of :mod:`percussion_gym.audio.calibration`). On real
+      shaker recordings the plain model stays 10-20 dB off the long-term spectrum, the grain
+      model comes within 2 dB, with the real texture (docs/results/real_sound.md). A
+      simulated target is heard exactly as in v8.
     * v8: the simulated UR3 feeds the program's inverse dynamics forward
       (``tracking="feedforward"``; v7 "pd"): six torque motors beside the PD servos carry
       ``M(q) qdd + c(q, qd) + b qd`` of the joint reference (:mod:`percussion_gym.sim.feedforward`),
@@ -281,12 +296,13 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         placement: str = NEWEST.placement,
         join: str = NEWEST.join,
         tracking: str = NEWEST.tracking,
+        calibration_model: str = NEWEST.calibration_model,
     ):
         EzPickle.__init__(self, demo, mode, window_s, dofs, action_scale, n_seeds, n_seed_states, target_seed,
                           limit_weight, unreachable_weight, action_weight, render_mode, lead_in_s, observe_errors,
                           accel_limit_scale, inducing_dt_s, target_kernel, target_inducing_dt_s, window_rhythm_lag_s,
                           seed_states, baseline, n_reference_states, n_target_renders, target_audio, audio_offset_s,
-                          calibration, action_basis, gp_prior_weight, placement, join, tracking)
+                          calibration, action_basis, gp_prior_weight, placement, join, tracking, calibration_model)
         if mode not in ("window", "full"):
             raise ValueError(f"mode must be 'window' or 'full', got {mode!r}")
         if render_mode not in (None, "rgb_array"):
@@ -332,7 +348,11 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         self.gp_prior_weight = float(gp_prior_weight)
         if target_audio is not None and isinstance(demo, (list, tuple)) and len(demo) > 1:
             raise ValueError("target_audio is the recording of one performance: give one demo, not a list")
-        self._recording = recorded_target(target_audio, audio_offset_s, calibration)  # AudioError: a ValueError
+        if calibration_model not in CALIBRATION_MODELS:
+            raise ValueError(f"calibration_model must be one of {CALIBRATION_MODELS}, got {calibration_model!r}")
+        self.calibration_model = str(calibration_model)
+        # AudioError: a ValueError
+        self._recording = recorded_target(target_audio, audio_offset_s, calibration)
         if action_basis is not None and (not _is_integer(action_basis) or int(action_basis) < 2):
             raise ValueError(f"action_basis must be None or an integer >= 2, got {action_basis!r}")
         self.action_basis = None if action_basis is None else int(action_basis)
@@ -376,7 +396,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
                                window_rhythm_lag_s=self.window_rhythm_lag_s, n_target_renders=self.n_target_renders,
                                robot_prior_weight=self.gp_prior_weight, placement=self.placement,
                                accel_limits_rad_s2=self.accel_limit_scale * np.asarray(PLAYING_ACCEL_LIMIT_RAD_S2),
-                               **self._recording)
+                               calibration_model=self.calibration_model, **self._recording)
         per_step = context.gp.inducing_times_.size if self.mode == "full" else context.per_window
         basis = None if self.action_basis is None else self._window_basis(context)
         shape = self.task.action_shape(per_step if basis is None else basis.shape[1])
@@ -520,8 +540,8 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
             errors = [[self._error_of(w.features, target_obs[k], onset_max) for k, w in enumerate(r.windows)]
                       for r in runs]
         return {
-            "windows": np.mean([[w.similarity for w in r.windows] for r in runs], axis=0),
-            "clip": float(np.mean([r.clip_similarity for r in runs])),
+            "windows": np.nan_to_num(np.mean([[w.similarity for w in r.windows] for r in runs], axis=0)),
+            "clip": float(np.nan_to_num(np.mean([r.clip_similarity for r in runs]))),
             "errors": list(np.mean(errors, axis=0)),
         }
 
@@ -545,8 +565,8 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         self.last_audio = np.concatenate([r.audio for r in results])
         self._episode_audio.append(self.last_audio)
         # each played window's own similarity (0 for those a failure cut off): per-window credit for a search
-        self.last_window_similarities = np.array([0.0 if r.unstable or r.n_escaped_seeds else r.similarity
-                                                  for r in results] + [0.0] * (len(windows) - len(results)))
+        self.last_window_similarities = np.nan_to_num([0.0 if r.unstable or r.n_escaped_seeds else r.similarity
+                                                      for r in results] + [0.0] * (len(windows) - len(results)))
         unstable = any(r.unstable or r.n_escaped_seeds for r in results)
         if self.mode == "full":
             similarity, terms = (0.0, {t: 0.0 for t in TERMS}) if unstable else self.context.target.score(self.last_audio)
@@ -556,11 +576,13 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
             similarity, terms = results[0].similarity, results[0].terms
             baseline = float(self._baseline["windows"][window])
             ceiling = self.context.target.windows[window].ceiling_similarity
+        similarity_undefined = bool(np.isnan(similarity))  # a recorded target's, no term defined: counts 0
+        similarity = 0.0 if similarity_undefined else similarity
         deviation = float(np.mean([r.limit_deviation_rad for r in results]))
         unreachable = float(np.mean([r.unreachable_fraction for r in results]))
         reward_terms = self.task.reward_terms(similarity, deviation, unreachable, a)
         reward = float(sum(reward_terms.values()))
-        self._last_terms = np.array([terms[t] for t in TERMS] + [similarity])
+        self._last_terms = np.nan_to_num([terms[t] for t in TERMS] + [similarity])  # undefined terms: 0
         if self.mode == "window":
             played = results[0].features
             self._last_error = self._error_of(played, self._target_obs[window])
@@ -571,7 +593,8 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
             "similarity": float(similarity),
             "terms": dict(terms),
             "baseline_similarity": float(baseline),
-            "ceiling_similarity": float(ceiling),
+            "ceiling_similarity": float(np.nan_to_num(ceiling)),
+            **({"similarity_undefined": similarity_undefined} if self._recording or similarity_undefined else {}),
             "window": int(window),
             "limit_deviation_rad": deviation,
             "unreachable_fraction": unreachable,
@@ -585,8 +608,9 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
                 clip = 0.0
             else:
                 clip = similarity if self.mode == "full" else self.context.target.score(np.concatenate(self._episode_audio))[0]
+                clip = float(np.nan_to_num(clip))
             info.update(clip_similarity=float(clip), clip_baseline_similarity=self._baseline["clip"],
-                        clip_ceiling_similarity=float(self.context.target.ceiling_similarity))
+                        clip_ceiling_similarity=float(np.nan_to_num(self.context.target.ceiling_similarity)))
         return self._observation(), reward, terminated, False, info
 
     def _observation(self) -> np.ndarray:

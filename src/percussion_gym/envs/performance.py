@@ -129,7 +129,7 @@ def demo_context(demo: Demonstration, *, window_s: float, inducing_dt_s: float, 
                  target_seed: int = 0, show_progress: bool = False, target_audio=None,
                  audio_offset_s: float | None = None, calibration="fit",
                  robot_prior_weight: float = GAP_PRIOR_WEIGHT, placement: str = "default",
-                 accel_limits_rad_s2=None) -> DemoContext:
+                 accel_limits_rad_s2=None, calibration_model: str = "plain") -> DemoContext:
     """The cached :class:`DemoContext` of ``demo`` (built on first use, a few seconds
     per target render): the robot's GP has inducing values every ``inducing_dt_s`` (the
     sound baseline's kernel, prior ridge ``robot_prior_weight``), the target's motion is
@@ -141,12 +141,16 @@ def demo_context(demo: Demonstration, *, window_s: float, inducing_dt_s: float, 
     instead of the simulation (:meth:`TargetSound.from_recording`, with ``audio_offset_s``
     and ``calibration``). ``placement``: "default" (the fixed shoulder and mounting of
     v0-v6) or "optimised" (:func:`percussion_gym.reproduction.placement.place`, chosen by
-    what the limit stage at ``accel_limits_rad_s2`` would cut from the robot GP's IK)."""
+    what the limit stage at ``accel_limits_rad_s2`` would cut from the robot GP's IK).
+    ``calibration_model``: how a recorded target's calibration "fit" is fitted ("plain" or
+    "grain", :meth:`TargetSound.from_recording`; a simulated target does not use it)."""
     heard = None
     if target_audio is not None:
         calibration_key = calibration if calibration in ("fit", None) else json.dumps(calibration.as_dict(), sort_keys=True)
         offset = None if audio_offset_s is None else float(audio_offset_s)
         heard = (target_audio.path, hashlib.sha1(target_audio.samples.tobytes()).hexdigest(), offset, calibration_key)
+        if calibration_model != "plain":  # (the key of v0-v8 recorded contexts stays as it was)
+            heard = heard + (str(calibration_model),)
     key = (demo_key(demo), float(window_s), int(n_seeds), int(target_seed), float(inducing_dt_s), target_fit,
            float(window_rhythm_lag_s), int(n_target_renders), heard, float(robot_prior_weight))
     if placement != "default":  # (the key of v0-v6 contexts stays as it was)
@@ -160,7 +164,8 @@ def demo_context(demo: Demonstration, *, window_s: float, inducing_dt_s: float, 
     path = context_store.stored_path(key)
     context = context_store.load_or_build(path, lambda: _build_context(
         demo, window_s, inducing_dt_s, target_fit, window_rhythm_lag_s, n_target_renders, n_seeds, target_seed,
-        show_progress, target_audio, audio_offset_s, calibration, robot_prior_weight, placement, accel_limits_rad_s2))
+        show_progress, target_audio, audio_offset_s, calibration, robot_prior_weight, placement, accel_limits_rad_s2,
+        calibration_model))
     context.stored_at = path  # this process's store (a loaded context names where it was found, not its writer's)
     _CACHE[key] = context
     while len(_CACHE) > CACHE_SIZE:
@@ -170,7 +175,8 @@ def demo_context(demo: Demonstration, *, window_s: float, inducing_dt_s: float, 
 
 def _build_context(demo, window_s, inducing_dt_s, target_fit, window_rhythm_lag_s, n_target_renders, n_seeds,
                    target_seed, show_progress, target_audio, audio_offset_s, calibration,
-                   robot_prior_weight, placement="default", accel_limits_rad_s2=None) -> DemoContext:
+                   robot_prior_weight, placement="default", accel_limits_rad_s2=None,
+                   calibration_model="plain") -> DemoContext:
     """A new :class:`DemoContext` (:func:`demo_context`'s arguments)."""
     config = replace(SOUND_BASELINE, inducing_dt_s=float(inducing_dt_s), prior_weight=float(robot_prior_weight))
     # the robot's GP and the target's motion: two independent fits, side by side
@@ -182,6 +188,7 @@ def _build_context(demo, window_s, inducing_dt_s, target_fit, window_rhythm_lag_
     else:
         target = TargetSound.from_recording(demo, target_audio, np.random.default_rng(target_seed),
                                             audio_offset_s=audio_offset_s, calibration=calibration,
+                                            calibration_model=calibration_model,
                                             n_renders=max(2, int(n_target_renders)), **settings)
     z = gp.inducing_times_
     per_window = max(1, int(round(window_s / config.inducing_dt_s)))

@@ -15,6 +15,7 @@ import numpy as np
 # (this module is imported on ``import percussion_gym`` to register the ids: numpy only)
 
 TRACKINGS = ("pd", "feedforward")
+CALIBRATION_MODELS = ("plain", "grain")
 
 
 @dataclass(frozen=True)
@@ -72,6 +73,11 @@ class EnvConfig:
     # inverse dynamics to the PD servo (sim.feedforward), "pd" (v0-v7) the PD alone, whose
     # 11-32 Hz loop rounded off the strokes' reversals (docs/results/reach.md)
     tracking: str = "feedforward"
+    # how a recorded target's calibration="fit" is fitted (audio.target.TargetSound.from_recording):
+    # "grain" (v9) the many-particle grain, the microphone and room (audio.instrument.fit_sound),
+    # which reaches real shakers within 2 dB; "plain" (v0-v8) the resonances' scales alone,
+    # 10 dB off a real maracas (docs/results/real_sound.md). Simulated targets do not use it.
+    calibration_model: str = "grain"
 
     def changes_from(self, other: EnvConfig) -> dict:
         """The settings that differ from ``other``'s, as env kwargs."""
@@ -89,7 +95,8 @@ class EnvConfig:
                 "robot_prior_weight": self.gp_prior_weight,
                 "window_rhythm_lag_s": self.window_rhythm_lag_s, "n_target_renders": self.n_target_renders,
                 "n_seeds": self.n_seeds, "target_seed": self.target_seed, "placement": self.placement,
-                "accel_limits_rad_s2": tuple(float(a) for a in self.accel_limits_rad_s2)}
+                "accel_limits_rad_s2": tuple(float(a) for a in self.accel_limits_rad_s2),
+                "calibration_model": self.calibration_model}
 
     def reproduction_config(self):
         """The whole-piece :class:`~percussion_gym.reproduction.ReproductionConfig` with this
@@ -108,7 +115,8 @@ class EnvConfig:
                 "robot_gp": {"kernel": "matern52", "inducing_dt_s": self.inducing_dt_s, "prior_weight": self.gp_prior_weight},
                 "accel_limits_rad_s2": [float(a) for a in self.accel_limits_rad_s2],
                 "accel_limit_scale": self.accel_limit_scale, "window_s": self.window_s, "n_seeds": self.n_seeds,
-                "placement": self.placement, "join": self.join, "tracking": self.tracking}
+                "placement": self.placement, "join": self.join, "tracking": self.tracking,
+                "calibration_model": self.calibration_model}
 
     def robot_model(self):
         """The MuJoCo UR3 scene of this version: its seeds, the caxixi on the flange by
@@ -132,9 +140,12 @@ class EnvConfig:
         return self.accel_limit_scale * np.asarray(ur3.PLAYING_ACCEL_LIMIT_RAD_S2)
 
 
+# v9: a recorded target's calibration fits the grain, microphone and room model (the plain
+# model could not reach a real shaker's spectrum); simulated targets as in v8
+V9 = EnvConfig()
 # v8: the simulated UR3 feeds the program's inverse dynamics forward (the PD alone lagged
 # the strokes' reversals: on samba that was the whole gap to the ceiling)
-V8 = EnvConfig()
+V8 = replace(V9, calibration_model="plain")
 # v7: the performer's frame and the caxixi's mounting chosen by what the limit stage would
 # cut, windows joined within the limits (a QP from the played state)
 V7 = replace(V8, tracking="pd")
@@ -156,5 +167,5 @@ V1 = replace(V2, inducing_dt_s=0.05, target_kernel="se", target_inducing_dt_s=1.
 # v0: no lead-in, no error slices in the observation, 1 cm actions
 V0 = replace(V1, lead_in_s=0.0, observe_errors=False, action_scale=(0.01, 0.05))
 
-VERSIONS: dict[int, EnvConfig] = {0: V0, 1: V1, 2: V2, 3: V3, 4: V4, 5: V5, 6: V6, 7: V7, 8: V8}
+VERSIONS: dict[int, EnvConfig] = {0: V0, 1: V1, 2: V2, 3: V3, 4: V4, 5: V5, 6: V6, 7: V7, 8: V8, 9: V9}
 LATEST = max(VERSIONS)
