@@ -308,16 +308,16 @@ def synthesize(
         if mask.any():
             noise = rng.random(n, dtype=np.float32)
             if params.grain is None:
-                jobs.append((sound, idx[mask], impulse[mask], noise))
+                jobs.append((sound, idx[mask], impulse[mask], noise, False))
             else:  # one more draw per surface: the seed of its grains' own generator
                 grains = np.random.default_rng(int(rng.integers(2**63)))
                 jobs.extend(_grain_jobs(sound, params.grain, idx[mask], impulse[mask], noise, n, rate, grains))
 
     def render(job) -> np.ndarray:
-        sound, at, weights, noise, *grains = job
+        sound, at, weights, noise, power_gate = job
         a = np.bincount(at, weights=weights, minlength=n)
         q = np.exp(-1.0 / (sound.noise_decay_s * rate))
-        if grains:  # many collisions' bursts are independent noises: their powers add, not their gates
+        if power_gate:  # many collisions' bursts are independent noises: their powers add, not their gates
             env = np.sqrt(np.maximum(lfilter([1.0 - q * q], [1.0, -q * q], np.bincount(at, weights=weights**2,
                                                                                    minlength=n)), 0.0))
         else:
@@ -364,7 +364,7 @@ def _grain_jobs(sound: SurfaceSound, grain: GrainSound, at: np.ndarray, impulse:
             freqs = tuple(float(min(f * scale, 0.45 * rate)) for f in sound.frequencies_hz)
             # the render centres its noise in place: every variant its own copy
             jobs.append((replace(sound, frequencies_hz=freqs), when[pick], share[pick],
-                         noise if not jobs else noise.copy(), "grains"))
+                         noise if not jobs else noise.copy(), True))
     return jobs
 
 

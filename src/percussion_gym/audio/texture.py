@@ -59,19 +59,10 @@ def _span(level_db: np.ndarray) -> slice:
     return slice(int(loud[0]), int(loud[-1]) + 1)
 
 
-def _prominent_peaks(level_db: np.ndarray) -> int:
-    """Local maxima standing ``GRAIN_PROMINENCE_DB`` above the minima on both sides
-    (the lowest level between the peak and the next higher sample, or the span's end)."""
-    from scipy.signal import find_peaks
-
-    peaks, _ = find_peaks(level_db, prominence=GRAIN_PROMINENCE_DB)
-    return int(peaks.size)
-
-
 def texture(audio: np.ndarray, rate: int) -> Texture:
     """The texture figures of mono ``audio`` at ``rate`` Hz (module docstring); an
     :class:`AudioError` for audio shorter than ten frames or silent."""
-    from scipy.signal import butter, sosfiltfilt, welch
+    from scipy.signal import butter, find_peaks, sosfiltfilt
 
     x = np.asarray(audio, dtype=np.float64).reshape(-1)
     if x.size < 10 * FRAME_S * rate:
@@ -80,19 +71,26 @@ def texture(audio: np.ndarray, rate: int) -> Texture:
         raise AudioError("texture of silence is undefined")
     level = _frame_db(x, rate)
     span = _span(level)
-    inside = level[span]
-    quiet = float(np.mean(inside < level.max() - QUIET_DB))
-    high = sosfiltfilt(butter(4, GRAIN_BAND_HZ, "highpass", fs=rate, output="sos"), x)
     span_s = (span.stop - span.start) * FRAME_S
-    grains = _prominent_peaks(_frame_db(high, rate)[span])
+    quiet = float(np.mean(level[span] < level.max() - QUIET_DB))
+    high = sosfiltfilt(butter(4, GRAIN_BAND_HZ, "highpass", fs=rate, output="sos"), x)
+    grains, _ = find_peaks(_frame_db(high, rate)[span], prominence=GRAIN_PROMINENCE_DB)
     n = int(round(FRAME_S * rate))
-    part = x[span.start * n: span.stop * n]
+    ridge = _ridge_height_db(x[span.start * n: span.stop * n], rate)
+    return Texture(quiet, grains.size / span_s, ridge, float(span_s))
+
+
+def _ridge_height_db(part: np.ndarray, rate: int) -> float:
+    """The 95th percentile over ``RIDGE_BAND_HZ`` of the Welch spectrum above its running
+    median over a third of an octave (module docstring)."""
+    from scipy.signal import welch
+
     freqs, power = welch(part, rate, nperseg=min(RIDGE_NFFT, part.size), noverlap=None)
     db = 10.0 * np.log10(np.maximum(power, 1e-30))
     step = freqs[1] - freqs[0]
     band = (freqs >= RIDGE_BAND_HZ[0]) & (freqs <= min(RIDGE_BAND_HZ[1], rate / 2))
     ridge = []
-    for k in np.flatnonzero(band):  # running median over a third of an octave around each bin
+    for k in np.flatnonzero(band):
         half = max(1, int(round(freqs[k] * (2 ** (1 / 6) - 1) / step)))
         ridge.append(db[k] - np.median(db[max(0, k - half): k + half + 1]))
-    return Texture(quiet, grains / span_s, float(np.percentile(ridge, 95)) if ridge else 0.0, float(span_s))
+    return float(np.percentile(ridge, 95)) if ridge else 0.0
