@@ -524,7 +524,7 @@ def cmd_sound_calibrate(args: argparse.Namespace) -> int:
         raise PercussionGymError(f"--out {out} exists: give --overwrite to replace it, or another path")
     recording = read_recording(args.recording)
     calibration = calibrate_instrument(recording.samples, recording.rate, path=str(args.recording), seed=args.seed,
-                                       max_evaluations=args.evaluations)
+                                       max_evaluations=args.evaluations, source_rate=recording.source_rate)
     out.parent.mkdir(parents=True, exist_ok=True)
     calibration.save(out)
     report = {**calibration.report, "file": str(out)}

@@ -77,3 +77,21 @@ def test_the_command_writes_a_calibration_and_never_overwrites_unasked(tmp_path,
     assert "--overwrite" in capsys.readouterr().err and out.read_bytes() == before
     assert main(["sound-calibrate", str(MARACAS), "--out", str(tmp_path), "--evaluations", "4"]) == 2
     assert "is a folder" in capsys.readouterr().err
+
+
+def test_a_recording_made_at_a_low_rate_is_fitted_below_its_own_band_limit(tmp_path):
+    """A 22.05 kHz take, resampled to 44.1 kHz, holds nothing above 11 kHz: those bands are
+    not the instrument's and are left out (fitting them left 10.8 dB on a tiled maracas)."""
+    import librosa
+    import soundfile as sf
+
+    from percussion_gym.audio.features import compute_features
+
+    x, rate = sf.read(MARACAS)
+    sf.write(tmp_path / "low.flac", librosa.resample(x, orig_sr=rate, target_sr=22050), 22050)
+    low = read_recording(tmp_path / "low.flac")
+    report = calibrate_instrument(low.samples, low.rate, max_evaluations=4, texture_grid=SMALL_GRID,
+                                  texture_evaluations=2, source_rate=low.source_rate).report
+    centres = compute_features(np.zeros(2048, np.float32), 44100, fmin=500.0, fmax=16000.0, max_lag_s=0.0).mel_centres_hz
+    assert report["bands_fitted"] == int(np.sum(centres < 0.45 * 22050)) < report["bands"]
+    assert np.isfinite(report["spectrum_error_db"]["fitted"])

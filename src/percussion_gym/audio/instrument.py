@@ -153,13 +153,14 @@ def texture_distance(a: dict, b: dict) -> float:
 
 def calibrate_instrument(recording: np.ndarray, rate: int = RATE, *, path: str = "recording", seed: int = 0,
                          max_evaluations: int = 160, base: ShakerSoundParams | None = None,
-                         texture_grid: dict | None = None, texture_evaluations: int = 40) -> SoundCalibration:
-    """Fit the synthesis to ``recording`` (mono, ``rate`` Hz = the synthesis rate) of the
-    instrument alone, against the generic shake (module docstring; :func:`fit_sound`).
-    Deterministic for a ``seed`` (the generic shake's seed states)."""
+                         texture_grid: dict | None = None, texture_evaluations: int = 40,
+                         source_rate: int | None = None) -> SoundCalibration:
+    """Fit the synthesis to ``recording`` (mono, ``rate`` Hz = the synthesis rate; recorded
+    at ``source_rate``) of the instrument alone, against the generic shake (module
+    docstring; :func:`fit_sound`). Deterministic for a ``seed`` (the generic shake's seed states)."""
     calibration = fit_sound(recording, shake_impacts(seed=seed), SHAKE_S, rate, skip_s=SHAKE_RAMP_S, path=path,
                             max_evaluations=max_evaluations, base=base, texture_grid=texture_grid,
-                            texture_evaluations=texture_evaluations)
+                            texture_evaluations=texture_evaluations, source_rate=source_rate)
     calibration.report.update({"source": FORMAT_SOURCE, "seed": int(seed), "shake": {
         "duration_s": SHAKE_S, "frequency_hz": SHAKE_HZ, "amplitude_m": SHAKE_AMPLITUDE_M, "renders": SHAKE_RENDERS}})
     return calibration
@@ -168,7 +169,7 @@ def calibrate_instrument(recording: np.ndarray, rate: int = RATE, *, path: str =
 def fit_sound(recording: np.ndarray, events: list[ImpactEvents], duration_s: float, rate: int = RATE, *,
               skip_s: float = 0.0, path: str = "recording", max_evaluations: int = 160,
               base: ShakerSoundParams | None = None, texture_grid: dict | None = None,
-              texture_evaluations: int = 40) -> SoundCalibration:
+              texture_evaluations: int = 40, source_rate: int | None = None) -> SoundCalibration:
     """Fit the synthesis of ``events`` (one or more renders' impacts over ``duration_s``;
     their audio from ``skip_s`` on is heard) to ``recording`` (mono, at the synthesis rate):
     the long-term spectrum and the texture, module docstring. The report holds
@@ -176,174 +177,202 @@ def fit_sound(recording: np.ndarray, events: list[ImpactEvents], duration_s: flo
     ``source_only``: the fitted source without the microphone's colouring; ``fitted``), the
     texture figures of the recording, the default and the fitted model, and the EQ.
     ``texture_grid``: the texture's grid (default ``TEXTURE_GRID``), from whose best point
-    ``texture_evaluations`` steps of Nelder-Mead refine it."""
-    from scipy.optimize import minimize, nnls
-
+    ``texture_evaluations`` steps of Nelder-Mead refine it. ``source_rate``: the rate the
+    recording was made at (bands above 0.45 of it are not fitted: the recorder held nothing there)."""
     if int(rate) != RATE:
         raise AudioError(f"{path}: calibrate at the synthesis rate {RATE} Hz (read_recording resamples), got {rate}")
+    from percussion_gym.audio.features import compute_features
+
     x = np.asarray(recording, dtype=np.float32).reshape(-1)
     target_db = spectrum_db(x, RATE)
-    heard = target_db > target_db.max() - FLOOR_DB
+    centres = compute_features(np.zeros(2048, np.float32), RATE, fmin=FMIN_HZ, fmax=FMAX_HZ, max_lag_s=0.0).mel_centres_hz
+    # bands the recorder could hold: below 0.45 of its own rate (a 22.05 kHz take has nothing above 10 kHz)
+    recorded = centres < (np.inf if source_rate is None else 0.45 * float(source_rate))
+    heard = recorded & (target_db > target_db[recorded].max() - FLOOR_DB)
     share_db = _band_share_db(x)
     if heard.sum() < 4 or share_db < -BAND_SHARE_DB:
         raise AudioError(f"{path}: only {share_db:.0f} dB of its power lies between {FMIN_HZ:.0f} and {FMAX_HZ:.0f} Hz "
                          f"({int(heard.sum())} bands heard): not a shaker recording (a shaker is a broadband grain)")
-    target_db = target_db[heard]
-    target_texture = texture(x, RATE).as_dict()
-    base = replace(base or ShakerSoundParams(), grain=None, mic=None)
     if not events or not any(len(e) for e in events):
         raise AudioError(f"{path}: the simulated renders have no impacts: nothing to calibrate against")
-    first = int(round(skip_s * RATE))
-
-    def _after_ramp(audio: np.ndarray) -> np.ndarray:
-        return audio[first:]
-    codes = [c for c in range(len(SURFACES)) if any(len(_of_surface(e, c)) for e in events)]
-    groups = [name for name, members in GROUPS.items() if any(c in codes for c in members)]
-    parts = {c: [_of_surface(e, c) for e in events] for c in codes}
-    from percussion_gym.audio.features import compute_features
-
-    centres = compute_features(np.zeros(2048, np.float32), RATE, fmin=FMIN_HZ, fmax=FMAX_HZ, max_lag_s=0.0)
-    basis = _eq_basis(centres.mel_centres_hz[heard])
-    grain0 = GrainSound()
-
-    columns = [(c, j) for c in codes for j in range(len(base.surfaces[c].frequencies_hz))]
-
-    def one_mode(params: ShakerSoundParams, c: int, j: int) -> ShakerSoundParams:
-        s = params.surfaces[c]
-        single = replace(s, frequencies_hz=s.frequencies_hz[j:j + 1], pole_radii=s.pole_radii[j:j + 1],
-                         gains=s.gains[j:j + 1])
-        return replace(params, surfaces=tuple(single if k == c else t for k, t in enumerate(params.surfaces)))
-
-    def surface_audio(params: ShakerSoundParams) -> list[list[np.ndarray]]:
-        """Per resonance of each surface, per render: that resonance rung by that surface's
-        impacts alone, after the ramp (the same texture noise for every resonance of a
-        surface, so that they add up to the surface's sound)."""
-        return [[_after_ramp(synthesize(e, duration_s, one_mode(params, c, j), np.random.default_rng(k)))
-                 for k, e in enumerate(parts[c])] for c, j in columns]
-
-    def solve(params: ShakerSoundParams) -> tuple[float, np.ndarray, np.ndarray, float]:
-        """(spectrum error dB, resonance power weights, EQ dB, ridge height dB) of a source:
-        NNLS and the EQ, alternated; the ridge of the renders as weighted and coloured."""
-        audio = surface_audio(params)
-        bands = np.column_stack([np.mean([10.0 ** (spectrum_db(a, RATE)[heard] / 10.0) for a in per], axis=0)
-                                 for per in audio])
-        eq = np.zeros(basis.shape[1])
-        for _ in range(3):
-            goal = 10.0 ** ((target_db - basis @ eq) / 10.0)
-            weights, _ = nnls(bands / goal[:, None], np.ones(goal.size))
-            model_db = 10.0 * np.log10(np.maximum(bands @ weights, 1e-30))
-            eq = _solve_eq(target_db - model_db, basis)
-        mic = MicRoom(EQ_NODES_HZ, tuple(float(g) for g in eq))
-        mixes = [mic.apply(sum(np.sqrt(w) * per[k] for w, per in zip(weights, audio)), RATE) for k in range(len(events))]
-        ridge = float(np.mean([texture(m, RATE).ridge_height_db for m in mixes]))
-        return _error_db(10.0 ** ((model_db + basis @ eq - target_db) / 10.0)), weights, eq, ridge
-
-    lo, hi = np.log(SCALE_BOUNDS[0]), np.log(SCALE_BOUNDS[1])
-    n_scales = 2 * len(groups)
-
-    def clipped(theta: np.ndarray) -> np.ndarray:
-        out = theta.copy()
-        out[:n_scales] = np.clip(theta[:n_scales], lo, hi)
-        out[-3] = np.clip(theta[-3], *np.log(CONTACT_BOUNDS))
-        out[-2] = np.clip(theta[-2], *ALPHA_BOUNDS)
-        out[-1] = np.clip(theta[-1], *SPREAD_BOUNDS)
-        return out
-
-    def cost(theta: np.ndarray) -> float:
-        inside = clipped(theta)
-        error_db, _, _, ridge_db = solve(_source(base, inside, groups, grain0))
-        ridge_gap = abs(ridge_db - target_texture["ridge_height_db"]) / TEXTURE_SCALES["ridge_height_db"]
-        return error_db + RIDGE_WEIGHT * ridge_gap + 10.0 * float(np.sum((theta - inside) ** 2))
-
-    mix = float(np.mean([s.noise_mix for s in base.surfaces]))
-    p = (mix - MIX_BOUNDS[0]) / (MIX_BOUNDS[1] - MIX_BOUNDS[0])
-    start = np.concatenate([np.zeros(n_scales), [np.log(p / (1.0 - p)), 0.0, 0.0, grain0.resonance_spread]])
-    steps = np.concatenate([np.full(n_scales, 0.3), [0.5, 0.4, 0.5, 0.08]])
-    simplex = np.vstack([start] + [start + steps[i] * np.eye(start.size)[i] for i in range(start.size)])
-    result = minimize(cost, start, method="Nelder-Mead",
-                      options={"maxfev": int(max_evaluations), "xatol": 1e-3, "fatol": 1e-3, "initial_simplex": simplex})
-    theta = clipped(result.x)
-    source = _source(base, theta, groups, grain0)
-    _, weights, eq, _ = solve(source)
-    surfaces = list(source.surfaces)
-    for (c, j), w in zip(columns, weights):
-        gains = list(surfaces[c].gains)
-        gains[j] *= float(np.sqrt(max(w, 1e-12)))
-        surfaces[c] = replace(surfaces[c], gains=tuple(gains))
-    source = replace(source, surfaces=tuple(surfaces))
-    eq_db = tuple(float(g) for g in eq)
-
-    def full_audio(params: ShakerSoundParams) -> list[np.ndarray]:
-        return [_after_ramp(synthesize(e, duration_s, params, np.random.default_rng(k))) for k, e in enumerate(events)]
-
-    def mean_db(audios: list[np.ndarray]) -> np.ndarray:
-        return 10.0 * np.log10(np.mean([10.0 ** (spectrum_db(a, RATE)[heard] / 10.0) for a in audios], axis=0))
-
-    def mean_texture(audios: list[np.ndarray]) -> dict:
-        found = [texture(a, RATE).as_dict() for a in audios]
-        return {f: float(np.mean([t[f] for t in found])) for f in (*FIGURES, "span_s")}
-
-    grid = TEXTURE_GRID if texture_grid is None else texture_grid
-    best = None
-    for grains in grid["grains_per_impact"]:
-        for spread_s in grid["spread_s"]:
-            for rt60_s, wet in grid["room"]:
-                params = replace(source, grain=replace(source.grain, grains_per_impact=grains, spread_s=spread_s),
-                                 mic=MicRoom(EQ_NODES_HZ, eq_db, rt60_s, wet))
-                found = mean_texture(full_audio(params))
-                d = texture_distance(found, target_texture)
-                if best is None or d < best[0]:
-                    best = (d, params, found)
-    distance, fitted, _ = best
-
-    def textured(x: np.ndarray) -> ShakerSoundParams:
-        """The grid's best with x = (log grains, log spread s, room RT60 s, wet, resonance spread)."""
-        grain = replace(fitted.grain, grains_per_impact=int(np.clip(round(np.exp(x[0])), 1, 256)),
-                        spread_s=float(np.clip(np.exp(x[1]), 2e-4, 0.05)),
-                        resonance_spread=float(np.clip(x[4], *SPREAD_BOUNDS)))
-        room = replace(fitted.mic, rt60_s=float(np.clip(x[2], 0.0, 0.6)), wet=float(np.clip(x[3], 0.0, 0.6)))
-        return replace(fitted, grain=grain, mic=room)
-
-    def texture_cost(x: np.ndarray) -> float:
-        return texture_distance(mean_texture(full_audio(textured(x))), target_texture)
-
-    x0 = np.array([np.log(fitted.grain.grains_per_impact), np.log(fitted.grain.spread_s), fitted.mic.rt60_s,
-                   fitted.mic.wet, fitted.grain.resonance_spread])
-    steps = np.array([0.7, 0.5, 0.05, 0.05, 0.03])
-    local = minimize(texture_cost, x0, method="Nelder-Mead", options={
-        "maxfev": int(texture_evaluations), "xatol": 1e-3, "fatol": 1e-3,
-        "initial_simplex": np.vstack([x0] + [x0 + steps[i] * np.eye(5)[i] for i in range(5)])})
-    if local.fun < distance:
-        fitted = textured(local.x)
-    # the level and the EQ again, on the chosen texture (the grain and room move them a little)
-    audios = full_audio(fitted)
-    residual = target_db - mean_db(audios)
-    eq_db = tuple(float(g) for g in np.clip(np.asarray(eq_db) + _solve_eq(residual - residual.mean(), basis),
-                                            -EQ_LIMIT_DB, EQ_LIMIT_DB))
-    fitted = replace(fitted, mic=replace(fitted.mic, eq_db=eq_db))
-    audios = full_audio(fitted)
-    gain_db = float(np.mean(target_db - mean_db(audios)))
-    fitted = replace(fitted, level=fitted.level * 10.0 ** (gain_db / 20.0))
-    audios = full_audio(fitted)
-    fitted_db = mean_db(audios)
-    default_audio = full_audio(replace(base, grain=None, mic=None))
-    source_only = full_audio(replace(fitted, mic=replace(fitted.mic, eq_db=tuple(0.0 for _ in eq_db))))
+    fit = _Fit(target_db[heard], heard, centres, texture(x, RATE).as_dict(), events, duration_s,
+               int(round(skip_s * RATE)), replace(base or ShakerSoundParams(), grain=None, mic=None))
+    source, eq_db, theta, evaluations = fit.source(max_evaluations)
+    fitted = fit.textured(source, eq_db, TEXTURE_GRID if texture_grid is None else texture_grid, texture_evaluations)
+    fitted = fit.levelled(fitted)
+    audios = fit.audio(fitted)
+    default_audio = fit.audio(fit.base)
+    source_only = fit.audio(replace(fitted, mic=replace(fitted.mic, eq_db=tuple(0.0 for _ in fitted.mic.eq_db))))
+    fitted_texture, fitted_sd = _texture_stats(audios)
     report = {
         "source": "motion", "recording": path,
-        "spectrum_error_db": {"before": _level_matched_error(mean_db(default_audio), target_db),
-                              "source_only": _level_matched_error(mean_db(source_only), target_db),
-                              "fitted": _error_db(10.0 ** ((fitted_db - target_db) / 10.0))},
-        "texture": {"recording": target_texture, "before": mean_texture(default_audio), "fitted": mean_texture(audios),
-                    "fitted_sd": {f: float(np.std([texture(a, RATE).as_dict()[f] for a in audios], ddof=1))
-                                  for f in FIGURES}},
-        "eq": {"hz": list(EQ_NODES_HZ), "db": list(eq_db)},
+        "spectrum_error_db": {"before": _level_matched_error(fit.mean_db(default_audio), fit.target_db),
+                              "source_only": _level_matched_error(fit.mean_db(source_only), fit.target_db),
+                              "fitted": _error_db(10.0 ** ((fit.mean_db(audios) - fit.target_db) / 10.0))},
+        "texture": {"recording": fit.target_texture, "before": _texture_stats(default_audio)[0],
+                    "fitted": fitted_texture, "fitted_sd": fitted_sd},
+        "eq": {"hz": list(EQ_NODES_HZ), "db": list(fitted.mic.eq_db)},
         "grain": {"grains_per_impact": fitted.grain.grains_per_impact, "spread_s": fitted.grain.spread_s,
                   "resonance_spread": fitted.grain.resonance_spread},
         "room": {"rt60_s": fitted.mic.rt60_s, "wet": fitted.mic.wet},
         "decay_slope_alpha": float(theta[-2]), "contact_time_scale": float(np.exp(theta[-3])),
-        "evaluations": int(result.nfev), "surfaces_heard": [SURFACES[c] for c in codes],
+        "source_rate_hz": source_rate,
+        "evaluations": evaluations, "surfaces_heard": [SURFACES[c] for c in fit.codes],
         "bands_fitted": int(heard.sum()), "bands": int(heard.size), "renders": len(events),
     }
     scales = {name: {"frequency": float(np.exp(theta[2 * g])), "decay": float(np.exp(theta[2 * g + 1]))}
-              for g, name in enumerate(groups)}
+              for g, name in enumerate(fit.groups)}
     return SoundCalibration(fitted, scales, float(fitted.surfaces[0].noise_mix), report)
+
+
+def _texture_stats(audios: list[np.ndarray]) -> tuple[dict, dict]:
+    """(mean of every texture figure and the span, SD of every figure) over ``audios``."""
+    found = [texture(a, RATE).as_dict() for a in audios]
+    mean = {f: float(np.mean([t[f] for t in found])) for f in (*FIGURES, "span_s")}
+    sd = {f: float(np.std([t[f] for t in found], ddof=1)) for f in FIGURES} if len(found) > 1 else \
+        {f: float("nan") for f in FIGURES}
+    return mean, sd
+
+
+class _Fit:
+    """One fit of :func:`fit_sound`: the recording's bands and texture, the renders' impacts
+    and what is heard of them, and the stages (source, texture, level)."""
+
+    def __init__(self, target_db: np.ndarray, heard: np.ndarray, centres_hz: np.ndarray, target_texture: dict,
+                 events: list[ImpactEvents], duration_s: float, first: int, base: ShakerSoundParams):
+        self.target_db, self.heard, self.target_texture = target_db, heard, target_texture
+        self.events, self.duration_s, self.first, self.base = events, duration_s, first, base
+        self.codes = [c for c in range(len(SURFACES)) if any(len(_of_surface(e, c)) for e in events)]
+        self.groups = [name for name, members in GROUPS.items() if any(c in self.codes for c in members)]
+        self.parts = {c: [_of_surface(e, c) for e in events] for c in self.codes}
+        self.columns = [(c, j) for c in self.codes for j in range(len(base.surfaces[c].frequencies_hz))]
+        self.basis = _eq_basis(centres_hz[heard])
+
+    def audio(self, params: ShakerSoundParams, events: list[ImpactEvents] | None = None) -> list[np.ndarray]:
+        """The renders (``events``, default all of them) synthesised by ``params``, the heard part."""
+        return [synthesize(e, self.duration_s, params, np.random.default_rng(k))[self.first:]
+                for k, e in enumerate(self.events if events is None else events)]
+
+    def mean_db(self, audios: list[np.ndarray]) -> np.ndarray:
+        """The renders' mean long-term band power in the fitted bands, dB."""
+        return 10.0 * np.log10(np.mean([10.0 ** (spectrum_db(a, RATE)[self.heard] / 10.0) for a in audios], axis=0))
+
+    def _solve(self, params: ShakerSoundParams) -> tuple[float, np.ndarray, np.ndarray, float]:
+        """(spectrum error dB, resonance power weights, EQ dB, ridge height dB) of a source:
+        NNLS and the EQ, alternated; the ridge of the renders as weighted and coloured.
+        Every resonance of a surface rings with the same texture noise, so that their
+        weighted sum is the surface's sound."""
+        from scipy.optimize import nnls
+
+        audio = [self.audio(_one_mode(params, c, j), self.parts[c]) for c, j in self.columns]
+        bands = np.column_stack([np.mean([10.0 ** (spectrum_db(a, RATE)[self.heard] / 10.0) for a in per], axis=0)
+                                 for per in audio])
+        eq = np.zeros(self.basis.shape[1])
+        for _ in range(3):
+            goal = 10.0 ** ((self.target_db - self.basis @ eq) / 10.0)
+            weights, _ = nnls(bands / goal[:, None], np.ones(goal.size))
+            model_db = 10.0 * np.log10(np.maximum(bands @ weights, 1e-30))
+            eq = _solve_eq(self.target_db - model_db, self.basis)
+        mic = MicRoom(EQ_NODES_HZ, tuple(float(g) for g in eq))
+        mixes = [mic.apply(sum(np.sqrt(w) * per[k] for w, per in zip(weights, audio)), RATE)
+                 for k in range(len(self.events))]
+        ridge = float(np.mean([texture(m, RATE).ridge_height_db for m in mixes]))
+        return _error_db(10.0 ** ((model_db + self.basis @ eq - self.target_db) / 10.0)), weights, eq, ridge
+
+    def source(self, max_evaluations: int) -> tuple[ShakerSoundParams, tuple[float, ...], np.ndarray, int]:
+        """(the fitted source with its resonances' gains, its EQ dB, theta, evaluations): Nelder-Mead
+        on the spectrum error plus ``RIDGE_WEIGHT`` times the ridge-height gap."""
+        from scipy.optimize import minimize
+
+        grain0 = GrainSound()
+        lo, hi = np.log(SCALE_BOUNDS[0]), np.log(SCALE_BOUNDS[1])
+        n_scales = 2 * len(self.groups)
+
+        def clipped(theta: np.ndarray) -> np.ndarray:
+            out = theta.copy()
+            out[:n_scales] = np.clip(theta[:n_scales], lo, hi)
+            out[-3] = np.clip(theta[-3], *np.log(CONTACT_BOUNDS))
+            out[-2] = np.clip(theta[-2], *ALPHA_BOUNDS)
+            out[-1] = np.clip(theta[-1], *SPREAD_BOUNDS)
+            return out
+
+        def cost(theta: np.ndarray) -> float:
+            inside = clipped(theta)
+            error_db, _, _, ridge_db = self._solve(_source(self.base, inside, self.groups, grain0))
+            ridge_gap = abs(ridge_db - self.target_texture["ridge_height_db"]) / TEXTURE_SCALES["ridge_height_db"]
+            return error_db + RIDGE_WEIGHT * ridge_gap + 10.0 * float(np.sum((theta - inside) ** 2))
+
+        mix = float(np.mean([s.noise_mix for s in self.base.surfaces]))
+        p = (mix - MIX_BOUNDS[0]) / (MIX_BOUNDS[1] - MIX_BOUNDS[0])
+        start = np.concatenate([np.zeros(n_scales), [np.log(p / (1.0 - p)), 0.0, 0.0, grain0.resonance_spread]])
+        steps = np.concatenate([np.full(n_scales, 0.3), [0.5, 0.4, 0.5, 0.08]])
+        result = minimize(cost, start, method="Nelder-Mead", options={
+            "maxfev": int(max_evaluations), "xatol": 1e-3, "fatol": 1e-3, "initial_simplex": _simplex(start, steps)})
+        theta = clipped(result.x)
+        source = _source(self.base, theta, self.groups, grain0)
+        _, weights, eq, _ = self._solve(source)
+        surfaces = list(source.surfaces)
+        for (c, j), w in zip(self.columns, weights):
+            gains = list(surfaces[c].gains)
+            gains[j] *= float(np.sqrt(max(w, 1e-12)))
+            surfaces[c] = replace(surfaces[c], gains=tuple(gains))
+        return replace(source, surfaces=tuple(surfaces)), tuple(float(g) for g in eq), theta, int(result.nfev)
+
+    def textured(self, source: ShakerSoundParams, eq_db: tuple[float, ...], grid: dict,
+                 evaluations: int) -> ShakerSoundParams:
+        """``source`` with the grain and room whose texture is closest to the recording's:
+        the grid's best point, then Nelder-Mead from it."""
+        from scipy.optimize import minimize
+
+        def distance(params: ShakerSoundParams) -> float:
+            return texture_distance(_texture_stats(self.audio(params))[0], self.target_texture)
+
+        best = None
+        for grains in grid["grains_per_impact"]:
+            for spread_s in grid["spread_s"]:
+                for rt60_s, wet in grid["room"]:
+                    params = replace(source, grain=replace(source.grain, grains_per_impact=grains, spread_s=spread_s),
+                                     mic=MicRoom(EQ_NODES_HZ, eq_db, rt60_s, wet))
+                    d = distance(params)
+                    if best is None or d < best[0]:
+                        best = (d, params)
+        d0, start = best
+
+        def moved(x: np.ndarray) -> ShakerSoundParams:
+            """``start`` with x = (log grains, log spread s, room RT60 s, wet, resonance spread)."""
+            grain = replace(start.grain, grains_per_impact=int(np.clip(round(np.exp(x[0])), 1, 256)),
+                            spread_s=float(np.clip(np.exp(x[1]), 2e-4, 0.05)),
+                            resonance_spread=float(np.clip(x[4], *SPREAD_BOUNDS)))
+            room = replace(start.mic, rt60_s=float(np.clip(x[2], 0.0, 0.6)), wet=float(np.clip(x[3], 0.0, 0.6)))
+            return replace(start, grain=grain, mic=room)
+
+        x0 = np.array([np.log(start.grain.grains_per_impact), np.log(start.grain.spread_s), start.mic.rt60_s,
+                       start.mic.wet, start.grain.resonance_spread])
+        local = minimize(lambda x: distance(moved(x)), x0, method="Nelder-Mead", options={
+            "maxfev": int(evaluations), "xatol": 1e-3, "fatol": 1e-3,
+            "initial_simplex": _simplex(x0, np.array([0.7, 0.5, 0.05, 0.05, 0.03]))})
+        return moved(local.x) if local.fun < d0 else start
+
+    def levelled(self, fitted: ShakerSoundParams) -> ShakerSoundParams:
+        """``fitted`` with its EQ and level solved again on its texture (the grain and room
+        move them a little)."""
+        residual = self.target_db - self.mean_db(self.audio(fitted))
+        eq_db = tuple(float(g) for g in np.clip(np.asarray(fitted.mic.eq_db)
+                                                + _solve_eq(residual - residual.mean(), self.basis),
+                                                -EQ_LIMIT_DB, EQ_LIMIT_DB))
+        fitted = replace(fitted, mic=replace(fitted.mic, eq_db=eq_db))
+        gain_db = float(np.mean(self.target_db - self.mean_db(self.audio(fitted))))
+        return replace(fitted, level=fitted.level * 10.0 ** (gain_db / 20.0))
+
+
+def _one_mode(params: ShakerSoundParams, c: int, j: int) -> ShakerSoundParams:
+    """``params`` with surface ``c`` ringing its resonance ``j`` alone."""
+    s = params.surfaces[c]
+    single = replace(s, frequencies_hz=s.frequencies_hz[j:j + 1], pole_radii=s.pole_radii[j:j + 1],
+                     gains=s.gains[j:j + 1])
+    return replace(params, surfaces=tuple(single if k == c else t for k, t in enumerate(params.surfaces)))
+
+
+def _simplex(start: np.ndarray, steps: np.ndarray) -> np.ndarray:
+    """Nelder-Mead's first simplex: ``start`` and one step along each axis."""
+    return np.vstack([start] + [start + steps[i] * np.eye(start.size)[i] for i in range(start.size)])

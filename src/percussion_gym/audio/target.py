@@ -173,7 +173,8 @@ GRAIN_FIT_EVALUATIONS = (100, 20)  # the source's and the texture's Nelder-Mead 
 GRAIN_FIT_GRID = {"grains_per_impact": (4, 16), "spread_s": (2e-3, 8e-3), "room": ((0.0, 0.0), (0.15, 0.2), (0.4, 0.4))}
 
 
-def _fit_grain(segment: np.ndarray, events: list[ImpactEvents], duration_s: float, path: str) -> SoundCalibration:
+def _fit_grain(segment: np.ndarray, events: list[ImpactEvents], duration_s: float, path: str,
+               source_rate: int) -> SoundCalibration:
     """The grain, microphone and room model (:func:`~percussion_gym.audio.instrument.fit_sound`)
     fitted to the loudest ``FIT_EXCERPT_S`` of the motion ``segment`` and the renders' impacts there."""
     from percussion_gym.audio.instrument import fit_sound
@@ -185,7 +186,8 @@ def _fit_grain(segment: np.ndarray, events: list[ImpactEvents], duration_s: floa
     excerpt = audio_slice(segment, start, start + length)
     heard = [e.since(start).shifted(-start) for e in events]
     calibration = fit_sound(excerpt, heard, length, path=path, max_evaluations=GRAIN_FIT_EVALUATIONS[0],
-                            texture_grid=GRAIN_FIT_GRID, texture_evaluations=GRAIN_FIT_EVALUATIONS[1])
+                            texture_grid=GRAIN_FIT_GRID, texture_evaluations=GRAIN_FIT_EVALUATIONS[1],
+                            source_rate=source_rate)
     calibration.report["excerpt_s"] = [start, start + length]
     return calibration
 
@@ -361,7 +363,7 @@ class TargetSound:
             _refuse_other_take(segment, simulated, random, counted, recording.path)
         events = [r.events for r in simulated[:CALIBRATION_RENDERS]]
         if calibration == "fit" and calibration_model == "grain":
-            calibration = _fit_grain(segment, events, duration, recording.path)
+            calibration = _fit_grain(segment, events, duration, recording.path, recording.source_rate)
         elif calibration == "fit":
             calibration = fit_calibration(segment, events, duration, rate=recording.rate)
         elif calibration is not None and not isinstance(calibration, SoundCalibration):
