@@ -202,7 +202,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
       microphone and room model of :mod:`percussion_gym.audio.instrument` to the recording
       (``calibration_model="grain"``; v8 "plain": the resonances' frequency and ring scales,
       surface gains and noise share of :mod:`percussion_gym.audio.calibration`). On real
-      shaker recordings the plain model stays 10-20 dB off the long-term spectrum, the grain
+      shaker recordings the plain model stays 13-26 dB off the long-term spectrum, the grain
       model comes within 2 dB, with the real texture (docs/results/real_sound.md). A
       simulated target is heard exactly as in v8.
     * v8: the simulated UR3 feeds the program's inverse dynamics forward

@@ -76,7 +76,7 @@ class EnvConfig:
     # how a recorded target's calibration="fit" is fitted (audio.target.TargetSound.from_recording):
     # "grain" (v9) the many-particle grain, the microphone and room (audio.instrument.fit_sound),
     # which reaches real shakers within 2 dB; "plain" (v0-v8) the resonances' scales alone,
-    # 10 dB off a real maracas (docs/results/real_sound.md). Simulated targets do not use it.
+    # 13-26 dB off the real recordings (docs/results/real_sound.md). Simulated targets do not use it.
     calibration_model: str = "grain"
 
     def changes_from(self, other: EnvConfig) -> dict:
