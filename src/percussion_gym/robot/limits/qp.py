@@ -4,6 +4,7 @@ by an exact active-set solve)."""
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -25,6 +26,9 @@ _IPM_MU_RTOL = 1e-15  # the interior point alone stops at this complementarity (
 _STEP_FRACTION = 0.995  # fraction of the step to the boundary taken
 _MAX_WEIGHT = 1e250  # barrier weights λ/s are capped here (no overflow; far beyond any effect)
 _PRIMAL_GUESS_TOLERANCES = (1e-6, 1e-4)  # last resort: active set = rows within this of their limit
+_WARM_PIVOTS = 3  # active-set iterations allowed to a guess before the interior point
+_WARM_MAX_RATIO = 2.0  # ... and only when no reference row exceeds its limit by more than this factor
+_WARM_MARGIN = 1e-6  # strict complementarity (relative) a warm-started optimum must show
 
 
 # --------------------------------------------------------------------------- the QP (ours)
@@ -158,6 +162,35 @@ def _band_solve(factor: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     return x
 
 
+@functools.lru_cache(maxsize=256)
+def _ggt_block(n: int, k: int, s0: float, c1: float, c2: float) -> np.ndarray:
+    """One joint's block of :meth:`_BandedQP._ggt_band` (lower band storage (5, mm)) for
+    ``n`` variables after a prefix of ``k`` samples, rows scaled by ``s0`` (row 0),
+    ``c1`` (other first differences) and ``c2`` (second differences). Read-only (cached)."""
+    P = n + k
+    mm = 2 * P - 3
+    scale = np.empty(mm)
+    scale[0::2], scale[1::2], scale[0] = c1, c2, s0
+    i = np.arange(P - 2)
+    rows = np.concatenate([2 * np.arange(P - 1)] * 2 + [2 * i + 1] * 3)
+    pidx = np.concatenate([np.arange(P - 1), np.arange(1, P), i, i + 1, i + 2])
+    vals = np.concatenate(
+        [np.full(P - 1, -1.0), np.full(P - 1, 1.0), np.ones(i.size), np.full(i.size, -2.0), np.ones(i.size)]
+    ) / scale[rows]
+    use = pidx >= k
+    G = sp.csr_matrix((vals[use], (rows[use], pidx[use] - k)), shape=(mm, n))
+    M = (G @ G.T).todia()
+    block = np.zeros((_BAND + 1, mm))
+    for off, diag in zip(M.offsets, M.data):
+        if 0 <= off <= _BAND:
+            # dia storage: data[., col] = M[col − off, col]; lower band: ab[off, i] = M[i + off, i]
+            block[off, : mm - off] = diag[off:]
+        elif off > _BAND and np.any(diag):  # pragma: no cover - structural invariant
+            raise AssertionError("G0 G0ᵀ wider than its band")
+    block.flags.writeable = False
+    return block
+
+
 class _BandedQP:
     """min ½‖y − r‖² s.t. −1 ≤ G0 p ≤ 1 per joint, p = [prefix, y].
 
@@ -167,8 +200,10 @@ class _BandedQP:
     Newton systems of all joints form one block-diagonal banded matrix.
     """
 
-    def __init__(self, r: np.ndarray, prefix: np.ndarray, c1: np.ndarray, c2: np.ndarray, moving: bool = False):
+    def __init__(self, r: np.ndarray, prefix: np.ndarray, c1: np.ndarray, c2: np.ndarray, moving: bool = False,
+                 warm: bool = True):
         self.r = r  # (J, n)
+        self.warm = bool(warm)  # try guessed active sets before the interior point (same optimum)
         self.prefix = prefix  # (J, k)
         self.J, self.n = r.shape
         self.k = prefix.shape[1]
@@ -206,25 +241,14 @@ class _BandedQP:
 
     def _ggt_band(self) -> np.ndarray:
         """Lower band storage (5, J·mm) of the block-diagonal G0 G0ᵀ (variables only):
-        ``ab[d, i] = M[i + d, i]``, zero across joint blocks."""
-        i = np.arange(self.P - 2)
-        ab = np.zeros((_BAND + 1, self.J * self.mm))
+        ``ab[d, i] = M[i + d, i]``, zero across joint blocks. Each joint's block depends
+        only on (n, k) and its limits: cached (:func:`_ggt_block`, the same numbers)."""
+        ab = np.empty((_BAND + 1, self.J * self.mm))
         for j in range(self.J):
-            rows = np.concatenate([2 * np.arange(self.P - 1)] * 2 + [2 * i + 1] * 3)
-            pidx = np.concatenate([np.arange(self.P - 1), np.arange(1, self.P), i, i + 1, i + 2])
-            vals = np.concatenate(
-                [np.full(self.P - 1, -1.0), np.full(self.P - 1, 1.0), np.ones(i.size), np.full(i.size, -2.0), np.ones(i.size)]
-            ) / self.scale[j, rows]
-            use = pidx >= self.k
-            G = sp.csr_matrix((vals[use], (rows[use], pidx[use] - self.k)), shape=(self.mm, self.n))
-            M = (G @ G.T).todia()
-            block = ab[:, j * self.mm : (j + 1) * self.mm]
-            for off, diag in zip(M.offsets, M.data):
-                if 0 <= off <= _BAND:
-                    # dia storage: data[., col] = M[col − off, col]; lower band: ab[off, i] = M[i + off, i]
-                    block[off, : self.mm - off] = diag[off:]
-                elif off > _BAND and np.any(diag):  # pragma: no cover - structural invariant
-                    raise AssertionError("G0 G0ᵀ wider than its band")
+            # rows that touch only the fixed prefix (row 0 when k ≥ 2) do not enter G
+            s0 = float(self.scale[j, 0]) if self.k < 2 else float(self.scale[j, 2])
+            ab[:, j * self.mm : (j + 1) * self.mm] = _ggt_block(self.n, self.k, s0, float(self.scale[j, 2]),
+                                                                float(self.scale[j, 1]))
         return ab
 
     def strictly_feasible_start(self) -> np.ndarray:
@@ -307,12 +331,18 @@ class _BandedQP:
         ν ≥ −1e-12·max ν and every row within its limit to rounding (:meth:`row_noise`)
         — which for this strictly convex QP identifies the unique optimum.
         Returns (y or None, n_active)."""
+        y, n_act, _ = self._pivot(j, sign, max_iter)
+        return y, n_act
+
+    def _pivot(self, j: int, sign: np.ndarray, max_iter: int):
+        """:meth:`active_set_finish`, also returning ``(sign, ν, rows)`` of the verified
+        active set (None when not verified)."""
         n_act = int(np.count_nonzero(sign))
         changes = []  # rows changed per iteration: a guess that is not close diverges
         for _ in range(max_iter):
             solved = self.equality_solve(j, sign)
             if solved is None:
-                return None, n_act
+                return None, n_act, None
             y, ii, nu = solved
             n_act = int(ii.size)
             g = self.g_joint(j, y)
@@ -324,12 +354,35 @@ class _BandedQP:
             new[g > 1.0 + tol] = 1.0
             new[g < -1.0 - tol] = -1.0
             if np.array_equal(new, sign):
-                return y, n_act
+                return y, n_act, (sign, nu, g)
             changes.append(int(np.count_nonzero(new != sign)))
             if len(changes) >= 3 and changes[-1] >= changes[-2] >= changes[-3]:
-                return None, n_act
+                return None, n_act, None
             sign = new
-        return None, n_act
+        return None, n_act, None
+
+    def warm_finish(self, j: int, guesses, max_iter: int = _WARM_PIVOTS):
+        """The exact optimum of joint ``j`` from guessed active sets (sign vectors), before
+        any interior-point iteration, or None. Accepted only when :meth:`_pivot` verifies
+        it *and* it is strictly complementary by a wide margin — every active row's
+        ν > ``_WARM_MARGIN``·max ν and every other row within 1 − ``_WARM_MARGIN`` of its
+        limit: such an optimum has one active set only (the rows' values and multipliers
+        are unique and far from the thresholds), so the interior point's finish reaches
+        the same set, and the same numbers (:meth:`equality_solve` depends on the set
+        alone). Degenerate or near-degenerate optima are left to the interior point.
+        Returns (y, n_active) or None."""
+        for sign in guesses:
+            y, n_act, kkt = self._pivot(j, sign, max_iter)
+            if y is None:
+                continue
+            final, nu, g = kkt
+            act = final != 0
+            if nu.size and not nu.min() > _WARM_MARGIN * nu.max():
+                continue
+            if np.any(~act) and not np.abs(g[~act]).max() < 1.0 - _WARM_MARGIN:
+                continue
+            return y, n_act
+        return None
 
     def repair(self, j: int, y: np.ndarray) -> np.ndarray:
         """:func:`_shrink_into_limits` on this joint (about the start pose or the mean;
@@ -393,7 +446,8 @@ class _BandedQP:
         n_active = np.zeros(J, dtype=np.int64)
         notes: list[str] = []
         # a reference already within its limits is its own optimum
-        inside = np.abs(self.g(self.full(r))).max(axis=1) <= 1.0
+        g_ref = self.g(self.full(r))
+        inside = np.abs(g_ref).max(axis=1) <= 1.0
         result[inside] = r[inside]
         done |= inside
         y = result.copy()
@@ -409,6 +463,19 @@ class _BandedQP:
         mu_hist = np.full((J, 10), np.inf)  # progress measure of the last ten iterations
         r_scale = 1.0 + np.abs(r).max(axis=1)
         it = 0
+        ratio_ref = np.abs(g_ref).max(axis=1)
+        if self.warm and np.all(ratio_ref[~done] <= _WARM_MAX_RATIO):
+            # warm start: the active sets guessed at the interior point's start (s < λ) and
+            # the rows the reference violates, finished exactly when unambiguous; only for
+            # references a little over their limits (far over, e.g. a join's jump, the
+            # guesses rarely converge and the interior point runs anyway)
+            for j in np.flatnonzero(~done):
+                guesses = [(s_p[j] < lam_p[j]).astype(np.float64) - (s_m[j] < lam_m[j]),
+                           np.where(np.abs(g_ref[j]) > 1.0, np.sign(g_ref[j]), 0.0)]
+                found = self.warm_finish(j, guesses)
+                if found is not None:
+                    result[j], n_active[j] = found
+                    done[j] = True
 
         def try_finish(joints, max_iter=8, primal_guesses=()):
             for j in joints:
@@ -514,13 +581,10 @@ class _BandedQP:
     @staticmethod
     def _max_step(a_p, da_p, a_m, da_m) -> np.ndarray:
         """Largest α ≤ ∞ keeping a + α·da ≥ 0 (both halves), per joint."""
-        out = np.full(a_p.shape[0], np.inf)
-        for a, da in ((a_p, da_p), (a_m, da_m)):
-            ratio = np.full(a.shape, np.inf)
-            with np.errstate(over="ignore"):
-                np.divide(a, -da, out=ratio, where=da < 0)
-            out = np.minimum(out, ratio.min(axis=1))
-        return out
+        with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+            ratio_p = np.where(da_p < 0, a_p / -da_p, np.inf)
+            ratio_m = np.where(da_m < 0, a_m / -da_m, np.inf)
+        return np.minimum(ratio_p.min(axis=1), ratio_m.min(axis=1))
 
 
 def enforce_limits_qp(
@@ -532,6 +596,7 @@ def enforce_limits_qp(
     q_start=None,
     qd_start=None,
     return_info: bool = False,
+    warm_start: bool = True,
 ):
     """Joint trajectory closest to ``q_ref`` (least squares) that meets the velocity and
     acceleration limits *at the original times* (ours; the paper removes waypoints).
@@ -582,6 +647,16 @@ def enforce_limits_qp(
        Degenerate optima (dependent active rows, e.g. white noise hundreds of times over
        the limits on a short trajectory) may fail the check; the joint then keeps the
        interior-point iterate (``QPInfo.exact`` False, with a certified distance bound).
+    Warm start (``warm_start``, default on; the same numbers either way): when no row of
+    the reference exceeds its limit more than twofold, step 2 is tried first from two
+    guessed active sets — the rows the reference violates, and the rows near their limit
+    at the interior point's start — with at most three active-set iterations. A result
+    is kept only when verified as in step 2 *and* strictly complementary by a margin
+    (every active ν > 1e-6·max ν, every other row within 1 − 1e-6 of its limit): its
+    active set is then the only one, the interior point's finish would reach the same
+    set, and the equality solve, a function of the set alone, gives the same numbers.
+    Other joints (and all joints when one reference is far over) take steps 1–2.
+    ``QPInfo.iterations`` is then 1 when no joint needed the interior point.
     3. *Feasibility repair* (proof): if any computed row still exceeds its limit by
        rounding, the joint's motion is shrunk about a constant trajectory (the start
        pose, else the mean) by the largest ratio ρ: the constant meets every row with
@@ -631,7 +706,7 @@ def enforce_limits_qp(
     if qd_start is not None and q_start is None:
         raise KinematicsError("qd_start needs q_start (the start pose it moves from)")
     moving = qd_start is not None and bool(np.any(prefix[:, 0] != prefix[:, 1]))
-    qp = _BandedQP(r - offset, prefix - offset, c1, c2, moving=moving)
+    qp = _BandedQP(r - offset, prefix - offset, c1, c2, moving=moving, warm=warm_start)
     y, info = qp.solve()
     out = np.empty_like(x)
     if q_start is not None:
