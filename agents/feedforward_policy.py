@@ -7,7 +7,8 @@ The window env observes the upcoming window's inducing values x (K points; the
     Δ = amp · (x − the window's mean x) + lead_s · dx/dt + sharp · d²x/dk²
 
 (``numpy.gradient``: central differences inside the window, one-sided at its ends), as
-the action Δ / ``action_scale`` clipped to [-1, 1]:
+the action Δ / ``action_scale`` clipped to [-1, 1] (on an env whose action weighs smooth
+bumps, ``action_basis``: the bumps' least-squares fit to it, clipped):
 
 * ``amp`` scales the strokes (fraction of their size),
 * ``lead_s`` plays the motion that many seconds earlier (to first order),
@@ -76,8 +77,8 @@ def feedforward_policy(env, gains: FeedforwardGains):
     core = env.unwrapped
     if getattr(core, "mode", "window") != "window":
         raise ValueError("the feedforward policy plays window-mode envs")
-    if getattr(core, "action_basis", None) is not None:
-        raise ValueError("the feedforward policy perturbs every inducing point: it needs action_basis=None")
+    basis = getattr(core, "_basis", None)  # (points, bumps) or None: one action per inducing point
+    fit = None if basis is None else np.linalg.pinv(basis)  # bumps <- per-point perturbation, least squares
     rows = core.observation_slices["inducing_values"]
     dofs = core.task.dof_slice
     units = np.array([POSITION_SCALE_M] * 3 + [ROTATION_SCALE_RAD] * 3)[dofs]  # observation -> m, rad
@@ -86,8 +87,8 @@ def feedforward_policy(env, gains: FeedforwardGains):
 
     def policy(obs: np.ndarray) -> np.ndarray:
         x = np.asarray(obs[rows], dtype=np.float64).reshape(-1, 6)[:, dofs] * units
-        delta = window_correction(x, gains, dt_s)
-        return np.clip(delta / scale, -1.0, 1.0).reshape(-1).astype(np.float32)
+        per_point = window_correction(x, gains, dt_s) / scale
+        return np.clip(per_point if fit is None else fit @ per_point, -1.0, 1.0).reshape(-1).astype(np.float32)
 
     return policy
 

@@ -75,8 +75,25 @@ def test_policy_plays_the_windows_correction_on_its_inducing_values(env):
 def test_policy_refuses_envs_it_cannot_play():
     with pytest.raises(ValueError, match="window-mode"):
         feedforward_policy(CaxixiRefineEnv(demo=SHORT, mode="full", **QUICK), FeedforwardGains())
-    with pytest.raises(ValueError, match="action_basis=None"):
-        feedforward_policy(CaxixiRefineEnv(demo=SHORT, **{**QUICK, **PLAIN, "action_basis": 4}), FeedforwardGains())
+
+
+def test_policy_on_smooth_bumps_plays_their_least_squares_fit_to_the_correction():
+    """With ``action_basis`` (v7 on), the bumps' perturbation is the closest the bumps come
+    to the per-point correction: the residual is orthogonal to every bump."""
+    env = CaxixiRefineEnv(demo=SHORT, **QUICK, dofs="position", action_basis=4)
+    gains = FeedforwardGains(amp=0.02, lead_s=0.001, sharp=0.1)
+    obs, _ = env.reset(seed=0)
+    rows = env.context.window_inducing[0]
+    before = env._gamma[rows, :3].copy()
+    action = feedforward_policy(env, gains)(obs)
+    assert action.shape == env.action_space.shape == (4 * 3,)
+    assert 0 < np.abs(action).max() < 1  # not clipped: the fit itself
+    env.step(action)
+    applied = env._gamma[rows, :3] - before
+    wanted = window_correction(before, gains, env.inducing_dt_s)
+    basis = env._basis[: rows.size]
+    np.testing.assert_allclose(basis.T @ ((wanted - applied) / env.task.action_scale), 0.0, atol=1e-5)
+    assert np.linalg.norm(wanted - applied) < np.linalg.norm(wanted)
 
 
 def test_gains_file_round_trips_and_bad_files_are_named(tmp_path):
