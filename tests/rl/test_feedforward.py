@@ -189,12 +189,14 @@ def test_evaluate_names_a_bad_feedforward_file(tmp_path):
         evaluate.main(["--env-id", "PercussionGym/CaxixiRefine-v6", "--feedforward", str(bad), "--episodes", "1"])
 
 
-def test_committed_generalist_names_its_env_pool_and_budget():
+@pytest.mark.parametrize("folder, env_id", [("generalist_feedforward", "PercussionGym/CaxixiSuite-v1"),
+                                            ("generalist_feedforward_v9", "PercussionGym/CaxixiSuite-v4")])
+def test_committed_generalist_names_its_env_pool_and_budget(folder, env_id):
     from pathlib import Path
 
-    path = Path(__file__).resolve().parents[2] / "agents" / "checkpoints" / "generalist_feedforward" / "feedforward.json"
+    path = Path(__file__).resolve().parents[2] / "agents" / "checkpoints" / folder / "feedforward.json"
     gains, info = load_gains(path)
-    assert info["env_id"] == "PercussionGym/CaxixiSuite-v1" and info["learner"] == "cmaes"
+    assert info["env_id"] == env_id and info["learner"] == "cmaes"
     performers = [p["performer"] for p in info["trained_on"]]
     assert len(performers) == 24 and max(performers) < 1000  # train performers only: none of the test set
     assert info["budget"]["episodes"] == info["budget"]["generations"] * info["budget"]["batch"] * 8
