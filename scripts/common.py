@@ -19,6 +19,21 @@ def median_time(fn: Callable[[], object], repeat: int) -> float:
     return statistics.median(times)
 
 
+def zero_action_program(style: str):
+    """(context, program) of the newest window env's zero-action program of ``builtin:style``
+    (its target, robot GP, placement and limits; seed state 0): a reference for the physics
+    benchmarks and the sound-equivalence test."""
+    from percussion_gym.demo.loading import load_demonstration
+    from percussion_gym.envs.caxixi_refine import NEWEST
+    from percussion_gym.envs.performance import demo_context
+    from percussion_gym.envs.program import play
+
+    context = demo_context(load_demonstration(f"builtin:{style}"), **NEWEST.context_kwargs())
+    program, _ = play(context, NEWEST.robot_model(), context.gp, 0, lead_in_s=NEWEST.lead_in_s,
+                      accel_limit_scale=NEWEST.accel_limit_scale, join=NEWEST.join)
+    return context, program
+
+
 def write_document(out: str | None, text: str) -> None:
     """Print ``text``; with ``out``, also write it as that whole file (a results page)."""
     if out:

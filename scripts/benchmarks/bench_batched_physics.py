@@ -32,16 +32,14 @@ N_WINDOWS = 3
 
 def _case():
     """(model, [state per seed state], controls (N_WINDOWS * WINDOW_STEPS, nu)) of samba."""
-    from percussion_gym.demo.loading import load_demonstration
     from percussion_gym.envs.caxixi_refine import NEWEST
-    from percussion_gym.envs.performance import demo_context
-    from percussion_gym.envs.program import play
     from percussion_gym.sim.runner import ShakerSim, joint_controls
+    from percussion_gym.sim.ur3_model import position_actuator_ids, velocity_actuator_ids
+    from scripts.common import zero_action_program
 
-    context = demo_context(load_demonstration("builtin:samba"), **NEWEST.context_kwargs())
+    context, program = zero_action_program("samba")
     model = NEWEST.robot_model()
-    program, _ = play(context, model, context.gp, 0, lead_in_s=NEWEST.lead_in_s,
-                      accel_limit_scale=NEWEST.accel_limit_scale, join=NEWEST.join)
+    context.seat(model)
     sims = [ShakerSim(model) for _ in range(2)]
     for k, sim in enumerate(sims):
         sim.reset(np.random.default_rng([k, 0x5EED]), start_q=program.q_rad[0])
@@ -49,8 +47,8 @@ def _case():
     t_steps = model.opt.timestep * np.arange(steps)
     q, qd = joint_controls(t_steps, program.t_s, program.q_rad, program.qd_rad_s)
     control = np.zeros((steps, model.nu))
-    control[:, sims[0]._pos_act] = q
-    control[:, sims[0]._vel_act] = qd
+    control[:, position_actuator_ids(model)] = q  # the servos only: the torque feedforward stays 0
+    control[:, velocity_actuator_ids(model)] = qd
     return model, [sim.state() for sim in sims], control
 
 

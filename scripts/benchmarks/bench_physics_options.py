@@ -25,16 +25,13 @@ import numpy as np  # noqa: E402
 
 def _robot_geoms_off(model) -> None:
     """The UR3's own collision geoms off (they can only touch each other)."""
-    from percussion_gym.sim.scene import scene_info
+    from percussion_gym.sim.scene import refresh_collision_bits, scene_info
 
     surface = scene_info(model).geom_surface
     for g in range(model.ngeom):
         if surface[g] < 0:
             model.geom_contype[g] = model.geom_conaffinity[g] = 0
-    for b in range(model.nbody):  # the broad phase's per-body bits
-        geoms = range(model.body_geomadr[b], model.body_geomadr[b] + model.body_geomnum[b])
-        model.body_contype[b] = int(np.bitwise_or.reduce([int(model.geom_contype[g]) for g in geoms] or [0]))
-        model.body_conaffinity[b] = int(np.bitwise_or.reduce([int(model.geom_conaffinity[g]) for g in geoms] or [0]))
+    refresh_collision_bits(model)
 
 
 def _variants():
@@ -72,19 +69,15 @@ def _variants():
 
 
 def main() -> None:
-    from percussion_gym.demo.loading import load_demonstration
     from percussion_gym.envs.caxixi_refine import NEWEST
-    from percussion_gym.envs.performance import demo_context
-    from percussion_gym.envs.program import play
     from percussion_gym.sim.runner import ShakerSim
+    from scripts.common import zero_action_program
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--seconds", type=float, default=5.0)
     args = parser.parse_args()
-    context = demo_context(load_demonstration("builtin:samba"), **NEWEST.context_kwargs())
-    program, _ = play(context, NEWEST.robot_model(), context.gp, 0, lead_in_s=NEWEST.lead_in_s,
-                      accel_limit_scale=NEWEST.accel_limit_scale, join=NEWEST.join)
+    context, program = zero_action_program("samba")
     keep = program.t_s <= args.seconds + 1e-9
     t, q = program.t_s[keep], program.q_rad[keep]
     models = {}

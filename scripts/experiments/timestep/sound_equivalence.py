@@ -84,15 +84,11 @@ def main() -> int:
 
 def _robot_case(style: str, duration_s: float, robot_scene):
     """(model builder, reference, t) of the newest env's zero-action program of ``style``."""
-    from percussion_gym.demo.loading import load_demonstration
     from percussion_gym.envs.caxixi_refine import NEWEST
-    from percussion_gym.envs.performance import demo_context
-    from percussion_gym.envs.program import play
     from percussion_gym.reproduction.placement import mounting_of
+    from scripts.common import zero_action_program
 
-    context = demo_context(load_demonstration(f"builtin:{style}"), **NEWEST.context_kwargs())
-    program, _ = play(context, NEWEST.robot_model(), context.gp, 0, lead_in_s=NEWEST.lead_in_s,
-                      accel_limit_scale=NEWEST.accel_limit_scale, join=NEWEST.join)
+    context, program = zero_action_program(style)
     keep = program.t_s <= duration_s + 1e-9
 
     def build(dt):

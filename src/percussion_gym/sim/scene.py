@@ -282,11 +282,16 @@ def set_seed_collisions(model, enabled: bool) -> None:
             model.geom_conaffinity[gid] |= SEED_SEED_BIT
         else:
             model.geom_conaffinity[gid] &= ~SEED_SEED_BIT
-    # MuJoCo keeps per-body OR-ed bits for its broad phase: refresh them.
-    for bid in info.seed_body:
+    refresh_collision_bits(model, info.seed_body)
+
+
+def refresh_collision_bits(model, bodies=None) -> None:
+    """Recompute the per-body OR of the geoms' contype/conaffinity that MuJoCo's broad phase
+    reads (after a geom's bits changed on a compiled model); ``bodies``: default all."""
+    for bid in range(model.nbody) if bodies is None else bodies:
         geoms = range(model.body_geomadr[bid], model.body_geomadr[bid] + model.body_geomnum[bid])
-        model.body_contype[bid] = np.bitwise_or.reduce([int(model.geom_contype[g]) for g in geoms])
-        model.body_conaffinity[bid] = np.bitwise_or.reduce([int(model.geom_conaffinity[g]) for g in geoms])
+        model.body_contype[bid] = np.bitwise_or.reduce([int(model.geom_contype[g]) for g in geoms] or [0])
+        model.body_conaffinity[bid] = np.bitwise_or.reduce([int(model.geom_conaffinity[g]) for g in geoms] or [0])
 
 
 def seed_collisions_enabled(model) -> bool:
