@@ -134,8 +134,30 @@ def test_another_take_is_refused_naming_the_file_and_the_terms(other_take, confi
         assert np.isnan(w.ceiling_similarity) == (set(w.normaliser.undefined_terms()) >= set(DEFAULT_WEIGHTS))
 
 
-def test_the_offset_estimate_refuses_it_first_when_it_is_not_confident(other_take):
-    with pytest.raises(AudioError, match=r"other_take.flac: the recording's offset is ambiguous"):
+@pytest.fixture
+def unsure(monkeypatch):
+    """The offset estimate as it is, but not confident: as if the take's rhythm repeated itself."""
+    estimate = target_module.estimate_audio_offset
+
+    def unsure_estimate(*args, **kwargs):
+        return replace(estimate(*args, **kwargs), confidence=0.0)
+
+    monkeypatch.setattr(target_module, "estimate_audio_offset", unsure_estimate)
+
+
+def test_another_take_is_refused_by_one_of_the_two_checks_naming_the_file(other_take):
+    """Which check refuses it first (the ambiguous offset or the undefined timing terms)
+    depends on the machine's floating point; that it is refused, and why, does not."""
+    with pytest.raises(AudioError) as error:
+        _target(other_take)
+    message = str(error.value)
+    assert message.startswith(f"{other_take}: the recording")
+    assert ("offset is ambiguous" in message) or (NOT_THE_MOTION in message)
+    assert "--audio-offset" in message and "audio_offset_s=" in message  # and how to score it anyway
+
+
+def test_an_offset_that_is_not_confident_is_refused_as_ambiguous(other_take, unsure):
+    with pytest.raises(AudioError, match=r"other_take.flac: the recording's offset is ambiguous \(confidence 0\.00\)"):
         _target(other_take)
 
 
