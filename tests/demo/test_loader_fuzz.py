@@ -32,6 +32,20 @@ def damaged(good: bytes, seed: int) -> list[tuple[str, bytes]]:
     return out
 
 
+def non_finite(good: bytes, seed: int) -> list[tuple[str, bytes, int, int]]:
+    """Versions of a good CSV with one cell made nan, inf or -inf: (label, bytes, line, column)."""
+    rng = np.random.default_rng(seed)
+    lines = good.decode().splitlines()
+    out = []
+    for value in ("nan", "inf", "-inf", "NaN"):
+        line, column = int(rng.integers(2, len(lines) + 1)), int(rng.integers(0, len(lines[0].split(","))))
+        cells = lines[line - 1].split(",")
+        cells[column] = value
+        changed = lines[: line - 1] + [",".join(cells)] + lines[line:]
+        out.append((f"{value} at line {line}, column {column}", ("\n".join(changed) + "\n").encode(), line, column))
+    return out
+
+
 def expect_clear(load, path, label: str) -> None:
     """``load(path)`` either loads (a damage that left a valid file) or raises one clear error naming ``path``."""
     try:
@@ -83,14 +97,42 @@ def test_damaged_board_files_give_clear_errors(tmp_path):
         expect_clear(MarkerBoard.load, path, label)
 
 
+IMU_ROWS = ["t_s,qx,qy,qz,qw,gx,gy,gz"] + [f"{0.005 * i:.3f},0,0,{np.sin(0.01 * i):.6f},{np.cos(0.01 * i):.6f},0,0,2"
+                                        for i in range(60)]
+IMU_CSV = ("\n".join(IMU_ROWS) + "\n").encode()
+
+
 def test_damaged_imu_files_give_clear_errors(tmp_path):
-    rows = ["t_s,qx,qy,qz,qw,gx,gy,gz"] + [f"{0.005 * i:.3f},0,0,{np.sin(0.01 * i):.6f},{np.cos(0.01 * i):.6f},0,0,2"
-                                            for i in range(60)]
-    good = ("\n".join(rows) + "\n").encode()
-    for k, (label, data) in enumerate(damaged(good, 2)):
+    for k, (label, data) in enumerate(damaged(IMU_CSV, 2)):
         path = tmp_path / f"imu_{k}.csv"
         path.write_bytes(data)
         expect_clear(read_imu_csv, path, label)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_a_non_finite_imu_time_or_quaternion_names_the_file_line_and_column(tmp_path, seed):
+    header = IMU_ROWS[0].split(",")
+    for k, (label, data, line, column) in enumerate(non_finite(IMU_CSV, seed)):
+        path = tmp_path / f"imu_{k}.csv"
+        path.write_bytes(data)
+        if header[column] not in ("t_s", "qx", "qy", "qz", "qw"):  # the gyro columns are not read
+            read_imu_csv(path)
+            continue
+        with pytest.raises(DemonstrationError) as error:
+            read_imu_csv(path)
+        assert f"{path}, line {line}, column {header[column]}: " in str(error.value), label
+        assert "not a finite number" in str(error.value), label
+
+
+def test_a_non_finite_frame_time_names_the_file_line_and_column(tmp_path):
+    from percussion_gym.demo.readers.video import _frame_times
+
+    good = ("t_s\n" + "".join(f"{i / 30:.6f}\n" for i in range(30))).encode()
+    for k, (label, data, line, _) in enumerate(non_finite(good, 7)):
+        path = tmp_path / f"frames_{k}.csv"
+        path.write_bytes(data)
+        with pytest.raises(DemonstrationError, match=rf"frames_{k}.csv, line {line}, column t_s: .* not a finite"):
+            _frame_times(path)
 
 
 def test_damaged_audio_files_give_clear_errors(tmp_path):

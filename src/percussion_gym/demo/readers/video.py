@@ -71,9 +71,21 @@ def _frame_times(frames_csv: str | Path | None) -> np.ndarray | None:
     if not rows or rows[0][:1] != ["t_s"]:
         raise DemonstrationError(f"{frames_csv}: expected a 't_s' column of frame times")
     try:
-        return np.array([float(r[0]) for r in rows[1:]])
+        times = np.array([float(r[0]) for r in rows[1:]])
     except (ValueError, IndexError):
         raise DemonstrationError(f"{frames_csv}: a frame time is not a number") from None
+    require_finite(times[:, None], ["t_s"], frames_csv)
+    return times
+
+
+def require_finite(values: np.ndarray, columns: list[str], path, first_line: int = 2) -> None:
+    """A clear error at the first non-finite value (NaN, inf) of a CSV's ``values`` (one row a
+    line from ``first_line``): these formats mark nothing missing, so such a value is damage."""
+    bad = np.argwhere(~np.isfinite(values))
+    if bad.size:
+        row, column = (int(i) for i in bad[0])
+        raise DemonstrationError(f"{path}, line {row + first_line}, column {columns[column]}: "
+                                 f"{values[row, column]} is not a finite number")
 
 
 def detect_poses(video: str | Path, camera: CameraCalibration, board: MarkerBoard, *, frames: str | Path | None = None,
@@ -205,6 +217,7 @@ def read_imu_csv(path: str | Path) -> tuple[np.ndarray, Rotation]:
             values[line - 2] = [float(row[i]) for i in index]
         except (ValueError, IndexError):
             raise DemonstrationError(f"{path}, line {line}: expected numbers in t_s,qx,qy,qz,qw") from None
+    require_finite(values, need, path)
     if values.shape[0] < 10 or np.any(np.diff(values[:, 0]) <= 0):
         raise DemonstrationError(f"{path}: need at least 10 IMU samples with strictly increasing t_s")
     norms = np.linalg.norm(values[:, 1:], axis=1)
