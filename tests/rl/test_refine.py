@@ -33,10 +33,27 @@ def quiet(text):
 
 
 @pytest.fixture(scope="module")
-def refined(tmp_path_factory):
-    out = tmp_path_factory.mktemp("refined")
-    return out, refine_module.refine(SHORT, out, method="policy", n_states=3, env_overrides=QUICK, say=quiet,
-                                     show_progress=False)
+def refined_with_figures(tmp_path_factory):
+    """The refined export, and the matplotlib figures it saved (by file name), so that their
+    content can be checked, not only that a PNG was written."""
+    from matplotlib.figure import Figure
+
+    out, saved, real_savefig = tmp_path_factory.mktemp("refined"), {}, Figure.savefig
+
+    def keeping(figure, *args, **kwargs):  # written atomically, through a file object: told apart by their axes
+        saved["comparison.png" if len(figure.axes) == 4 else "before_after.png"] = figure
+        return real_savefig(figure, *args, **kwargs)
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(Figure, "savefig", keeping)
+        report = refine_module.refine(SHORT, out, method="policy", n_states=3, env_overrides=QUICK, say=quiet,
+                                      show_progress=False)
+    return out, report, saved
+
+
+@pytest.fixture(scope="module")
+def refined(refined_with_figures):
+    return refined_with_figures[:2]
 
 
 def test_the_shipped_policy_refines_and_exports_both_programs(refined):
@@ -142,7 +159,19 @@ def test_the_command_prints_the_done_when_keys(tmp_path, capsys):
     assert main(["refine", str(demo), "--out", str(tmp_path / "out"), "--states", "2", "--no-track", "--json",
                  "--method", "policy"]) == 0
     report = json.loads(capsys.readouterr().out)
-    assert report["similarity_after"] > 0 and set(DONE_WHEN_KEYS) <= set(report["files"])
+    assert set(DONE_WHEN_KEYS) <= set(report["files"])
+    assert json.loads((tmp_path / "out" / "report.json").read_text()) == report  # what it printed is what it wrote
+    # the figures are the paired per-state scores' own: means, G and its interval
+    before, after = (np.array(report["similarity_per_state"][k]) for k in ("before", "after"))
+    assert before.size == after.size == 2 and len(set(report["seed_states"])) == 2
+    assert report["similarity_before"] == pytest.approx(before.mean()) and report["similarity_after"] == pytest.approx(after.mean())
+    ceiling = report["ceiling_similarity"]
+    assert 0 < before.max() and after.max() <= 1 and 0 < ceiling <= 1
+    g = (after.mean() - before.mean()) / (ceiling - before.mean())
+    assert report["gap_closure"] == pytest.approx(g)
+    low, high = report["gap_closure_ci95"]
+    assert low <= g <= high
+    assert report["verdict"] == refine_module.verdict(report["gap_closure"], report["gap_closure_ci95"])
 
 
 def test_strict_exits_1_when_the_refined_program_breaks_a_limit(tmp_path, capsys, monkeypatch):
@@ -192,10 +221,33 @@ def test_ppo_trains_to_its_budget_and_resumes(tmp_path):
     assert json.loads((tmp_path / "out" / "ppo" / "run.json").read_text())["num_timesteps"] == 128
 
 
-def test_the_figures_are_pngs(refined):
-    out, report = refined
-    for key in ("comparison_png", "before_after_png"):
-        assert open(report["files"][key], "rb").read(8) == b"\x89PNG\r\n\x1a\n"
+def test_the_figures_show_the_reported_numbers(refined_with_figures):
+    import matplotlib.image
+
+    out, report, saved = refined_with_figures
+    for key, size_in in (("comparison_png", (13, 2.6 * 4)), ("before_after_png", (13, 7.5))):
+        image = matplotlib.image.imread(report["files"][key])  # a PNG that opens, at its size, not blank
+        assert image.shape[:2] == (round(size_in[1] * 90), round(size_in[0] * 90))
+        assert image[..., :3].std() > 0.05
+    onsets, states, terms = saved["before_after.png"].axes
+    # the paired lines: one per held-out state, from its similarity before to after
+    before, after = report["similarity_per_state"]["before"], report["similarity_per_state"]["after"]
+    paired = [line.get_ydata() for line in states.get_lines() if line.get_linestyle() != "--"]
+    assert sorted(map(tuple, paired)) == sorted(zip(before, after))
+    assert f"G {report['gap_closure']:.2f}" in states.get_title() and f"{len(before)} held-out" in states.get_title()
+    ceiling = [line for line in states.get_lines() if line.get_linestyle() == "--"]
+    assert len(ceiling) == 1 and ceiling[0].get_ydata()[0] == pytest.approx(report["ceiling_similarity"])
+    # the terms' bars: baseline then refined, in the report's order
+    names = [label.get_text() for label in terms.get_xticklabels()]
+    heights = [bar.get_height() for bar in terms.patches]
+    assert names == list(report["terms_before"])
+    assert heights == pytest.approx([report["terms_before"][k] for k in names] + [report["terms_after"][k] for k in names])
+    assert [line.get_label() for line in onsets.get_lines()] == ["target (human motion)", "baseline (zero action)",
+                                                                 "refined (policy)"]
+    comparison = saved["comparison.png"].axes
+    assert [ax.get_title() for ax in comparison[:3]] == ["target (human motion): spectrogram",
+                                                        "baseline (zero action): spectrogram",
+                                                        "refined (policy): spectrogram"]
 
 
 @pytest.mark.parametrize("script", ["train_ppo", "cmaes"])
