@@ -11,6 +11,10 @@ from percussion_gym.demo.readers.imu_sync import estimate_imu_offset, fit_at_off
 from percussion_gym.demo.synthetic_take import TakeSettings, pose_level_take
 from percussion_gym.errors import DemonstrationError
 
+# docs/results/imu_sync.md: every offset within 0.30 ms of the truth; these takes measured
+# 0.003-0.26 ms here; half a millisecond leaves room for another machine's floating point
+OFFSET_TOLERANCE_S = 0.0005
+
 
 def shake(tmp_path, **settings):
     """(settings, frame times, camera <- object, IMU times, IMU rotations) of a 10 s shake whose
@@ -27,11 +31,11 @@ def shake(tmp_path, **settings):
     (3.5, 0.1, 0.0, 1.0),
     (8.0, 7.0, 0.0, 1.0),
 ])
-def test_the_offset_is_found_within_5_ms_at_any_clock_and_shake_frequency(tmp_path, hz, clock_s, drift_rad, start_s):
+def test_the_offset_is_found_within_half_a_ms_at_any_clock_and_shake_frequency(tmp_path, hz, clock_s, drift_rad, start_s):
     s, t, camera, imu_t, imu_rotation = shake(tmp_path, shake_hz=hz, drift_rad=drift_rad, shake_start_s=start_s,
                                               imu_offset_s=clock_s)
     found = estimate_imu_offset(t, camera, imu_t, imu_rotation)
-    assert found.offset_s == pytest.approx(clock_s, abs=0.005)
+    assert found.offset_s == pytest.approx(clock_s, abs=OFFSET_TOLERANCE_S)
     assert found.confidence >= 0.5 and found.method == "rotation fit"
     # the half- and whole-period twins are among the candidates, and worse
     twins = [lag for lag, _ in found.candidates[1:]]
@@ -59,7 +63,7 @@ def test_a_sync_tap_pins_the_offset(tmp_path):
     _, t, camera, imu_t, imu_rotation = shake(tmp_path, shake_hz=8.0, shake_start_s=1.0, tap_at_s=0.5,
                                               imu_offset_s=7.0)
     found = estimate_imu_offset(t, camera, imu_t, imu_rotation, sync="tap")
-    assert found.method == "sync tap" and found.offset_s == pytest.approx(7.0, abs=0.005)
+    assert found.method == "sync tap" and found.offset_s == pytest.approx(7.0, abs=OFFSET_TOLERANCE_S)
     assert all(abs(lag - 7.0) < 2 / 30 for lag, _ in found.candidates)  # only lags within the tap's frames
     _, t, camera, imu_t, imu_rotation = shake(tmp_path, shake_hz=3.5, shake_start_s=-5.0, imu_offset_s=7.0)
     with pytest.raises(DemonstrationError, match="no tap found in the video.*hold the instrument still"):
@@ -71,7 +75,7 @@ def test_a_sync_tap_pins_the_offset(tmp_path):
 def test_a_bound_on_the_offset_and_streams_that_never_meet_are_clear(tmp_path):
     _, t, camera, imu_t, imu_rotation = shake(tmp_path, shake_hz=3.5, drift_rad=0.25, imu_offset_s=0.137)
     bounded = estimate_imu_offset(t, camera, imu_t, imu_rotation, max_offset_s=2.0)
-    assert bounded.offset_s == pytest.approx(0.137, abs=0.005)
+    assert bounded.offset_s == pytest.approx(0.137, abs=OFFSET_TOLERANCE_S)
     with pytest.raises(DemonstrationError, match="do not overlap at any allowed offset"):
         estimate_imu_offset(t, camera, imu_t - 500.0, imu_rotation, max_offset_s=2.0)
     with pytest.raises(DemonstrationError, match="fewer than 20 detected frames"):
