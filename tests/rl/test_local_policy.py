@@ -64,13 +64,15 @@ def test_it_starts_near_the_zero_action_and_learns_through_ppo(tmp_path):
     from stable_baselines3 import PPO
 
     kwargs = train_ppo.ppo_kwargs({"policy_kwargs": "dict(log_std_init=-2.0, channels=16, embedding=4)"})
-    model = PPO(LocalConvPolicy, WindowShaped(), n_steps=64, batch_size=64, learning_rate=1e-2, seed=0, **kwargs)
+    # lr 3e-3 over 2048 steps: on seeds 0-5, mean |a - 0.3| from 0.30 to 0.08-0.12 (lr 1e-2 over 512
+    # steps ended anywhere from 0.11 to 1.07: a test of the seed, not of the learning)
+    model = PPO(LocalConvPolicy, WindowShaped(), n_steps=64, batch_size=64, learning_rate=3e-3, seed=0, **kwargs)
     obs = np.zeros(N_OBS, np.float32)
     before = model.predict(obs, deterministic=True)[0]
     assert np.abs(before).max() < 0.05
-    model.learn(512)
+    model.learn(2048)
     after = model.predict(obs, deterministic=True)[0]
-    assert np.mean(np.abs(after - 0.3)) < np.mean(np.abs(before - 0.3)) - 0.05  # towards the rewarded action
+    assert np.mean(np.abs(after - 0.3)) < np.mean(np.abs(before - 0.3)) - 0.1  # towards the rewarded action
     model.save(tmp_path / "local.zip")
     loaded = PPO.load(tmp_path / "local.zip", device="cpu")
     assert loaded.policy.local_kwargs == {"channels": 16, "kernel": 5, "embedding": 4}
