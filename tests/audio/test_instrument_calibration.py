@@ -94,4 +94,7 @@ def test_a_recording_made_at_a_low_rate_is_fitted_below_its_own_band_limit(tmp_p
                                   texture_evaluations=2, source_rate=low.source_rate).report
     centres = compute_features(np.zeros(2048, np.float32), 44100, fmin=500.0, fmax=16000.0, max_lag_s=0.0).mel_centres_hz
     assert report["bands_fitted"] == int(np.sum(centres < 0.45 * 22050)) < report["bands"]
-    assert np.isfinite(report["spectrum_error_db"]["fitted"])
+    # in the bands the take holds, the fit reaches what a full-rate take does (measured 1.8 dB of 16.1;
+    # fitting the empty bands too, with source_rate=None, left 13.1 dB)
+    error = report["spectrum_error_db"]
+    assert error["fitted"] < 3.0 and error["fitted"] < 0.25 * error["before"], error

@@ -128,7 +128,7 @@ def test_a_non_finite_frame_time_names_the_file_line_and_column(tmp_path):
     from percussion_gym.demo.readers.video import _frame_times
 
     good = ("t_s\n" + "".join(f"{i / 30:.6f}\n" for i in range(30))).encode()
-    for k, (label, data, line, _) in enumerate(non_finite(good, 7)):
+    for k, (_, data, line, _) in enumerate(non_finite(good, 7)):
         path = tmp_path / f"frames_{k}.csv"
         path.write_bytes(data)
         with pytest.raises(DemonstrationError, match=rf"frames_{k}.csv, line {line}, column t_s: .* not a finite"):

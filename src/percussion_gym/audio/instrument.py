@@ -166,6 +166,20 @@ def calibrate_instrument(recording: np.ndarray, rate: int = RATE, *, path: str =
     return calibration
 
 
+def predicted_spectrum_error_db(sound: ShakerSoundParams, recording: np.ndarray, seed: int = 0) -> float:
+    """How far the generic shake synthesised by ``sound`` lies from ``recording``'s long-term
+    spectrum, in the bands the recording is heard in (within ``FLOOR_DB`` of its loudest),
+    after the best single gain: the error of a calibration on a take it was not fitted to."""
+    x = np.asarray(recording, dtype=np.float32).reshape(-1)
+    target_db = spectrum_db(x, RATE)
+    heard = target_db > target_db.max() - FLOOR_DB
+    first = int(round(SHAKE_RAMP_S * RATE))
+    renders = [synthesize(e, SHAKE_S, sound, np.random.default_rng(k))[first:]
+               for k, e in enumerate(shake_impacts(seed=seed))]
+    model_db = 10.0 * np.log10(np.mean([10.0 ** (spectrum_db(a, RATE)[heard] / 10.0) for a in renders], axis=0))
+    return _level_matched_error(model_db, target_db[heard])
+
+
 def fit_sound(recording: np.ndarray, events: list[ImpactEvents], duration_s: float, rate: int = RATE, *,
               skip_s: float = 0.0, path: str = "recording", max_evaluations: int = 160,
               base: ShakerSoundParams | None = None, texture_grid: dict | None = None,

@@ -67,19 +67,29 @@ def test_the_extractor_reads_a_soundfonts_samples(tmp_path):
         read_samples(tmp_path / "not.sf2")
 
 
-def test_the_calibrated_synthesis_reaches_a_held_out_real_maracas():
-    """Issue #36's goal, as ``sound-calibrate`` runs it: on the held-out maracas take, never
-    tuned on, the fitted long-term spectrum is within 3 dB and the fitted texture lies
-    within the real recordings' spread (widened by the fitted model's render-to-render sd:
-    the left and right takes of a sample are near copies, so the spread alone is narrow)."""
-    from percussion_gym.audio.instrument import calibrate_instrument
+def test_the_calibration_fitted_on_one_take_predicts_the_held_out_take_of_its_instrument():
+    """Issue #36's goal, out of sample: ``sound-calibrate``'s fit on the train maracas, heard
+    against the held-out maracas take (never fitted), is within 3 dB of its long-term
+    spectrum, and nearer to it than to the other instruments' held-out takes (measured: 1.9 dB
+    against 5.4 and 6.9 dB at 40 evaluations; a fit to white noise is 11-14 dB from all three).
+    Its texture lies within the real recordings' spread (widened by the fitted model's
+    render-to-render sd: the left and right takes of a sample are near copies, so the spread
+    alone is narrow)."""
+    from percussion_gym.audio.instrument import calibrate_instrument, predicted_spectrum_error_db
     from percussion_gym.audio.texture import FIGURES, texture
 
-    held_out = next(e for e in MANIFEST if e["sample"].startswith("Maracas") and e["split"] == "held_out")
-    recording = read_recording(HERE / held_out["file"])
-    report = calibrate_instrument(recording.samples, recording.rate, path=held_out["file"]).report
-    assert report["spectrum_error_db"]["fitted"] <= 3.0, report["spectrum_error_db"]
+    def take(instrument: str, split: str):
+        entry = next(e for e in MANIFEST if e["sample"].startswith(instrument) and e["split"] == split)
+        return read_recording(HERE / entry["file"])
+
+    train = take("Maracas", "train")
+    calibration = calibrate_instrument(train.samples, train.rate, max_evaluations=40)
+    report = calibration.report
     assert report["spectrum_error_db"]["before"] > 15.0
+    held_out = {name: predicted_spectrum_error_db(calibration.sound, take(name, "held_out").samples)
+                for name in ("Maracas", "Small Shaker", "Cabasa")}
+    assert held_out["Maracas"] <= 3.0, held_out
+    assert held_out["Maracas"] < min(held_out["Small Shaker"], held_out["Cabasa"]) - 1.5, held_out
     real = [texture(read_recording(HERE / e["file"]).samples, 44100).as_dict() for e in MANIFEST]
     for name in FIGURES:
         lo, hi = min(t[name] for t in real), max(t[name] for t in real)
