@@ -21,6 +21,10 @@
    bootstrap interval; ``target.wav``, ``baseline.wav``, ``refined.wav`` (the first
    test state), ``comparison.png`` (spectrograms and onsets of the three) and
    ``before_after.png`` (where the onsets gain most, every state before and after, the terms).
+   A program refined on an older version (the policy's own) is heard on the newest
+   version's physics too, on the same states (the report's ``newest``).
+5. **Recommend** (``trajectory_csv``, ``urscript``) the refined program only where it is
+   shown better on every version it was heard on, else the baseline.
 
 Everything is written into ``--out``; ``report.json`` holds the report.
 """
@@ -338,6 +342,37 @@ def compare(before: list, after: list, ceiling_clip: float, ceiling_window: floa
     }
 
 
+def _g_text(result: dict) -> str:
+    """G and its interval as the report prints them."""
+    if result["gap_closure"] is None:
+        return "undefined (the ceiling is not above the baseline)"
+    ci = result["gap_closure_ci95"]
+    return f"{result['gap_closure']:.3f}" + (f" [{ci[0]:.2f}, {ci[1]:.2f}]" if ci else "")
+
+
+def _hear_on_newest(demo, overrides: dict, programs: dict, states: list[int], seed: int, say,
+                    show_progress: bool) -> dict[str, Any]:
+    """The programs refined on an older version, heard on the newest version's physics and
+    target, on the same held-out states: what the user is handed is judged by the newest
+    physics too (a policy's own version can hear a gain the newest does not)."""
+    from agents.common import make_env
+    from percussion_gym.envs import versioned_id
+    from percussion_gym.envs.versions import LATEST, VERSIONS
+
+    env_id = versioned_id("CaxixiRefine", LATEST)
+    say(f"[listen] both programs on the same held-out states on {env_id} (the newest physics)")
+    _build_target(demo, VERSIONS[LATEST], overrides, show_progress)
+    env = make_env(env_id, {"demo": demo, **overrides, "seed_states": "train"})
+    try:
+        target = env.unwrapped.context.target
+        heard = hear(env, programs, states, say, show_progress)
+        ceiling_window = float(np.mean([w.ceiling_similarity for w in target.windows]))
+        result = compare(heard["baseline"], heard["refined"], target.ceiling_similarity, ceiling_window, seed)
+    finally:
+        env.close()
+    return {"env_id": env_id, **result, "verdict": verdict(result["gap_closure"], result["gap_closure_ci95"])}
+
+
 def _build_target(demo, config, overrides: dict, show_progress: bool) -> None:
     """The env's demonstration context built ahead (cached: the env finds it), with a
     progress bar over the target's renders."""
@@ -487,13 +522,22 @@ def _refine(demo, out, *, demo_source: str | None = None, method: str | None = N
         ceiling_window = float(np.mean([w.ceiling_similarity for w in target.windows]))
         result = compare(heard["baseline"], heard["refined"], target.ceiling_similarity, ceiling_window, seed)
         result["verdict"] = verdict(result["gap_closure"], result["gap_closure_ci95"])
-        result["recommended"] = "refined" if result["verdict"] == "better" and not withheld else "baseline"
+        better = result["verdict"] == "better"
+        if version != LATEST:  # what the user is handed is heard on the newest physics too
+            result["newest"] = _hear_on_newest(demo, overrides, {"baseline": baseline, "refined": refined}, states,
+                                               seed, say, show_progress)
+            better = better and result["newest"]["verdict"] == "better"
+        result["recommended"] = "refined" if better and not withheld else "baseline"
         if result["verdict"] != "better":
             say(f"  note: on the held-out states the refined program is {result['verdict']} than the baseline, so the "
                 "baseline is the recommended program (trajectory_csv, urscript); "
                 + ("the policy was trained on another performance: try --method cmaes"
                    if chosen == "policy" and details.get("trained_on") not in (None, demo_source) else
                    "try another method or a larger --budget"))
+        elif "newest" in result and result["newest"]["verdict"] != "better":
+            say(f"  note: on {result['newest']['env_id']}'s physics the refined program is "
+                f"{result['newest']['verdict']} than the baseline (G {_g_text(result['newest'])}), so the baseline is "
+                f"the recommended program (trajectory_csv, urscript); --method cmaes refines on the newest version")
         target_audio = target.target.audio
         clips = {"target": target_audio, "baseline": heard["baseline"][0].audio, "refined": heard["refined"][0].audio}
         for name, audio in clips.items():
@@ -538,15 +582,19 @@ def _refine(demo, out, *, demo_source: str | None = None, method: str | None = N
 
 
 def format_report(r: dict) -> str:
-    ci = r["gap_closure_ci95"]
-    interval = f" [{ci[0]:.2f}, {ci[1]:.2f}]" if ci else ""
-    g = "undefined (the ceiling is not above the baseline)" if r["gap_closure"] is None else f"{r['gap_closure']:.3f}"
     lines = [
         f"{r['demo']}: refined by {r['method']} (train seed state {r['train_seed_state']})",
-        f"  similarity to the target on {r['n_states']} held-out seed states: before {r['similarity_before']:.3f}, "
-        f"after {r['similarity_after']:.3f} (ceiling {r['ceiling_similarity']:.3f}); gap closure G "
-        f"{g}{interval}, better on {r['after_better_on']} of {r['n_states']} states: "
-        f"{r['verdict'].upper()}; recommended program: {r['recommended']}",
+        f"  similarity to the target on {r['n_states']} held-out seed states ({r['settings']['env_id']}): before "
+        f"{r['similarity_before']:.3f}, after {r['similarity_after']:.3f} (ceiling {r['ceiling_similarity']:.3f}); "
+        f"gap closure G {_g_text(r)}, better on {r['after_better_on']} of {r['n_states']} states: {r['verdict'].upper()}",
+    ]
+    if "newest" in r:
+        n = r["newest"]
+        lines.append(f"  on {n['env_id']} (the newest physics), the same states: before {n['similarity_before']:.3f}, "
+                     f"after {n['similarity_after']:.3f} (ceiling {n['ceiling_similarity']:.3f}); G {_g_text(n)}: "
+                     f"{n['verdict'].upper()}")
+    lines += [
+        f"  recommended program: {r['recommended']}",
         "  terms before: " + ", ".join(f"{k} {v:.3f}" for k, v in r["terms_before"].items()),
         "  terms after:  " + ", ".join(f"{k} {v:.3f}" for k, v in r["terms_after"].items()),
     ]

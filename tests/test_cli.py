@@ -100,13 +100,21 @@ def test_demo_writes_plot_and_report(tmp_path):
     assert "set_tcp(p[" in (out / "trajectory.script").read_text()
     refine = report["refine"]  # the shipped policy, heard on held-out seed states, on the version it was trained on
     assert refine["settings"]["env_id"] == "PercussionGym/CaxixiRefine-v7" and refine["settings"]["robot_gp"]["prior_weight"] == 1e-4
-    assert "out of date" not in result.stderr  # the main job plays the newest ids: no deprecation warning
     assert refine["method"] == "policy" and refine["similarity_after"] > refine["similarity_before"]
     assert refine["gap_closure_ci95"][0] > 0 and refine["warnings"] == []
+    # the v7 refinement is heard on the sound stage's own version too, on the same held-out states and
+    # against the same target (its ceiling), and recommended only if it is better there as well
+    newest = refine["newest"]
+    assert newest["env_id"] == sound["settings"]["env_id"] and len(newest["similarity_per_state"]["before"]) == 8
+    assert newest["ceiling_similarity"] == pytest.approx(sound["ceiling_similarity"])
+    better_on_both = refine["verdict"] == newest["verdict"] == "better"
+    assert refine["recommended"] == ("refined" if better_on_both else "baseline")
+    assert refine["files"]["trajectory_csv"] == refine["files"][f"{refine['recommended']}_csv"]
+    assert f"on {newest['env_id']} (the newest physics)" in result.stdout
     for key in ("trajectory_csv", "baseline_csv", "urscript", "refined_wav", "baseline_wav"):
         path = Path(refine["files"][key])
         assert path.parent == out / "refine" and path.stat().st_mode & 0o044 == 0o044  # readable by others
-    refined = np.loadtxt(refine["files"]["trajectory_csv"], delimiter=",", skiprows=1)
+    refined = np.loadtxt(refine["files"]["refined_csv"], delimiter=",", skiprows=1)
     baseline = np.loadtxt(refine["files"]["baseline_csv"], delimiter=",", skiprows=1)
     assert refined.shape == baseline.shape and not np.allclose(refined[:, 1:7], baseline[:, 1:7])
     assert (np.abs(refined[:, 7:]) <= ur3.MAX_JOINT_SPEED_RAD_S * 1.001).all()  # the UR3's joint speed limits

@@ -472,7 +472,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     sound = listen_to(demo, out, say=say, recording=recorded_target(args))
     print(_format_listen(sound))
     print("[5/6] refining with the shipped policy (v7: every program within the UR3's limits, joins included), "
-          "exporting the refined program, hearing it on held-out seed states", flush=True)
+          "exporting the refined program, hearing it on held-out seed states on v7 and on the newest version's "
+          "physics (recommended only if better on both)", flush=True)
     from agents.refine import format_report
 
     refined = run_refine(demo, out / "refine", say=say, demo_source=args.demo if not args.option else None,

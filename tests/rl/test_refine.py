@@ -79,6 +79,25 @@ def test_the_shipped_policy_refines_and_exports_both_programs(refined):
     assert json.loads((out / "report.json").read_text())["gap_closure"] == report["gap_closure"]
 
 
+def test_a_program_refined_on_an_older_version_is_heard_and_judged_on_the_newest(refined, monkeypatch):
+    from percussion_gym.envs.versions import LATEST
+
+    out, report = refined
+    newest = report["newest"]
+    assert newest["env_id"] == f"PercussionGym/CaxixiRefine-v{LATEST}" != report["settings"]["env_id"]
+    assert len(newest["similarity_per_state"]["before"]) == len(report["seed_states"])
+    assert newest["similarity_per_state"] != report["similarity_per_state"]  # another physics, heard anew
+    assert report["recommended"] == ("refined" if report["verdict"] == newest["verdict"] == "better" else "baseline")
+    # better on the policy's version but worse on the newest: the baseline is recommended, and said so
+    said = []
+    monkeypatch.setattr(refine_module, "verdict", lambda g, ci: "better" if g == report["gap_closure"] else "worse")
+    again = refine_module.refine(SHORT, out.parent / "again", method="policy", n_states=3, env_overrides=QUICK,
+                                 say=said.append, show_progress=False)
+    assert again["verdict"] == "better" and again["newest"]["verdict"] == "worse"
+    assert again["recommended"] == "baseline" and again["files"]["urscript"] == again["files"]["baseline_urscript"]
+    assert any("physics the refined program is worse" in line for line in said)
+
+
 def test_the_refined_inducing_values_load_as_a_gp(refined):
     from percussion_gym.trajectory.gp import GPTrajectory
 
