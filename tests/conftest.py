@@ -2,11 +2,29 @@
 
 from __future__ import annotations
 
-import numpy as np
-import pytest
-from scipy.spatial.transform import Rotation
+import os
 
-from percussion_gym.demo.demonstration import Demonstration
+# As scripts/test.sh: one BLAS thread unless one is set, here and in every process the tests start.
+# Without it a bare pytest's process would sum on every core while Ray's workers (OMP_NUM_THREADS=1
+# by Ray's default) sum on one: other floating-point paths, so the "same numbers" tests would differ.
+for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
+    os.environ.setdefault(_variable, "1")
+
+import numpy as np  # noqa: E402  (after the thread settings)
+import pytest  # noqa: E402
+from scipy.spatial.transform import Rotation  # noqa: E402
+
+from percussion_gym.demo.demonstration import Demonstration  # noqa: E402
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "long: a test of tens of seconds in the default tier: started first, so that "
+                                       "the run does not end with one worker on it while the other waits")
+
+
+def pytest_collection_modifyitems(config, items):
+    """The ``long`` tests first (stable otherwise): xdist's idle worker steals the short ones."""
+    items.sort(key=lambda item: item.get_closest_marker("long") is None)
 
 
 def analytic_pose(t: np.ndarray) -> tuple[np.ndarray, Rotation]:

@@ -76,6 +76,7 @@ def test_out_that_is_a_file_is_a_clear_error_before_any_work(tmp_path, capsys, c
     assert "--out" in err and "existing file" in err and "Traceback" not in err and taken.read_text() == "x"
 
 
+@pytest.mark.long
 def test_demo_writes_plot_and_report(tmp_path):
     out = tmp_path / "demo"
     result = subprocess.run(

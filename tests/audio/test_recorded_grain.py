@@ -32,6 +32,7 @@ def take(tmp_path_factory):
     return read_recording(path)
 
 
+@pytest.mark.long
 def test_the_grain_fit_reaches_a_real_like_take_and_keeps_the_order(take, monkeypatch):
     from percussion_gym.audio import target as target_module
 

@@ -27,11 +27,11 @@ SHORT = perform("samba", 0, duration_s=6.0).measured
 
 @pytest.fixture(autouse=True)
 def quick_grain_fit(monkeypatch):
-    """The newest env's recorded targets fit the grain model: at a fifth of its budget here
+    """The newest env's recorded targets fit the grain model: at an eighth of its budget here
     (CI's time; the full budget is measured in docs/results/real_sound.md)."""
     from percussion_gym.audio import target
 
-    monkeypatch.setattr(target, "GRAIN_FIT_EVALUATIONS", (30, 6))
+    monkeypatch.setattr(target, "GRAIN_FIT_EVALUATIONS", (12, 3))
 
 
 @pytest.fixture(scope="module")
@@ -250,44 +250,34 @@ def test_our_mel_bands_and_onsets_agree_with_librosa():
     assert np.corrcoef(features.onset, onset)[0, 1] > 0.95
 
 
-def test_listen_hears_the_robot_against_a_recording(tmp_path, standin_flac, capsys):
+@pytest.mark.long
+def test_listen_hears_the_robot_against_a_recording_trimmed_to_the_take_or_not(tmp_path, standin_flac, capsys):
+    """``listen`` against the stand-in take (motion from 0.3 s, 0.5 s of room after it), and
+    against it cut to start 0.283 s before the motion and to end with it: the offsets (within
+    5 ms) and the same figures; bad audio is a clear error with nothing written. One test: both
+    takes are heard in one process (the untrimmed one is the reference of the trimmed)."""
     from percussion_gym.cli import main
     from percussion_gym.demo.readers.native import write_npz
 
-    write_npz(SHORT, tmp_path / "short.npz")
-    assert main(["listen", str(tmp_path / "short.npz"), "--audio", str(standin_flac), "--out", str(tmp_path / "out"),
-                 "--json"]) == 0
-    report = json.loads(capsys.readouterr().out)
+    npz = write_npz(SHORT, tmp_path / "short.npz")
+    samples, rate = sf.read(standin_flac, dtype="float32")
+    trimmed = tmp_path / "trimmed.flac"
+    sf.write(trimmed, samples[int(round(0.017 * rate)) : int(round(6.3 * rate))], rate, subtype="PCM_24")
+    reports = {}
+    for name, path in (("untrimmed", standin_flac), ("trimmed", trimmed)):
+        assert main(["listen", str(npz), "--audio", str(path), "--out", str(tmp_path / name), "--json"]) == 0
+        reports[name] = json.loads(capsys.readouterr().out)
+    report = reports["untrimmed"]
     assert report["audio_offset_s"] == pytest.approx(0.3, abs=0.005)
     assert report["similarity"] > report["random_motion_similarity"]
     assert report["calibration"]["report"]["spectrum_error_db"]["fitted"] < 5.0
     assert SoundCalibration.load(report["files"]["calibration.json"]).sound is not None
+    assert reports["trimmed"]["audio_offset_s"] == pytest.approx(0.283, abs=0.005)
+    assert reports["trimmed"]["audio_offset_s"] - report["audio_offset_s"] == pytest.approx(-0.017, abs=0.002)
+    for key in ("similarity", "ceiling_similarity", "random_motion_similarity"):
+        assert reports["trimmed"][key] == pytest.approx(report[key], abs=0.02), key
     # bad audio: a clear error, nothing written
     (tmp_path / "noise.wav").write_text("x")
-    assert main(["listen", str(tmp_path / "short.npz"), "--audio", str(tmp_path / "noise.wav"),
-                 "--out", str(tmp_path / "out2")]) != 0
+    assert main(["listen", str(npz), "--audio", str(tmp_path / "noise.wav"), "--out", str(tmp_path / "out2")]) != 0
     assert not any((tmp_path / "out2").glob("*"))
     assert "noise.wav" in capsys.readouterr().err
-
-
-def test_listen_aligns_a_recording_trimmed_to_the_take_and_hears_it_as_the_untrimmed_one(tmp_path, standin_flac,
-                                                                                       capsys):
-    """The stand-in (motion from 0.3 s, 0.5 s of room after it) cut to start 0.283 s before the
-    motion and to end with it: the same offset (within 5 ms) and the same figures."""
-    from percussion_gym.cli import main
-    from percussion_gym.demo.readers.native import write_npz
-
-    samples, rate = sf.read(standin_flac, dtype="float32")
-    trimmed = tmp_path / "trimmed.flac"
-    sf.write(trimmed, samples[int(round(0.017 * rate)) : int(round(6.3 * rate))], rate, subtype="PCM_24")
-    write_npz(SHORT, tmp_path / "short.npz")
-    reports = {}
-    for name, path in (("untrimmed", standin_flac), ("trimmed", trimmed)):
-        assert main(["listen", str(tmp_path / "short.npz"), "--audio", str(path), "--out", str(tmp_path / name),
-                     "--json"]) == 0
-        reports[name] = json.loads(capsys.readouterr().out)
-    assert reports["trimmed"]["audio_offset_s"] == pytest.approx(0.283, abs=0.005)
-    assert reports["trimmed"]["audio_offset_s"] - reports["untrimmed"]["audio_offset_s"] == pytest.approx(-0.017,
-                                                                                                         abs=0.002)
-    for key in ("similarity", "ceiling_similarity", "random_motion_similarity"):
-        assert reports["trimmed"][key] == pytest.approx(reports["untrimmed"][key], abs=0.02), key

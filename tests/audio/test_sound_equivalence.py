@@ -31,7 +31,11 @@ def test_the_current_physics_from_other_seed_states_passes(motion, current):
     t, poses = motion
     other = render_states(target_scene(timestep_s=DEFAULT_TIMESTEP_S), t, [s + 1000 for s in STATES], poses=poses)
     result = compare(current, other, np.random.default_rng(0))
-    assert result.passed, result.as_dict()
+    # a 95 % test per term: the null fails one term in about 40 by chance (docs/results/timestep.md),
+    # and another machine's floating point is another draw of the seeds' chaos. So: no term shown
+    # lower by more than 0.03 (the 1 ms physics below loses 0.15-0.2), nothing escaped or unstable
+    assert all(t.difference_ci[1] >= -0.03 for t in result.terms.values()), result.as_dict()
+    assert result.candidate_outside_samples == 0 and result.candidate_unstable == 0
     assert set(result.terms) == set(EQUIVALENCE_TERMS)
     for term in result.terms.values():
         assert term.difference_ci[0] <= term.across_mean - term.within_mean <= term.difference_ci[1]

@@ -666,11 +666,16 @@ def test_basis_actions_are_smooth_perturbations_of_the_inducing_values():
     basis_env, plain = make(**{**V6_CHANGES, "action_basis": 6}), make(**V6_CHANGES)
     assert basis_env.action_space.shape == (6 * 3,) and plain.action_space.shape == (40 * 3,)
     # a partition of unity: equal coefficients are the equal perturbation at every point
-    results = []
+    results, moved = [], []
     for env, action in ((basis_env, np.full(18, 0.5, np.float32)), (plain, np.full(120, 0.5, np.float32))):
         env.reset(seed=3)
+        start = env._gamma.copy()
         results.append(env.step(action)[4])
-    assert results[0]["similarity"] == pytest.approx(results[1]["similarity"], abs=1e-9)
+        moved.append(env._gamma - start)
+    # the same perturbation to rounding (the basis's rows sum to 1 in the BLAS's order; one ulp
+    # can move the chaotic sound, so the similarities are not compared)
+    np.testing.assert_allclose(moved[0], moved[1], rtol=0, atol=1e-12)
+    assert np.abs(moved[1]).max() > 0
     assert results[0]["reward_action"] == pytest.approx(results[1]["reward_action"])
     with pytest.raises(ValueError, match="action_basis"):
         make(action_basis=1)

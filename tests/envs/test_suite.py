@@ -52,6 +52,7 @@ def test_bad_suite_specs_are_clear_errors(spec):
         load_demonstration(spec)
 
 
+@pytest.mark.long
 def test_the_suite_env_draws_a_performance_per_reset_with_the_window_env_spaces():
     gym = pytest.importorskip("gymnasium")
     pytest.importorskip("mujoco")

@@ -144,6 +144,7 @@ def test_search_finds_the_gains_that_close_the_gap():
     assert rows[-1]["episodes"] == 30 * 4 * 9 and rows[-1]["performances"] >= 1
 
 
+@pytest.mark.long
 def test_train_resumes_with_the_numbers_of_an_uninterrupted_run_and_evaluates(tmp_path, capsys):
     demo = write_npz(SHORT, tmp_path / "short.npz")
     common = ["--env-id", "PercussionGym/CaxixiRefine-v6", "--env-kwargs", f"demo={demo}",

@@ -122,33 +122,52 @@ def test_bad_worker_counts_are_refused():
         RayVecEnv([])
 
 
-def test_train_ppo_on_ray_learns_what_subproc_learns(tmp_path):
-    """The Done-when command on a 3 s demo: the same rollouts, so the same model, on either backend."""
+def _trained_on_each_backend(tmp_path, env_args: list[str], timesteps: int) -> dict:
+    """train_ppo on ray and on subproc (2 envs): each run's policy weights."""
     import json
 
-    import torch
+    from stable_baselines3 import PPO
 
     from agents import train_ppo
+
+    weights = {}
+    for backend in ("ray", "subproc"):
+        out = tmp_path / backend
+        train_ppo.main([*env_args, "--backend", backend, "--n-envs", "2", "--n-timesteps", str(timesteps),
+                        "--eval-freq", "0", "--checkpoint-freq", "0", "--no-progress", "--out", str(out)])
+        run = json.loads((out / "run.json").read_text())
+        assert run["args"]["backend"] == backend and run["num_timesteps"] >= timesteps
+        weights[backend] = PPO.load(str(out / "model.zip")).policy.state_dict()
+    return weights
+
+
+def test_train_ppo_on_ray_learns_what_subproc_learns_on_cartpole(tmp_path):
+    """The command's ray backend, cheaply: the same rollouts, so the same model, on either backend
+    (the caxixi env's run: the slow test below)."""
+    import torch
+
+    weights = _trained_on_each_backend(tmp_path, ["--env-id", "CartPole-v1"], 128)
+    for name, value in weights["ray"].items():
+        assert torch.equal(value, weights["subproc"][name]), name
+
+
+@pytest.mark.slow
+def test_train_ppo_on_ray_learns_what_subproc_learns(tmp_path):
+    """The Done-when command on a 3 s demo: the same rollouts, so the same model, on either backend."""
+    import torch
+
     from percussion_gym.demo.readers.native import write_npz
     from percussion_gym.demo.synthetic import perform
 
     demo = write_npz(perform("samba", 0, duration_s=3.0).measured, tmp_path / "short.npz")
-    models = {}
-    for backend in ("ray", "subproc"):
-        out = tmp_path / backend
-        train_ppo.main(["--env-id", "PercussionGym/CaxixiRefine-v5", "--env-kwargs", f"demo={demo}", "n_target_renders=2",
-                        "n_reference_states=2", "--backend", backend, "--n-envs", "2", "--n-timesteps", "128",
-                        "--eval-freq", "0", "--checkpoint-freq", "0", "--no-progress", "--out", str(out)])
-        run = json.loads((out / "run.json").read_text())
-        assert run["args"]["backend"] == backend and run["num_timesteps"] == 128
-        models[backend] = out / "model.zip"
-    from stable_baselines3 import PPO
-
-    ray_params, subproc_params = (PPO.load(str(models[b])).policy.state_dict() for b in ("ray", "subproc"))
-    for name, value in ray_params.items():
-        assert torch.equal(value, subproc_params[name]), name
+    env_args = ["--env-id", "PercussionGym/CaxixiRefine-v5", "--env-kwargs", f"demo={demo}", "n_target_renders=2",
+                "n_reference_states=2"]
+    weights = _trained_on_each_backend(tmp_path, env_args, 128)
+    for name, value in weights["ray"].items():
+        assert torch.equal(value, weights["subproc"][name]), name
 
 
+@pytest.mark.long
 def test_cmaes_on_ray_gives_the_serial_search(tmp_path):
     import json
 
@@ -167,7 +186,9 @@ def test_cmaes_on_ray_gives_the_serial_search(tmp_path):
     assert curves["ray"] == curves["serial"] and len(curves["serial"].splitlines()) > 3
 
 
-def test_the_scaling_benchmark_prints_the_done_when_shape(tmp_path, capsys):
+@pytest.mark.parametrize("backend", ["inprocess", pytest.param("ray", marks=pytest.mark.slow)])
+def test_the_scaling_benchmark_prints_the_done_when_shape(tmp_path, capsys, backend):
+    """The report's shape, in process (fast) and on Ray's workers (slow: a process per env)."""
     import json
 
     from percussion_gym.demo.readers.native import write_npz
@@ -175,10 +196,10 @@ def test_the_scaling_benchmark_prints_the_done_when_shape(tmp_path, capsys):
     from scripts.benchmarks import bench_scaling
 
     demo = write_npz(perform("samba", 0, duration_s=2.0).measured, tmp_path / "short.npz")
-    bench_scaling.main(["--backend", "ray", "--workers", "1", "2", "--steps", "2", "--block", "1", "--demo", str(demo),
+    bench_scaling.main(["--backend", backend, "--workers", "1", "2", "--steps", "2", "--block", "1", "--demo", str(demo),
                         "--env-kwargs", "n_target_renders=1", "n_reference_states=1", "--json"])
     report = json.loads(capsys.readouterr().out)
-    assert report["backend"] == "ray" and set(report["steps_per_s"]) == {"1", "2"}
+    assert report["backend"] == backend and set(report["steps_per_s"]) == {"1", "2"}
     assert all(v > 0 for v in report["steps_per_s"].values()) and report["ratio_2_over_1"] > 0
 
 

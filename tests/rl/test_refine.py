@@ -223,6 +223,7 @@ def test_an_export_folder_is_never_replaced_without_overwrite(tmp_path, capsys):
     assert "pick one" in capsys.readouterr().err
 
 
+@pytest.mark.long
 def test_ppo_trains_to_its_budget_and_resumes(tmp_path):
     demo = str(write_npz(SHORT, tmp_path / "short.npz"))
     options = {"demo_source": demo, "method": "ppo", "n_states": 2, "env_overrides": QUICK, "say": quiet,
@@ -234,10 +235,23 @@ def test_ppo_trains_to_its_budget_and_resumes(tmp_path):
     assert again["method_details"]["resumed_at"] == 128
     run = json.loads((tmp_path / "out" / "ppo" / "run.json").read_text())
     assert run["num_timesteps"] == 256
-    # resume=False (the command's --overwrite): the run there is replaced by a new one
-    anew = refine_module.refine(SHORT, tmp_path / "out", budget=128, resume=False, **options)
-    assert anew["method_details"]["resumed_at"] is None
-    assert json.loads((tmp_path / "out" / "ppo" / "run.json").read_text())["num_timesteps"] == 128
+
+
+def test_ppo_without_resume_trains_its_whole_budget_anew(tmp_path, monkeypatch):
+    """resume=False (the command's --overwrite) over a run that exists: train_ppo is asked for the
+    whole budget with --overwrite, not to resume (the training itself: the test above)."""
+    from agents import train_ppo
+
+    asked = []
+    monkeypatch.setattr(train_ppo, "latest_model", lambda run_dir: (run_dir / "model.zip", 128))
+    monkeypatch.setattr(train_ppo, "main", asked.append)
+    monkeypatch.setattr(refine_module, "_load_policy", lambda env, run_dir, env_id: (None, {}))
+    monkeypatch.setattr(refine_module, "_finish_episode", lambda env, act, seed, state: "played")
+    for resume, flag, steps in ((False, "--overwrite", "256"), (True, "--resume", "128")):
+        played, details = refine_module._ppo_program(None, QUICK, "short.npz", 256, 0, 1, tmp_path, quiet, False, resume)
+        argv = asked.pop()
+        assert played == "played" and flag in argv and argv[argv.index("--timesteps") + 1] == steps
+        assert details["resumed_at"] == (128 if resume else None)
 
 
 def test_the_figures_show_the_reported_numbers(refined_with_figures):

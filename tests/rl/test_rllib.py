@@ -8,6 +8,7 @@ pytest.importorskip("ray.rllib")
 pytest.importorskip("mujoco")
 
 
+@pytest.mark.long
 def test_the_registered_id_trains_under_rllib_ppo(tmp_path):
     import ray
     from ray.rllib.algorithms.ppo import PPOConfig

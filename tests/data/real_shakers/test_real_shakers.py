@@ -67,6 +67,7 @@ def test_the_extractor_reads_a_soundfonts_samples(tmp_path):
         read_samples(tmp_path / "not.sf2")
 
 
+@pytest.mark.long
 def test_the_calibration_fitted_on_one_take_predicts_the_held_out_take_of_its_instrument():
     """Issue #36's goal, out of sample: ``sound-calibrate``'s fit on the train maracas, heard
     against the held-out maracas take (never fitted), is within 3 dB of its long-term
