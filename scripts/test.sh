@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Quick start 2/2: set up .venv if needed, lint src/, then run the test suite on every
 # core. Tests marked slow (a PPO run, the shipped policy's listening check, the listen
-# command, two experiment scripts, two of the three built-ins' sound ordering: 5.5 minutes
-# on one worker) run with --all; other arguments pass to pytest (-k env, -n 0).
+# command, two experiment scripts, two of the three built-ins' sound ordering, PPO and the
+# scaling benchmark on Ray's workers; each has a smaller form in the default tier) run with
+# --all; other arguments pass to pytest (-k env, -n 0).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 bash scripts/setup_env.sh
