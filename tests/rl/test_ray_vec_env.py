@@ -98,8 +98,14 @@ def test_a_dead_worker_is_a_clear_error_not_a_hang():
     venv = RayVecEnv(cartpoles(2), 2, timeout_s=60)
     venv.reset()
     ray.kill(venv._workers[1])
-    with pytest.raises(ray.exceptions.RayActorError):  # the kill is asynchronous: wait until it took effect
-        ray.get(venv._workers[1].__ray_ready__.remote(), timeout=30)
+    deadline = time.monotonic() + 30.0  # the kill is asynchronous (a call can still be served): wait until it took effect
+    while True:
+        try:
+            ray.get(venv._workers[1].__ray_ready__.remote(), timeout=5)
+        except ray.exceptions.RayActorError:
+            break
+        assert time.monotonic() < deadline, "the killed worker still answers after 30 s"
+        time.sleep(0.1)
     with pytest.raises(RayWorkerError, match="died while stepping"):
         venv.step(np.array([0, 1]))
     venv.close()
