@@ -104,14 +104,98 @@ def test_two_processes_building_one_key_at_once_get_the_numbers_of_a_serial_buil
     assert not list(store.glob("*.lock")) and not list(store.glob(".*"))  # no lock or temporary left
 
 
-def test_a_lock_left_by_a_dead_writer_is_taken_over(tmp_path):
+@pytest.mark.parametrize("content", ["", "another-host 1\n", "{host} 999999999\n", "not a lock\n"])
+def test_a_lock_file_no_process_holds_is_no_lock(tmp_path, content):
+    """Left empty, by another host, by a dead process or by another program: taken at once."""
+    import socket
+    import time
+
     path = tmp_path / "context_x.pkl"
+    (tmp_path / "context_x.pkl.lock").write_text(content.format(host=socket.gethostname()))
+    start = time.monotonic()
+    built = context_store.load_or_build(path, lambda: _Entry(7))
+    assert time.monotonic() - start < context_store.WAIT_REPORT_S
+    assert built == _Entry(7) and context_store.load(path) == _Entry(7) and not (tmp_path / "context_x.pkl.lock").exists()
+
+
+def _hold_lock(lock: str, ready) -> None:
+    """A writer that takes the lock and never finishes (until it is killed)."""
+    import time
+    from pathlib import Path
+
+    assert context_store._take_lock(Path(lock)) is not None
+    ready.set()
+    time.sleep(600)
+
+
+def _race_for(path: str, builds: str, start, queue) -> None:
+    """A process that asks the store for an entry at the same moment as another; its build is slow."""
+    import os
+    import time
+    from pathlib import Path
+
+    def build():
+        with open(builds, "a") as handle:
+            handle.write(f"{os.getpid()}\n")
+        time.sleep(0.5)
+        return _Entry(os.getpid())
+
+    start.wait(timeout=60)
+    queue.put(context_store.load_or_build(Path(path), build).value)
+
+
+@pytest.fixture
+def holder(tmp_path):
+    """A process of this host holding ``context_x.pkl.lock``: (the process, the lock)."""
+    import multiprocessing
+
+    fork = multiprocessing.get_context("fork")
+    lock, ready = tmp_path / "context_x.pkl.lock", fork.Event()
+    process = fork.Process(target=_hold_lock, args=(str(lock), ready))
+    process.start()
+    assert ready.wait(timeout=60)
+    yield process, lock
+    process.kill()
+    process.join(timeout=60)
+
+
+def test_a_wait_names_its_holder_then_gives_up_with_a_clear_error(tmp_path, holder, monkeypatch):
     import socket
 
-    (tmp_path / "context_x.pkl.lock").write_text(f"{socket.gethostname()} 999999999\n")  # no such process
-    with pytest.warns(UserWarning, match="writer is gone"):
-        built = context_store.load_or_build(path, lambda: _Entry(7))
-    assert built == _Entry(7) and context_store.load(path) == _Entry(7) and not (tmp_path / "context_x.pkl.lock").exists()
+    process, lock = holder
+    monkeypatch.setattr(context_store, "WAIT_REPORT_S", 0.3)
+    monkeypatch.setattr(context_store, "WAIT_LIMIT_S", 1.0)
+    path = tmp_path / "context_x.pkl"
+    with pytest.warns(UserWarning, match=rf"waiting for host {socket.gethostname()}, process {process.pid} to build"):
+        with pytest.raises(context_store.ContextStoreError, match=rf"context_x.pkl.lock: still held by host .*, "
+                                                                  rf"process {process.pid} after 1 s.*delete the lock"):
+            context_store.load_or_build(path, lambda: pytest.fail("built while another process held the lock"))
+    assert lock.exists() and not path.exists()
+
+
+def test_two_processes_taking_over_a_dead_writers_lock_build_once(tmp_path, holder):
+    """The writer is killed mid-build: its lock is released by the system, so of two processes
+    that ask at the same moment exactly one builds, and both get its entry; no fresh lock is lost."""
+    import multiprocessing
+
+    process, lock = holder
+    process.kill()
+    process.join(timeout=60)
+    assert lock.exists()  # what it left: a lock file naming a dead process
+    fork = multiprocessing.get_context("fork")
+    start, queue, builds = fork.Event(), fork.Queue(), tmp_path / "builds.txt"
+    racers = [fork.Process(target=_race_for, args=(str(tmp_path / "context_x.pkl"), str(builds), start, queue))
+              for _ in range(2)]
+    for racer in racers:
+        racer.start()
+    start.set()
+    values = [queue.get(timeout=120) for _ in racers]
+    for racer in racers:
+        racer.join(timeout=60)
+        assert racer.exitcode == 0
+    built_by = [int(line) for line in builds.read_text().split()]
+    assert len(built_by) == 1 and values == built_by * 2
+    assert not lock.exists()
 
 
 @dataclasses.dataclass

@@ -13,12 +13,17 @@ mesh assets the target is rendered from, the versions of numpy, scipy and MuJoCo
 BLAS thread settings (another thread count sums in another order, and the seeds' chaos
 turns that into another target draw). A changed program never reads an old context.
 
-Every entry is written once. The first process to ask for a key takes its lock file by
-exclusive create (``O_EXCL``), builds and publishes the entry; a process that loses the
+Every entry is written once. The first process to ask for a key holds an exclusive
+``flock`` on the key's lock file, builds and publishes the entry; a process that loses the
 race waits for the winner's file and loads it, so that processes sharing a store get the
-numbers of a serial build. A baseline is published by a hard link that fails if the file
-exists (the first writer's stays). Off unless the variable is set: a stored context is
-only as trustworthy as the folder it lies in (it is a pickle).
+numbers of a serial build. The operating system releases a dead writer's lock, so exactly
+one waiter takes over, and a lock file left empty or by another program is no lock at all.
+A wait says whom it waits for (the host and process id the holder wrote into the lock
+file) after ``WAIT_REPORT_S`` and ends with :class:`ContextStoreError` after
+``WAIT_LIMIT_S``. On a network file system the lock is its server's (a host that died
+holds it until the server's lease ends). A baseline is published by a hard link that
+fails if the file exists (the first writer's stays). Off unless the variable is set: a
+stored context is only as trustworthy as the folder it lies in (it is a pickle).
 """
 
 from __future__ import annotations
@@ -33,10 +38,22 @@ import warnings
 from functools import lru_cache
 from pathlib import Path
 
+from percussion_gym.errors import PercussionGymError
+
+try:
+    import fcntl
+except ImportError:  # not POSIX: the store is refused when it is asked for
+    fcntl = None
+
 CACHE_VARIABLE = "PERCUSSION_GYM_CONTEXT_CACHE"
 THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 WAIT_POLL_S = 0.2
-WAIT_LIMIT_S = 3600.0  # a winner that holds its lock longer is taken as stuck
+WAIT_REPORT_S = 30.0  # a wait for another process's build says whom it waits for after this long
+WAIT_LIMIT_S = 1800.0  # and gives up after this long (a context builds in 13-26 s, a long piece's in minutes)
+
+
+class ContextStoreError(PercussionGymError):
+    """The store cannot be used: a build held by another process for too long, or no file locks."""
 
 
 def thread_settings() -> str:
@@ -92,45 +109,56 @@ def _lock_path(path: Path) -> Path:
     return path.with_name(path.name + ".lock")
 
 
-def _take_lock(lock: Path) -> bool:
-    """Take ``lock`` by exclusive create (True), or find it held (False)."""
+def _take_lock(lock: Path) -> int | None:
+    """The descriptor of ``lock`` held by an exclusive ``flock`` (the holder's host and process id
+    written into it), or None when another process holds it. A lock file unlinked by its
+    finished holder after we opened it is not ours: None, and the caller looks again."""
+    if fcntl is None:
+        raise ContextStoreError(f"{CACHE_VARIABLE} needs POSIX file locks (fcntl), which this platform lacks")
     lock.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(lock, os.O_CREAT | os.O_RDWR, 0o644)
     try:
-        fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-    except FileExistsError:
-        return False
-    with os.fdopen(fd, "w") as handle:
-        handle.write(f"{socket.gethostname()} {os.getpid()}\n")
-    return True
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        if os.fstat(fd).st_ino != os.stat(lock).st_ino:
+            raise FileNotFoundError(lock)
+    except (BlockingIOError, FileNotFoundError):
+        os.close(fd)
+        return None
+    os.ftruncate(fd, 0)
+    os.write(fd, f"{socket.gethostname()} {os.getpid()}\n".encode())
+    return fd
 
 
-def _holder_gone(lock: Path) -> bool:
-    """True when ``lock``'s holder is a process of this host that no longer runs."""
+def _release_lock(lock: Path, fd: int) -> None:
+    """Unlink ``lock`` while still holding it (a waiter that locks the old file then sees it gone), then let go."""
+    with contextlib.suppress(FileNotFoundError):
+        lock.unlink()
+    os.close(fd)
+
+
+def lock_holder(lock: Path) -> str:
+    """Who holds ``lock``, as its holder wrote it: "host HOST, process PID"."""
     try:
         host, pid = lock.read_text().split()
-        if host != socket.gethostname():
-            return False
-        os.kill(int(pid), 0)
-    except ProcessLookupError:
-        return True
     except (OSError, ValueError):
-        return False  # unreadable yet (being written) or not ours to judge
-    return False
+        return "a process that has not written its name yet"
+    return f"host {host}, process {pid}"
 
 
 def load_or_build(path: Path | None, build):
     """The context stored at ``path``, else ``build()``'s, published once for every
     process: the lock's winner builds and stores it, the others wait and load the
-    winner's file (a winner that died is replaced). ``build`` alone when the store is off."""
+    winner's file (module docstring). ``build`` alone when the store is off."""
     if path is None:
         return build()
     lock = _lock_path(path)
-    waited = time.monotonic()
+    start, reported = time.monotonic(), False
     while True:
         context = load(path)
         if context is not None:
             return context
-        if _take_lock(lock):
+        fd = _take_lock(lock)
+        if fd is not None:
             try:
                 context = load(path)  # published between our look and our lock
                 if context is None:
@@ -138,14 +166,16 @@ def load_or_build(path: Path | None, build):
                     store(path, context)
                 return context
             finally:
-                with contextlib.suppress(FileNotFoundError):
-                    lock.unlink()
-        if _holder_gone(lock) or time.monotonic() - waited > WAIT_LIMIT_S:
-            warnings.warn(f"{lock}: its writer is gone; taking the entry over", stacklevel=2)
-            with contextlib.suppress(FileNotFoundError):
-                lock.unlink()
-            waited = time.monotonic()
-            continue
+                _release_lock(lock, fd)
+        waited = time.monotonic() - start
+        if waited > WAIT_LIMIT_S:
+            raise ContextStoreError(f"{lock}: still held by {lock_holder(lock)} after {waited:.0f} s, building the "
+                                    f"context {path.name}; if that process no longer runs there, delete the lock file, "
+                                    f"or unset {CACHE_VARIABLE} to build without the store")
+        if not reported and waited > WAIT_REPORT_S:
+            warnings.warn(f"{lock}: waiting for {lock_holder(lock)} to build the context {path.name} "
+                          f"({waited:.0f} s so far; giving up after {WAIT_LIMIT_S:.0f} s)", stacklevel=2)
+            reported = True
         time.sleep(WAIT_POLL_S)
 
 
