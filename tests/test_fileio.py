@@ -52,3 +52,16 @@ def test_progress_without_a_terminal_prints_a_few_plain_lines():
     assert len(lines) <= PLAIN_LINES and lines[-1].strip() == "work: 95/95"
     quiet = io.StringIO()
     assert list(progress([1, 2], 2, "work", enabled=False, stream=quiet)) == [1, 2] and quiet.getvalue() == ""
+
+
+def test_an_out_folder_can_be_checked_without_creating_it(tmp_path):
+    from percussion_gym.errors import PercussionGymError
+    from percussion_gym.fileio import prepare_out_dir
+
+    assert prepare_out_dir(tmp_path / "a" / "b", create=False) == tmp_path / "a" / "b"
+    assert not (tmp_path / "a").exists()
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(PercussionGymError, match="is an existing file"):
+        prepare_out_dir(tmp_path / "file", create=False)
+    with pytest.raises(PercussionGymError, match="is not a writable folder"):
+        prepare_out_dir(tmp_path / "file" / "under", create=False)

@@ -294,7 +294,7 @@ def listen_to(demo, out: Path, *, seed: int = 0, n_seeds: int | None = None, say
 
     config = sound_settings(n_seeds)
     settings = {"env_id": WINDOW_ID, **config.describe()}
-    out = prepare_out_dir(out)
+    prepare_out_dir(out, create=False)
     start = time.perf_counter()
     recording = recording or {}
     if recording:
@@ -304,6 +304,7 @@ def listen_to(demo, out: Path, *, seed: int = 0, n_seeds: int | None = None, say
         say(f"  target: the mean of {config.n_target_renders} renders of the caxixi along {demo.name} "
             f"({config.target_kernel} GP every {config.target_inducing_dt_s} s: the settings of {WINDOW_ID})")
     context = demo_context(demo, **config.context_kwargs(), show_progress=True, **recording)
+    out = prepare_out_dir(out)  # the recording, if any, is aligned and accepted: now the folder
     target = context.target
     state = evaluation_states(1, seed, "test")[0]
     say(f"  robot: the baseline program as {WINDOW_ID} plays it (Matérn 5/2 GP every {config.inducing_dt_s} s, "
@@ -389,7 +390,7 @@ def _format_listen(report: dict) -> str:
 
 def cmd_listen(args: argparse.Namespace) -> int:
     """Render the target (human motion) and the robot's baseline, compare them."""
-    out = prepare_out_dir(args.out, overwrite=args.overwrite)
+    out = prepare_out_dir(args.out, overwrite=args.overwrite, create=False)  # created once the inputs pass
     recording = recorded_target(args)  # bad audio: nothing written
     (demo,) = _load(args, args.demo)
     say = (lambda text: None) if args.json else (lambda text: print(text, flush=True))

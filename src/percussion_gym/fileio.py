@@ -99,11 +99,14 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
     return path
 
 
-def prepare_out_dir(path: str | os.PathLike, flag: str = "--out", overwrite: bool | None = None) -> Path:
+def prepare_out_dir(path: str | os.PathLike, flag: str = "--out", overwrite: bool | None = None,
+                    create: bool = True) -> Path:
     """The output folder ``path``, created if absent; a clear error before any work when
     it is an existing file or cannot be written to. ``overwrite=False`` (a command's
     export without ``--overwrite``) also refuses a folder that already holds files, so
-    that an earlier export is never replaced by mistake; ``None`` does not look."""
+    that an earlier export is never replaced by mistake; ``None`` does not look.
+    ``create=False``: the same checks, nothing created (a command that checks its inputs
+    first creates the folder once they pass)."""
     from percussion_gym.errors import PercussionGymError
 
     path = Path(path)
@@ -114,6 +117,11 @@ def prepare_out_dir(path: str | os.PathLike, flag: str = "--out", overwrite: boo
         raise PercussionGymError(f"{flag} {path}: already holds an export ({', '.join(held[:4])}"
                                  f"{', ...' if len(held) > 4 else ''}): --overwrite replaces the "
                                  "files of the same names, or choose another folder")
+    if not create:
+        existing = next(p for p in (path, *path.parents) if p.exists())
+        if not existing.is_dir() or not os.access(existing, os.W_OK | os.X_OK):
+            raise PercussionGymError(f"{flag} {path}: {existing} is not a writable folder")
+        return path
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

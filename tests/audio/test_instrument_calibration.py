@@ -83,6 +83,18 @@ def test_the_command_writes_a_calibration_and_never_overwrites_unasked(tmp_path,
     assert "is a folder" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("n_samples", [1, 2205])  # one sample; 50 ms
+def test_a_too_short_recording_is_refused_as_too_short(tmp_path, capsys, n_samples):
+    import soundfile as sf
+
+    path = tmp_path / "short.wav"
+    sf.write(path, (0.3 * np.random.default_rng(0).standard_normal(n_samples)).astype(np.float32), 44100)
+    assert main(["sound-calibrate", str(path), "--out", str(tmp_path / "c.json")]) == 2
+    err = capsys.readouterr().err
+    assert f"{path}: the recording is" in err and "too short to calibrate on (at least 100 ms" in err
+    assert not (tmp_path / "c.json").exists()
+
+
 def test_a_recording_made_at_a_low_rate_is_fitted_below_its_own_band_limit(tmp_path):
     """A 22.05 kHz take, resampled to 44.1 kHz, holds nothing above 11 kHz: those bands are
     not the instrument's and are left out (fitting them left 10.8 dB on a tiled maracas)."""

@@ -87,6 +87,19 @@ def test_a_recording_shorter_than_the_motion_is_refused():
         rec.motion_segment(0.5, 1.6)
 
 
+def test_listen_refuses_a_recording_shorter_than_the_motion_naming_it_and_writing_nothing(tmp_path, capsys):
+    from percussion_gym.cli import main
+    from percussion_gym.demo.readers.native import write_npz
+
+    npz = write_npz(perform("samba", 0, duration_s=2.0).measured, tmp_path / "short.npz")
+    sf.write(tmp_path / "tiny.wav", (0.1 * np.random.default_rng(0).standard_normal(RATE // 2)).astype(np.float32), RATE)
+    out = tmp_path / "out"
+    assert main(["listen", str(npz), "--audio", str(tmp_path / "tiny.wav"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"{tmp_path / 'tiny.wav'}: the recording (0.50 s) is shorter than the motion" in err and "Traceback" not in err
+    assert not out.exists()  # the inputs are checked before the folder is made
+
+
 def test_a_recording_missing_a_little_of_the_motion_is_filled_with_its_room_tone():
     rng = np.random.default_rng(0)
     samples = (0.001 * rng.standard_normal(RATE * 2)).astype(np.float32)  # the room
@@ -279,5 +292,5 @@ def test_listen_hears_the_robot_against_a_recording_trimmed_to_the_take_or_not(t
     # bad audio: a clear error, nothing written
     (tmp_path / "noise.wav").write_text("x")
     assert main(["listen", str(npz), "--audio", str(tmp_path / "noise.wav"), "--out", str(tmp_path / "out2")]) != 0
-    assert not any((tmp_path / "out2").glob("*"))
+    assert not (tmp_path / "out2").exists()
     assert "noise.wav" in capsys.readouterr().err

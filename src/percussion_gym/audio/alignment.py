@@ -62,7 +62,7 @@ def onset_envelope(audio: np.ndarray, rate: int, hop_s: float = HOP_S, fmin_hz: 
 
 def estimate_audio_offset(recording: np.ndarray, simulated: list[np.ndarray], rate: int, *,
                           exclusion_s: float = 0.1, hop_s: float = HOP_S,
-                          trim_tolerance_s: float = TRIM_TOLERANCE_S) -> AudioOffset:
+                          trim_tolerance_s: float = TRIM_TOLERANCE_S, path: str = "the recording") -> AudioOffset:
     """The offset of ``recording`` (mono, ``rate`` Hz) against the sound simulated along
     the motion (``simulated``: one or more renders from motion time 0, their envelopes
     averaged: the sound the motion makes in expectation), module docstring. The motion may
@@ -76,7 +76,7 @@ def estimate_audio_offset(recording: np.ndarray, simulated: list[np.ndarray], ra
     heard = np.concatenate([np.zeros(pad), heard, np.zeros(pad)])  # the envelope's mean: neither onset nor quiet
     n_ref, n_rec = reference.size, heard.size
     if n_rec < n_ref:
-        raise AudioError(f"the recording ({(n_rec - 2 * pad) * hop_s:.2f} s) is shorter than the motion "
+        raise AudioError(f"{path}: the recording ({(n_rec - 2 * pad) * hop_s:.2f} s) is shorter than the motion "
                          f"({n_ref * hop_s:.2f} s) by more than the {1e3 * trim_tolerance_s:.0f} ms a trimmed "
                          "recording may miss")
     size = scipy.fft.next_fast_len(n_rec + n_ref)

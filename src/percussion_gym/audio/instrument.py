@@ -61,6 +61,7 @@ SPREAD_BOUNDS = (0.0, 0.3)
 DECAY_REFERENCE_HZ = 4000.0
 EQ_NODES_HZ = tuple(float(f) for f in FMIN_HZ * 2.0 ** (0.5 * np.arange(11)))  # 500 Hz .. 16 kHz
 EQ_LIMIT_DB = 20.0
+MIN_RECORDING_S = 0.1  # sound-calibrate's shortest recording: one hit and its decay (its spectrum and texture frames)
 BAND_SHARE_DB = 20.0  # a recording with less of its power than this (dB) in the fitted bands is not a shaker
 EQ_SMOOTHING = 1.0  # ridge weight on the EQ's second differences (dB per node²)
 TEXTURE_GRID = {"grains_per_impact": (4, 16, 48), "spread_s": (1e-3, 2e-3, 4e-3, 8e-3, 16e-3),
@@ -158,6 +159,10 @@ def calibrate_instrument(recording: np.ndarray, rate: int = RATE, *, path: str =
     """Fit the synthesis to ``recording`` (mono, ``rate`` Hz = the synthesis rate; recorded
     at ``source_rate``) of the instrument alone, against the generic shake (module
     docstring; :func:`fit_sound`). Deterministic for a ``seed`` (the generic shake's seed states)."""
+    length_s = np.asarray(recording).reshape(-1).size / float(rate)
+    if length_s < MIN_RECORDING_S:
+        raise AudioError(f"{path}: the recording is {1e3 * length_s:.1f} ms long: too short to calibrate on (at least "
+                         f"{1e3 * MIN_RECORDING_S:.0f} ms: a hit and its decay, or a few strokes)")
     calibration = fit_sound(recording, shake_impacts(seed=seed), SHAKE_S, rate, skip_s=SHAKE_RAMP_S, path=path,
                             max_evaluations=max_evaluations, base=base, texture_grid=texture_grid,
                             texture_evaluations=texture_evaluations, source_rate=source_rate)

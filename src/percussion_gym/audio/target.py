@@ -351,7 +351,8 @@ class TargetSound:
         simulated, random = done[:-1], done[-1]
         duration = simulated[0].duration_s
         if audio_offset_s is None:
-            offset = estimate_audio_offset(recording.samples, [r.audio for r in simulated], recording.rate)
+            offset = estimate_audio_offset(recording.samples, [r.audio for r in simulated], recording.rate,
+                                           path=recording.path)
         else:
             offset = AudioOffset(float(audio_offset_s), float("nan"), float("nan"), "given")
         require_confident(offset, recording.path)
