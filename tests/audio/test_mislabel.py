@@ -120,18 +120,26 @@ def test_another_take_is_refused_naming_the_file_and_the_terms(other_take, confi
     with pytest.raises(AudioError, match=NOT_THE_MOTION) as error:
         _target(other_take)
     message = str(error.value)
-    assert message.startswith(str(other_take)) and "--audio-offset S" in message and "audio_offset_s=" in message
-    # given the offset it found, the target is built and names the same terms
-    given = _target(other_take, audio_offset_s=confident[0].audio_offset_s)
-    undefined = given.recording["undefined_terms"]
-    assert "rhythm" in undefined and "tempo" in undefined
+    assert message.startswith(str(other_take))
     for term in ("rhythm", "tempo"):  # refused on the timing terms before any calibration
         assert f"{term} (ceiling " in message
-    # the random shake is not credited for them: undefined, never 1
-    total, terms = given.score(given.random.audio)
-    assert all(np.isnan(terms[t]) for t in undefined) and np.isfinite(total)
-    for w in given.windows:  # a window's similarity is its defined terms', NaN without any
-        assert np.isnan(w.ceiling_similarity) == (set(w.normaliser.undefined_terms()) >= set(DEFAULT_WEIGHTS))
+    assert "would not let it be scored" in message  # no timing term left: the offset is no way out
+
+
+def test_a_recording_is_never_scored_without_a_timing_and_a_spectral_term(other_take, confident):
+    """Given the offset, the other take is still refused: its timing terms are undefined, and
+    a score on timbre (and loudness, which the calibration levels) alone says nothing of it."""
+    with pytest.raises(AudioError, match=NOT_THE_MOTION):  # the offset it finds, for the next call
+        _target(other_take)
+    with pytest.raises(AudioError, match=r"other_take.flac: too little of the recording is heard to score it: no "
+                                         r"timing term \(rhythm or tempo\) is defined \(undefined: .*rhythm \(ceiling"):
+        _target(other_take, audio_offset_s=confident[0].audio_offset_s)
+
+
+def test_a_recorded_target_leaves_out_the_loudness_its_calibration_levels():
+    assert target_module.RECORDED_WEIGHTS["loudness"] == 0.0
+    assert {k: v for k, v in target_module.RECORDED_WEIGHTS.items() if k != "loudness"} == \
+        {k: v for k, v in DEFAULT_WEIGHTS.items() if k != "loudness"}
 
 
 @pytest.fixture
@@ -153,7 +161,7 @@ def test_another_take_is_refused_by_one_of_the_two_checks_naming_the_file(other_
     message = str(error.value)
     assert message.startswith(f"{other_take}: the recording")
     assert ("offset is ambiguous" in message) or (NOT_THE_MOTION in message)
-    assert "--audio-offset" in message and "audio_offset_s=" in message  # and how to score it anyway
+    assert "--audio-offset" in message and "audio_offset_s=" in message  # and what a given offset would do
 
 
 def test_an_offset_that_is_not_confident_is_refused_as_ambiguous(other_take, unsure):

@@ -101,13 +101,38 @@ def _normaliser(target: AudioFeatures, second: AudioFeatures, chance: list[Audio
                               undefined_below=undefined_below)
 
 
-def _not_the_motion(path: str, normaliser: Normaliser, terms: list[str]) -> AudioError:
-    """The refusal of a recording whose whole-clip ``terms`` are undefined."""
+# a recorded target's calibration levels the synthesis to the take, so its loudness term tells
+# nothing of the take: recorded scores leave it out (unless the weights given ask for it)
+RECORDED_WEIGHTS = {**DEFAULT_WEIGHTS, "loudness": 0.0}
+# a score needs one of each defined: what the impacts' timing says and what their spectrum says
+NEEDED_TERMS = {"timing term (rhythm or tempo)": ("rhythm", "tempo"), "spectral term (timbre)": ("timbre",)}
+
+
+def _too_little(path: str, normaliser: Normaliser, defined: set[str]) -> AudioError | None:
+    """The refusal of a recording that leaves a score without a timing or a spectral term, or None."""
+    missing = [kind for kind, terms in NEEDED_TERMS.items() if not defined & set(terms)]
+    if not missing:
+        return None
+    undefined = normaliser.undefined_terms()
+    levels = ", ".join(f"{t} (ceiling {normaliser.ceiling[t]:.3f}, chance {normaliser.chance[t]:.3f})" for t in undefined)
+    return AudioError(f"{path}: too little of the recording is heard to score it: no {' and no '.join(missing)} is "
+                      f"defined (undefined: {levels or 'none'}; a term is defined when its ceiling is at least "
+                      f"{UNDEFINED_SPAN} above chance). Not scored, even with a given offset: is it a recording of "
+                      "this motion's shaker?")
+
+
+def _not_the_motion(path: str, normaliser: Normaliser, terms: list[str], weights: Mapping[str, float]) -> AudioError:
+    """The refusal of a recording whose whole-clip ``terms`` are undefined; it says whether a
+    given offset would let it be scored (only while a timing and a spectral term stay defined)."""
     levels = ", ".join(f"{t} (ceiling {normaliser.ceiling[t]:.3f}, chance {normaliser.chance[t]:.3f})" for t in terms)
+    left = {t for t, w in weights.items() if w > 0} - set(terms)
+    scorable = all(left & set(needed) for needed in NEEDED_TERMS.values())
+    advice = ("Give the offset (--audio-offset S on the CLI, audio_offset_s= in the env) to score it anyway, with "
+              "those terms undefined" if scorable else "A given offset (--audio-offset S, audio_offset_s=) would not "
+              "let it be scored: a score needs a " + " and a ".join(NEEDED_TERMS) + " defined")
     return AudioError(f"{path}: the recording does not seem to belong to this motion (another take?): the caxixi "
                       f"simulated along the motion comes no closer to it than silence and a random shake in {levels}, "
-                      f"ceiling - chance below {UNDEFINED_SPAN}. Give the offset (--audio-offset S on the CLI, "
-                      "audio_offset_s= in the env) to score it anyway, with those terms undefined")
+                      f"ceiling - chance below {UNDEFINED_SPAN}. {advice}")
 
 
 # the surface classes (sim.events codes) a render is first guessed to hit: seeds rolling on
@@ -223,7 +248,7 @@ def _refuse_other_take(segment: np.ndarray, simulated: list[Render], random: Ren
     normaliser = _normaliser(take, ceiling, chance, RHYTHM_MAX_LAG_S, UNDEFINED_SPAN)
     timing = [t for t in normaliser.undefined_terms() if t in ("rhythm", "tempo") and weights.get(t, 0.0) > 0]
     if timing:
-        raise _not_the_motion(path, normaliser, timing)
+        raise _not_the_motion(path, normaliser, timing, weights)
 
 
 def _copy(rng: np.random.Generator) -> np.random.Generator:
@@ -359,7 +384,7 @@ class TargetSound:
         segment = recording.motion_segment(offset.audio_offset_s, duration)
         segment = sosfiltfilt(butter(4, FMIN_HZ, "highpass", fs=recording.rate, output="sos"), segment)
         segment = segment.astype(np.float32)
-        counted = DEFAULT_WEIGHTS if weights is None else weights
+        counted = RECORDED_WEIGHTS if weights is None else weights
         if offset.method != "given":  # another take is refused before the calibration's minute of fitting
             _refuse_other_take(segment, simulated, random, counted, recording.path)
         events = [r.events for r in simulated[:CALIBRATION_RENDERS]]
@@ -378,12 +403,16 @@ class TargetSound:
         info = {"path": recording.path, "source_rate_hz": recording.source_rate, "channels": recording.channels,
                 "duration_s": recording.duration_s, **offset.as_dict(),
                 "calibration": None if calibration is None else calibration.as_dict()}
-        target = cls._assemble(demo.name, window_s, (take,), heard[:-1], heard[-1], shake, weights,
+        target = cls._assemble(demo.name, window_s, (take,), heard[:-1], heard[-1], shake, counted,
                                window_rhythm_lag_s, undefined_below=UNDEFINED_SPAN,
                                feature_band_hz=(FMIN_HZ, FMAX_HZ), sound=sound, recording=info)
         undefined = [t for t in target.normaliser.undefined_terms() if counted.get(t, 0.0) > 0]
         if undefined and offset.method != "given":
-            raise _not_the_motion(recording.path, target.normaliser, undefined)
+            raise _not_the_motion(recording.path, target.normaliser, undefined, counted)
+        defined = {t for t, w in counted.items() if w > 0} - set(target.normaliser.undefined_terms())
+        too_little = _too_little(recording.path, target.normaliser, defined)
+        if too_little is not None:
+            raise too_little
         return replace(target, recording={**info, "undefined_terms": undefined})
 
     @classmethod
