@@ -535,9 +535,12 @@ def cmd_sound_calibrate(args: argparse.Namespace) -> int:
     else:
         error = report["spectrum_error_db"]
         texture = report["texture"]
+        held = report["held_out"]
+        judged = (f"{error['held_out']:.2f} dB on the held-out {held['held_out_s'][0]:.2f}-{held['held_out_s'][1]:.2f} s"
+                  if held["split_s"] is not None else f"no held-out figure ({held['reason']})")
         print(f"calibrated the synthesis to {args.recording}: long-term spectrum error {error['before']:.1f} dB "
-              f"(default synthesis) -> {error['fitted']:.2f} dB fitted ({error['source_only']:.1f} dB without the "
-              f"microphone's colouring); wrote {out}")
+              f"(default synthesis) -> {error['fitted']:.2f} dB fitted (in sample), {judged} "
+              f"({error['source_only']:.1f} dB without the microphone's colouring); wrote {out}")
         for name in ("quiet_frame_fraction", "grain_rate_hz", "ridge_height_db"):
             print(f"  {name}: recording {texture['recording'][name]:.3f}, default {texture['before'][name]:.3f}, "
                   f"fitted {texture['fitted'][name]:.3f}")

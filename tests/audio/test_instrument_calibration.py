@@ -42,7 +42,7 @@ def test_a_short_fit_already_closes_most_of_the_spectrum_gap(quick):
     assert error["fitted"] < error["source_only"] < error["before"]
     assert error["fitted"] < 0.5 * error["before"]  # 12 evaluations of 160: most of the gap already
     texture = calibration.report["texture"]
-    assert set(texture) == {"recording", "before", "fitted", "fitted_sd"}
+    assert set(texture) == {"recording", "before", "fitted", "fitted_sd", "held_out"}
     assert texture["fitted"]["quiet_frame_fraction"] < texture["before"]["quiet_frame_fraction"]  # grain, not clicks
     assert calibration.sound.grain is not None and calibration.sound.mic is not None
     assert all(abs(g) <= 20.0 for g in calibration.report["eq"]["db"])
@@ -74,13 +74,42 @@ def test_the_command_writes_a_calibration_and_never_overwrites_unasked(tmp_path,
     out = tmp_path / "calibration.json"
     assert main(["sound-calibrate", str(MARACAS), "--out", str(out), "--evaluations", "4", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
-    assert report["file"] == str(out) and set(report["spectrum_error_db"]) == {"before", "source_only", "fitted"}
+    assert report["file"] == str(out) and set(report["spectrum_error_db"]) == {"before", "source_only", "fitted", "held_out"}
+    assert report["spectrum_error_db"]["held_out"] is None and "too short to split" in report["held_out"]["reason"]
     assert SoundCalibration.load(out).report["source"] == "instrument"
     before = out.read_bytes()
     assert main(["sound-calibrate", str(MARACAS), "--out", str(out), "--evaluations", "4"]) == 2
     assert "--overwrite" in capsys.readouterr().err and out.read_bytes() == before
     assert main(["sound-calibrate", str(MARACAS), "--out", str(tmp_path), "--evaluations", "4"]) == 2
     assert "is a folder" in capsys.readouterr().err
+
+
+def test_a_take_of_strokes_is_split_at_a_gap_and_a_single_hit_is_not():
+    from percussion_gym.audio.instrument import held_out_split
+
+    rng, rate = np.random.default_rng(0), 44100
+    t = np.arange(int(0.8 * rate)) / rate
+    strokes = rng.standard_normal(t.size) * (np.exp(-((t - 0.15) / 0.05) ** 2) + np.exp(-((t - 0.55) / 0.05) ** 2))
+    cut = held_out_split(strokes, rate)
+    assert cut is not None and 0.3 < cut / rate < 0.42  # in the gap between the two strokes
+    hit = rng.standard_normal(t.size) * np.exp(-t / 0.03)  # one hit and its decay: the second part is silence
+    assert held_out_split(hit, rate) is None
+    assert held_out_split(strokes[: int(0.12 * rate)], rate) is None  # too short for two parts
+
+
+def test_the_small_shakers_two_strokes_give_a_held_out_error(tmp_path, capsys, monkeypatch):
+    """Done when of issue #47: fitted on the first stroke, judged on the second and the tail."""
+    from percussion_gym.audio import instrument
+
+    monkeypatch.setattr(instrument, "TEXTURE_GRID", SMALL_GRID)
+    shaker = MARACAS.with_name("fluidr3_small_shaker_r.wav")
+    assert main(["sound-calibrate", str(shaker), "--out", str(tmp_path / "s.json"), "--evaluations", "12",
+                 "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    error, held = report["spectrum_error_db"], report["held_out"]
+    assert held["split_s"] is not None and held["held_out_s"][1] == pytest.approx(30428 / 44100)
+    assert np.isfinite(error["held_out"]) and error["held_out"] < 0.5 * error["before"], error
+    assert set(report["texture"]["held_out"]) >= {"quiet_frame_fraction", "grain_rate_hz", "ridge_height_db"}
 
 
 @pytest.mark.parametrize("n_samples", [1, 2205])  # one sample; 50 ms
@@ -91,7 +120,7 @@ def test_a_too_short_recording_is_refused_as_too_short(tmp_path, capsys, n_sampl
     sf.write(path, (0.3 * np.random.default_rng(0).standard_normal(n_samples)).astype(np.float32), 44100)
     assert main(["sound-calibrate", str(path), "--out", str(tmp_path / "c.json")]) == 2
     err = capsys.readouterr().err
-    assert f"{path}: the recording is" in err and "too short to calibrate on (at least 100 ms" in err
+    assert f"{path}: the recording is" in err and "too short to calibrate on (at least 80 ms" in err
     assert not (tmp_path / "c.json").exists()
 
 

@@ -133,6 +133,23 @@ def test_a_take_with_an_imu_meets_the_accuracy_goal(take):
     assert quality["imu"]["offset_s"] == demo.metadata["imu_offset_s"]
 
 
+def test_an_imu_dropout_is_read_from_the_camera_not_interpolated(take, tmp_path):
+    """0.5 s of the IMU's stream lost mid-shake: there the camera's rotation is used, and counted
+    (measured: rotation p99 0.65 deg; interpolating the IMU across the gap gave 9.7 deg)."""
+    folder, truth = take
+    lines = (folder / "imu.csv").read_text().splitlines()
+    lost = TAKE.imu_offset_s + 1.0, TAKE.imu_offset_s + 1.5
+    kept = [lines[0]] + [line for line in lines[1:] if not lost[0] <= float(line.split(",")[0]) < lost[1]]
+    (tmp_path / "imu.csv").write_text("\n".join(kept) + "\n")
+    demo = load_demonstration(folder / "take.mp4", camera=str(folder / "camera.yaml"), board=str(folder / "cube.json"),
+                              imu=str(tmp_path / "imu.csv"))
+    dropouts = demo.metadata["quality"]["imu"]["dropouts"]
+    assert dropouts["count"] == 1 and dropouts["longest_s"] == pytest.approx(0.5, abs=0.02)
+    assert dropouts["samples_from_camera"] == pytest.approx(0.5 * TAKE.imu_rate_hz, abs=3)
+    _, rotation = errors(demo, truth)
+    assert np.percentile(rotation, 99) <= 1.0
+
+
 SHAKE = TakeSettings(duration_s=5.0, shake_hz=3.5, drift_rad=0.25, shake_start_s=-5.0, imu_offset_s=1000.0,
                      imu_span_s=(-2.0, 7.0))  # a steady 3.5 Hz shake; the IMU's clock counts from its power-on
 

@@ -24,6 +24,12 @@ The simulated caxixi is shaken along a generic motion of a hand's size
   recording's (:func:`texture_distance`).
 
 The level is the recording's: a take recorded at another gain differs by that gain.
+
+The fit is judged on audio it has not seen: :func:`held_out_split` cuts the recording at a
+gap between strokes or hits (or, for a continuous take, in the middle); the synthesis is
+fitted to the first part, and ``spectrum_error_db.held_out`` (level-matched:
+:func:`predicted_spectrum_error_db`) and ``texture.held_out`` are the second part's. A
+recording that cannot be split (a single hit) reports ``held_out: null`` and is fitted whole.
 """
 
 from __future__ import annotations
@@ -61,7 +67,9 @@ SPREAD_BOUNDS = (0.0, 0.3)
 DECAY_REFERENCE_HZ = 4000.0
 EQ_NODES_HZ = tuple(float(f) for f in FMIN_HZ * 2.0 ** (0.5 * np.arange(11)))  # 500 Hz .. 16 kHz
 EQ_LIMIT_DB = 20.0
-MIN_RECORDING_S = 0.1  # sound-calibrate's shortest recording: one hit and its decay (its spectrum and texture frames)
+MIN_RECORDING_S = 0.08  # sound-calibrate's shortest recording: one hit and its decay (its spectrum and texture frames)
+SPLIT_GAP_DB = 10.0  # a gap between strokes, for the held-out split: this far under the strokes on both sides
+SPLIT_LEVEL_DB = 20.0  # the held-out part holds a stroke within this of the take's peak (not only a decay)
 BAND_SHARE_DB = 20.0  # a recording with less of its power than this (dB) in the fitted bands is not a shaker
 EQ_SMOOTHING = 1.0  # ridge weight on the EQ's second differences (dB per node²)
 TEXTURE_GRID = {"grains_per_impact": (4, 16, 48), "spread_s": (1e-3, 2e-3, 4e-3, 8e-3, 16e-3),
@@ -152,6 +160,33 @@ def texture_distance(a: dict, b: dict) -> float:
     return float(sum(abs(a[f] - b[f]) / TEXTURE_SCALES[f] for f in FIGURES))
 
 
+def held_out_split(recording: np.ndarray, rate: int = RATE) -> int | None:
+    """The sample where ``recording`` is cut into the part a calibration is fitted on and the
+    part it is judged on. On its 10 ms envelope: at the gap between strokes or hits nearest
+    its middle (a dip ``SPLIT_GAP_DB`` under the loudest frame on either side, with a stroke
+    after it within ``SPLIT_LEVEL_DB`` of the take's peak), else (a continuous take) at its
+    middle if both halves reach that level. None when there is no such cut, or a part would
+    be shorter than ``MIN_RECORDING_S`` (a single hit: what follows it is its decay)."""
+    x = np.asarray(recording, dtype=np.float64).reshape(-1)
+    hop = int(round(0.01 * rate))
+    n = x.size // hop
+    if n < 3:
+        return None
+    env = 10.0 * np.log10(np.maximum(np.mean(x[: n * hop].reshape(n, hop) ** 2, axis=1), 1e-20))
+    before, after = np.maximum.accumulate(env), np.maximum.accumulate(env[::-1])[::-1]
+    loud = env.max() - SPLIT_LEVEL_DB
+    gaps = [k for k in range(1, n - 1) if before[k] - env[k] >= SPLIT_GAP_DB and after[k] - env[k] >= SPLIT_GAP_DB
+            and after[k + 1] >= loud and env[k] <= env[k - 1] and env[k] <= env[k + 1]]
+    if gaps:
+        k = min(gaps, key=lambda g: abs(g - n / 2))
+    elif before[n // 2 - 1] >= loud and after[n // 2] >= loud:
+        k = n // 2
+    else:
+        return None
+    cut = k * hop + hop // 2
+    return cut if min(cut, x.size - cut) >= MIN_RECORDING_S * rate else None
+
+
 def calibrate_instrument(recording: np.ndarray, rate: int = RATE, *, path: str = "recording", seed: int = 0,
                          max_evaluations: int = 160, base: ShakerSoundParams | None = None,
                          texture_grid: dict | None = None, texture_evaluations: int = 40,
@@ -163,9 +198,22 @@ def calibrate_instrument(recording: np.ndarray, rate: int = RATE, *, path: str =
     if length_s < MIN_RECORDING_S:
         raise AudioError(f"{path}: the recording is {1e3 * length_s:.1f} ms long: too short to calibrate on (at least "
                          f"{1e3 * MIN_RECORDING_S:.0f} ms: a hit and its decay, or a few strokes)")
-    calibration = fit_sound(recording, shake_impacts(seed=seed), SHAKE_S, rate, skip_s=SHAKE_RAMP_S, path=path,
-                            max_evaluations=max_evaluations, base=base, texture_grid=texture_grid,
-                            texture_evaluations=texture_evaluations, source_rate=source_rate)
+    x = np.asarray(recording, dtype=np.float32).reshape(-1)
+    cut = held_out_split(x, rate)
+    calibration = fit_sound(x if cut is None else x[:cut], shake_impacts(seed=seed), SHAKE_S, rate,
+                            skip_s=SHAKE_RAMP_S, path=path, max_evaluations=max_evaluations, base=base,
+                            texture_grid=texture_grid, texture_evaluations=texture_evaluations, source_rate=source_rate)
+    report = calibration.report
+    if cut is None:
+        report["held_out"] = {"split_s": None, "reason": "too short to split: no gap between strokes or hits leaves "
+                              f"two parts of {MIN_RECORDING_S:g} s or more, each with a stroke (a single hit?)"}
+        report["spectrum_error_db"]["held_out"] = None
+        report["texture"]["held_out"] = None
+    else:
+        report["held_out"] = {"split_s": cut / rate, "fitted_on_s": [0.0, cut / rate],
+                              "held_out_s": [cut / rate, x.size / rate]}
+        report["spectrum_error_db"]["held_out"] = predicted_spectrum_error_db(calibration.sound, x[cut:], seed)
+        report["texture"]["held_out"] = texture(x[cut:], RATE).as_dict()  # the held-out part's, beside "fitted"
     calibration.report.update({"source": FORMAT_SOURCE, "seed": int(seed), "shake": {
         "duration_s": SHAKE_S, "frequency_hz": SHAKE_HZ, "amplitude_m": SHAKE_AMPLITUDE_M, "renders": SHAKE_RENDERS}})
     return calibration

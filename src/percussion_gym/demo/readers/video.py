@@ -23,10 +23,12 @@ orientation; the two clocks and rates are reconciled from the data.
    at the start): ``metadata["imu_offset_s"]`` = IMU clock time − video time of the same
    instant. The output carries the
    IMU's orientation (its rate and precision) and the camera's position, interpolated
-   (cubic) between detected frames, missing across gaps longer than ``max_gap_s``.
+   (cubic) between detected frames, missing across gaps longer than ``max_gap_s``. Where
+   the IMU's stream drops out (a gap of more than ``IMU_DROPOUT_SAMPLES`` periods) the
+   rotation is the camera's, never the IMU's interpolated across what it did not measure.
 
 ``metadata["quality"]``: detection rate, markers per frame, reprojection error, IMU
-offset and its confidence, the gaps.
+offset and its confidence, the IMU's dropouts (and the samples the camera filled), the gaps.
 """
 
 from __future__ import annotations
@@ -283,9 +285,10 @@ def read_video(video: str | Path, *, camera: str | Path | CameraCalibration | No
         start, stop = max(imu_t[0] - offset, t_d[0]), min(imu_t[-1] - offset, t_d[-1])
         t_out = start + np.arange(int(np.floor((stop - start) * rate)) + 1) / rate
         rotation = world * Slerp(imu_t, imu_rotation)(t_out + offset) * mount
+        rotation, dropouts = _camera_across_imu_dropouts(rotation, t_out, t_out + offset, imu_t, t_d, camera_rotation)
         metadata.update({"imu": str(imu), "imu_offset_s": float(offset), "imu_world_rotvec": world.as_rotvec().tolist(),
                          "imu_mount_rotvec": mount.as_rotvec().tolist()})
-        quality["imu"] = {**found.report(), "rate_hz": float(rate)}
+        quality["imu"] = {**found.report(), "rate_hz": float(rate), "dropouts": dropouts}
     from scipy.interpolate import CubicSpline
 
     spline = CubicSpline(t_d, p_d, axis=0)
@@ -300,6 +303,27 @@ def read_video(video: str | Path, *, camera: str | Path | CameraCalibration | No
     quality["gaps"] = _gaps(poses)
     metadata["quality"] = quality
     return Demonstration(t_out, position, rotation, missing=missing, name=name or path.stem, metadata=metadata)
+
+
+IMU_DROPOUT_SAMPLES = 5  # a gap in the IMU's stream longer than this many of its periods is a dropout
+
+
+def _camera_across_imu_dropouts(rotation: Rotation, t_out: np.ndarray, t_imu_out: np.ndarray, imu_t: np.ndarray,
+                                t_camera: np.ndarray, camera_rotation: Rotation) -> tuple[Rotation, dict]:
+    """``rotation`` (the IMU's, at ``t_out``) with the camera's own rotation wherever the IMU's
+    stream has a dropout (a gap of more than ``IMU_DROPOUT_SAMPLES`` periods): what the IMU
+    never measured is not interpolated across. The report: the dropouts and the samples filled."""
+    period = float(np.median(np.diff(imu_t)))
+    after = np.clip(np.searchsorted(imu_t, t_imu_out), 1, imu_t.size - 1)
+    dropped = (imu_t[after] - imu_t[after - 1]) > IMU_DROPOUT_SAMPLES * period
+    gaps = np.diff(imu_t)[np.diff(imu_t) > IMU_DROPOUT_SAMPLES * period]
+    report = {"count": int(gaps.size), "longest_s": float(gaps.max()) if gaps.size else 0.0,
+              "samples_from_camera": int(dropped.sum())}
+    if not dropped.any():
+        return rotation, report
+    quat = rotation.as_quat()
+    quat[dropped] = Slerp(t_camera, camera_rotation)(np.clip(t_out[dropped], t_camera[0], t_camera[-1])).as_quat()
+    return Rotation.from_quat(quat), report
 
 
 def _gaps(poses: FramePoses) -> dict:
