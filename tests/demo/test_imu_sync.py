@@ -80,3 +80,16 @@ def test_a_bound_on_the_offset_and_streams_that_never_meet_are_clear(tmp_path):
         estimate_imu_offset(t, camera, imu_t - 500.0, imu_rotation, max_offset_s=2.0)
     with pytest.raises(DemonstrationError, match="fewer than 20 detected frames"):
         estimate_imu_offset(t[:10], camera[:10], imu_t, imu_rotation)
+
+
+@pytest.mark.parametrize("ppm", [0.0, 300.0, -150.0])  # on a 3.5 Hz shake (a 1 Hz one: too slow to tell 300 ppm)
+def test_the_imu_clocks_rate_is_found_with_its_offset(tmp_path, ppm):
+    """A small board's crystal runs tens to hundreds of ppm off: 300 ppm is 3 ms over the 10 s
+    take, a degree of a 3.5 Hz shake, which a constant offset would leave at both ends."""
+    s, t, camera, imu_t, imu_rotation = shake(tmp_path, shake_hz=3.5, drift_rad=0.25, shake_start_s=-5.0,
+                                              imu_offset_s=7.0, imu_clock_ppm=ppm)
+    found = estimate_imu_offset(t, camera, imu_t, imu_rotation)
+    assert found.drift_ppm == pytest.approx(ppm, abs=30.0)
+    assert found.offset_s == pytest.approx(7.0, abs=OFFSET_TOLERANCE_S)
+    assert np.abs(found.imu_time(t) - (7.0 + (1 + 1e-6 * ppm) * t)).max() < OFFSET_TOLERANCE_S
+    assert found.residual_deg < 0.7 and found.report()["drift_ppm"] == found.drift_ppm

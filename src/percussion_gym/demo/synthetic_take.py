@@ -58,6 +58,7 @@ class TakeSettings:
     drift_rad: float = 0.0  # slow turns about the other two axes (periods 5.3 s and 7.1 s) under the shake
     tap_at_s: float | None = None  # a sharp tap at this time: a 0.5 rad turn within about 30 ms, then still
     imu_span_s: tuple[float, float] | None = None  # the IMU records over this video-time span (default: the video's)
+    imu_clock_ppm: float = 0.0  # the IMU's clock runs this fast: its time = imu_offset_s + (1 + ppm 1e-6) video time
 
     def camera(self) -> CameraCalibration:
         k = np.array([[self.focal_px, 0, self.width / 2 - 0.5], [0, self.focal_px, self.height / 2 - 0.5], [0, 0, 1]])
@@ -225,7 +226,8 @@ def write_imu(path: str | Path, settings: TakeSettings, truth: TakeTruth, rng: n
         out = csv.writer(handle)
         out.writerow(["t_s", "qx", "qy", "qz", "qw", "gx", "gy", "gz"])
         for k in range(t_video.size):
-            out.writerow([f"{t_video[k] + settings.imu_offset_s:.6f}", *(f"{v:.8f}" for v in quat[k]),
+            clock = settings.imu_offset_s + (1.0 + 1e-6 * settings.imu_clock_ppm) * t_video[k]
+            out.writerow([f"{clock:.6f}", *(f"{v:.8f}" for v in quat[k]),
                           *(f"{v:.6f}" for v in gyro[k])])
 
 

@@ -64,10 +64,15 @@ class ImuOffset:
     method: str  # "rotation fit", "sync tap" or "given"
     world: Rotation  # camera <- IMU world
     mount: Rotation  # IMU <- object
+    drift_ppm: float = 0.0  # the IMU clock's rate error: IMU time = offset_s + (1 + drift_ppm 1e-6) video time
+
+    def imu_time(self, t_video: np.ndarray) -> np.ndarray:
+        """The IMU clock's reading at video times ``t_video``."""
+        return self.offset_s + (1.0 + 1e-6 * self.drift_ppm) * np.asarray(t_video, dtype=float)
 
     def report(self) -> dict:
-        return {"offset_s": self.offset_s, "offset_confidence": self.confidence, "residual_deg": self.residual_deg,
-                "method": self.method,
+        return {"offset_s": self.offset_s, "drift_ppm": self.drift_ppm, "offset_confidence": self.confidence,
+                "residual_deg": self.residual_deg, "method": self.method,
                 "candidates": [{"offset_s": lag, "residual_deg": r} for lag, r in self.candidates[:5]]}
 
 
@@ -107,8 +112,12 @@ class _Streams:
     imu: Slerp
     frame_s: float
 
-    def inside(self, lag: float) -> np.ndarray:
-        shifted = self.t_video + lag
+    def at(self, lag: float, drift: float = 0.0) -> np.ndarray:
+        """The IMU times of the frames at ``lag`` (the offset at the frames' mean time) and a rate error ``drift``."""
+        return self.t_video + lag + drift * (self.t_video - self.t_video.mean())
+
+    def inside(self, lag: float, drift: float = 0.0) -> np.ndarray:
+        shifted = self.at(lag, drift)
         return (shifted >= self.imu_t[0]) & (shifted <= self.imu_t[-1])
 
     def quick(self, lag: float) -> float:
@@ -126,13 +135,15 @@ class _Streams:
         left = (camera.inv() * world * imu * mount).magnitude()
         return float(np.sqrt(np.mean(left**2)))
 
-    def fit(self, lag: float, start: tuple[Rotation, Rotation] | None = None) -> tuple[float, Rotation, Rotation]:
-        """(RMS residual in rad, world, mount) of the rotation fit at ``lag`` (module docstring, step 2)."""
-        keep = self.inside(lag)
+    def fit(self, lag: float, start: tuple[Rotation, Rotation] | None = None,
+            drift: float = 0.0) -> tuple[float, Rotation, Rotation]:
+        """(RMS residual in rad, world, mount) of the rotation fit at ``lag`` and ``drift``
+        (module docstring, step 2)."""
+        keep = self.inside(lag, drift)
         if keep.sum() < 10:
             return np.inf, Rotation.identity(), Rotation.identity()
         camera = self.camera[keep]
-        imu = self.imu(self.t_video[keep] + lag)
+        imu = self.imu(self.at(lag, drift)[keep])
         world, mount = start if start is not None else _hand_eye(camera, imu, self.t_video[keep], self.frame_s)
 
         def residuals(x: np.ndarray) -> np.ndarray:
@@ -143,6 +154,33 @@ class _Streams:
         world, mount = world * Rotation.from_rotvec(fit.x[:3]), Rotation.from_rotvec(fit.x[3:]) * mount
         left = (camera.inv() * world * imu * mount).magnitude()
         return float(np.sqrt(np.mean(left**2))), world, mount
+
+
+MAX_DRIFT_PPM = 1000.0  # the IMU clock's rate error is searched within this (a small board's crystal: 10-300 ppm)
+# and kept only when it lowers the squared residual by more than this many frames' worth (1/N each):
+# a free rate fits noise by about one; on a 10 s take 300 ppm lowers it by 15 % (45 frames' worth of 300)
+DRIFT_EVIDENCE_FRAMES = 10.0
+
+
+def _with_drift(streams: _Streams, lag: float, start: tuple[Rotation, Rotation]) -> tuple[float, float]:
+    """(lag, drift) refined together from (``lag``, 0) by the rotation fit's residual: the IMU's
+    clock may run at another rate (drift ``MAX_DRIFT_PPM`` at most), so that a constant offset
+    would be right only at the take's middle."""
+    from scipy.optimize import minimize
+
+    scale = np.array([1e-3, 1e-4])  # a millisecond, 100 ppm: steps of one size for the search
+
+    def cost(x: np.ndarray) -> float:
+        drift = float(np.clip(x[1] * scale[1], -1e-6 * MAX_DRIFT_PPM, 1e-6 * MAX_DRIFT_PPM))
+        return streams.fit(lag + x[0] * scale[0], start, drift)[0]
+
+    found = minimize(cost, np.zeros(2), method="Nelder-Mead", options={"xatol": 0.01, "fatol": 1e-9, "maxiter": 120})
+    frames = int(streams.inside(lag).sum())
+    constant = cost(np.zeros(2))
+    if not (found.fun / constant) ** 2 < 1.0 - DRIFT_EVIDENCE_FRAMES / max(frames, 1):
+        return lag, 0.0  # no evidence of another rate: the constant offset, as fitted
+    x = found.x
+    return lag + float(x[0]) * scale[0], float(np.clip(x[1] * scale[1], -1e-6 * MAX_DRIFT_PPM, 1e-6 * MAX_DRIFT_PPM))
 
 
 def _hand_eye(camera: Rotation, imu: Rotation, t: np.ndarray, frame_s: float,
@@ -255,13 +293,14 @@ def estimate_imu_offset(t_video: np.ndarray, camera: Rotation, imu_t: np.ndarray
     # refine the best lag by the residual itself, within one frame interval
     best = minimize_scalar(lambda lag: streams.fit(lag, (world, mount))[0], bounds=(lag0 - frame_s, lag0 + frame_s),
                            method="bounded", options={"xatol": 1e-4})
-    residual, world, mount = streams.fit(float(best.x), (world, mount))
-    candidates = [(float(best.x), float(np.degrees(residual)))] + [(lag, float(np.degrees(r))) for lag, r, _, _
+    lag, drift = _with_drift(streams, float(best.x), (world, mount))
+    residual, world, mount = streams.fit(lag, (world, mount), drift)
+    candidates = [(lag, float(np.degrees(residual)))] + [(lag, float(np.degrees(r))) for lag, r, _, _
                                                                     in judged[1:]]
     second = candidates[1][1] if len(candidates) > 1 else np.inf
     confidence = float(1.0 - (candidates[0][1] / second) ** 2) if np.isfinite(second) and second > 0 else 1.0
-    result = ImuOffset(float(best.x), confidence, candidates[0][1], candidates, "sync tap" if tap is not None
-                       else "rotation fit", world, mount)
+    result = ImuOffset(lag - drift * float(streams.t_video.mean()), confidence, candidates[0][1], candidates,
+                       "sync tap" if tap is not None else "rotation fit", world, mount, 1e6 * drift)
     if confidence < LOW_CONFIDENCE:
         listed = ", ".join(f"{lag:+.4f} s ({r:.2f} deg)" for lag, r in candidates[:4])
         raise DemonstrationError(

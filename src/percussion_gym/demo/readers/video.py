@@ -280,13 +280,15 @@ def read_video(video: str | Path, *, camera: str | Path | CameraCalibration | No
         else:
             found = estimate_imu_offset(t_d, camera_rotation, imu_t, imu_rotation, sync=sync,
                                         max_offset_s=max_imu_offset_s)
-        offset, world, mount = found.offset_s, found.world, found.mount
+        offset, world, mount, scale = found.offset_s, found.world, found.mount, 1.0 + 1e-6 * found.drift_ppm
         rate = 1.0 / float(np.median(np.diff(imu_t))) if rate_hz is None else float(rate_hz)
-        start, stop = max(imu_t[0] - offset, t_d[0]), min(imu_t[-1] - offset, t_d[-1])
+        start, stop = max((imu_t[0] - offset) / scale, t_d[0]), min((imu_t[-1] - offset) / scale, t_d[-1])
         t_out = start + np.arange(int(np.floor((stop - start) * rate)) + 1) / rate
-        rotation = world * Slerp(imu_t, imu_rotation)(t_out + offset) * mount
-        rotation, dropouts = _camera_across_imu_dropouts(rotation, t_out, t_out + offset, imu_t, t_d, camera_rotation)
-        metadata.update({"imu": str(imu), "imu_offset_s": float(offset), "imu_world_rotvec": world.as_rotvec().tolist(),
+        rotation = world * Slerp(imu_t, imu_rotation)(np.clip(found.imu_time(t_out), imu_t[0], imu_t[-1])) * mount
+        rotation, dropouts = _camera_across_imu_dropouts(rotation, t_out, found.imu_time(t_out), imu_t, t_d,
+                                                         camera_rotation)
+        metadata.update({"imu": str(imu), "imu_offset_s": float(offset), "imu_drift_ppm": float(found.drift_ppm),
+                         "imu_world_rotvec": world.as_rotvec().tolist(),
                          "imu_mount_rotvec": mount.as_rotvec().tolist()})
         quality["imu"] = {**found.report(), "rate_hz": float(rate), "dropouts": dropouts}
     from scipy.interpolate import CubicSpline
