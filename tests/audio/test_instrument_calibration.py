@@ -62,7 +62,7 @@ def test_a_recording_at_another_rate_or_without_shaker_bands_is_refused():
     with pytest.raises(AudioError, match="44100"):
         calibrate_instrument(np.ones(4410, np.float32), 22050)
     hum = np.sin(2 * np.pi * 60 * np.arange(44100) / 44100).astype(np.float32)
-    with pytest.raises(AudioError, match="bands"):
+    with pytest.raises(AudioError, match="hum.wav: only .* dB of its power lies between 500 and 16000 Hz"):
         calibrate_instrument(hum, 44100, path="hum.wav")
 
 

@@ -149,6 +149,16 @@ def _band_share_db(x: np.ndarray) -> float:
     return float(10.0 * np.log10(max(inside, 1e-30) / max(power.sum(), 1e-30)))
 
 
+def _require_band_share(x: np.ndarray, path: str, bands_heard: int | None = None) -> None:
+    """An :class:`AudioError` when too little of ``x``'s power lies in the fitted bands (hum,
+    rumble), or (``bands_heard``) fewer than 4 of them are heard."""
+    share_db = _band_share_db(x)
+    if share_db < -BAND_SHARE_DB or (bands_heard is not None and bands_heard < 4):
+        heard = "" if bands_heard is None else f" ({bands_heard} bands heard)"
+        raise AudioError(f"{path}: only {share_db:.0f} dB of its power lies between {FMIN_HZ:.0f} and {FMAX_HZ:.0f} Hz"
+                         f"{heard}: not a shaker recording (a shaker is a broadband grain)")
+
+
 def _level_matched_error(model_db: np.ndarray, target_db: np.ndarray) -> float:
     """RMS dB difference after the best single gain (the shape's error)."""
     d = model_db - target_db
@@ -198,7 +208,12 @@ def calibrate_instrument(recording: np.ndarray, rate: int = RATE, *, path: str =
     if length_s < MIN_RECORDING_S:
         raise AudioError(f"{path}: the recording is {1e3 * length_s:.1f} ms long: too short to calibrate on (at least "
                          f"{1e3 * MIN_RECORDING_S:.0f} ms: a hit and its decay, or a few strokes)")
+    from percussion_gym.audio.shaker_check import check_shaker
+
     x = np.asarray(recording, dtype=np.float32).reshape(-1)
+    if int(rate) == RATE:  # (another rate is refused by the fit, naming the rate)
+        _require_band_share(x, path)
+        shaker = check_shaker(x, rate, source_rate, path)
     cut = held_out_split(x, rate)
     calibration = fit_sound(x if cut is None else x[:cut], shake_impacts(seed=seed), SHAKE_S, rate,
                             skip_s=SHAKE_RAMP_S, path=path, max_evaluations=max_evaluations, base=base,
@@ -214,6 +229,7 @@ def calibrate_instrument(recording: np.ndarray, rate: int = RATE, *, path: str =
                               "held_out_s": [cut / rate, x.size / rate]}
         report["spectrum_error_db"]["held_out"] = predicted_spectrum_error_db(calibration.sound, x[cut:], seed)
         report["texture"]["held_out"] = texture(x[cut:], RATE).as_dict()  # the held-out part's, beside "fitted"
+    report["shaker_check"] = shaker
     calibration.report.update({"source": FORMAT_SOURCE, "seed": int(seed), "shake": {
         "duration_s": SHAKE_S, "frequency_hz": SHAKE_HZ, "amplitude_m": SHAKE_AMPLITUDE_M, "renders": SHAKE_RENDERS}})
     return calibration
@@ -256,10 +272,7 @@ def fit_sound(recording: np.ndarray, events: list[ImpactEvents], duration_s: flo
     # bands the recorder could hold: below 0.45 of its own rate (a 22.05 kHz take has nothing above 10 kHz)
     recorded = centres < (np.inf if source_rate is None else 0.45 * float(source_rate))
     heard = recorded & (target_db > target_db[recorded].max() - FLOOR_DB)
-    share_db = _band_share_db(x)
-    if heard.sum() < 4 or share_db < -BAND_SHARE_DB:
-        raise AudioError(f"{path}: only {share_db:.0f} dB of its power lies between {FMIN_HZ:.0f} and {FMAX_HZ:.0f} Hz "
-                         f"({int(heard.sum())} bands heard): not a shaker recording (a shaker is a broadband grain)")
+    _require_band_share(x, path, int(heard.sum()))
     if not events or not any(len(e) for e in events):
         raise AudioError(f"{path}: the simulated renders have no impacts: nothing to calibrate against")
     fit = _Fit(target_db[heard], heard, centres, texture(x, RATE).as_dict(), events, duration_s,

@@ -384,6 +384,9 @@ class TargetSound:
         segment = recording.motion_segment(offset.audio_offset_s, duration)
         segment = sosfiltfilt(butter(4, FMIN_HZ, "highpass", fs=recording.rate, output="sos"), segment)
         segment = segment.astype(np.float32)
+        from percussion_gym.audio.shaker_check import check_shaker
+
+        check_shaker(segment, recording.rate, recording.source_rate, recording.path)  # noise or a tone: not a target
         counted = RECORDED_WEIGHTS if weights is None else weights
         if offset.method != "given":  # another take is refused before the calibration's minute of fitting
             _refuse_other_take(segment, simulated, random, counted, recording.path)
