@@ -92,8 +92,8 @@ def main(argv=None) -> int:
             print(rows[-1], flush=True)
     lines = ["# Is it a shaker? The acceptance table (issue #47)", "",
              f"Command: `.venv/bin/python scripts/experiments/real_sound/shaker_check_table.py --out {args.out}` "
-             "(the checks `sound-calibrate` and every recorded target run: length, band share, "
-             "`audio/shaker_check.py`). Each negative is written to a WAV and read back as a user's file.", "",
+             "(the checks `sound-calibrate` runs before fitting: length, band share, "
+             "`audio/shaker_check.py`; a recorded target runs the last on its motion segment). Each negative is written to a WAV and read back as a user's file.", "",
              "| recording | verdict | property (value) |", "|---|---|---|"]
     lines += [f"| {name} | {verdict} | {why} |" for name, verdict, why in rows]
     write_text_atomic(out, "\n".join(lines) + "\n")
