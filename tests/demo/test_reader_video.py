@@ -134,8 +134,10 @@ def test_a_take_with_an_imu_meets_the_accuracy_goal(take):
 
 
 def test_an_imu_dropout_is_read_from_the_camera_not_interpolated(take, tmp_path):
-    """0.5 s of the IMU's stream lost mid-shake: there the camera's rotation is used, and counted
-    (measured: rotation p99 0.65 deg; interpolating the IMU across the gap gave 9.7 deg)."""
+    """0.5 s of the IMU's stream lost mid-shake: there the camera's rotation is used (a cubic
+    through its frames), and counted; the offset is fitted on what the IMU measured. Measured:
+    rotation p99 0.48 deg (0.37 without the dropout; 9.7 interpolating the IMU across the gap;
+    0.65 with the camera's frames slerped and the gap in the offset's fit, 1.6 ms off)."""
     folder, truth = take
     lines = (folder / "imu.csv").read_text().splitlines()
     lost = TAKE.imu_offset_s + 1.0, TAKE.imu_offset_s + 1.5
@@ -146,8 +148,9 @@ def test_an_imu_dropout_is_read_from_the_camera_not_interpolated(take, tmp_path)
     dropouts = demo.metadata["quality"]["imu"]["dropouts"]
     assert dropouts["count"] == 1 and dropouts["longest_s"] == pytest.approx(0.5, abs=0.02)
     assert dropouts["samples_from_camera"] == pytest.approx(0.5 * TAKE.imu_rate_hz, abs=3)
+    assert demo.metadata["imu_offset_s"] == pytest.approx(TAKE.imu_offset_s, abs=0.0005)
     _, rotation = errors(demo, truth)
-    assert np.percentile(rotation, 99) <= 1.0
+    assert np.percentile(rotation, 99) <= 0.6
 
 
 SHAKE = TakeSettings(duration_s=5.0, shake_hz=3.5, drift_rad=0.25, shake_start_s=-5.0, imu_offset_s=1000.0,

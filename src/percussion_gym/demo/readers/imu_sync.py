@@ -112,13 +112,20 @@ class _Streams:
     imu: Slerp
     frame_s: float
 
+    def __post_init__(self):
+        self.period_s = float(np.median(np.diff(self.imu_t)))
+
     def at(self, lag: float, drift: float = 0.0) -> np.ndarray:
         """The IMU times of the frames at ``lag`` (the offset at the frames' mean time) and a rate error ``drift``."""
         return self.t_video + lag + drift * (self.t_video - self.t_video.mean())
 
     def inside(self, lag: float, drift: float = 0.0) -> np.ndarray:
+        """The frames the IMU measured at ``lag``: within its recording and not in a dropout
+        (a gap of more than ``IMU_DROPOUT_SAMPLES`` periods, where its rotation would be interpolated)."""
         shifted = self.at(lag, drift)
-        return (shifted >= self.imu_t[0]) & (shifted <= self.imu_t[-1])
+        after = np.clip(np.searchsorted(self.imu_t, shifted), 1, self.imu_t.size - 1)
+        measured = (self.imu_t[after] - self.imu_t[after - 1]) <= IMU_DROPOUT_SAMPLES * self.period_s
+        return (shifted >= self.imu_t[0]) & (shifted <= self.imu_t[-1]) & measured
 
     def quick(self, lag: float) -> float:
         """The RMS residual (rad) at ``lag`` of the hand-eye start alone (no least squares):
@@ -156,6 +163,7 @@ class _Streams:
         return float(np.sqrt(np.mean(left**2))), world, mount
 
 
+IMU_DROPOUT_SAMPLES = 5  # a gap in the IMU's stream longer than this many of its periods is a dropout
 MAX_DRIFT_PPM = 1000.0  # the IMU clock's rate error is searched within this (a small board's crystal: 10-300 ppm)
 # and kept only when it lowers the squared residual by more than this many frames' worth (1/N each):
 # a free rate fits noise by about one; on a 10 s take 300 ppm lowers it by 15 % (45 frames' worth of 300)

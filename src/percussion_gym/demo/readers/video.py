@@ -25,7 +25,8 @@ orientation; the two clocks and rates are reconciled from the data.
    IMU's orientation (its rate and precision) and the camera's position, interpolated
    (cubic) between detected frames, missing across gaps longer than ``max_gap_s``. Where
    the IMU's stream drops out (a gap of more than ``IMU_DROPOUT_SAMPLES`` periods) the
-   rotation is the camera's, never the IMU's interpolated across what it did not measure.
+   rotation is the camera's (a cubic rotation spline through its frames), never the IMU's
+   interpolated across what it did not measure; the offset's fit leaves those frames out.
 
 ``metadata["quality"]``: detection rate, markers per frame, reprojection error, IMU
 offset and its confidence, the IMU's dropouts (and the samples the camera filled), the gaps.
@@ -42,7 +43,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.demo.readers.camera_calibration import CameraCalibration, import_cv2
-from percussion_gym.demo.readers.imu_sync import estimate_imu_offset, fit_at_offset
+from percussion_gym.demo.readers.imu_sync import IMU_DROPOUT_SAMPLES, estimate_imu_offset, fit_at_offset
 from percussion_gym.demo.readers.marker_board import MarkerBoard
 from percussion_gym.errors import DemonstrationError
 
@@ -307,9 +308,6 @@ def read_video(video: str | Path, *, camera: str | Path | CameraCalibration | No
     return Demonstration(t_out, position, rotation, missing=missing, name=name or path.stem, metadata=metadata)
 
 
-IMU_DROPOUT_SAMPLES = 5  # a gap in the IMU's stream longer than this many of its periods is a dropout
-
-
 def _camera_across_imu_dropouts(rotation: Rotation, t_out: np.ndarray, t_imu_out: np.ndarray, imu_t: np.ndarray,
                                 t_camera: np.ndarray, camera_rotation: Rotation) -> tuple[Rotation, dict]:
     """``rotation`` (the IMU's, at ``t_out``) with the camera's own rotation wherever the IMU's
@@ -323,8 +321,10 @@ def _camera_across_imu_dropouts(rotation: Rotation, t_out: np.ndarray, t_imu_out
               "samples_from_camera": int(dropped.sum())}
     if not dropped.any():
         return rotation, report
-    quat = rotation.as_quat()
-    quat[dropped] = Slerp(t_camera, camera_rotation)(np.clip(t_out[dropped], t_camera[0], t_camera[-1])).as_quat()
+    from scipy.spatial.transform import RotationSpline
+
+    quat = rotation.as_quat()  # a cubic through the camera's frames: a fast turn curves between two frames
+    quat[dropped] = RotationSpline(t_camera, camera_rotation)(np.clip(t_out[dropped], t_camera[0], t_camera[-1])).as_quat()
     return Rotation.from_quat(quat), report
 
 
