@@ -253,3 +253,23 @@ def test_a_bad_imu_file_is_a_clear_error(tmp_path, text, match):
     (tmp_path / "imu.csv").write_text(text)
     with pytest.raises(DemonstrationError, match=match):
         read_imu_csv(tmp_path / "imu.csv")
+
+
+@pytest.mark.long
+def test_a_take_with_an_imu_dropout_and_clock_drift_reads_as_well_as_without_them(tmp_path):
+    """Issue #47's goal: 10 s of a 3.5 Hz shake, the IMU's clock 300 ppm fast (3 ms over the
+    take) and 0.5 s of its stream lost; measured: drift 282 ppm, rotation p99 0.33 deg against
+    0.34 for the same take without either fault."""
+    settings = replace(SHAKE, duration_s=10.0, imu_span_s=(-2.0, 12.0), imu_clock_ppm=300.0)
+    folder, truth = film(tmp_path, settings, seed=3)
+    lines = (folder / "imu.csv").read_text().splitlines()
+    start = settings.imu_offset_s + (1 + 300e-6) * 4.0
+    kept = [lines[0]] + [line for line in lines[1:] if not start <= float(line.split(",")[0]) < start + 0.5]
+    (folder / "faulty.csv").write_text("\n".join(kept) + "\n")
+    demo = load_demonstration(folder / "take.mp4", camera=str(folder / "camera.yaml"), board=str(folder / "cube.json"),
+                              imu=str(folder / "faulty.csv"))
+    assert demo.metadata["imu_drift_ppm"] == pytest.approx(300.0, abs=50.0)
+    assert demo.metadata["imu_offset_s"] == pytest.approx(settings.imu_offset_s, abs=0.0005)
+    assert demo.metadata["quality"]["imu"]["dropouts"]["count"] == 1
+    _, rotation = errors(demo, truth)
+    assert np.percentile(rotation, 99) <= 0.5
