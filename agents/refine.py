@@ -432,7 +432,7 @@ def _refine(demo, out, *, demo_source: str | None = None, method: str | None = N
         raise PercussionGymError(f"--workers must be >= 1, got {workers}")
     if budget is not None and budget < 1:
         raise PercussionGymError(f"--budget must be >= 1, got {budget}")
-    out = prepare_out_dir(out)
+    out = prepare_out_dir(out, create=False)  # made once the target (a recording: accepted) is built
     start = time.perf_counter()
     overrides = dict(env_overrides or {})
     env_kwargs = {"demo": demo, **overrides}
@@ -456,6 +456,7 @@ def _refine(demo, out, *, demo_source: str | None = None, method: str | None = N
         say(f"  the target: the mean of {overrides.get('n_target_renders', config.n_target_renders)} renders of "
             f"the caxixi along {demo.name} (the env's settings: {window_id})")
     _build_target(demo, config, overrides, show_progress)
+    prepare_out_dir(out)
     env = make_env(window_id, {**env_kwargs, "seed_states": "train"})
     try:
         raw = env.unwrapped

@@ -418,7 +418,7 @@ def cmd_refine(args: argparse.Namespace) -> int:
     if args.resume and args.overwrite:
         raise PercussionGymError("--resume goes on with the training run in --out and --overwrite starts it again: "
                                  "pick one")
-    out = prepare_out_dir(args.out, overwrite=args.overwrite or args.resume)
+    out = prepare_out_dir(args.out, overwrite=args.overwrite or args.resume, create=False)  # made by refine
     (demo,) = _load(args, args.demo)
     say = (lambda text: print(text, file=sys.stderr, flush=True)) if args.json else (lambda text: print(text, flush=True))
     report = run_refine(demo, out, say=say, demo_source=args.demo if not args.option else None, method=args.method,

@@ -80,14 +80,15 @@ def test_the_report_holds_what_the_check_measured(tmp_path, capsys, monkeypatch)
     assert found["spectrum_shape_db"] >= MIN_SHAPE_DB and found["frame_kurtosis"] >= MIN_FRAME_KURTOSIS
 
 
-def test_listen_refuses_noise_as_a_target_even_with_the_offset_and_writes_nothing(tmp_path, capsys):
+def test_listen_and_refine_refuse_noise_as_a_target_even_with_the_offset_and_write_nothing(tmp_path, capsys):
     """Noise once scored 1.000 against samba (loudness the only term left): refused, no folder."""
     from percussion_gym.demo.readers.native import write_npz
     from percussion_gym.demo.synthetic import perform
 
     npz = write_npz(perform("samba", 0, duration_s=2.0).measured, tmp_path / "short.npz")
     sf.write(tmp_path / "noise.wav", coloured_noise(44100 * 3, 0, np.random.default_rng(2)), 44100)
-    out = tmp_path / "out"
-    assert main(["listen", str(npz), "--audio", str(tmp_path / "noise.wav"), "--audio-offset", "0",
-                 "--out", str(out)]) == 2
-    assert "noise.wav: not a shaker recording" in capsys.readouterr().err and not out.exists()
+    for command in ("listen", "refine"):
+        out = tmp_path / command
+        assert main([command, str(npz), "--audio", str(tmp_path / "noise.wav"), "--audio-offset", "0",
+                     "--out", str(out)]) == 2
+        assert "noise.wav: not a shaker recording" in capsys.readouterr().err and not out.exists(), command
