@@ -15,17 +15,9 @@ from percussion_gym.audio.recording import read_recording  # noqa: E402
 from percussion_gym.audio.shaker_check import MIN_FRAME_KURTOSIS, MIN_SHAPE_DB, check_shaker  # noqa: E402
 from percussion_gym.cli import main  # noqa: E402
 from percussion_gym.errors import AudioError  # noqa: E402
+from scripts.experiments.real_sound.shaker_check_table import noise as coloured_noise  # noqa: E402
 
 SHAKERS = Path(__file__).parents[1] / "data" / "real_shakers"
-
-
-def coloured_noise(n: int, beta: float, rng) -> np.ndarray:
-    """Noise of power spectrum 1 / f^beta (white 0, pink 1, brown 2), unit peak."""
-    spectrum = np.fft.rfft(rng.standard_normal(n))
-    f = np.fft.rfftfreq(n)
-    f[0] = f[1]
-    x = np.fft.irfft(spectrum / f ** (beta / 2), n)
-    return (0.5 * x / np.abs(x).max()).astype(np.float32)
 
 
 def negatives(rng):
