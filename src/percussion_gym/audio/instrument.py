@@ -211,6 +211,7 @@ def calibrate_instrument(recording: np.ndarray, rate: int = RATE, *, path: str =
     from percussion_gym.audio.shaker_check import check_shaker
 
     x = np.asarray(recording, dtype=np.float32).reshape(-1)
+    shaker = None
     if int(rate) == RATE:  # (another rate is refused by the fit, naming the rate)
         _require_band_share(x, path)
         shaker = check_shaker(x, rate, source_rate, path)
