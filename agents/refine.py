@@ -342,6 +342,12 @@ def compare(before: list, after: list, ceiling_clip: float, ceiling_window: floa
     }
 
 
+def compare_on(target, heard: dict[str, list], seed: int) -> dict[str, Any]:
+    """:func:`compare` of the heard baseline and refined programs against ``target``'s ceilings."""
+    ceiling_window = float(np.mean([w.ceiling_similarity for w in target.windows]))
+    return compare(heard["baseline"], heard["refined"], target.ceiling_similarity, ceiling_window, seed)
+
+
 def _g_text(result: dict) -> str:
     """G and its interval as the report prints them."""
     if result["gap_closure"] is None:
@@ -366,8 +372,7 @@ def _hear_on_newest(demo, overrides: dict, programs: dict, states: list[int], se
     try:
         target = env.unwrapped.context.target
         heard = hear(env, programs, states, say, show_progress)
-        ceiling_window = float(np.mean([w.ceiling_similarity for w in target.windows]))
-        result = compare(heard["baseline"], heard["refined"], target.ceiling_similarity, ceiling_window, seed)
+        result = compare_on(target, heard, seed)
     finally:
         env.close()
     return {"env_id": env_id, **result, "verdict": verdict(result["gap_closure"], result["gap_closure_ci95"])}
@@ -520,8 +525,7 @@ def _refine(demo, out, *, demo_source: str | None = None, method: str | None = N
         say(f"[listen] both programs on {n_states} held-out (test) seed states")
         heard = hear(env, {"baseline": baseline, "refined": refined}, states, say, show_progress)
         target = raw.context.target
-        ceiling_window = float(np.mean([w.ceiling_similarity for w in target.windows]))
-        result = compare(heard["baseline"], heard["refined"], target.ceiling_similarity, ceiling_window, seed)
+        result = compare_on(target, heard, seed)
         result["verdict"] = verdict(result["gap_closure"], result["gap_closure_ci95"])
         better = result["verdict"] == "better"
         if version != LATEST:  # what the user is handed is heard on the newest physics too

@@ -108,13 +108,22 @@ RECORDED_WEIGHTS = {**DEFAULT_WEIGHTS, "loudness": 0.0}
 NEEDED_TERMS = {"timing term (rhythm or tempo)": ("rhythm", "tempo"), "spectral term (timbre)": ("timbre",)}
 
 
+def _missing(defined: set[str]) -> list[str]:
+    """The kinds of ``NEEDED_TERMS`` of which no term is in ``defined``."""
+    return [kind for kind, terms in NEEDED_TERMS.items() if not defined & set(terms)]
+
+
+def _levels(normaliser: Normaliser, terms) -> str:
+    """``terms`` with their ceiling and chance, for a refusal's message."""
+    return ", ".join(f"{t} (ceiling {normaliser.ceiling[t]:.3f}, chance {normaliser.chance[t]:.3f})" for t in terms)
+
+
 def _too_little(path: str, normaliser: Normaliser, defined: set[str]) -> AudioError | None:
     """The refusal of a recording that leaves a score without a timing or a spectral term, or None."""
-    missing = [kind for kind, terms in NEEDED_TERMS.items() if not defined & set(terms)]
+    missing = _missing(defined)
     if not missing:
         return None
-    undefined = normaliser.undefined_terms()
-    levels = ", ".join(f"{t} (ceiling {normaliser.ceiling[t]:.3f}, chance {normaliser.chance[t]:.3f})" for t in undefined)
+    levels = _levels(normaliser, normaliser.undefined_terms())
     return AudioError(f"{path}: too little of the recording is heard to score it: no {' and no '.join(missing)} is "
                       f"defined (undefined: {levels or 'none'}; a term is defined when its ceiling is at least "
                       f"{UNDEFINED_SPAN} above chance). Not scored, even with a given offset: is it a recording of "
@@ -124,9 +133,8 @@ def _too_little(path: str, normaliser: Normaliser, defined: set[str]) -> AudioEr
 def _not_the_motion(path: str, normaliser: Normaliser, terms: list[str], weights: Mapping[str, float]) -> AudioError:
     """The refusal of a recording whose whole-clip ``terms`` are undefined; it says whether a
     given offset would let it be scored (only while a timing and a spectral term stay defined)."""
-    levels = ", ".join(f"{t} (ceiling {normaliser.ceiling[t]:.3f}, chance {normaliser.chance[t]:.3f})" for t in terms)
-    left = {t for t, w in weights.items() if w > 0} - set(terms)
-    scorable = all(left & set(needed) for needed in NEEDED_TERMS.values())
+    levels = _levels(normaliser, terms)
+    scorable = not _missing({t for t, w in weights.items() if w > 0} - set(terms))
     advice = ("Give the offset (--audio-offset S on the CLI, audio_offset_s= in the env) to score it anyway, with "
               "those terms undefined" if scorable else "A given offset (--audio-offset S, audio_offset_s=) would not "
               "let it be scored: a score needs a " + " and a ".join(NEEDED_TERMS) + " defined")
