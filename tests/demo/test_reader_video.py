@@ -255,7 +255,7 @@ def test_a_bad_imu_file_is_a_clear_error(tmp_path, text, match):
         read_imu_csv(tmp_path / "imu.csv")
 
 
-@pytest.mark.long
+@pytest.mark.slow  # the default tier: the drift at pose level (test_imu_sync) and a filmed dropout (above)
 def test_a_take_with_an_imu_dropout_and_clock_drift_reads_as_well_as_without_them(tmp_path):
     """Issue #47's goal: 10 s of a 3.5 Hz shake, the IMU's clock 300 ppm fast (3 ms over the
     take) and 0.5 s of its stream lost; measured: drift 282 ppm, rotation p99 0.33 deg against
