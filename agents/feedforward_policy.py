@@ -83,7 +83,7 @@ def feedforward_policy(env, gains: FeedforwardGains):
     dofs = core.task.dof_slice
     units = np.array([POSITION_SCALE_M] * 3 + [ROTATION_SCALE_RAD] * 3)[dofs]  # observation -> m, rad
     scale = core.task.action_scale
-    dt_s = float(core.inducing_dt_s)
+    dt_s = float(core.config.inducing_dt_s)
 
     def policy(obs: np.ndarray) -> np.ndarray:
         x = np.asarray(obs[rows], dtype=np.float64).reshape(-1, 6)[:, dofs] * units

@@ -92,7 +92,7 @@ def main(argv: list[str] | None = None) -> dict:
     demo = kwargs.get("demo", "builtin:samba")
     truth = None
     if isinstance(demo, str) and demo.startswith("builtin:"):
-        truth = true_sound_target(demo, env.unwrapped.n_seeds, args.truth_seed)
+        truth = true_sound_target(demo, env.unwrapped.config.n_seeds, args.truth_seed)
     played = []  # per state: (baseline audio, sim, terms), (refined audio, sim, terms)
     for i, state in enumerate(states):
         played.append((episode(env, lambda obs: zero, args.seed + i, state), episode(env, policy, args.seed + i, state)))

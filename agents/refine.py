@@ -309,8 +309,8 @@ def hear(env, programs: dict, states: list[int], say, show_progress: bool = True
     heard: dict[str, list] = {name: [] for name in programs}
     jobs = [(name, state) for state in states for name in programs]
     for name, state in progress(jobs, len(jobs), "hearing the programs on held-out seed states", enabled=show_progress):
-        heard[name].append(replay(raw.context, raw.model, programs[name], state, lead_in_s=raw.lead_in_s,
-                                  accel_limit_scale=raw.accel_limit_scale))
+        heard[name].append(replay(raw.context, raw.model, programs[name], state, lead_in_s=raw.config.lead_in_s,
+                                  accel_limit_scale=raw.config.accel_limit_scale))
     return heard
 
 
@@ -508,7 +508,8 @@ def _refine(demo, out, *, demo_source: str | None = None, method: str | None = N
             say(f"  --meet-limits: both played programs limited afterwards (RMS change {change:.2e} rad refined, "
                 f"{baseline_change:.2e} rad baseline); what is exported and heard")
         say("[check] limits and MuJoCo tracking of both programs from rest")
-        checks = {name: _limit_check(p, accel, track, raw.tracking) for name, p in (("baseline", baseline), ("refined", refined))}
+        checks = {name: _limit_check(p, accel, track, raw.config.tracking)
+                  for name, p in (("baseline", baseline), ("refined", refined))}
         warnings = limit_warnings(checks["baseline"], checks["refined"])
         withheld = strict and bool(warnings)  # --strict: a program over a limit the baseline meets is never written
         files = {}

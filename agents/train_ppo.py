@@ -152,17 +152,32 @@ def resolve_learning_rate(value: Any) -> Any:
 
 # ------------------------------------------------------------ hyperparameters
 def load_hyperparams(path: Path, env_id: str) -> tuple[dict[str, Any], str]:
-    """The YAML entry for ``env_id`` (or ``default``, or {}) and which key was used."""
+    """The YAML entry for ``env_id`` and which key was used, by one rule: the id's own
+    entry; for an id of this project's families (CaxixiRefine, CaxixiRefineFull,
+    CaxixiSuite) without one, the entry of its family's nearest older version, named
+    "OLD (inherited by ID)", and none at all is an error; any other id takes ``default``
+    (or SB3's defaults, "sb3-defaults", when the file has no ``default``)."""
+    from percussion_gym.envs import FULL, SUITE, WINDOW, id_version, versioned_id
+
     if not path.is_file():
         raise SystemExit(f"--hyperparams {path}: file not found")
     with path.open() as fh:
         table = yaml.safe_load(fh) or {}
     if not isinstance(table, dict):
         raise SystemExit(f"--hyperparams {path}: expected a mapping of env id -> hyperparameters")
-    for key in (env_id, lookup_id(env_id), "default"):
+    bare = lookup_id(env_id)
+    for key in (env_id, bare):
         if key in table:
             return dict(table[key] or {}), key
-    return {}, "sb3-defaults"
+    family = next((name for name in (WINDOW, FULL, SUITE) if id_version(bare, name) is not None), None)
+    if family is None:
+        return (dict(table["default"] or {}), "default") if "default" in table else ({}, "sb3-defaults")
+    for older in range(id_version(bare, family) - 1, -1, -1):
+        key = versioned_id(family, older)
+        if key in table:
+            return dict(table[key] or {}), f"{key} (inherited by {bare})"
+    raise SystemExit(f"--hyperparams {path}: no entry for {bare} nor for an older {family} version; "
+                     f"add one (a project id never falls back to 'default')")
 
 
 def normalize_settings(hp: dict[str, Any]) -> dict[str, Any] | None:

@@ -24,13 +24,12 @@ def zero_action_program(style: str):
     (its target, robot GP, placement and limits; seed state 0): a reference for the physics
     benchmarks and the sound-equivalence test."""
     from percussion_gym.demo.loading import load_demonstration
-    from percussion_gym.envs.caxixi_refine import NEWEST
     from percussion_gym.envs.performance import demo_context
     from percussion_gym.envs.program import play
+    from percussion_gym.envs.versions import NEWEST
 
     context = demo_context(load_demonstration(f"builtin:{style}"), **NEWEST.context_kwargs())
-    program, _ = play(context, NEWEST.robot_model(), context.gp, 0, lead_in_s=NEWEST.lead_in_s,
-                      accel_limit_scale=NEWEST.accel_limit_scale, join=NEWEST.join)
+    program, _ = play(context, NEWEST.robot_model(), context.gp, 0, **NEWEST.play_kwargs())
     return context, program
 
 

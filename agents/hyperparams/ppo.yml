@@ -1,5 +1,8 @@
-# PPO hyperparameters per env id, rl-zoo3 style. train_ppo.py picks the entry
-# for --env-id, else `default`; CLI flags (--timesteps, --n-envs) override.
+# PPO hyperparameters per env id, rl-zoo3 style. train_ppo.py picks the entry for
+# --env-id; an id of this project's families (CaxixiRefine, CaxixiRefineFull, CaxixiSuite)
+# without one inherits its family's nearest older version's entry (the run's
+# hyperparams_key says "...-v9 (inherited by ...-v10)"), and none is an error; only ids
+# of other projects take `default`. CLI flags (--timesteps, --n-envs) override.
 # policy_kwargs / normalize may be strings like "dict(net_arch=[64, 64])"
 # (parsed safely, no eval). learning_rate may be "lin_3e-4" (linear decay).
 
@@ -73,7 +76,7 @@ PercussionGym/CaxixiRefineFull-v2: *full
 PercussionGym/CaxixiRefineFull-v1: *full
 PercussionGym/CaxixiRefineFull-v0: *full
 
-# Any other id (tests, experiments): SB3 PPO defaults except a smaller rollout,
+# Any id outside this project's families (tests, experiments): SB3 PPO defaults except a smaller rollout,
 # so short runs still do several updates.
 default:
   n_timesteps: 100000

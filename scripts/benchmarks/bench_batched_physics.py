@@ -32,7 +32,7 @@ N_WINDOWS = 3
 
 def _case():
     """(model, [state per seed state], controls (N_WINDOWS * WINDOW_STEPS, nu)) of samba."""
-    from percussion_gym.envs.caxixi_refine import NEWEST
+    from percussion_gym.envs.versions import NEWEST
     from percussion_gym.sim.runner import ShakerSim, joint_controls
     from percussion_gym.sim.ur3_model import position_actuator_ids, velocity_actuator_ids
     from scripts.common import zero_action_program

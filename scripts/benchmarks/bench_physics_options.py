@@ -69,7 +69,7 @@ def _variants():
 
 
 def main() -> None:
-    from percussion_gym.envs.caxixi_refine import NEWEST
+    from percussion_gym.envs.versions import NEWEST
     from percussion_gym.sim.runner import ShakerSim
     from scripts.common import zero_action_program
 

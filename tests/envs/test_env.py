@@ -12,28 +12,15 @@ pytest.importorskip("mujoco")
 
 from percussion_gym.audio.synthesis import RATE  # noqa: E402
 from percussion_gym.demo.synthetic import perform  # noqa: E402
-from percussion_gym.envs import (  # noqa: E402
-    FULL_ID,
-    FULL_ID_V0,
-    FULL_ID_V1,
-    FULL_ID_V2,
-    FULL_ID_V3,
-    WINDOW_ID,
-    WINDOW_ID_V0,
-    WINDOW_ID_V1,
-    WINDOW_ID_V2,
-    WINDOW_ID_V3,
-    WINDOW_ID_V4,
-    WINDOW_ID_V5,
-)
+from percussion_gym.envs import FULL_ID, WINDOW_ID, versioned_id  # noqa: E402
 from percussion_gym.envs.caxixi_refine import CaxixiRefineEnv  # noqa: E402
 from percussion_gym.envs.seed_states import TEST_RANGE, TRAIN_RANGE  # noqa: E402
-from percussion_gym.envs.versions import LATEST, V5, V6, VERSIONS  # noqa: E402
+from percussion_gym.envs.versions import LATEST, VERSIONS  # noqa: E402
 from percussion_gym.envs.wrappers import EpisodeAudioRecorder  # noqa: E402
 from percussion_gym.errors import PercussionGymError  # noqa: E402
 
 SHORT = perform("samba", 0, duration_s=3.0).measured  # 3 windows of 1 s
-V6_CHANGES = V6.changes_from(VERSIONS[LATEST])  # v6's placement, joins, action and servo (what the older ids' tests compare with)
+V6_CHANGES = VERSIONS[6].changes_from(VERSIONS[LATEST])  # v6's placement, joins, action and servo (what the older ids' tests compare with)
 N_OBS = 31 + 6 * 40 + 18 + 62  # v2, v3: 40 inducing points per 1 s window
 ERRORS = 31 + 6 * 40 + 18  # where the two error slices start
 
@@ -68,7 +55,7 @@ def test_registered_ids_make_without_import():
     spec = gymnasium.spec(WINDOW_ID)
     assert spec.max_episode_steps and gymnasium.spec(FULL_ID).max_episode_steps is None  # the env ends it
     env = gymnasium.make(f"percussion_gym:{WINDOW_ID}", demo=SHORT, n_reference_states=1, n_target_renders=2, window_s=1.5)
-    assert env.unwrapped.window_s == 1.5 and env.unwrapped.n_steps == 2  # kwargs pass through make
+    assert env.unwrapped.config.window_s == 1.5 and env.unwrapped.n_steps == 2  # kwargs pass through make
     assert env.action_space.shape == (10 * 6,)  # 10 smooth bumps per (1.5 s) window, x y z and rotation
     env.close()
 
@@ -77,12 +64,12 @@ def test_v0_ids_keep_the_first_version():
     import gymnasium
 
     with pytest.warns(DeprecationWarning):  # Gymnasium points users to the newest version
-        env = gymnasium.make(WINDOW_ID_V0, demo=SHORT, n_seed_states=1)
+        env = gymnasium.make(versioned_id("CaxixiRefine", 0), demo=SHORT, n_seed_states=1)
     raw = env.unwrapped
-    assert env.observation_space.shape == (169,) and raw.lead_in_s == 0.0 and not raw.observe_errors
-    assert np.allclose(raw.action_scale, 0.01)
-    assert raw.inducing_dt_s == 0.05 and raw.target_fit.kernel == "se"
-    assert gymnasium.spec(FULL_ID_V0).kwargs["mode"] == "full"
+    assert env.observation_space.shape == (169,) and raw.config.lead_in_s == 0.0 and not raw.config.observe_errors
+    assert np.allclose(raw.task.action_scale, 0.01)
+    assert raw.config.inducing_dt_s == 0.05 and raw.config.target_fit().kernel == "se"
+    assert gymnasium.spec(versioned_id("CaxixiRefineFull", 0)).kwargs["mode"] == "full"
     env.close()
 
 
@@ -92,18 +79,18 @@ def test_v1_ids_keep_the_v1_fits():
     import gymnasium
 
     with pytest.warns(DeprecationWarning):
-        env = gymnasium.make(WINDOW_ID_V1, demo=SHORT, n_seed_states=1)
+        env = gymnasium.make(versioned_id("CaxixiRefine", 1), demo=SHORT, n_seed_states=1)
     raw = env.unwrapped
     assert env.observation_space.shape == (231,) and env.action_space.shape == (60,)
-    assert raw.inducing_dt_s == 0.05 and raw.target_fit.kernel == "se" and raw.lead_in_s == 0.05
-    assert np.isclose(raw.target_fit.inducing_dt_s, 1 / 30)
-    assert np.allclose(raw.action_scale, 0.002)
-    assert gymnasium.spec(FULL_ID_V1).kwargs["mode"] == "full"
+    assert raw.config.inducing_dt_s == 0.05 and raw.config.target_fit().kernel == "se" and raw.config.lead_in_s == 0.05
+    assert np.isclose(raw.config.target_fit().inducing_dt_s, 1 / 30)
+    assert np.allclose(raw.task.action_scale, 0.002)
+    assert gymnasium.spec(versioned_id("CaxixiRefineFull", 1)).kwargs["mode"] == "full"
     env.close()
     v2 = make(**V6_CHANGES)
     assert v2.observation_space.shape == (N_OBS,) and v2.action_space.shape == (120,)
-    assert v2.target_fit.kernel == "matern52" and v2.target_fit.inducing_dt_s == 0.025 == v2.inducing_dt_s
-    assert np.allclose(v2.action_scale, 0.0005)  # the same acceleration per unit action as v1's 2 mm
+    assert v2.config.target_fit().kernel == "matern52" and v2.config.target_fit().inducing_dt_s == 0.025 == v2.config.inducing_dt_s
+    assert np.allclose(v2.task.action_scale, 0.0005)  # the same acceleration per unit action as v1's 2 mm
 
 
 def test_v2_ids_keep_the_windows_rhythm_lag_search():
@@ -113,15 +100,15 @@ def test_v2_ids_keep_the_windows_rhythm_lag_search():
     import gymnasium
 
     with pytest.warns(DeprecationWarning):
-        env = gymnasium.make(WINDOW_ID_V2, demo=SHORT, n_seed_states=2)
+        env = gymnasium.make(versioned_id("CaxixiRefine", 2), demo=SHORT, n_seed_states=2)
     v2 = env.unwrapped
-    assert v2.window_rhythm_lag_s == 0.05 and v2.context.target.window_rhythm_lag_s == 0.05
-    assert gymnasium.spec(FULL_ID_V2).kwargs == {"mode": "full", "window_rhythm_lag_s": 0.05, "accel_limit_scale": 1.0,
+    assert v2.config.window_rhythm_lag_s == 0.05 and v2.context.target.window_rhythm_lag_s == 0.05
+    assert gymnasium.spec(versioned_id("CaxixiRefineFull", 2)).kwargs == {"mode": "full", "window_rhythm_lag_s": 0.05, "accel_limit_scale": 1.0,
                                                  "seed_states": "pool", "baseline": "state", "n_target_renders": 1,
                                                  "gp_prior_weight": 1e-6, **V6_CHANGES}
     v3 = make(accel_limit_scale=1.0, seed_states="pool", baseline="state", n_target_renders=1, gp_prior_weight=1e-6,
               **V6_CHANGES)
-    assert v3.window_rhythm_lag_s == 0.0 and v3.context.target.window_rhythm_lag_s == 0.0
+    assert v3.config.window_rhythm_lag_s == 0.0 and v3.context.target.window_rhythm_lag_s == 0.0
     assert v2.observation_space == v3.observation_space and v2.action_space == v3.action_space
     t2, t3 = v2.context.target, v3.context.target
     assert t2.normaliser == t3.normaliser  # the clip keeps its lag search
@@ -144,13 +131,13 @@ def test_v3_ids_keep_the_playing_acceleration_limits():
     import gymnasium
 
     pool = {"seed_states": "pool", "baseline": "state", "n_target_renders": 1, "gp_prior_weight": 1e-6, **V6_CHANGES}
-    assert gymnasium.spec(WINDOW_ID_V3).kwargs == {"mode": "window", **pool, "accel_limit_scale": 1.0}
-    assert gymnasium.spec(FULL_ID_V3).kwargs == {"mode": "full", **pool, "accel_limit_scale": 1.0}
-    assert gymnasium.spec(WINDOW_ID_V4).kwargs == {"mode": "window", **pool}
+    assert gymnasium.spec(versioned_id("CaxixiRefine", 3)).kwargs == {"mode": "window", **pool, "accel_limit_scale": 1.0}
+    assert gymnasium.spec(versioned_id("CaxixiRefineFull", 3)).kwargs == {"mode": "full", **pool, "accel_limit_scale": 1.0}
+    assert gymnasium.spec(versioned_id("CaxixiRefine", 4)).kwargs == {"mode": "window", **pool}
     with pytest.warns(DeprecationWarning):
-        v3 = gymnasium.make(WINDOW_ID_V3, demo=SHORT, n_seed_states=2).unwrapped
+        v3 = gymnasium.make(versioned_id("CaxixiRefine", 3), demo=SHORT, n_seed_states=2).unwrapped
     v4 = make(**pool)
-    assert v3.accel_limit_scale == 1.0 and v4.accel_limit_scale == 1.5
+    assert v3.config.accel_limit_scale == 1.0 and v4.config.accel_limit_scale == 1.5
     assert v3.observation_space == v4.observation_space and v3.action_space == v4.action_space
     zero = np.zeros(v4.action_space.shape, np.float32)
     dev3 = np.mean([i["limit_deviation_rad"] for i in rollout(v3, 0, [zero] * 3)[2]])
@@ -164,24 +151,23 @@ def test_v6_fits_both_gps_with_the_stronger_ridge_and_v5_keeps_its_own():
     the v5 ids keep 1e-6, so that v5's results and policies stay reproducible."""
     import gymnasium
 
-    assert gymnasium.spec(WINDOW_ID_V5).kwargs == {"mode": "window", "gp_prior_weight": 1e-6, **V6_CHANGES}
+    assert gymnasium.spec(versioned_id("CaxixiRefine", 5)).kwargs == {"mode": "window", "gp_prior_weight": 1e-6, **V6_CHANGES}
     v6 = make(**V6_CHANGES)
-    assert v6.context.gp.prior_weight == v6.target_fit.prior_weight == 1e-4
+    assert v6.context.gp.prior_weight == v6.config.target_fit().prior_weight == 1e-4
     with pytest.warns(DeprecationWarning):
-        v5 = gymnasium.make(WINDOW_ID_V5, demo=SHORT, n_seed_states=2, n_reference_states=2, n_target_renders=2).unwrapped
-    assert v5.context.gp.prior_weight == v5.target_fit.prior_weight == 1e-6
+        v5 = gymnasium.make(versioned_id("CaxixiRefine", 5), demo=SHORT, n_seed_states=2, n_reference_states=2, n_target_renders=2).unwrapped
+    assert v5.context.gp.prior_weight == v5.config.target_fit().prior_weight == 1e-6
     assert v5.observation_space == v6.observation_space and v5.action_space == v6.action_space
     with pytest.raises(ValueError, match="gp_prior_weight"):
         make(gp_prior_weight=-1.0)
 
 
 def test_v5_targets_the_mean_of_renders_and_v4_one_render():
-    import inspect
 
     import gymnasium
 
-    assert inspect.signature(CaxixiRefineEnv).parameters["n_target_renders"].default == 8
-    assert gymnasium.spec(WINDOW_ID_V4).kwargs["n_target_renders"] == 1
+    assert VERSIONS[LATEST].n_target_renders == 8
+    assert gymnasium.spec(versioned_id("CaxixiRefine", 4)).kwargs["n_target_renders"] == 1
     e = make(n_target_renders=3)
     assert len(e.context.target.renders) == 3
     assert len(make(n_target_renders=1).context.target.renders) == 1
@@ -234,13 +220,13 @@ def test_lead_in_keeps_resonance_across_window_starts():
     (digital silence until the window's first impact). The lead-in lets the previous
     window's last impacts ring on; the physics is the same."""
     from percussion_gym.envs.performance import Performance
-    from percussion_gym.envs.versions import V4
+    from percussion_gym.envs.versions import VERSIONS
 
-    env = make(**V4.changes_from(V5))
+    env = make(**VERSIONS[4].changes_from(VERSIONS[5]))
     context, model = env.context, env.model
 
     def leading_silence(lead_in_s):
-        perf = Performance(context, model, 0, lead_in_s=lead_in_s, accel_limit_scale=V4.accel_limit_scale)
+        perf = Performance(context, model, 0, lead_in_s=lead_in_s, accel_limit_scale=VERSIONS[4].accel_limit_scale)
         played = [perf.play_window(i, context.gp) for i in range(context.n_windows)]
         return [int(np.flatnonzero(r.audio)[0]) for r in played[1:]], [r.n_events for r in played]
 
@@ -437,7 +423,7 @@ def test_reference_baselines_played_in_parallel_are_the_serial_ones(env):
     raw = env.unwrapped
     raw.reset(seed=0)
     context, ids = raw.context, [3, 1, 3, 4]  # a state asked twice is played once
-    settings = {"lead_in_s": raw.lead_in_s, "accel_limit_scale": raw.accel_limit_scale}
+    settings = {"lead_in_s": raw.config.lead_in_s, "accel_limit_scale": raw.config.accel_limit_scale}
     forked = baselines(context, raw.model, ids, workers=2, **settings)
     for key in [k for k in context.baselines if k[0] in ids]:
         del context.baselines[key]

@@ -10,7 +10,7 @@ gym = pytest.importorskip("gymnasium")
 pytest.importorskip("mujoco")
 
 from percussion_gym.demo.synthetic import perform  # noqa: E402
-from percussion_gym.envs import FULL_ID, WINDOW_ID, WINDOW_ID_V6, WINDOW_ID_V7  # noqa: E402
+from percussion_gym.envs import FULL_ID, WINDOW_ID, versioned_id  # noqa: E402
 from percussion_gym.envs.caxixi_refine import CaxixiRefineEnv  # noqa: E402
 from percussion_gym.reproduction.placement import OPTIMISED_MOUNTING  # noqa: E402
 from percussion_gym.robot import limits, ur3  # noqa: E402
@@ -21,7 +21,7 @@ QUICK = {"n_reference_states": 2, "n_target_renders": 2}
 
 def _program_ratios(env):
     program = env.unwrapped.played_program()
-    a_max = env.unwrapped.accel_limit_scale * np.asarray(ur3.PLAYING_ACCEL_LIMIT_RAD_S2)
+    a_max = env.unwrapped.config.accel_limit_scale * np.asarray(ur3.PLAYING_ACCEL_LIMIT_RAD_S2)
     padded = np.vstack([program.q_start_rad, program.q_rad])  # from rest at the start
     return limits.limit_ratios(program.t_s, program.q_rad, ur3.MAX_JOINT_SPEED_RAD_S, a_max), padded, a_max, program
 
@@ -42,8 +42,8 @@ def v7():
 
 def test_the_newest_ids_are_v9_and_the_older_name_their_settings():
     assert WINDOW_ID.endswith("-v9") and FULL_ID.endswith("-v9")
-    assert gym.spec(WINDOW_ID_V7).kwargs == {"mode": "window", "tracking": "pd", "calibration_model": "plain"}
-    spec = gym.spec(WINDOW_ID_V6)
+    assert gym.spec(versioned_id("CaxixiRefine", 7)).kwargs == {"mode": "window", "tracking": "pd", "calibration_model": "plain"}
+    spec = gym.spec(versioned_id("CaxixiRefine", 6))
     assert spec.kwargs["placement"] == "default" and spec.kwargs["join"] == "hermite"
     assert spec.kwargs["action_basis"] is None and spec.kwargs["dofs"] == "position"
 
@@ -125,7 +125,7 @@ def test_the_robot_is_seated_so_that_the_world_is_the_performers_frame(v7):
 def test_v8_feeds_the_torque_forward_and_v7_does_not(v7):
     from percussion_gym.sim.feedforward import feedforward_actuator_ids
 
-    assert v7.unwrapped.tracking == "feedforward" and feedforward_actuator_ids(v7.unwrapped.model) is not None
+    assert v7.unwrapped.config.tracking == "feedforward" and feedforward_actuator_ids(v7.unwrapped.model) is not None
     older = CaxixiRefineEnv(demo=TILT, tracking="pd", **QUICK)
     assert feedforward_actuator_ids(older.model) is None
     with pytest.raises(ValueError, match="tracking must be one of"):

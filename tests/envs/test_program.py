@@ -12,12 +12,12 @@ from percussion_gym.demo.synthetic import perform  # noqa: E402
 from percussion_gym.envs.caxixi_refine import CaxixiRefineEnv  # noqa: E402
 from percussion_gym.envs.performance import Performance, demo_context  # noqa: E402
 from percussion_gym.envs.program import play, program_of, replay  # noqa: E402
-from percussion_gym.envs.versions import V7  # noqa: E402
+from percussion_gym.envs.versions import VERSIONS  # noqa: E402
 from percussion_gym.errors import PercussionGymError  # noqa: E402
 
 SHORT = perform("samba", 0, duration_s=3.0).measured  # 3 windows of 1 s
 KWARGS = {"n_reference_states": 2, "n_target_renders": 2}
-PLAY = {"lead_in_s": V7.lead_in_s, "accel_limit_scale": V7.accel_limit_scale, "join": V7.join}
+PLAY = {"lead_in_s": VERSIONS[7].lead_in_s, "accel_limit_scale": VERSIONS[7].accel_limit_scale, "join": VERSIONS[7].join}
 
 
 @pytest.fixture(scope="module")
@@ -34,7 +34,7 @@ def episode(env, actions, state):
 
 
 def test_one_set_of_defaults_the_env_and_the_commands_share_one_context(env):
-    context = demo_context(SHORT, **{**V7.context_kwargs(), "n_target_renders": 2})
+    context = demo_context(SHORT, **{**VERSIONS[7].context_kwargs(), "n_target_renders": 2})
     assert context is env.context  # the same cache entry: the same target, GP and windows
 
 

@@ -129,8 +129,29 @@ def test_repo_hyperparams_have_entries_and_fallback(tmp_path):
     empty = tmp_path / "empty.yml"
     empty.write_text("{}\n")
     assert train_ppo.load_hyperparams(empty, "X-v0") == ({}, "sb3-defaults")
-    with pytest.raises(SystemExit, match="--hyperparams"):
-        train_ppo.load_hyperparams(tmp_path / "missing.yml", "X-v0")
+    with pytest.raises(SystemExit, match="no entry for PercussionGym/CaxixiRefine-v9"):
+        train_ppo.load_hyperparams(empty, "PercussionGym/CaxixiRefine-v9")  # a project id never falls back
+
+
+def test_a_new_version_inherits_its_familys_nearest_older_entry(tmp_path):
+    path = tmp_path / "ppo.yml"
+    path.write_text("PercussionGym/CaxixiRefine-v7: {gamma: 0.5}\nPercussionGym/CaxixiRefine-v4: {gamma: 0.1}\n"
+                    "PercussionGym/CaxixiSuite-v2: {gamma: 0.2}\ndefault: {gamma: 0.9}\n")
+    hp, key = train_ppo.load_hyperparams(path, "PercussionGym/CaxixiRefine-v10")
+    assert hp == {"gamma": 0.5} and key == "PercussionGym/CaxixiRefine-v7 (inherited by PercussionGym/CaxixiRefine-v10)"
+    assert train_ppo.load_hyperparams(path, "PercussionGym/CaxixiRefine-v6")[0] == {"gamma": 0.1}
+    assert train_ppo.load_hyperparams(path, "percussion_gym:PercussionGym/CaxixiSuite-v5")[0] == {"gamma": 0.2}
+    with pytest.raises(SystemExit, match="CaxixiRefineFull"):
+        train_ppo.load_hyperparams(path, "PercussionGym/CaxixiRefineFull-v9")
+    assert train_ppo.load_hyperparams(path, "Pendulum-v1") == ({"gamma": 0.9}, "default")
+
+
+def test_every_registered_id_resolves_in_the_repo_hyperparams():
+    import gymnasium
+
+    ids = [i for i in gymnasium.registry if i.startswith("PercussionGym/")]
+    keys = [train_ppo.load_hyperparams(train_ppo.DEFAULT_HYPERPARAMS, i)[1] for i in ids]
+    assert len(ids) >= 25 and "default" not in keys
 
 
 # ------------------------------------------------------------------ PPO

@@ -65,7 +65,7 @@ def test_policy_plays_the_windows_correction_on_its_inducing_values(env):
     rows = env.context.window_inducing[0]
     before = env._gamma[rows, :3].copy()
     action = policy(obs)
-    expected = np.clip(window_correction(before, gains, env.inducing_dt_s) / env.task.action_scale, -1, 1)
+    expected = np.clip(window_correction(before, gains, env.config.inducing_dt_s) / env.task.action_scale, -1, 1)
     np.testing.assert_allclose(action.reshape(-1, 3), expected, rtol=1e-5, atol=1e-6)
     assert 0 < np.abs(action).max() <= 1
     env.step(action)
@@ -90,7 +90,7 @@ def test_policy_on_smooth_bumps_plays_their_least_squares_fit_to_the_correction(
     assert 0 < np.abs(action).max() < 1  # not clipped: the fit itself
     env.step(action)
     applied = env._gamma[rows, :3] - before
-    wanted = window_correction(before, gains, env.inducing_dt_s)
+    wanted = window_correction(before, gains, env.config.inducing_dt_s)
     basis = env._basis[: rows.size]
     np.testing.assert_allclose(basis.T @ ((wanted - applied) / env.task.action_scale), 0.0, atol=1e-5)
     assert np.linalg.norm(wanted - applied) < np.linalg.norm(wanted)

@@ -132,7 +132,7 @@ def split(spec: str, n_states: int, seed: int, target_seed: int, version: int = 
     raw = env.unwrapped
     context = raw.context
     target = context.target
-    t, goal = target_poses(context.demo, fit=raw.target_fit)
+    t, goal = target_poses(context.demo, fit=raw.config.target_fit())
     position, rotation = context.gp.predict(t)
     xyzw = rotation.as_quat()
     gp_poses = np.column_stack([position, xyzw[:, 3], xyzw[:, :3]])

@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 
 from percussion_gym.demo.loading import load_demonstration
-from percussion_gym.envs.versions import V7
+from percussion_gym.envs.versions import VERSIONS
 from percussion_gym.reproduction.chain import fit_gp
 from percussion_gym.reproduction.placement import limit_cost, place
 from percussion_gym.robot.retarget import Placement
@@ -20,12 +20,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("performances", nargs="+")
     args = parser.parse_args()
-    accel = V7.accel_limits_rad_s2
+    accel = VERSIONS[7].accel_limits_rad_s2
     print("| performance | placement | cost | peak speed ratio (worst joint) | peak accel ratio | reach margin |")
     print("|---|---|---:|---:|---:|---:|")
     for spec in args.performances:
         demo = load_demonstration(spec)
-        position, rotation = fit_gp(demo, V7.reproduction_config()).predict(demo.t)
+        position, rotation = fit_gp(demo, VERSIONS[7].reproduction_config()).predict(demo.t)
         optimised = place("optimised", demo.t, position, rotation, accel)[0]
         for label, placement in (("v6: fixed shoulder, default mounting", Placement()),
                                  ("v7: optimised, one adapter", optimised)):

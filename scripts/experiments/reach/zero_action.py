@@ -50,7 +50,7 @@ def row(spec: str, version: int, episodes: int, targets: int, seed: int) -> dict
         env = gym.make(versioned_id("CaxixiRefine", version), demo=spec, seed_states="test", target_seed=target_seeds[draw],
                        disable_env_checker=True)
         raw = env.unwrapped
-        a_max = raw.accel_limit_scale * np.asarray(ur3.PLAYING_ACCEL_LIMIT_RAD_S2)
+        a_max = raw.config.accel_limit_scale * np.asarray(ur3.PLAYING_ACCEL_LIMIT_RAD_S2)
         for state in chunk:
             env.reset(seed=seed, options={"seed_state": int(state)})
             done, sims, ceilings = False, [], []

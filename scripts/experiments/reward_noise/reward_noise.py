@@ -29,9 +29,9 @@ DISCOUNTS = ((0.0, 0.9), (0.5, 0.9), (0.93, 0.9), (0.99, 0.95))  # (gamma, gae_l
 def zero_action_rewards(env) -> np.ndarray:
     """(seed states, windows) similarity of the zero action."""
     raw = env.unwrapped
-    return np.array([[w.similarity for w in baseline(raw.context, raw.model, s, lead_in_s=raw.lead_in_s,
-                                                     accel_limit_scale=raw.accel_limit_scale).windows]
-                     for s in range(raw.n_seed_states)])
+    return np.array([[w.similarity for w in baseline(raw.context, raw.model, s, lead_in_s=raw.config.lead_in_s,
+                                                     accel_limit_scale=raw.config.accel_limit_scale).windows]
+                     for s in range(raw.config.n_seed_states)])
 
 
 def advantage_noise(rewards: np.ndarray, gamma: float, lam: float) -> float:

@@ -84,7 +84,7 @@ def main() -> int:
 
 def _robot_case(style: str, duration_s: float, robot_scene):
     """(model builder, reference, t) of the newest env's zero-action program of ``style``."""
-    from percussion_gym.envs.caxixi_refine import NEWEST
+    from percussion_gym.envs.versions import NEWEST
     from percussion_gym.reproduction.placement import mounting_of
     from scripts.common import zero_action_program
 

@@ -32,7 +32,7 @@ SCALES = (1.0, 1.25, 1.5, 1.75, 2.0)
 def measure(env, scale: float, n_states: int) -> dict:
     """Zero-action figures at one acceleration scale, averaged over seed states (torque: max)."""
     raw = env.unwrapped
-    runs = [baseline(raw.context, raw.model, s, lead_in_s=raw.lead_in_s, accel_limit_scale=scale)
+    runs = [baseline(raw.context, raw.model, s, lead_in_s=raw.config.lead_in_s, accel_limit_scale=scale)
             for s in range(n_states)]
     windows = [w for run in runs for w in run.windows]
     return {

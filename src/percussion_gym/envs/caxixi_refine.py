@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
 from typing import Any
 
 import gymnasium as gym
@@ -10,37 +9,11 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
-from percussion_gym.audio.render import TargetFit
 from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.envs import seed_states as states
-from percussion_gym.envs.performance import JOINS, Performance, baselines, demo_context, recorded_target
+from percussion_gym.envs.performance import Performance, baselines, demo_context, recorded_target
 from percussion_gym.envs.task import N_SOUND_FEATURES, TERMS, RefineTask, encode_sound, observation_slices, smooth_basis
-from percussion_gym.envs.versions import CALIBRATION_MODELS, LATEST, TRACKINGS, VERSIONS
-from percussion_gym.errors import AudioError
-from percussion_gym.reproduction.placement import PLACEMENTS
-from percussion_gym.robot.ur3 import PLAYING_ACCEL_LIMIT_RAD_S2
-
-BASELINES = ("reference", "state")
-NEWEST = VERSIONS[LATEST]  # the class defaults
-
-
-def _is_integer(value) -> bool:
-    """An int or numpy integer, not a bool (which Python counts as an int)."""
-    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
-
-
-def _target_seeds(target_seed) -> list[int]:
-    """``target_seed`` (one draw, or a non-empty list: a pool drawn from per episode) as a list of ints >= 0."""
-    pool = isinstance(target_seed, (list, tuple))
-    choices = list(target_seed) if pool else [target_seed]
-    if not choices:
-        raise ValueError("target_seed must be an integer >= 0 or a non-empty list of them, got []")
-    for k, value in enumerate(choices):
-        if not _is_integer(value) or value < 0:
-            raise ValueError(f"target_seed{f'[{k}]' if pool else ''} must be an integer >= 0, got {value!r}")
-    if len({int(v) for v in choices}) < len(choices):
-        raise ValueError(f"target_seed lists a draw twice: {list(choices)!r}")
-    return [int(v) for v in choices]
+from percussion_gym.envs.versions import NEWEST, EnvConfig, target_seeds
 
 
 class CaxixiRefineEnv(gym.Env, EzPickle):
@@ -138,39 +111,13 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     ``demo`` ("builtin:NAME", a path, or a Demonstration; a list of them: one is drawn
     with ``np_random`` at every reset, to train on several performances; they must
     give the same spaces; ``reset(options={"demo": ...})`` switches for that episode),
-    ``mode`` ("window" or "full"), ``window_s`` (1.0), ``dofs``
-    ("all"; v0-v6 "position"), ``action_scale`` ((0.004 m, 0.016 rad); v2-v6 (0.0005, 0.0025)), ``n_seeds`` (6),
-    ``n_seed_states`` (8), ``target_seed`` (0: which draw of the target's renders; a
-    list is a pool, one drawn with ``np_random`` at every reset, to train against
-    several draws rather than one draw's chaos), ``limit_weight`` (0.1),
-    ``unreachable_weight`` (0.5), ``action_weight`` (0.01), ``lead_in_s`` (0.05 s of
-    the previous window's impacts ringing into each window's audio),
-    ``observe_errors`` (True: the two error slices), ``accel_limit_scale`` (1.5: the
-    joint acceleration limits of the limit stage, × ``ur3.PLAYING_ACCEL_LIMIT_RAD_S2``,
-    which keep a 2× margin below the torque-limited acceleration of each joint alone
-    measured in our MuJoCo UR3; at 1.5× no joint reaches its torque limit on samba or
-    eighths, docs/results/torque_headroom.md), ``inducing_dt_s`` (0.025 s: the robot's GP),
-    ``target_kernel`` ("matern52") and ``target_inducing_dt_s`` (0.025 s: the GP that
-    estimates the human's motion for the target), ``window_rhythm_lag_s`` (0 s: the
-    windows' rhythm lag search; v2 0.05 s), ``render_mode`` (None or
-    "rgb_array"; ``metadata["render_fps"]`` is one frame per step: 1 / ``window_s``,
-    full mode 1 / the piece's duration), ``seed_states`` ("train", "test" or "pool"),
-    ``baseline`` ("reference": the zero action's error and score as a mean over
-    ``n_reference_states`` (8) fixed train states, computed once per demonstration;
-    "state": on the episode's own state, one more simulated episode per new state,
-    about half the steps/s: docs/benchmarks.md), ``gp_prior_weight`` (1e-4; v0-v5 1e-6:
-    the prior ridge of the robot's GP and of the target's fit, which bridges the
-    recording's occlusion gaps). The class defaults are the newest version's.
-
-    ``action_basis`` (10; v0-v6 None): K smooth bumps per window instead of one value per
-    inducing point (clamped cubic B-splines over the window's points, a partition of
-    unity, :func:`~percussion_gym.envs.task.smooth_basis`; full mode: K per window of the
-    piece): the action becomes K × the dofs (v7: 10 × 6 = 60 per window), still a
-    perturbation of the inducing values; ``reward_action`` is charged on the perturbation
-    it makes. ``placement`` ("optimised"; v0-v6 "default": the fixed shoulder and mounting)
-    and ``join`` ("qp"; v0-v6 "hermite"): see v7 in the Version History; ``tracking``
-    ("feedforward"; v0-v7 "pd"): see v8; ``calibration_model`` ("grain"; v0-v8 "plain"):
-    see v9;
+    ``mode`` ("window" or "full"), ``config`` (an
+    :class:`~percussion_gym.envs.versions.EnvConfig`, default the newest version's),
+    ``render_mode`` (None or "rgb_array"; ``metadata["render_fps"]`` is one frame per
+    step: 1 / ``window_s``, full mode 1 / the piece's duration), and any setting of the
+    config by name, which overrides it (``CaxixiRefineEnv(window_s=2.0)``,
+    ``gymnasium.make(id, n_seeds=4)``). Every setting is documented once, beside its field
+    in :mod:`percussion_gym.envs.versions`; ``env.unwrapped.config`` is the one in use.
     ``env.unwrapped.context.placement_report`` says how the placement was chosen.
 
     A recording of the performance as the target (not a version setting: any id takes
@@ -185,7 +132,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     there: no hum or rumble); the normaliser's ceiling is the simulated caxixi carried
     along the recorded motion (one take has no second take), the last of
     ``n_target_renders`` renders gives ``ceiling_similarity``, chance is silence and a
-    random shake (:meth:`~percussion_gym.audio.target.TargetSound.from_recording`).
+    random shake (:func:`~percussion_gym.audio.recorded_target.recorded_target_sound`).
     A recording whose whole-clip terms the simulated caxixi does not hear better than
     chance is refused as another take's (unless ``audio_offset_s`` is given). A term whose
     ceiling is not above chance is undefined and left out of the similarity; a window (or,
@@ -195,177 +142,35 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     there with a recorded target only, so that a simulated target's info is as before).
 
     ## Version History
-    Settings per version: :mod:`percussion_gym.envs.versions`; measured results:
-    docs/results/refinement.md and refinement_history.md.
-
-    * v9: a recorded target's fitted calibration (``calibration="fit"``) fits the grain,
-      microphone and room model of :mod:`percussion_gym.audio.instrument` to the recording
-      (``calibration_model="grain"``; v8 "plain": the resonances' frequency and ring scales,
-      surface gains and noise share of :mod:`percussion_gym.audio.calibration`). On real
-      shaker recordings the plain model stays 13-26 dB off the long-term spectrum, the grain
-      model comes within 2 dB, with the real texture (docs/results/real_sound.md). A
-      simulated target is heard exactly as in v8.
-    * v8: the simulated UR3 feeds the program's inverse dynamics forward
-      (``tracking="feedforward"``; v7 "pd"): six torque motors beside the PD servos carry
-      ``M(q) qdd + c(q, qd) + b qd`` of the joint reference (:mod:`percussion_gym.sim.feedforward`),
-      as a real UR controller feeds its dynamic model forward. With the PD alone (an
-      11-32 Hz loop) the caxixi left the commanded path by 0.4-0.5 mm RMS and lost half its
-      peak acceleration at the reversals, where the seeds' impacts are made: on v7 that
-      lag was nearly all of the gap between the zero action and the ceiling. The torque
-      limits hold as before (the joints' ``actuatorfrcrange`` clamps the sum). Spaces,
-      placement, joins and limits unchanged. Measured: docs/results/reach.md.
-    * v7: a robot set up to carry the performer's fastest motion, and an env that plays only
-      what a UR3 may play. The performer's frame is placed in the UR3's workspace (a shift
-      and a turn about the vertical, per demonstration) and the caxixi mounted on the
-      flange by one adapter (:data:`~percussion_gym.reproduction.placement.OPTIMISED_MOUNTING`,
-      chosen once over the built-ins and train performers), both by what the limit stage
-      would cut (``placement="optimised"``; v6: "default"); the instrument's motion
-      relative to gravity, and so the target, is unchanged. Each window's limit QP starts
-      from the joints and speed already played (``join="qp"``; v6 "hermite", a C¹ blend
-      that could break the limits), so every program the env plays meets the speed and
-      acceleration limits. The action weighs ``action_basis`` = 10 smooth bumps per window
-      of all six dofs (60 numbers; full mode 10 per window), ``action_scale`` (4 mm,
-      16 mrad) per unit (v6: 120 numbers, 0.5 mm per inducing point, positions only).
-      Observation space unchanged. Measured: docs/results/reach.md.
-    * v6: both GPs (the robot's, the target's) bridge occlusion gaps with a 100 × stronger
-      prior ridge (``gp_prior_weight`` 1e-4; v5 1e-6). In v5 a gap longer than about two
-      lengthscales was nearly unconstrained: the fitted motion swung by up to 27 cm at
-      up to 1,150 m/s² through it, and the target's seeds left the basket (4 of 33 suite and
-      built-in performances); v6's fits are closer to the built-ins' true motion on every
-      take measured (docs/results/gp_gaps.md). Spaces unchanged.
-    * v5: a fresh seed state every episode from the ``"train"`` or ``"test"`` split
-      (v4: a pool of 8 train states); the observation's zero-action error and
-      ``info["baseline_similarity"]`` from fixed reference states (``baseline="reference"``),
-      so that the observation does not tell the state; the target is the mean of 8
-      renders (``n_target_renders``; v4: one render, a single chaotic sample a policy
-      could fit). Spaces unchanged. In all versions since: an unstable simulation
-      terminates the episode, the full-mode ids end with ``truncated=False``, a
-      similarity term whose ceiling is not above chance scores 0 for a sound below
-      chance, and a baseline is recomputed when the model changes.
-    * v4: the limit stage allows 1.5 × the playing acceleration limits
-      (``accel_limit_scale``; v3: 1.0); ``info`` reports ``max_torque_ratio`` and
-      ``torque_saturated_fraction`` (all versions). Spaces unchanged.
-    * v3: a window's rhythm term compares the onsets at lag 0 (``window_rhythm_lag_s``;
-      v2 searched ±50 ms in every window, which let a policy align each window on its
-      own). Spaces unchanged.
-    * v2: the robot and the target both play the Matérn 5/2 GP at 0.025 s
-      (``inducing_dt_s``, ``target_kernel``, ``target_inducing_dt_s``; v1's target came
-      from an SE fit at 1/30 s that sounds unlike the performer's true motion). The
-      action doubles (60 → 120 per window), the observation grows (231 → 351);
-      ``action_scale`` (0.002 m, 0.01 rad) → (0.0005 m, 0.0025 rad), the same
-      acceleration change per unit action at half the spacing.
-    * v1: the error slices in the observation (169 → 231); each window's audio includes
-      the previous window's last 50 ms of impacts (``lead_in_s``; v0 cut their
-      resonance at window starts); ``action_scale`` (0.01 m, 0.05 rad) → (0.002 m, 0.01 rad).
-    * v0: initial version (``lead_in_s=0``, ``observe_errors=False``,
-      ``action_scale=(0.01, 0.05)``).
+    One entry per version in :mod:`percussion_gym.envs.versions`, each with what that
+    version changed and why (v9: a recorded target's calibration fits the grain model;
+    v8: the torque feedforward; v7: the optimised placement, QP joins and smooth-bump
+    actions; v0-v6 before); measured results: docs/results/refinement.md and
+    refinement_history.md.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
 
-    def __init__(
-        self,
-        demo: str | Demonstration | list = "builtin:samba",
-        mode: str = "window",
-        window_s: float = NEWEST.window_s,
-        dofs: str = NEWEST.dofs,
-        action_scale: tuple[float, float] = NEWEST.action_scale,
-        n_seeds: int = NEWEST.n_seeds,
-        n_seed_states: int = NEWEST.n_seed_states,
-        target_seed: int | list[int] = NEWEST.target_seed,
-        limit_weight: float = NEWEST.limit_weight,
-        unreachable_weight: float = NEWEST.unreachable_weight,
-        action_weight: float = NEWEST.action_weight,
-        render_mode: str | None = None,
-        lead_in_s: float = NEWEST.lead_in_s,
-        observe_errors: bool = NEWEST.observe_errors,
-        accel_limit_scale: float = NEWEST.accel_limit_scale,
-        inducing_dt_s: float = NEWEST.inducing_dt_s,
-        target_kernel: str = NEWEST.target_kernel,
-        target_inducing_dt_s: float = NEWEST.target_inducing_dt_s,
-        window_rhythm_lag_s: float = NEWEST.window_rhythm_lag_s,
-        seed_states: str = NEWEST.seed_states,
-        baseline: str = NEWEST.baseline,
-        n_reference_states: int = NEWEST.n_reference_states,
-        n_target_renders: int = NEWEST.n_target_renders,
-        target_audio: str | None = None,
-        audio_offset_s: float | None = None,
-        calibration: str | None = "fit",
-        action_basis: int | None = NEWEST.action_basis,
-        gp_prior_weight: float = NEWEST.gp_prior_weight,
-        placement: str = NEWEST.placement,
-        join: str = NEWEST.join,
-        tracking: str = NEWEST.tracking,
-        calibration_model: str = NEWEST.calibration_model,
-    ):
-        EzPickle.__init__(self, demo, mode, window_s, dofs, action_scale, n_seeds, n_seed_states, target_seed,
-                          limit_weight, unreachable_weight, action_weight, render_mode, lead_in_s, observe_errors,
-                          accel_limit_scale, inducing_dt_s, target_kernel, target_inducing_dt_s, window_rhythm_lag_s,
-                          seed_states, baseline, n_reference_states, n_target_renders, target_audio, audio_offset_s,
-                          calibration, action_basis, gp_prior_weight, placement, join, tracking, calibration_model)
+    def __init__(self, demo: str | Demonstration | list = "builtin:samba", mode: str = "window",
+                 config: EnvConfig | None = None, render_mode: str | None = None, target_audio: str | None = None,
+                 audio_offset_s: float | None = None, calibration: str | None = "fit", **settings):
+        config = (NEWEST if config is None else config).with_settings(**settings)  # ValueError / TypeError: named
+        EzPickle.__init__(self, demo=demo, mode=mode, config=config, render_mode=render_mode, target_audio=target_audio,
+                          audio_offset_s=audio_offset_s, calibration=calibration)
         if mode not in ("window", "full"):
             raise ValueError(f"mode must be 'window' or 'full', got {mode!r}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        if int(n_seed_states) < 1:
-            raise ValueError(f"n_seed_states must be >= 1, got {n_seed_states!r}")
-        if seed_states not in states.SPLITS:
-            raise ValueError(f"seed_states must be one of {states.SPLITS}, got {seed_states!r}")
-        if baseline not in BASELINES:
-            raise ValueError(f"baseline must be one of {BASELINES}, got {baseline!r}")
-        if int(n_reference_states) < 1:
-            raise ValueError(f"n_reference_states must be >= 1, got {n_reference_states!r}")
-        self.seed_states, self.baseline_source = str(seed_states), str(baseline)
-        self.n_reference_states = int(n_reference_states)
-        if not _is_integer(n_target_renders) or n_target_renders < 1:
-            raise ValueError(f"n_target_renders must be an integer >= 1, got {n_target_renders!r}")
-        self.n_target_renders = int(n_target_renders)
-        self.task = RefineTask(dofs=dofs, action_scale=action_scale, limit_weight=limit_weight,
-                               unreachable_weight=unreachable_weight, action_weight=action_weight,
-                               observe_errors=observe_errors)
-        self.mode, self.window_s, self.dofs = mode, float(window_s), dofs
-        self.action_scale = self.task.action_scale
-        self._target_choices = _target_seeds(target_seed)
-        self.n_seeds, self.n_seed_states, self.target_seed = int(n_seeds), int(n_seed_states), self._target_choices[0]
-        self.weights = self.task.weights
-        if not (np.isfinite(lead_in_s) and lead_in_s >= 0):
-            raise ValueError(f"lead_in_s must be a number >= 0 (s), got {lead_in_s!r}")
-        self.lead_in_s, self.observe_errors = float(lead_in_s), bool(observe_errors)
-        if not (np.isfinite(accel_limit_scale) and accel_limit_scale > 0):
-            raise ValueError(f"accel_limit_scale must be a number > 0, got {accel_limit_scale!r}")
-        self.accel_limit_scale = float(accel_limit_scale)
-        if not (np.isfinite(inducing_dt_s) and 0 < inducing_dt_s <= self.window_s):
-            raise ValueError(f"inducing_dt_s must be a number in (0, window_s = {self.window_s}] (s), got {inducing_dt_s!r}")
-        self.inducing_dt_s = float(inducing_dt_s)
-        if not (np.isfinite(window_rhythm_lag_s) and 0 <= window_rhythm_lag_s < self.window_s):
-            raise ValueError(f"window_rhythm_lag_s must be a number in [0, window_s = {self.window_s}) (s), "
-                             f"got {window_rhythm_lag_s!r}")
-        self.window_rhythm_lag_s = float(window_rhythm_lag_s)
-        try:
-            self.target_fit = TargetFit(str(target_kernel), float(target_inducing_dt_s), float(gp_prior_weight))
-        except (AudioError, TypeError) as exc:
-            raise ValueError(f"target_kernel / target_inducing_dt_s / gp_prior_weight: {exc}") from None
-        self.gp_prior_weight = float(gp_prior_weight)
         if target_audio is not None and isinstance(demo, (list, tuple)) and len(demo) > 1:
             raise ValueError("target_audio is the recording of one performance: give one demo, not a list")
-        if calibration_model not in CALIBRATION_MODELS:
-            raise ValueError(f"calibration_model must be one of {CALIBRATION_MODELS}, got {calibration_model!r}")
-        self.calibration_model = str(calibration_model)
-        # AudioError: a ValueError
-        self._recording = recorded_target(target_audio, audio_offset_s, calibration)
-        if action_basis is not None and (not _is_integer(action_basis) or int(action_basis) < 2):
-            raise ValueError(f"action_basis must be None or an integer >= 2, got {action_basis!r}")
-        self.action_basis = None if action_basis is None else int(action_basis)
-        if placement not in PLACEMENTS:
-            raise ValueError(f"placement must be one of {PLACEMENTS}, got {placement!r}")
-        if join not in JOINS:
-            raise ValueError(f"join must be one of {JOINS}, got {join!r}")
-        self.placement, self.join = str(placement), str(join)
-        self.render_mode = render_mode
-        if tracking not in TRACKINGS:
-            raise ValueError(f"tracking must be one of {TRACKINGS}, got {tracking!r}")
-        self.tracking = str(tracking)
-        self.model = replace(NEWEST, n_seeds=self.n_seeds, placement=self.placement, tracking=self.tracking).robot_model()
+        self.config, self.mode, self.render_mode = config, mode, render_mode
+        self.task = RefineTask(dofs=config.dofs, action_scale=config.action_scale, limit_weight=config.limit_weight,
+                               unreachable_weight=config.unreachable_weight, action_weight=config.action_weight,
+                               observe_errors=config.observe_errors)
+        self._target_choices = target_seeds(config.target_seed)
+        self.target_seed = self._target_choices[0]
+        self._recording = recorded_target(target_audio, audio_offset_s, calibration)  # AudioError: a ValueError
+        self.model = config.robot_model()
         self._renderer = None
         self.last_audio = np.zeros(0, dtype=np.float32)
         self.last_window_similarities = np.zeros(0)
@@ -391,14 +196,9 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
                 self._loaded[str(demo)] = load_demonstration(demo)
             demo = self._loaded[str(demo)]
         target_seed = self.target_seed if target_seed is None else target_seed
-        context = demo_context(demo, window_s=self.window_s, n_seeds=self.n_seeds, target_seed=target_seed,
-                               inducing_dt_s=self.inducing_dt_s, target_fit=self.target_fit,
-                               window_rhythm_lag_s=self.window_rhythm_lag_s, n_target_renders=self.n_target_renders,
-                               robot_prior_weight=self.gp_prior_weight, placement=self.placement,
-                               accel_limits_rad_s2=self.accel_limit_scale * np.asarray(PLAYING_ACCEL_LIMIT_RAD_S2),
-                               calibration_model=self.calibration_model, **self._recording)
+        context = demo_context(demo, **{**self.config.context_kwargs(), "target_seed": target_seed}, **self._recording)
         per_step = context.gp.inducing_times_.size if self.mode == "full" else context.per_window
-        basis = None if self.action_basis is None else self._window_basis(context)
+        basis = None if self.config.action_basis is None else self._window_basis(context)
         shape = self.task.action_shape(per_step if basis is None else basis.shape[1])
         if getattr(self, "action_space", None) is not None and self.action_space.shape != shape:
             raise ValueError(f"demo {demo.name!r} needs actions of shape {shape}, this env has {self.action_space.shape}")
@@ -416,10 +216,10 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         """(points, coefficients): ``action_basis`` smooth bumps over each window's inducing
         points (:func:`smooth_basis`); in full mode one block per window, so that a
         coefficient moves one window's motion as it does in window mode."""
-        window = smooth_basis(context.per_window, self.action_basis)
+        window = smooth_basis(context.per_window, self.config.action_basis)
         if self.mode == "window":
             return window
-        k = self.action_basis
+        k = self.config.action_basis
         basis = np.zeros((context.gp.inducing_times_.size, k * context.n_windows))
         for i, rows in enumerate(context.window_inducing):
             basis[rows, i * k : (i + 1) * k] = window[: rows.size]
@@ -436,7 +236,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         self._target_obs, self._whole_obs = prepared["target_obs"], prepared["whole_obs"]
         # one step plays window_s of music (full mode: the whole piece): a video of the
         # rendered frames at this rate runs in real time
-        step_s = self.context.target.duration_s if self.mode == "full" else self.window_s
+        step_s = self.context.target.duration_s if self.mode == "full" else self.config.window_s
         self.metadata = {**type(self).metadata, "render_fps": 1.0 / step_s}
 
     def _error_of(self, features, target: np.ndarray, onset_max: float | None = None) -> np.ndarray:
@@ -453,7 +253,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     @property
     def observation_slices(self) -> dict[str, slice]:
         """Name -> slice of the observation (the table in the class docstring)."""
-        return observation_slices(self.context.per_window, self.observe_errors)
+        return observation_slices(self.context.per_window, self.config.observe_errors)
 
     def played_program(self):
         """The robot program the finished episode played (:func:`percussion_gym.envs.program.program_of`):
@@ -486,17 +286,16 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         prepared = self._prepare(options["demo"]) if "demo" in options else None
         pinned = None
         if "seed_state" in options:
-            pinned = states.check_state(options["seed_state"], self.seed_states, self.n_seed_states)
+            pinned = states.check_state(options["seed_state"], self.config.seed_states, self.config.n_seed_states)
         super().reset(seed=seed)
         if prepared is None and (len(self._demo_choices) > 1 or len(self._target_choices) > 1):
             prepared = self._drawn_choice()  # one of several performances or target draws, per episode
         prepared = prepared or self._default
-        drawn = states.draw_state(self.np_random, self.seed_states, self.n_seed_states)
+        drawn = states.draw_state(self.np_random, self.config.seed_states, self.config.n_seed_states)
         state_index = drawn if pinned is None else pinned
         # built first, assigned after: an error or Ctrl-C while the baselines play leaves the env as it was
         try:
-            performance = Performance(prepared["context"], self.model, state_index, lead_in_s=self.lead_in_s,
-                                      accel_limit_scale=self.accel_limit_scale, join=self.join)
+            performance = Performance(prepared["context"], self.model, state_index, **self.config.play_kwargs())
             baseline = self._zero_action_baseline(prepared, state_index)
         except BaseException:
             self.context.seat(self.model)  # the robot back where the env's own performance plays it
@@ -509,7 +308,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         self._last_error = np.zeros(N_SOUND_FEATURES)
         self.last_audio = np.zeros(0, dtype=np.float32)
         self._episode_audio: list[np.ndarray] = []
-        info = {"seed_state": self.state_index, "split": self.seed_states,
+        info = {"seed_state": self.state_index, "split": self.config.seed_states,
                 "n_windows": self.n_steps, "demo": self.demo.name, "target_seed": self.episode_target_seed}
         return self._observation(), info
 
@@ -530,9 +329,8 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         ``baseline="state"``: on this episode's seed state (one more simulated episode per
         new state); ``"reference"``: the mean over the fixed reference states, the same
         for every episode, so that the observation does not tell the state."""
-        ids = [state_index] if self.baseline_source == "state" else states.reference_states(self.n_reference_states)
-        runs = baselines(prepared["context"], self.model, ids, lead_in_s=self.lead_in_s,
-                         accel_limit_scale=self.accel_limit_scale, join=self.join)
+        ids = [state_index] if self.config.baseline == "state" else states.reference_states(self.config.n_reference_states)
+        runs = baselines(prepared["context"], self.model, ids, **self.config.play_kwargs())
         onset_max, target_obs = prepared["onset_max"], prepared["target_obs"]
         if self.mode == "full":
             errors = [[self._error_of(r.clip_features, prepared["whole_obs"], onset_max)] for r in runs]
@@ -631,7 +429,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
             "last_terms": self._last_terms[:4],
             "last_similarity": self._last_terms[4],
         }
-        if self.observe_errors:
+        if self.config.observe_errors:
             parts["zero_action_error"] = self._baseline["errors"][0 if self.mode == "full" else i]
             parts["last_error"] = self._last_error
         return self.task.observation(per_window, parts)

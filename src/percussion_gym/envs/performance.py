@@ -31,6 +31,7 @@ from percussion_gym.audio.synthesis import RATE, synthesize
 from percussion_gym.audio.target import TargetSound
 from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.envs import context_store
+from percussion_gym.envs.versions import JOINS
 from percussion_gym.errors import AudioError, PercussionGymError
 from percussion_gym.parallel import fork_map
 from percussion_gym.reproduction.chain import (
@@ -58,7 +59,6 @@ from percussion_gym.trajectory.gp import GAP_PRIOR_WEIGHT, GPTrajectory
 CONTEXT_BEFORE_S = 0.1
 CONTEXT_AFTER_S = 0.3
 BLEND_S = 0.1  # join onto the joints already played over this time (join="hermite", v0-v6)
-JOINS = ("hermite", "qp")
 CACHE_SIZE = 8  # demonstrations kept per process (a training set of several fits)
 # zero-action baselines kept per demonstration: the reference states, and with
 # baseline="state" the latest episodes' own states (every episode draws a new one)

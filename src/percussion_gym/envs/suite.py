@@ -1,12 +1,12 @@
-"""``PercussionGym/CaxixiSuite-v1`` (over the v6 window env; ``-v0`` over v5): the window
-env over a suite of performances.
+"""``PercussionGym/CaxixiSuite-vK``: the window env of version K + 5 (``-v4`` over v9,
+the newest; ``envs.versions.SUITE_VERSIONS``) over a suite of performances.
 
 At every reset one performance of a pool is drawn with the env's ``np_random`` (the
 window env's ``demo`` list): ``n_performances`` performances of the ``split`` ("train":
 performers 0–999; "test": 1000 and up, for evaluation only), drawn from ``suite_seed``,
 the styles in turn (:mod:`percussion_gym.demo.suite`). ``demo=`` pins one performance
 (or a list) instead. The spaces are the window env's, so a policy trained here runs on
-``CaxixiRefine-v6`` (and v4, v5: same spaces) with any demo.
+the window id of the same version with any demo.
 
 A pool, not a fresh performance per reset: each performance's context (its GP, its
 target of 8 renders, the reference states' zero-action episodes) is built the first
