@@ -81,7 +81,7 @@ def test_fit_normaliser_warns_that_flat_terms_are_undefined(pair):
 pytest.importorskip("mujoco")
 pytest.importorskip("soundfile")
 
-from percussion_gym.audio import target as target_module  # noqa: E402
+from percussion_gym.audio import recorded_target as target_module  # noqa: E402
 from percussion_gym.audio.recording import read_recording  # noqa: E402
 from percussion_gym.audio.standin import write_standin  # noqa: E402
 from percussion_gym.audio.target import TargetSound  # noqa: E402
@@ -113,7 +113,7 @@ def confident(monkeypatch):
 
 
 def _target(path, **kwargs) -> TargetSound:
-    return TargetSound.from_recording(SHORT, read_recording(path), np.random.default_rng(0), n_renders=3, **kwargs)
+    return target_module.recorded_target_sound(SHORT, read_recording(path), np.random.default_rng(0), n_renders=3, **kwargs)
 
 
 def test_another_take_is_refused_naming_the_file_and_the_terms(other_take, confident):

@@ -13,9 +13,9 @@ pytest.importorskip("mujoco")
 pytest.importorskip("librosa")
 
 from percussion_gym.audio.calibration import SoundCalibration  # noqa: E402
+from percussion_gym.audio.recorded_target import recorded_target_sound  # noqa: E402
 from percussion_gym.audio.recording import read_recording  # noqa: E402
 from percussion_gym.audio.standin import StandInSettings, write_standin  # noqa: E402
-from percussion_gym.audio.target import TargetSound  # noqa: E402
 from percussion_gym.demo.synthetic import perform  # noqa: E402
 from percussion_gym.errors import AudioError  # noqa: E402
 
@@ -34,10 +34,10 @@ def take(tmp_path_factory):
 
 @pytest.mark.long
 def test_the_grain_fit_reaches_a_real_like_take_and_keeps_the_order(take, monkeypatch):
-    from percussion_gym.audio import target as target_module
+    from percussion_gym.audio import recorded_target as target_module
 
     monkeypatch.setattr(target_module, "GRAIN_FIT_EVALUATIONS", (40, 8))  # a third of the budget: CI's time
-    target = TargetSound.from_recording(SHORT, take, np.random.default_rng(0), calibration_model="grain", n_renders=3,
+    target = recorded_target_sound(SHORT, take, np.random.default_rng(0), calibration_model="grain", n_renders=3,
                                         workers=1)
     report = target.recording["calibration"]["report"]
     assert report["spectrum_error_db"]["fitted"] < 0.3 * report["spectrum_error_db"]["before"]
@@ -46,7 +46,7 @@ def test_the_grain_fit_reaches_a_real_like_take_and_keeps_the_order(take, monkey
     random = target.score(target.random.audio)[0]
     assert target.ceiling_similarity > random > target.score(np.zeros_like(target.random.audio))[0]
     with pytest.raises(AudioError, match="calibration_model"):
-        TargetSound.from_recording(SHORT, take, np.random.default_rng(0), calibration_model="fancy")
+        recorded_target_sound(SHORT, take, np.random.default_rng(0), calibration_model="fancy")
 
 
 def test_an_instruments_calibration_is_brought_to_the_takes_level(take):
@@ -55,7 +55,7 @@ def test_an_instruments_calibration_is_brought_to_the_takes_level(take):
     gains, loudness = [], []
     for scale in (1.0, 1e-3):  # recorded 60 dB quieter: the same target
         quiet = replace(calibration, sound=replace(calibration.sound, level=calibration.sound.level * scale))
-        target = TargetSound.from_recording(SHORT, take, np.random.default_rng(0), calibration=quiet, n_renders=3,
+        target = recorded_target_sound(SHORT, take, np.random.default_rng(0), calibration=quiet, n_renders=3,
                                             workers=1, audio_offset_s=0.3)
         gains.append(target.recording["calibration"]["report"]["level_gain_db"])
         loudness.append(target.normaliser.ceiling["loudness"])

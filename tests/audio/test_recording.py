@@ -29,7 +29,7 @@ SHORT = perform("samba", 0, duration_s=6.0).measured
 def quick_grain_fit(monkeypatch):
     """The newest env's recorded targets fit the grain model: at an eighth of its budget here
     (CI's time; the full budget is measured in docs/results/real_sound.md)."""
-    from percussion_gym.audio import target
+    from percussion_gym.audio import recorded_target as target
 
     monkeypatch.setattr(target, "GRAIN_FIT_EVALUATIONS", (12, 3))
 

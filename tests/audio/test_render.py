@@ -95,14 +95,14 @@ def test_skipping_a_render_draws_what_the_render_draws(demo, random_motion):
 def test_a_target_built_in_parallel_is_the_serial_build(demo, monkeypatch, first_guess):
     # the same renders, features, normalisers and generator state afterwards, whether the
     # guess of the sounding surfaces holds or every render must be redone from the true state
-    import percussion_gym.audio.target as target_module
+    import percussion_gym.audio.render as render_module
     from percussion_gym.audio.target import TargetSound
     from percussion_gym.parallel import fork_map
 
     if first_guess == "wrong":
-        monkeypatch.setattr(target_module, "_FIRST_GUESS", {False: frozenset({0, 1, 2, 3}), True: frozenset()})
+        monkeypatch.setattr(render_module, "_FIRST_GUESS", {False: frozenset({0, 1, 2, 3}), True: frozenset()})
     maps = []
-    monkeypatch.setattr(target_module, "fork_map", lambda task, n, workers: maps.append(n) or fork_map(task, n, workers))
+    monkeypatch.setattr(render_module, "fork_map", lambda task, n, workers: maps.append(n) or fork_map(task, n, workers))
     built = {}
     for workers in (1, 2):
         rng = np.random.default_rng(11)

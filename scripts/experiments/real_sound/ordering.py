@@ -22,9 +22,9 @@ import numpy as np
 
 def main(argv=None) -> int:
     from percussion_gym.audio.calibration import SoundCalibration
+    from percussion_gym.audio.recorded_target import recorded_target_sound
     from percussion_gym.audio.recording import read_recording
     from percussion_gym.audio.standin import StandInSettings, write_standin
-    from percussion_gym.audio.target import TargetSound
     from percussion_gym.cli import main as cli
     from percussion_gym.demo.loading import load_demonstration
     from percussion_gym.errors import AudioError
@@ -53,7 +53,7 @@ def main(argv=None) -> int:
                "undefined_terms": report["recording"].get("undefined_terms", [])}
         row["ordered"] = row["ceiling"] > row["robot"] > row["random_shake"] > row["silence"]
         try:  # the plain model (v0-v8's calibration) on the same stand-in
-            plain = TargetSound.from_recording(demo, read_recording(path), np.random.default_rng(0),
+            plain = recorded_target_sound(demo, read_recording(path), np.random.default_rng(0),
                                                calibration_model="plain", n_renders=8)
             row["plain"] = {"ceiling": plain.ceiling_similarity, "random_shake": plain.score(plain.random.audio)[0],
                             "spectrum_error_db": plain.recording["calibration"]["report"]["spectrum_error_db"]}

@@ -4,7 +4,7 @@ For every built-in style, stand-ins (audio.standin: another seed state and instr
 reverb, microphone colouring, hum, noise, gain, 48 kHz) at two clock offsets and two
 signal-to-noise ratios, written as FLAC and MP3 and read back: the offset error of
 ``estimate_audio_offset`` against the K renders of the caxixi along the motion. Then, on
-one stand-in per style, ``TargetSound.from_recording``: the calibration's spectrum error
+one stand-in per style, ``recorded_target_sound``: the calibration's spectrum error
 before and after, and the robot's baseline program (the env's zero action on a test seed
 state), a random shake and silence scored against the recording.
 
@@ -91,7 +91,7 @@ def main() -> None:
         "",
         f"Largest error {errors.max():.2f} ms (the goal: 5 ms), mean {errors.mean():.2f} ms.",
         "",
-        "## The recording as the target (`TargetSound.from_recording`, the env's newest settings)",
+        "## The recording as the target (`recorded_target_sound`, the env's newest settings)",
         "",
         "Offset 0.3 s, SNR 25 dB, FLAC. Spectrum error: RMS dB difference of the long-term mel spectra "
         "(500 Hz–16 kHz) of the simulated impacts and the recording, with the default synthesis and after the "

@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Collection
 from dataclasses import dataclass
 
@@ -22,7 +23,9 @@ import numpy as np
 from percussion_gym.audio.synthesis import ShakerSoundParams, synthesize
 from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.errors import AudioError
-from percussion_gym.sim.events import ImpactEvents
+from percussion_gym.parallel import default_workers, fork_map
+from percussion_gym.progress import progress
+from percussion_gym.sim.events import BOTTOM, TOP, WALL, ImpactEvents
 from percussion_gym.sim.impacts import impacts_of_window
 from percussion_gym.sim.runner import ShakerSim
 from percussion_gym.sim.scene import DEFAULT_N_SEEDS, DEFAULT_TIMESTEP_S, robot_scene, target_scene
@@ -165,7 +168,7 @@ def skip_render_draws(rng: np.random.Generator, t_s: np.ndarray, *, model, sound
     in ``sounding`` (the codes of ``sim.events.SURFACES`` that the render is guessed to
     hit). It must mirror those functions' draws: a parallel build starts render k + 1
     from the state this leaves and checks the guess against the state render k left
-    (:func:`percussion_gym.audio.target._render_all`)."""
+    (:func:`render_in_order`)."""
     from percussion_gym.sim.scene import sample_seed_positions, scene_info
 
     t = np.asarray(t_s, dtype=float)
@@ -202,3 +205,57 @@ def render_robot(
     sim.reset(rng, start_q=q_ref[0])
     record = sim.run_window(t, q_ref=q_ref)
     return _finish(model, record, float(t[-1]), sound, rng)
+
+
+# the surface classes (sim.events codes) a render is first guessed to hit: seeds rolling on
+# the bottom into the wall along a human's motion; the random shake, as hard but with no
+# rhythm, throws them at the top too. A wrong guess costs time, never numbers.
+_FIRST_GUESS = {False: frozenset({WALL, BOTTOM}), True: frozenset({WALL, BOTTOM, TOP})}
+
+
+def render_in_order(demo: Demonstration, rng: np.random.Generator, random_motion: list[bool], options: dict,
+                workers: int | None, show_progress: bool, guess: dict | None = None) -> list[Render]:
+    """The renders (``random_motion[k]``: render k is the random shake), each drawing from
+    ``rng`` where the previous one stopped, as one serial loop would, with ``workers``
+    processes. Render k + 1's start is predicted by drawing what render k draws without
+    simulating it (:func:`~percussion_gym.audio.render.skip_render_draws`), on a guess of
+    the surface classes it hits (``guess`` by kind; the last render's of that kind once
+    seen). Each render reports the generator state it ended at; from the first one that
+    ended elsewhere than predicted, the rest is rendered again from the true state. The
+    result, and ``rng`` afterwards, are the serial loop's."""
+    n = len(random_motion)
+    workers = default_workers(n) if workers is None else int(workers)
+    description = f"rendering the target of {demo.name}"
+    if workers <= 1 or n <= 1:
+        jobs = progress(random_motion, n, description, enabled=show_progress)
+        return [render_target(demo, rng, random_motion=shake, **options) for shake in jobs]
+    guess = dict(_FIRST_GUESS if guess is None else guess)
+    probe = _copy(rng)
+    starts = []
+    for shake in random_motion:
+        starts.append(probe.bit_generator.state)
+        skip_render_draws(probe, options["poses"][0], model=options["model"], sound=options["sound"],
+                          sounding=guess[shake], random_motion=shake)
+
+    def render(k: int) -> tuple[Render, dict]:
+        own = _copy(rng)
+        own.bit_generator.state = starts[k]
+        return render_target(demo, own, random_motion=random_motion[k], **options), own.bit_generator.state
+
+    if show_progress:
+        print(f"  {description}: {n} renders on {min(workers, n)} processes", file=sys.stderr, flush=True)
+    done = fork_map(render, n, workers)
+    for k, (result, end) in enumerate(done):
+        rng.bit_generator.state = end
+        if k + 1 < n and end != starts[k + 1]:  # guessed wrong: the rest again, from the true state
+            guess[random_motion[k]] = frozenset(int(c) for c in np.unique(np.asarray(result.events.surface)))
+            rest = render_in_order(demo, rng, random_motion[k + 1 :], options, workers, show_progress, guess)
+            return [r for r, _ in done[: k + 1]] + rest
+    return [r for r, _ in done]
+
+
+def _copy(rng: np.random.Generator) -> np.random.Generator:
+    """A generator of the same kind in the same state."""
+    copy = np.random.Generator(type(rng.bit_generator)(0))
+    copy.bit_generator.state = rng.bit_generator.state
+    return copy

@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from percussion_gym.audio.recorded_target import recorded_target_sound
 from percussion_gym.audio.render import TargetFit, target_poses
 from percussion_gym.audio.synthesis import RATE, synthesize
 from percussion_gym.audio.target import TargetSound
@@ -138,12 +139,12 @@ def demo_context(demo: Demonstration, *, window_s: float, inducing_dt_s: float, 
     (:class:`TargetSound`; ``show_progress``:
     a progress bar over them when it is built). ``target_audio``: a
     :class:`~percussion_gym.audio.recording.Recording` of the performance, the target
-    instead of the simulation (:meth:`TargetSound.from_recording`, with ``audio_offset_s``
+    instead of the simulation (:func:`~percussion_gym.audio.recorded_target.recorded_target_sound`, with ``audio_offset_s``
     and ``calibration``). ``placement``: "default" (the fixed shoulder and mounting of
     v0-v6) or "optimised" (:func:`percussion_gym.reproduction.placement.place`, chosen by
     what the limit stage at ``accel_limits_rad_s2`` would cut from the robot GP's IK).
     ``calibration_model``: how a recorded target's calibration "fit" is fitted ("plain" or
-    "grain", :meth:`TargetSound.from_recording`; a simulated target does not use it)."""
+    "grain", :func:`~percussion_gym.audio.recorded_target.recorded_target_sound`; a simulated target does not use it)."""
     heard = None
     if target_audio is not None:
         calibration_key = calibration if calibration in ("fit", None) else json.dumps(calibration.as_dict(), sort_keys=True)
@@ -186,10 +187,10 @@ def _build_context(demo, window_s, inducing_dt_s, target_fit, window_rhythm_lag_
     if target_audio is None:
         target = TargetSound.build(demo, np.random.default_rng(target_seed), n_renders=int(n_target_renders), **settings)
     else:
-        target = TargetSound.from_recording(demo, target_audio, np.random.default_rng(target_seed),
-                                            audio_offset_s=audio_offset_s, calibration=calibration,
-                                            calibration_model=calibration_model,
-                                            n_renders=max(2, int(n_target_renders)), **settings)
+        target = recorded_target_sound(demo, target_audio, np.random.default_rng(target_seed),
+                                       audio_offset_s=audio_offset_s, calibration=calibration,
+                                       calibration_model=calibration_model,
+                                       n_renders=max(2, int(n_target_renders)), **settings)
     z = gp.inducing_times_
     per_window = max(1, int(round(window_s / config.inducing_dt_s)))
     windows = []
