@@ -66,20 +66,13 @@ from typing import Any
 
 import numpy as np
 
-from agents.common import (
-    claim_run_dir,
-    constant_policy,
-    emit,
-    make_env,
-    out_dir,
-    paired_summary,
-    parse_env_kwargs,
-    remove_artefacts,
-    report,
-    run_episodes,
-    zero_policy,
-)
+from agents.env_making import make_env, parse_env_kwargs
+from agents.episodes import run_episodes
 from agents.parallel import make_pool, one_step_similarity
+from agents.policies import constant_policy, zero_policy
+from agents.reporting import emit, report
+from agents.run_dirs import claim_run_dir, out_dir, remove_artefacts
+from agents.scores import paired_summary
 from percussion_gym.envs import FULL_ID
 from percussion_gym.envs.seed_states import evaluation_states
 from percussion_gym.fileio import atomic_output, save_atomically, write_text_atomic

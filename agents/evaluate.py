@@ -44,17 +44,11 @@ from typing import Any
 
 import numpy as np
 
-from agents.common import (
-    constant_policy,
-    emit,
-    make_env,
-    paired_summary,
-    parse_env_kwargs,
-    random_policy,
-    report,
-    run_episode,
-    zero_policy,
-)
+from agents.env_making import make_env, parse_env_kwargs
+from agents.episodes import run_episode
+from agents.policies import constant_policy, random_policy, zero_policy
+from agents.reporting import emit, report
+from agents.scores import paired_summary
 from percussion_gym.envs.seed_states import evaluation_states, evaluation_target_seeds
 from percussion_gym.progress import progress
 

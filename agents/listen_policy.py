@@ -24,8 +24,10 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.common import make_env, out_dir, paired_difference, parse_env_kwargs
+from agents.env_making import make_env, parse_env_kwargs
 from agents.evaluate import ppo_policy, resolve_model
+from agents.run_dirs import out_dir
+from agents.scores import paired_difference
 from percussion_gym.envs import WINDOW_ID
 from percussion_gym.envs.seed_states import evaluation_states
 

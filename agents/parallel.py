@@ -19,7 +19,8 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from agents.common import contract_value, make_env
+from agents.env_making import make_env
+from agents.episodes import contract_value
 
 _WORKER_ENV = None
 

@@ -155,7 +155,7 @@ def _cmaes_program(env_kwargs: dict, budget_windows: int, workers: int, seed: in
     similarity (:func:`agents.cmaes.run_windowed_cmaes`: tilt/1000 clip G 0.27 against 0.11
     for one search over the whole action, docs/results/reach.md)."""
     from agents.cmaes import Evaluator, run_cmaes, run_windowed_cmaes
-    from agents.common import make_env
+    from agents.env_making import make_env
     from agents.parallel import make_pool
 
     episodes = budget_windows // n_windows
@@ -173,7 +173,7 @@ def _cmaes_program(env_kwargs: dict, budget_windows: int, workers: int, seed: in
             say(f"  CMA-ES: {steps}/{episodes} episodes ({steps * n_windows} windows), "
                 f"population mean similarity {mean:.3f}, {time.perf_counter() - started:.0f} s")
 
-        per_window = getattr(env.unwrapped, "action_basis", None) is not None
+        per_window = env.unwrapped.config.action_basis is not None
         if per_window:
             answer, _, _, popsize, _ = run_windowed_cmaes(evaluate, n_windows, episodes, 0.3, None, seed,
                                                           on_generation=report)
@@ -316,7 +316,7 @@ def hear(env, programs: dict, states: list[int], say, show_progress: bool = True
 
 def compare(before: list, after: list, ceiling_clip: float, ceiling_window: float, seed: int) -> dict[str, Any]:
     """Before/after similarity means, terms and the paired gap closure with its 95 % interval."""
-    from agents.common import paired_gap_closure_counted
+    from agents.scores import paired_gap_closure_counted
 
     def mean(values):
         return float(np.mean(values))
@@ -361,7 +361,7 @@ def _hear_on_newest(demo, overrides: dict, programs: dict, states: list[int], se
     """The programs refined on an older version, heard on the newest version's physics and
     target, on the same held-out states: what the user is handed is judged by the newest
     physics too (a policy's own version can hear a gain the newest does not)."""
-    from agents.common import make_env
+    from agents.env_making import make_env
     from percussion_gym.envs import versioned_id
     from percussion_gym.envs.versions import LATEST, VERSIONS
 
@@ -421,8 +421,9 @@ def _refine(demo, out, *, demo_source: str | None = None, method: str | None = N
     Hermite joins) instead of the policy's or the newest; ``resume``: ``ppo`` goes on with
     the training run in ``out/ppo`` (else it starts a new one there).
     """
-    from agents.common import make_env, provenance
+    from agents.env_making import make_env
     from agents.refine_plot import plot_before_after
+    from agents.reporting import provenance
     from percussion_gym.audio.compare_plot import plot_comparison
     from percussion_gym.audio.synthesis import RATE, write_wav
     from percussion_gym.envs import versioned_id

@@ -34,8 +34,10 @@ from typing import Any
 
 import numpy as np
 
-from agents.common import make_env, parse_env_kwargs, run_episode, zero_policy
+from agents.env_making import make_env, parse_env_kwargs
+from agents.episodes import run_episode
 from agents.feedforward_policy import GAIN_UNITS, FeedforwardGains, feedforward_policy, load_gains, save_gains
+from agents.policies import zero_policy
 
 MIN_GAP = 0.02  # a per-episode gap below this is noise: the gap closure divides by at least this
 STATE_FILE = "search_state.pkl"

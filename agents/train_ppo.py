@@ -55,7 +55,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-from agents.common import claim_run_dir, env_factory, lookup_id, out_dir, parse_env_kwargs, remove_artefacts
+from agents.env_making import env_factory, lookup_id, parse_env_kwargs
+from agents.run_dirs import claim_run_dir, out_dir, remove_artefacts
 from percussion_gym.envs import WINDOW_ID, is_suite_id
 from percussion_gym.fileio import atomic_files, write_text_atomic
 

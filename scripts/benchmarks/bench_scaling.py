@@ -138,7 +138,7 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--out", help="replace the section in this markdown file")
     p.add_argument("--project", action="store_true", help="also time PPO's update and project N machines on paper")
     args = p.parse_args(argv)
-    from agents.common import parse_env_kwargs
+    from agents.env_making import parse_env_kwargs
 
     env_kwargs = {"demo": args.demo, **parse_env_kwargs(args.env_kwargs)}
     configs = [(backend, n) for backend in args.backend for n in args.workers]

@@ -20,7 +20,7 @@ pytest.importorskip("cma")
 
 import agent_contract_env  # noqa: E402  (beside this file: pytest puts tests/ on the path)
 
-from agents import cmaes, common, evaluate, train_ppo  # noqa: E402
+from agents import cmaes, env_making, episodes, evaluate, policies, reporting, scores, train_ppo  # noqa: E402
 from percussion_gym.envs.seed_states import evaluation_target_seeds
 
 agent_contract_env.register_envs()
@@ -46,57 +46,57 @@ AgentContract/Window-v0:
 
 # ------------------------------------------------------------------ common
 def test_parse_env_kwargs_types_and_errors():
-    kw = common.parse_env_kwargs(["demo=builtin:samba", "window_s=1.0", "n=3", "flag=true",
+    kw = env_making.parse_env_kwargs(["demo=builtin:samba", "window_s=1.0", "n=3", "flag=true",
                                   "xs=[1, 2]", "name=a=b", "empty="])
     assert kw == {"demo": "builtin:samba", "window_s": 1.0, "n": 3, "flag": True,
                   "xs": [1, 2], "name": "a=b", "empty": ""}
-    assert common.parse_env_kwargs(None) == {}
+    assert env_making.parse_env_kwargs(None) == {}
     for bad in (["novalue"], ["=3"]):
         with pytest.raises(SystemExit, match="--env-kwargs"):
-            common.parse_env_kwargs(bad)
+            env_making.parse_env_kwargs(bad)
 
 
 def test_gap_closure_edge_cases():
-    assert common.gap_closure(0.75, 0.5, 1.0) == (0.5, None)
-    assert common.gap_closure(0.5, 0.5, 1.0)[0] == 0.0
-    assert common.gap_closure(1.0, 0.5, 1.0)[0] == 1.0
-    assert common.gap_closure(0.25, 0.5, 1.0)[0] == -0.5  # worse than the demonstration
-    g, note = common.gap_closure(0.6, 0.5, 0.5)
-    assert math.isnan(g) and note == common.CEILING_EQUALS_BASELINE
-    g, note = common.gap_closure(0.4, 0.8, 0.6)  # a ceiling under the zero action: no sign flip into a "gain"
-    assert math.isnan(g) and note == common.CEILING_BELOW_BASELINE
-    assert common.paired_gap_closure([0.4, 0.45], [0.8, 0.8], [0.6, 0.55]) == (None, None)
-    g, ci = common.paired_gap_closure([0.6, 0.7, 0.5], [0.5, 0.5, 0.5], [1.0, 1.0, 0.3])
+    assert scores.gap_closure(0.75, 0.5, 1.0) == (0.5, None)
+    assert scores.gap_closure(0.5, 0.5, 1.0)[0] == 0.0
+    assert scores.gap_closure(1.0, 0.5, 1.0)[0] == 1.0
+    assert scores.gap_closure(0.25, 0.5, 1.0)[0] == -0.5  # worse than the demonstration
+    g, note = scores.gap_closure(0.6, 0.5, 0.5)
+    assert math.isnan(g) and note == scores.CEILING_EQUALS_BASELINE
+    g, note = scores.gap_closure(0.4, 0.8, 0.6)  # a ceiling under the zero action: no sign flip into a "gain"
+    assert math.isnan(g) and note == scores.CEILING_BELOW_BASELINE
+    assert scores.paired_gap_closure([0.4, 0.45], [0.8, 0.8], [0.6, 0.55]) == (None, None)
+    g, ci = scores.paired_gap_closure([0.6, 0.7, 0.5], [0.5, 0.5, 0.5], [1.0, 1.0, 0.3])
     assert g == pytest.approx(0.1 / (0.8 / 3)) and ci is not None  # one state without a gap: G of the means
     # resamples drawing only that state have no G: left out of the interval, and counted
-    _, _, dropped = common.paired_gap_closure_counted([0.6, 0.7, 0.5], [0.5, 0.5, 0.5], [1.0, 1.0, 0.3])
-    assert 0 < dropped < common.N_BOOTSTRAP
-    assert common.paired_gap_closure_counted([0.6, 0.7, 0.5], [0.5, 0.5, 0.5], [1.0, 1.0, 1.0])[2] == 0
-    g, note = common.gap_closure(float("nan"), 0.5, 1.0)
+    _, _, dropped = scores.paired_gap_closure_counted([0.6, 0.7, 0.5], [0.5, 0.5, 0.5], [1.0, 1.0, 0.3])
+    assert 0 < dropped < scores.N_BOOTSTRAP
+    assert scores.paired_gap_closure_counted([0.6, 0.7, 0.5], [0.5, 0.5, 0.5], [1.0, 1.0, 1.0])[2] == 0
+    g, note = scores.gap_closure(float("nan"), 0.5, 1.0)
     assert math.isnan(g) and "non-finite" in note
-    entry = common.summarise([{"similarity": 0.5, "baseline_similarity": 0.5,
+    entry = scores.summarise([{"similarity": 0.5, "baseline_similarity": 0.5,
                                "ceiling_similarity": 0.5, "steps": 2, "unstable_steps": 0}])
-    assert entry["gap_closure"] is None and entry["gap_closure_note"] == common.CEILING_EQUALS_BASELINE
-    assert "note: ceiling equals baseline" in common.format_table(common.report("x", {}, 1, {"p": entry}))
+    assert entry["gap_closure"] is None and entry["gap_closure_note"] == scores.CEILING_EQUALS_BASELINE
+    assert "note: ceiling equals baseline" in reporting.format_table(reporting.report("x", {}, 1, {"p": entry}))
     json.dumps(entry, allow_nan=False)  # the report stays strict JSON
 
 
 def test_make_env_errors_name_the_flag():
     with pytest.raises(SystemExit, match="--env-id"):
-        common.make_env("AgentContract/NoSuchEnv-v0")
+        env_making.make_env("AgentContract/NoSuchEnv-v0")
     with pytest.raises(SystemExit, match="--env-kwargs"):
-        common.make_env(agent_contract_env.ONE_STEP_ID, {"no_such_kwarg": 1})
+        env_making.make_env(agent_contract_env.ONE_STEP_ID, {"no_such_kwarg": 1})
 
 
 def test_run_episodes_pairs_seeds_and_reads_contract():
-    env = common.make_env(WINDOW)
-    zero = common.run_episodes(env, common.zero_policy(env), 3, seed=7)
-    again = common.run_episodes(env, common.zero_policy(env), 3, seed=7)
+    env = env_making.make_env(WINDOW)
+    zero = episodes.run_episodes(env, policies.zero_policy(env), 3, seed=7)
+    again = episodes.run_episodes(env, policies.zero_policy(env), 3, seed=7)
     assert [e["steps"] for e in zero] == [5, 5, 5]
     assert zero == again  # same seeds, same seed states
     assert all(e["similarity"] == pytest.approx(e["baseline_similarity"]) for e in zero)
-    rand = common.summarise(common.run_episodes(env, common.random_policy(env, 7), 3, seed=7))
-    assert rand["baseline_similarity"] == pytest.approx(common.summarise(zero)["baseline_similarity"])
+    rand = scores.summarise(episodes.run_episodes(env, policies.random_policy(env, 7), 3, seed=7))
+    assert rand["baseline_similarity"] == pytest.approx(scores.summarise(zero)["baseline_similarity"])
     assert rand["env_steps"] == 15 and rand["ceiling_similarity"] == 1.0
 
 
@@ -396,7 +396,7 @@ def test_reports_record_the_float_path(monkeypatch):
     """A chaotic figure names what it ran on: the commit, the BLAS thread settings, the versions."""
     monkeypatch.setenv("OPENBLAS_NUM_THREADS", "3")
     monkeypatch.delenv("MKL_NUM_THREADS", raising=False)
-    record = common.report("env", {}, 1, {})["provenance"]
+    record = reporting.report("env", {}, 1, {})["provenance"]
     assert record["blas_threads"]["OPENBLAS_NUM_THREADS"] == "3" and record["blas_threads"]["MKL_NUM_THREADS"] is None
     assert record["versions"]["numpy"] == np.__version__
     commit = record["commit"]
@@ -479,7 +479,7 @@ def test_a_per_window_search_resumes_with_the_numbers_of_an_uninterrupted_run(tm
 
 def test_a_per_window_search_needs_an_action_that_splits_into_the_windows(tmp_path):
     with pytest.raises(SystemExit, match="do not split into"):
-        cmaes.run_windowed_cmaes(cmaes.Evaluator(common.make_env(ONE_STEP_WINDOWS, {"action_dim": 3}), 0), 4, 10,
+        cmaes.run_windowed_cmaes(cmaes.Evaluator(env_making.make_env(ONE_STEP_WINDOWS, {"action_dim": 3}), 0), 4, 10,
                                  0.3, None, 0)
 
 
@@ -491,7 +491,7 @@ def test_a_shared_state_search_ranks_each_generation_on_one_fresh_state():
             seen.append(list(seeds))
             return [0.0] * len(actions)
 
-    env = common.make_env(ONE_STEP, {"action_dim": 2})
+    env = env_making.make_env(ONE_STEP, {"action_dim": 2})
     shared = cmaes.Evaluator(env, 0, Pool(), shared_state=True)
     shared.many([np.zeros(2)] * 4)
     shared.many([np.zeros(2)] * 4)
@@ -526,10 +526,10 @@ def test_training_is_deterministic_given_seed(tmp_path):
 def test_summarise_reports_the_whole_clip_scale_when_every_episode_has_it():
     base = {"similarity": 0.7, "baseline_similarity": 0.6, "ceiling_similarity": 1.0, "steps": 20, "unstable_steps": 0}
     clip = {"clip_similarity": 0.8, "clip_baseline_similarity": 0.6, "clip_ceiling_similarity": 1.0}
-    entry = common.summarise([{**base, **clip}, {**base, **clip, "clip_similarity": 0.6}])
+    entry = scores.summarise([{**base, **clip}, {**base, **clip, "clip_similarity": 0.6}])
     assert entry["clip_similarity"] == pytest.approx(0.7) and entry["clip_gap_closure"] == pytest.approx(0.25)
-    assert "clip_gap_closure" not in common.summarise([{**base, **clip}, base])  # one episode lacks it
-    assert "0.250" in common.format_table(common.report("x", {}, 2, {"p": entry}))
+    assert "clip_gap_closure" not in scores.summarise([{**base, **clip}, base])  # one episode lacks it
+    assert "0.250" in reporting.format_table(reporting.report("x", {}, 2, {"p": entry}))
 
 
 # ------------------------------------------------------------------ the evaluation protocol
@@ -541,25 +541,25 @@ def test_paired_gap_closure_keeps_each_states_scores_together():
     rng = np.random.default_rng(0)
     zero = 0.5 + 0.3 * rng.standard_normal(16)
     policy, ceiling = zero + 0.1, zero + 0.2
-    g, (lo, hi) = common.paired_gap_closure(policy, zero, ceiling, seed=0)
+    g, (lo, hi) = scores.paired_gap_closure(policy, zero, ceiling, seed=0)
     assert g == pytest.approx(0.5) and lo == pytest.approx(0.5) and hi == pytest.approx(0.5)
     noisy = policy + 0.05 * rng.standard_normal(16)
-    g, (lo, hi) = common.paired_gap_closure(noisy, zero, ceiling, seed=0)
+    g, (lo, hi) = scores.paired_gap_closure(noisy, zero, ceiling, seed=0)
     assert lo < g < hi and 0.05 < hi - lo < 0.5
-    assert common.paired_gap_closure(noisy, zero, ceiling, seed=0) == common.paired_gap_closure(noisy, zero, ceiling, seed=0)
-    assert common.paired_gap_closure([0.6], [0.5], [0.5]) == (None, None)  # nothing to close
+    assert scores.paired_gap_closure(noisy, zero, ceiling, seed=0) == scores.paired_gap_closure(noisy, zero, ceiling, seed=0)
+    assert scores.paired_gap_closure([0.6], [0.5], [0.5]) == (None, None)  # nothing to close
     with pytest.raises(ValueError, match="same states"):
-        common.paired_gap_closure([0.6, 0.7], [0.5], [1.0])
+        scores.paired_gap_closure([0.6, 0.7], [0.5], [1.0])
 
 
 def test_two_level_bootstrap_resamples_draws_then_states_within_them():
     groups = np.repeat([10, 20, 30, 40], 4)
-    for i in common.bootstrap_indices(16, seed=0, groups=groups)[:50]:
+    for i in scores.bootstrap_indices(16, seed=0, groups=groups)[:50]:
         assert i.size == 16
         drawn = groups[i].reshape(4, 4)  # four blocks, each from one drawn group
         assert all(len(set(block)) == 1 for block in drawn)
-    one = common.bootstrap_indices(16, seed=3, groups=np.zeros(16))
-    assert all((a == b).all() for a, b in zip(one, common.bootstrap_indices(16, seed=3)))  # one draw: plain
+    one = scores.bootstrap_indices(16, seed=3, groups=np.zeros(16))
+    assert all((a == b).all() for a, b in zip(one, scores.bootstrap_indices(16, seed=3)))  # one draw: plain
 
 
 def test_interval_over_target_draws_covers_a_shift_the_states_alone_miss():
@@ -571,21 +571,21 @@ def test_interval_over_target_draws_covers_a_shift_the_states_alone_miss():
     zero = 0.6 + 0.02 * rng.standard_normal(32)
     policy = zero + 0.1 + np.array([-0.03, 0.03, -0.01, 0.01])[draws] + 0.005 * rng.standard_normal(32)
     ceiling = zero + 0.2
-    _, (lo1, hi1) = common.paired_gap_closure(policy, zero, ceiling, seed=0)
-    _, (lo2, hi2) = common.paired_gap_closure(policy, zero, ceiling, seed=0, groups=draws)
+    _, (lo1, hi1) = scores.paired_gap_closure(policy, zero, ceiling, seed=0)
+    _, (lo2, hi2) = scores.paired_gap_closure(policy, zero, ceiling, seed=0, groups=draws)
     assert hi2 - lo2 > 2 * (hi1 - lo1)
     assert lo2 < 0.45 and hi2 > 0.55  # the draws' G span 0.35 ... 0.65
     records = [dict(_record(p, k), target_seed=int(d)) for k, (p, d) in enumerate(zip(policy, draws))]
     zeros = [dict(_record(z, k), target_seed=int(d)) for k, (z, d) in enumerate(zip(zero, draws))]
     for r, c in zip(records, ceiling):
         r["ceiling_similarity"] = c
-    entry = common.paired_summary(records, zeros)
+    entry = scores.paired_summary(records, zeros)
     assert entry["interval"] == "target draws, then states within each"
     assert entry["gap_closure_ci95"] == pytest.approx([lo2, hi2])
     assert [round(v, 6) for v in entry["gap_closure_by_target"].values()] == pytest.approx(
         [0.35, 0.65, 0.45, 0.55], abs=0.05)  # each draw's own G: its shift of ±0.03 or ±0.01 over 0.2
     with pytest.raises(ValueError, match="target draws"):
-        common.paired_summary(records, [dict(z, target_seed=0) for z in zeros])
+        scores.paired_summary(records, [dict(z, target_seed=0) for z in zeros])
 
 
 def _record(sim, state, saturated=0.0):
@@ -595,13 +595,13 @@ def _record(sim, state, saturated=0.0):
 
 def test_paired_summary_flags_saturation_and_refuses_unpaired_states():
     zero = [_record(0.5, 1), _record(0.6, 2)]
-    entry = common.paired_summary([_record(0.75, 1, 0.01), _record(0.8, 2)], zero)
+    entry = scores.paired_summary([_record(0.75, 1, 0.01), _record(0.8, 2)], zero)
     assert entry["gap_closure"] == pytest.approx((0.775 - 0.55) / 0.45)
     assert entry["baseline_similarity"] == pytest.approx(0.55) and entry["saturates_more_than_zero"]
-    assert "saturates the motors" in common.format_table(common.report("x", {}, 2, {"p": entry}, "test", [1, 2]))
-    assert not common.paired_summary(zero, zero)["saturates_more_than_zero"]
+    assert "saturates the motors" in reporting.format_table(reporting.report("x", {}, 2, {"p": entry}, "test", [1, 2]))
+    assert not scores.paired_summary(zero, zero)["saturates_more_than_zero"]
     with pytest.raises(ValueError, match="different seed states"):
-        common.paired_summary([_record(0.75, 3), _record(0.8, 2)], zero)
+        scores.paired_summary([_record(0.75, 3), _record(0.8, 2)], zero)
 
 
 def test_evaluation_states_differ_by_seed_and_split():
@@ -615,7 +615,7 @@ def test_evaluation_states_differ_by_seed_and_split():
     assert a == evaluation_states(16, 0) and not set(a) & set(b)
     assert all(TEST_RANGE[0] <= s < TEST_RANGE[1] for s in a)
     assert all(TRAIN_RANGE[0] <= s < TRAIN_RANGE[1] for s in evaluation_states(16, 0, "train"))
-    env = common.make_env(WINDOW, {"seed_states": "test"})
+    env = env_making.make_env(WINDOW, {"seed_states": "test"})
     with pytest.raises(ValueError, match="not a 'test' state id"):
         env.reset(options={"seed_state": 5})
 

@@ -15,7 +15,7 @@ pytest.importorskip("stable_baselines3")
 from stable_baselines3.common.monitor import Monitor  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize  # noqa: E402
 
-from agents.common import env_factory  # noqa: E402
+from agents.env_making import env_factory  # noqa: E402
 from agents.ray_vec_env import RayVecEnv, RayWorkerError  # noqa: E402
 
 

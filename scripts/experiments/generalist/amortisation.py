@@ -31,7 +31,8 @@ from pathlib import Path
 from evaluate_suite import quiet, scores  # the sibling script
 
 from agents import cmaes, evaluate, train_feedforward, train_ppo
-from agents.common import make_env, parse_env_kwargs, run_episode
+from agents.env_making import make_env, parse_env_kwargs
+from agents.episodes import run_episode
 from agents.feedforward_policy import feedforward_policy, load_gains
 from percussion_gym.envs import FULL_ID
 

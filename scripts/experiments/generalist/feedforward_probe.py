@@ -18,9 +18,10 @@ import argparse
 import json
 from pathlib import Path
 
-from agents.common import parse_env_kwargs, zero_policy
+from agents.env_making import parse_env_kwargs
 from agents.evaluate import evaluate_policies
 from agents.feedforward_policy import FeedforwardGains, feedforward_policy
+from agents.policies import zero_policy
 from percussion_gym.envs.seed_states import evaluation_states
 
 KINDS = {"amp": "amp", "lead": "lead_s", "sharp": "sharp"}  # probe name -> FeedforwardGains field

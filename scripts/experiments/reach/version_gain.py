@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.common import paired_gap_closure_counted
+from agents.scores import paired_gap_closure_counted
 
 
 def gains(rows: dict, performance: str, old: int, new: int, seed: int = 0) -> dict:

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.common import make_env  # noqa: E402
+from agents.env_making import make_env  # noqa: E402
 from percussion_gym.envs import WINDOW_ID  # noqa: E402
 from percussion_gym.envs.performance import baseline  # noqa: E402
 from scripts.common import write_document  # noqa: E402
