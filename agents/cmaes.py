@@ -67,8 +67,8 @@ from typing import Any
 import numpy as np
 
 from agents.env_making import make_env, parse_env_kwargs
+from agents.env_pools import make_pool, one_step_similarity
 from agents.episodes import run_episodes
-from agents.parallel import make_pool, one_step_similarity
 from agents.policies import constant_policy, zero_policy
 from agents.reporting import emit, report
 from agents.run_dirs import claim_run_dir, out_dir, remove_artefacts
@@ -86,7 +86,7 @@ ANSWERS = {  # what each method's answer (the action evaluated on the test state
 
 class Evaluator:
     """Counts env steps; each evaluation is one fresh-seeded reset + step returning the
-    similarity. With a ``pool`` (:class:`agents.parallel.EnvPool`) a batch runs over its
+    similarity. With a ``pool`` (:class:`agents.env_pools.EnvPool`) a batch runs over its
     workers; the reset seeds are drawn here, in order, so the numbers do not depend on it."""
 
     def __init__(self, env, seed: int, pool=None, shared_state: bool = False):

@@ -156,7 +156,7 @@ def _cmaes_program(env_kwargs: dict, budget_windows: int, workers: int, seed: in
     for one search over the whole action, docs/results/reach.md)."""
     from agents.cmaes import Evaluator, run_cmaes, run_windowed_cmaes
     from agents.env_making import make_env
-    from agents.parallel import make_pool
+    from agents.env_pools import make_pool
 
     episodes = budget_windows // n_windows
     if episodes < 2:

@@ -75,3 +75,28 @@ def test_a_daemonic_process_does_not_fork():
     child.start()
     child.join(30)
     assert queue.get(timeout=5) == 1
+
+
+_POOL_STATE: dict = {}
+
+
+def _set_up(offset: int) -> None:
+    _POOL_STATE["offset"] = offset  # once per worker
+
+
+def _job(x: int) -> tuple[int, int]:
+    return x + _POOL_STATE["offset"], os.getpid()
+
+
+def test_a_worker_pool_sets_each_worker_up_once_and_keeps_the_order(monkeypatch):
+    monkeypatch.delenv(parallel.WORKERS_VARIABLE, raising=False)
+    with parallel.WorkerPool(2, _set_up, (100,)) as pool:
+        first = pool.map(_job, list(range(7)))
+        again = pool.map(_job, [5, 3])
+    assert [v for v, _ in first] == [100 + x for x in range(7)] and [v for v, _ in again] == [105, 103]
+    assert os.getpid() not in {pid for _, pid in first + again}
+    monkeypatch.setenv(parallel.WORKERS_VARIABLE, "1")  # the one cap of every pool
+    with parallel.WorkerPool(3, _set_up, (0,)) as pool:
+        assert pool.workers == 1 and len({pid for _, pid in pool.map(_job, list(range(4)))}) == 1
+    with pytest.raises(ValueError, match="workers must be >= 1"):
+        parallel.WorkerPool(0, _set_up, (0,))

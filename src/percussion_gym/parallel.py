@@ -1,5 +1,10 @@
-"""Independent pieces of one computation (a target's renders, the reference states'
-zero-action episodes) spread over this machine's cores by forked processes.
+"""Work spread over this machine's cores by forked processes, in two forms with one
+worker setting:
+
+* :func:`fork_map`: independent pieces of one computation (a target's renders, the
+  reference states' zero-action episodes), each task an index;
+* :class:`WorkerPool`: processes that live across calls, each set up once (a search's
+  envs, :mod:`agents.env_pools`), mapping jobs in order.
 
 Forked workers inherit everything the parent has built (the demonstration, its GP,
 the MuJoCo models), so a task is just an index: nothing is pickled on the way in, only
@@ -11,16 +16,17 @@ process that has loaded system frameworks is unsafe), or inside a daemonic proce
 SubprocVecEnv worker, which may not have children). A Ray actor or task uses the CPUs Ray
 gave it (one, for the vec env's and the pools' actors).
 
-``PERCUSSION_GYM_WORKERS`` (an integer >= 1) caps the workers for every caller, e.g. 1
-on a cluster node whose cores are already given to other jobs.
+``PERCUSSION_GYM_WORKERS`` (an integer >= 1) caps the workers of both, for every caller,
+e.g. 1 on a cluster node whose cores are already given to other jobs.
 """
 
 from __future__ import annotations
 
+import math
 import multiprocessing
 import os
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from typing import TypeVar
 
@@ -68,15 +74,21 @@ def default_workers(n_tasks: int) -> int:
     granted = ray_assigned_cpus()
     if granted is not None:
         workers = min(workers, granted)
+    return max(1, min(workers, worker_cap() or workers, int(n_tasks)))
+
+
+def worker_cap() -> int | None:
+    """``PERCUSSION_GYM_WORKERS``, the cap on every pool's workers (None: not set)."""
     cap = os.environ.get(WORKERS_VARIABLE)
-    if cap is not None:
-        try:
-            workers = min(workers, int(cap))
-        except ValueError:
-            raise PercussionGymError(f"{WORKERS_VARIABLE} must be an integer >= 1, got {cap!r}") from None
-        if int(cap) < 1:
-            raise PercussionGymError(f"{WORKERS_VARIABLE} must be an integer >= 1, got {cap!r}")
-    return max(1, min(workers, int(n_tasks)))
+    if cap is None:
+        return None
+    try:
+        value = int(cap)
+    except ValueError:
+        raise PercussionGymError(f"{WORKERS_VARIABLE} must be an integer >= 1, got {cap!r}") from None
+    if value < 1:
+        raise PercussionGymError(f"{WORKERS_VARIABLE} must be an integer >= 1, got {cap!r}")
+    return value
 
 
 def _run_task(index: int):
@@ -102,3 +114,32 @@ def fork_map(task: Callable[[int], T], n_tasks: int, workers: int | None = None)
             return list(pool.map(_run_task, range(n_tasks)))
     finally:
         _TASK = None
+
+
+class WorkerPool:
+    """``workers`` processes (at most ``PERCUSSION_GYM_WORKERS``), each set up once by
+    ``initializer(*initargs)`` and kept across calls; :meth:`map` spreads jobs over them in
+    even chunks and returns the results in order. Forked on Linux (the workers inherit what
+    the parent has built), spawned elsewhere (``initializer`` and ``initargs`` must pickle)."""
+
+    def __init__(self, workers: int, initializer: Callable, initargs: tuple = ()):
+        if int(workers) < 1:
+            raise ValueError(f"workers must be >= 1, got {workers}")
+        self.workers = min(int(workers), worker_cap() or int(workers))
+        method = "fork" if sys.platform.startswith("linux") else "spawn"
+        self._executor = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context(method),
+                                             initializer=initializer, initargs=tuple(initargs))
+
+    def map(self, fn: Callable, jobs: Sequence) -> list:
+        """``[fn(job) for job in jobs]`` in the workers (``fn`` a module-level function)."""
+        chunk = max(1, math.ceil(len(jobs) / self.workers))
+        return list(self._executor.map(fn, jobs, chunksize=chunk))
+
+    def close(self) -> None:
+        self._executor.shutdown(cancel_futures=True)
+
+    def __enter__(self) -> WorkerPool:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -16,7 +16,7 @@ pytest.importorskip("mujoco")
 from agents import refine as refine_module  # noqa: E402
 from agents.cmaes import Evaluator  # noqa: E402
 from agents.env_making import make_env  # noqa: E402
-from agents.parallel import EnvPool  # noqa: E402
+from agents.env_pools import EnvPool  # noqa: E402
 from percussion_gym.cli import main  # noqa: E402
 from percussion_gym.demo.readers.native import write_npz  # noqa: E402
 from percussion_gym.demo.synthetic import perform  # noqa: E402

@@ -3,24 +3,23 @@
 Each worker holds its own env, made once; a batch of (reset seed, action) pairs is split
 over the workers and the similarities come back in order, so that a search gets the
 same numbers whatever the worker count or backend (the env is deterministic given the
-seed). Backends (:func:`make_pool`): ``serial`` (no pool), ``process`` (:class:`EnvPool`:
-on Linux forked from a process that has already built the env, so the workers inherit its
-cached demonstration context instead of rebuilding it) and ``ray`` (:class:`RayEnvPool`:
-Ray actors on this machine or a cluster; each builds its own env).
+seed). Backends (:func:`make_pool`): ``serial`` (no pool), ``process`` (:class:`EnvPool`, a
+:class:`percussion_gym.parallel.WorkerPool`: on Linux forked from a process that has already
+built the env, so the workers inherit its cached demonstration context instead of
+rebuilding it) and ``ray`` (:class:`RayEnvPool`: Ray actors on this machine or a cluster;
+each builds its own env).
 """
 
 from __future__ import annotations
 
 import math
-import multiprocessing
-import sys
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
 from agents.env_making import make_env
 from agents.episodes import contract_value
+from percussion_gym.parallel import WorkerPool
 
 _WORKER_ENV = None
 
@@ -52,20 +51,14 @@ class EnvPool:
     """``workers`` processes, each with ``make_env(env_id, env_kwargs)``; ``map`` keeps the order."""
 
     def __init__(self, env_id: str, env_kwargs: dict, workers: int):
-        if workers < 1:
-            raise ValueError(f"workers must be >= 1, got {workers}")
-        method = "fork" if sys.platform.startswith("linux") else "spawn"
-        self.workers = int(workers)
-        self._executor = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context(method),
-                                             initializer=_start_worker, initargs=(env_id, dict(env_kwargs)))
+        self._pool = WorkerPool(workers, _start_worker, (env_id, dict(env_kwargs)))
+        self.workers = self._pool.workers
 
     def map(self, seeds: Sequence[int], actions: Sequence[np.ndarray], per_window: bool = False) -> list:
-        jobs = [(int(s), a, per_window) for s, a in zip(seeds, actions)]
-        chunk = max(1, math.ceil(len(jobs) / self.workers))
-        return list(self._executor.map(_evaluate, jobs, chunksize=chunk))
+        return self._pool.map(_evaluate, [(int(s), a, per_window) for s, a in zip(seeds, actions)])
 
     def close(self) -> None:
-        self._executor.shutdown(cancel_futures=True)
+        self._pool.close()
 
     def __enter__(self) -> EnvPool:
         return self
