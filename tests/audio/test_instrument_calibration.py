@@ -10,7 +10,7 @@ import pytest
 
 from percussion_gym.audio.calibration import SoundCalibration
 from percussion_gym.audio.instrument import SHAKE_AMPLITUDE_M, SHAKE_HZ, calibrate_instrument, generic_shake_poses, shake_impacts
-from percussion_gym.audio.recording import read_recording
+from percussion_gym.demo.recording import read_recording
 from percussion_gym.audio.synthesis import AudioError, synthesize
 from percussion_gym.cli import main
 

@@ -11,7 +11,7 @@ import pytest
 pytest.importorskip("librosa")
 sf = pytest.importorskip("soundfile")
 
-from percussion_gym.audio.recording import read_recording  # noqa: E402
+from percussion_gym.demo.recording import read_recording  # noqa: E402
 from percussion_gym.audio.shaker_check import MIN_FRAME_KURTOSIS, MIN_SHAPE_DB, check_shaker  # noqa: E402
 from percussion_gym.cli import main  # noqa: E402
 from percussion_gym.errors import AudioError  # noqa: E402

@@ -28,7 +28,7 @@ def main(argv=None) -> int:
     from percussion_gym.audio.calibration import spectrum_db
     from percussion_gym.audio.features import compute_features
     from percussion_gym.audio.instrument import SHAKE_S, after_ramp, calibrate_instrument, shake_impacts
-    from percussion_gym.audio.recording import read_recording
+    from percussion_gym.demo.recording import read_recording
     from percussion_gym.audio.synthesis import synthesize, write_wav
     from percussion_gym.audio.texture import FIGURES
     from percussion_gym.fileio import prepare_out_dir, write_text_atomic

@@ -20,7 +20,7 @@ def main() -> int:
 
     from percussion_gym.audio.calibration import fit_calibration
     from percussion_gym.audio.instrument import SHAKE_RAMP_S, SHAKE_S, shake_impacts
-    from percussion_gym.audio.recording import read_recording
+    from percussion_gym.demo.recording import read_recording
 
     events = [e.since(SHAKE_RAMP_S).shifted(-SHAKE_RAMP_S) for e in shake_impacts()]  # the part the new fit hears
     for entry in json.loads((DATA / "manifest.json").read_text())["recordings"]:

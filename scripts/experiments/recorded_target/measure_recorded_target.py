@@ -24,7 +24,7 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 from percussion_gym.audio.alignment import estimate_audio_offset  # noqa: E402
-from percussion_gym.audio.recording import read_recording  # noqa: E402
+from percussion_gym.demo.recording import read_recording  # noqa: E402
 from percussion_gym.audio.render import render_target, target_poses  # noqa: E402
 from percussion_gym.audio.standin import StandInSettings, write_standin  # noqa: E402
 from percussion_gym.demo.loading import load_demonstration  # noqa: E402

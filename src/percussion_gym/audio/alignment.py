@@ -30,7 +30,7 @@ import numpy as np
 import scipy.fft
 
 from percussion_gym.audio.features import compute_features
-from percussion_gym.audio.recording import TRIM_TOLERANCE_S
+from percussion_gym.demo.recording import TRIM_TOLERANCE_S
 from percussion_gym.errors import AudioError
 
 HOP_S = 0.002

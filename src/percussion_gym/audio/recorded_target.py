@@ -22,13 +22,13 @@ import numpy as np
 from percussion_gym.audio.alignment import AudioOffset, estimate_audio_offset, require_confident
 from percussion_gym.audio.calibration import FMAX_HZ, FMIN_HZ, SoundCalibration, fit_calibration
 from percussion_gym.audio.features import compute_features
-from percussion_gym.audio.recording import Recording
 from percussion_gym.audio.render import TARGET_FIT_SE, Render, TargetFit, render_in_order, target_poses
 from percussion_gym.audio.shaker_check import check_shaker
 from percussion_gym.audio.similarity import DEFAULT_WEIGHTS, RHYTHM_MAX_LAG_S, UNDEFINED_SPAN, Normaliser
 from percussion_gym.audio.synthesis import RATE, ShakerSoundParams
 from percussion_gym.audio.target import TargetSound, audio_slice, normaliser_of
 from percussion_gym.demo.demonstration import Demonstration
+from percussion_gym.demo.recording import Recording
 from percussion_gym.errors import AudioError
 from percussion_gym.sim.events import ImpactEvents
 from percussion_gym.sim.scene import DEFAULT_N_SEEDS, target_scene

@@ -37,10 +37,11 @@ from functools import lru_cache
 import numpy as np
 from scipy.signal import lfilter
 
+from percussion_gym.demo.units import AUDIO_RATE_HZ
 from percussion_gym.errors import AudioError
 from percussion_gym.sim.events import SURFACES, ImpactEvents
 
-RATE = 44100
+RATE = AUDIO_RATE_HZ
 
 
 @dataclass(frozen=True)

@@ -16,23 +16,10 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from percussion_gym.demo.gaps import MIN_DURATION_S, Gap
 from percussion_gym.errors import DemonstrationError
 
-MIN_DURATION_S = 1.0
 UNIT_QUAT_TOLERANCE = 1e-3  # |‖q‖ - 1| allowed before a quaternion counts as non-unit
-
-
-@dataclass(frozen=True)
-class Gap:
-    """A run of consecutive missing samples, ``start_s``/``end_s`` the times of the
-    first and last missing sample, ``duration_s`` the time between the valid samples
-    that bound it (what interpolation would have to bridge)."""
-
-    start_index: int
-    n_samples: int
-    start_s: float
-    end_s: float
-    duration_s: float
 
 
 @dataclass(frozen=True)

@@ -4,7 +4,6 @@ long ones. Short occlusions are the normal case in motion capture."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -12,18 +11,28 @@ from scipy.spatial.transform import Rotation
 from percussion_gym.demo.interpolation import interpolate_rotations, interpolate_vectors
 from percussion_gym.errors import DemonstrationError
 
-if TYPE_CHECKING:
-    from percussion_gym.demo.demonstration import Demonstration, Gap
-
+MIN_DURATION_S = 1.0  # s: the shortest demonstration (or stretch between long gaps) kept
 DEFAULT_MAX_FILL_S = 0.05
 LONG_GAP_POLICIES = ("keep", "split", "error")
+# (these functions take any Demonstration; they import none, so that its methods can call them)
 
 
-def find_gaps(demo: Demonstration) -> list[Gap]:
+@dataclass(frozen=True)
+class Gap:
+    """A run of consecutive missing samples, ``start_s``/``end_s`` the times of the
+    first and last missing sample, ``duration_s`` the time between the valid samples
+    that bound it (what interpolation would have to bridge)."""
+
+    start_index: int
+    n_samples: int
+    start_s: float
+    end_s: float
+    duration_s: float
+
+
+def find_gaps(demo) -> list[Gap]:
     """Runs of consecutive missing samples. ``duration_s`` spans the bounding valid
     samples, or the recording's edge for a run at the start or end."""
-    from percussion_gym.demo.demonstration import Gap
-
     missing = demo.missing.astype(np.int8)
     edges = np.diff(np.concatenate([[0], missing, [0]]))
     starts = np.flatnonzero(edges == 1)
@@ -57,8 +66,8 @@ class GapReport:
 
 
 def fill_short_gaps(
-    demo: Demonstration, max_fill_s: float = DEFAULT_MAX_FILL_S, method: str = "cubic"
-) -> tuple[Demonstration, list[Gap]]:
+    demo, max_fill_s: float = DEFAULT_MAX_FILL_S, method: str = "cubic"
+) -> tuple[object, list[Gap]]:
     """Interpolate interior gaps whose bridged duration is at most ``max_fill_s``
     (positions ``cubic``/``linear`` over the valid samples, rotations by SLERP or a
     rotation spline). Returns the new demonstration and the gaps filled."""
@@ -87,16 +96,14 @@ def fill_short_gaps(
 
 
 def handle_gaps(
-    demo: Demonstration,
+    demo,
     max_fill_s: float = DEFAULT_MAX_FILL_S,
     long_gaps: str = "keep",
     method: str = "cubic",
-) -> tuple[list[Demonstration], GapReport]:
+) -> tuple[list, GapReport]:
     """Fill short gaps, trim missing samples at the edges, then treat the long gaps:
     ``keep`` them missing (one demonstration), ``split`` at them (segments shorter
     than 1 s are dropped and reported) or raise (``error``)."""
-    from percussion_gym.demo.demonstration import MIN_DURATION_S
-
     if long_gaps not in LONG_GAP_POLICIES:
         raise DemonstrationError(f"long_gaps must be one of {LONG_GAP_POLICIES}, got {long_gaps!r}")
     report = GapReport()

@@ -2,13 +2,9 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
-
-if TYPE_CHECKING:
-    from percussion_gym.demo.demonstration import Demonstration
-
 
 DERIVATIVE_WINDOW_S = 0.05  # Savitzky-Golay window (s): measured on the built-ins, 25 ms let 1 mm noise
 # double the acceleration peak; 50 ms keeps the peaks of the smoothed motion within ~20 %
@@ -20,7 +16,7 @@ def valid_runs(valid: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)))
 
 
-def smoothed_derivative(demo: Demonstration, values: np.ndarray, order: int) -> np.ndarray:
+def smoothed_derivative(demo, values: np.ndarray, order: int) -> np.ndarray:
     """``order``-th time derivative by a Savitzky-Golay filter (quadratic/cubic over
     ``DERIVATIVE_WINDOW_S``) on each valid run; NaN on missing samples and short runs."""
     from scipy.signal import savgol_filter
@@ -34,7 +30,7 @@ def smoothed_derivative(demo: Demonstration, values: np.ndarray, order: int) -> 
     return out
 
 
-def motion_peaks(demo: Demonstration) -> dict[str, float]:
+def motion_peaks(demo) -> dict[str, float]:
     """Peak linear speed (m/s), acceleration (m/s²) and angular speed (rad/s),
     estimated with a short Savitzky-Golay filter so that mocap noise does not
     dominate the derivatives."""
@@ -56,7 +52,7 @@ def motion_peaks(demo: Demonstration) -> dict[str, float]:
     }
 
 
-def summarize(demo: Demonstration) -> dict[str, Any]:
+def summarize(demo) -> dict[str, Any]:
     """JSON-serialisable summary: duration, rate, samples, gaps, ranges, peaks."""
     valid = demo.position[demo.valid]
     gaps = demo.gaps()

@@ -127,12 +127,12 @@ def load_segments(
 ) -> list[Demonstration]:
     """Read ``source`` and apply the gap policy; with ``long_gaps="split"`` (the
     default here) every stretch between long gaps is its own demonstration. The options
-    ``audio=FILE`` (a recording of the sound, :func:`percussion_gym.audio.recording.read_recording`)
+    ``audio=FILE`` (a recording of the sound, :func:`percussion_gym.demo.recording.read_recording`)
     and ``audio_offset_s`` (audio time − motion time, default 0) attach a recording."""
     audio, audio_offset_s = options.pop("audio", None), options.pop("audio_offset_s", 0.0)
     raw = read_raw(source, format=format, truth=truth, **options)
     if audio is not None:
-        from percussion_gym.audio.recording import attach, read_recording
+        from percussion_gym.demo.recording import attach, read_recording
 
         try:
             offset = float(audio_offset_s)

@@ -4,17 +4,13 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from percussion_gym.fileio import atomic_output
 
-if TYPE_CHECKING:
-    from percussion_gym.demo.demonstration import Demonstration
 
-
-def relative_rotation_vectors(demo: Demonstration) -> np.ndarray:
+def relative_rotation_vectors(demo) -> np.ndarray:
     """Rotation vectors (rad) relative to the first valid sample; NaN where missing."""
     rotation = demo.rotation
     first = int(np.flatnonzero(demo.valid)[0])
@@ -23,7 +19,7 @@ def relative_rotation_vectors(demo: Demonstration) -> np.ndarray:
     return rotvec
 
 
-def plot_demonstration(demo: Demonstration, path: str | os.PathLike) -> Path:
+def plot_demonstration(demo, path: str | os.PathLike) -> Path:
     """Write a PNG summarising ``demo`` (missing samples leave visible breaks)."""
     import matplotlib
 

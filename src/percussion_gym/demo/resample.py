@@ -2,16 +2,11 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from percussion_gym.demo.interpolation import bridged, interpolate_rotations, interpolate_vectors
 from percussion_gym.errors import DemonstrationError
-
-if TYPE_CHECKING:
-    from percussion_gym.demo.demonstration import Demonstration
 
 
 def regular_grid(duration_s: float, rate_hz: float) -> np.ndarray:
@@ -49,7 +44,7 @@ def interpolate_pose_on(
     return position_out, quat_out, ~ok
 
 
-def resample_demonstration(demo: Demonstration, rate_hz: float, method: str = "linear") -> Demonstration:
+def resample_demonstration(demo, rate_hz: float, method: str = "linear"):
     """The demonstration (and its extra streams) on a regular grid at ``rate_hz``."""
     t_new = regular_grid(demo.duration_s, rate_hz)
     max_step = 1.5 / demo.rate_hz  # bridge one ordinary sample step, never a gap

@@ -10,6 +10,9 @@ LENGTH_TO_M = {"m": 1.0, "cm": 0.01, "mm": 0.001, "um": 1e-6, "µm": 1e-6, "in":
 LENGTH_ALIASES = {"metre": "m", "meter": "m", "metres": "m", "meters": "m", "millimetre": "mm",
                   "millimeter": "mm", "millimetres": "mm", "millimeters": "mm", "centimetre": "cm",
                   "centimeter": "cm", "centimetres": "cm", "centimeters": "cm", "inch": "in", "inches": "in"}
+# samples/s of every audio signal inside: recordings are resampled to it (demo.recording),
+# the synthesis renders at it (audio.synthesis.RATE)
+AUDIO_RATE_HZ = 44100
 ANGLE_TO_RAD = {"rad": 1.0, "deg": np.pi / 180.0, "°": np.pi / 180.0}
 
 

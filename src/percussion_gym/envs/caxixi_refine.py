@@ -122,7 +122,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
 
     A recording of the performance as the target (not a version setting: any id takes
     it): ``target_audio`` (a WAV / FLAC / OGG / MP3 file, read by
-    :mod:`percussion_gym.audio.recording`), ``audio_offset_s`` (audio time − motion time
+    :mod:`percussion_gym.demo.recording`), ``audio_offset_s`` (audio time − motion time
     of the same event; None: estimated from the onsets against the caxixi simulated along
     the motion) and ``calibration`` ("fit": the synthesis fitted to the recording's
     spectrum and level at construction; a JSON file saved by

@@ -115,7 +115,7 @@ def recorded_target(target_audio=None, audio_offset_s: float | None = None, cali
     if target_audio is None:
         return {}
     from percussion_gym.audio.calibration import SoundCalibration
-    from percussion_gym.audio.recording import read_recording
+    from percussion_gym.demo.recording import read_recording
 
     if audio_offset_s is not None and not np.isfinite(audio_offset_s):
         raise AudioError(f"audio_offset_s must be a number of seconds or None (estimate it), got {audio_offset_s!r}")
@@ -138,7 +138,7 @@ def demo_context(demo: Demonstration, *, window_s: float, inducing_dt_s: float, 
     +-``window_rhythm_lag_s``, and the target is the mean of ``n_target_renders`` renders
     (:class:`TargetSound`; ``show_progress``:
     a progress bar over them when it is built). ``target_audio``: a
-    :class:`~percussion_gym.audio.recording.Recording` of the performance, the target
+    :class:`~percussion_gym.demo.recording.Recording` of the performance, the target
     instead of the simulation (:func:`~percussion_gym.audio.recorded_target.recorded_target_sound`, with ``audio_offset_s``
     and ``calibration``). ``placement``: "default" (the fixed shoulder and mounting of
     v0-v6) or "optimised" (:func:`percussion_gym.reproduction.placement.place`, chosen by

@@ -20,7 +20,7 @@ def calibrate_sound(recording_path, out: Path, *, overwrite: bool = False, seed:
     (:func:`percussion_gym.audio.instrument.calibrate_instrument`), saved to ``out`` (an
     existing file only with ``overwrite``); the report."""
     from percussion_gym.audio.instrument import calibrate_instrument
-    from percussion_gym.audio.recording import read_recording
+    from percussion_gym.demo.recording import read_recording
 
     if _file_out(out, "calibration.json").exists() and not overwrite:
         raise PercussionGymError(f"--out {out} exists: give --overwrite to replace it, or another path")

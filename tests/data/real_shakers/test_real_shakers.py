@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from percussion_gym.audio.recording import read_recording
+from percussion_gym.demo.recording import read_recording
 from scripts.experiments.real_shakers.extract import WANTED, read_samples
 
 HERE = Path(__file__).parent

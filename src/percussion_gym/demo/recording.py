@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from percussion_gym.audio.synthesis import RATE
+from percussion_gym.demo.units import AUDIO_RATE_HZ as RATE
 from percussion_gym.errors import AudioError
 
 TRIM_TOLERANCE_S = 0.05  # a recording trimmed to the take may miss this much of the motion at either end

@@ -13,11 +13,11 @@ sf = pytest.importorskip("soundfile")
 
 from percussion_gym.audio.alignment import estimate_audio_offset  # noqa: E402
 from percussion_gym.audio.calibration import SoundCalibration, fit_calibration, spectrum_db  # noqa: E402
-from percussion_gym.audio.recording import Recording, attach, read_recording  # noqa: E402
 from percussion_gym.audio.render import TARGET_FIT_MATERN, render_target, target_poses  # noqa: E402
 from percussion_gym.audio.similarity import raw_terms  # noqa: E402
 from percussion_gym.audio.standin import StandInSettings, standin_recording, write_standin  # noqa: E402
 from percussion_gym.audio.synthesis import RATE, synthesize  # noqa: E402
+from percussion_gym.demo.recording import Recording, attach, read_recording  # noqa: E402
 from percussion_gym.demo.synthetic import perform  # noqa: E402
 from percussion_gym.errors import AudioError  # noqa: E402
 from percussion_gym.sim.scene import target_scene  # noqa: E402
