@@ -569,7 +569,7 @@ def _refine(demo, out, *, demo_source: str | None = None, method: str | None = N
         target_info = {"target": "recording", "recording": {k: v for k, v in recorded.items() if k != "calibration"},
                        "ceiling_note": "the simulated caxixi along the recorded motion, heard through the calibration"}
         if recorded["calibration"] is not None:
-            from percussion_gym.audio.calibration import SoundCalibration
+            from percussion_gym.audio.sound_calibration import SoundCalibration
 
             files["calibration_json"] = str(SoundCalibration.load_dict(recorded["calibration"]).save(out / "calibration.json"))
     report = {

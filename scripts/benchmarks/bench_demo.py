@@ -20,7 +20,7 @@ import argparse
 import platform
 
 from percussion_gym.demo.synthetic import perform
-from percussion_gym.trajectory.align import DEFAULT_BAND_S, dtw_time_map
+from percussion_gym.trajectory.motion_alignment import DEFAULT_BAND_S, dtw_time_map
 from scripts.common import median_time, write_section
 
 

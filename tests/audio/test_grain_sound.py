@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from percussion_gym.audio.calibration import SoundCalibration
+from percussion_gym.audio.sound_calibration import SoundCalibration
 from percussion_gym.audio.synthesis import AudioError, GrainSound, MicRoom, ShakerSoundParams, synthesize
 from percussion_gym.audio.texture import texture
 from percussion_gym.sim.events import WALL, ImpactEvents

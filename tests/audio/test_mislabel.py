@@ -82,9 +82,9 @@ pytest.importorskip("mujoco")
 pytest.importorskip("soundfile")
 
 from percussion_gym.audio import recorded_target as target_module  # noqa: E402
-from percussion_gym.demo.recording import read_recording  # noqa: E402
 from percussion_gym.audio.standin import write_standin  # noqa: E402
 from percussion_gym.audio.target import TargetSound  # noqa: E402
+from percussion_gym.demo.recording import read_recording  # noqa: E402
 from percussion_gym.demo.synthetic import perform  # noqa: E402
 from percussion_gym.errors import AudioError  # noqa: E402
 

@@ -12,10 +12,10 @@ import pytest
 pytest.importorskip("mujoco")
 pytest.importorskip("librosa")
 
-from percussion_gym.audio.calibration import SoundCalibration  # noqa: E402
 from percussion_gym.audio.recorded_target import recorded_target_sound  # noqa: E402
-from percussion_gym.demo.recording import read_recording  # noqa: E402
+from percussion_gym.audio.sound_calibration import SoundCalibration  # noqa: E402
 from percussion_gym.audio.standin import StandInSettings, write_standin  # noqa: E402
+from percussion_gym.demo.recording import read_recording  # noqa: E402
 from percussion_gym.demo.synthetic import perform  # noqa: E402
 from percussion_gym.errors import AudioError  # noqa: E402
 

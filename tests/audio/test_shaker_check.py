@@ -11,9 +11,9 @@ import pytest
 pytest.importorskip("librosa")
 sf = pytest.importorskip("soundfile")
 
-from percussion_gym.demo.recording import read_recording  # noqa: E402
 from percussion_gym.audio.shaker_check import MIN_FRAME_KURTOSIS, MIN_SHAPE_DB, check_shaker  # noqa: E402
 from percussion_gym.cli import main  # noqa: E402
+from percussion_gym.demo.recording import read_recording  # noqa: E402
 from percussion_gym.errors import AudioError  # noqa: E402
 from scripts.experiments.real_sound.shaker_check_table import noise as coloured_noise  # noqa: E402
 
@@ -63,9 +63,9 @@ def test_sound_calibrate_refuses_white_noise_in_one_line_and_writes_nothing(tmp_
 
 
 def test_the_report_holds_what_the_check_measured(tmp_path, capsys, monkeypatch):
-    from percussion_gym.audio import instrument
+    from percussion_gym.audio import grain_fit
 
-    monkeypatch.setattr(instrument, "TEXTURE_GRID", {"grains_per_impact": (4,), "spread_s": (4e-3,), "room": ((0.0, 0.0),)})
+    monkeypatch.setattr(grain_fit, "TEXTURE_GRID", {"grains_per_impact": (4,), "spread_s": (4e-3,), "room": ((0.0, 0.0),)})
     assert main(["sound-calibrate", str(SHAKERS / "fluidr3_cabasa_l.wav"), "--out", str(tmp_path / "c.json"),
                  "--evaluations", "2", "--json"]) == 0
     found = json.loads(capsys.readouterr().out)["shaker_check"]

@@ -8,10 +8,10 @@ import pytest
 
 cv2 = pytest.importorskip("cv2")
 
-from percussion_gym.demo.recording import read_recording  # noqa: E402
 from percussion_gym.demo.readers.camera_calibration import CameraCalibration  # noqa: E402
 from percussion_gym.demo.readers.marker_board import MarkerBoard, cube_board  # noqa: E402
 from percussion_gym.demo.readers.video import read_imu_csv  # noqa: E402
+from percussion_gym.demo.recording import read_recording  # noqa: E402
 from percussion_gym.demo.synthetic_take import TakeSettings  # noqa: E402
 from percussion_gym.errors import AudioError, DemonstrationError  # noqa: E402
 

@@ -11,10 +11,11 @@ pytest.importorskip("mujoco")
 pytest.importorskip("librosa")
 sf = pytest.importorskip("soundfile")
 
-from percussion_gym.audio.alignment import estimate_audio_offset  # noqa: E402
-from percussion_gym.audio.calibration import SoundCalibration, fit_calibration, spectrum_db  # noqa: E402
+from percussion_gym.audio.audio_offset import estimate_audio_offset  # noqa: E402
+from percussion_gym.audio.plain_fit import fit_calibration  # noqa: E402
 from percussion_gym.audio.render import TARGET_FIT_MATERN, render_target, target_poses  # noqa: E402
 from percussion_gym.audio.similarity import raw_terms  # noqa: E402
+from percussion_gym.audio.sound_calibration import SoundCalibration, spectrum_db  # noqa: E402
 from percussion_gym.audio.standin import StandInSettings, standin_recording, write_standin  # noqa: E402
 from percussion_gym.audio.synthesis import RATE, synthesize  # noqa: E402
 from percussion_gym.demo.recording import Recording, attach, read_recording  # noqa: E402
@@ -136,7 +137,7 @@ def test_a_recording_trimmed_to_the_take_aligns_within_5_ms(renders, lead_s, tri
 def test_a_steady_loop_asks_for_the_offset_instead_of_guessing(renders):
     """A recording that repeats one bar (a loop, or tiled, as a sample pack's is) fits every
     bar's lag alike: a low confidence, the candidates named, and a request for the offset."""
-    from percussion_gym.audio.alignment import require_confident
+    from percussion_gym.audio.audio_offset import require_confident
 
     heard = standin_recording(SHORT, np.random.default_rng(9), StandInSettings(rate=RATE))
     bar = heard[int(1.3 * RATE) : int(2.3 * RATE)]

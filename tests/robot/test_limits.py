@@ -3,7 +3,6 @@ removal, our timing-preserving QP, uniform time scaling, and the comparison metr
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 from scipy.optimize import minimize, nnls

@@ -8,10 +8,10 @@ import pytest
 from percussion_gym.cli import main
 from percussion_gym.demo.loading import load_demonstration
 from percussion_gym.demo.synthetic import retake
-from percussion_gym.trajectory.align import align_to_reference
 from percussion_gym.trajectory.compare import compare_models
 from percussion_gym.trajectory.gp import GPTrajectory
 from percussion_gym.trajectory.metrics import model_errors
+from percussion_gym.trajectory.motion_alignment import align_to_reference
 
 
 @pytest.fixture(scope="module")

@@ -1,7 +1,7 @@
 """Calibrate the synthesis on every shipped real shaker recording (issue #36), train and held out.
 
 For each recording in tests/data/real_shakers/ (manifest.json), ``sound-calibrate``'s fit
-(:func:`percussion_gym.audio.instrument.calibrate_instrument`) with its spectrum errors
+(:func:`percussion_gym.audio.grain_fit.calibrate_instrument`) with its spectrum errors
 and texture figures; a figure of the long-term spectra (recording, default synthesis,
 fitted model); and, for listening, each recording beside the fitted model's generic shake
 and the default synthesis's, as WAVs in ``--out``.
@@ -25,12 +25,12 @@ DATA = ROOT / "tests" / "data" / "real_shakers"
 
 
 def main(argv=None) -> int:
-    from percussion_gym.audio.calibration import spectrum_db
     from percussion_gym.audio.features import compute_features
-    from percussion_gym.audio.instrument import SHAKE_S, after_ramp, calibrate_instrument, shake_impacts
-    from percussion_gym.demo.recording import read_recording
+    from percussion_gym.audio.grain_fit import SHAKE_S, after_ramp, calibrate_instrument, shake_impacts
+    from percussion_gym.audio.sound_calibration import spectrum_db
     from percussion_gym.audio.synthesis import synthesize, write_wav
     from percussion_gym.audio.texture import FIGURES
+    from percussion_gym.demo.recording import read_recording
     from percussion_gym.fileio import prepare_out_dir, write_text_atomic
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])

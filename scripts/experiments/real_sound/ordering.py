@@ -21,12 +21,12 @@ import numpy as np
 
 
 def main(argv=None) -> int:
-    from percussion_gym.audio.calibration import SoundCalibration
     from percussion_gym.audio.recorded_target import recorded_target_sound
-    from percussion_gym.demo.recording import read_recording
+    from percussion_gym.audio.sound_calibration import SoundCalibration
     from percussion_gym.audio.standin import StandInSettings, write_standin
     from percussion_gym.cli import main as cli
     from percussion_gym.demo.loading import load_demonstration
+    from percussion_gym.demo.recording import read_recording
     from percussion_gym.errors import AudioError
     from percussion_gym.fileio import prepare_out_dir, write_text_atomic
 

@@ -1,5 +1,5 @@
 """The plain model (v0-v8's calibration: resonance scales, surface gains, noise share;
-audio.calibration.fit_calibration) fitted to each shipped real recording against the same
+audio.plain_fit.fit_calibration) fitted to each shipped real recording against the same
 generic shake sound-calibrate uses: how far the old model gets (issue #36).
 
     python scripts/experiments/real_sound/plain_model.py
@@ -18,8 +18,8 @@ DATA = ROOT / "tests" / "data" / "real_shakers"
 def main() -> int:
     import numpy as np
 
-    from percussion_gym.audio.calibration import fit_calibration
-    from percussion_gym.audio.instrument import SHAKE_RAMP_S, SHAKE_S, shake_impacts
+    from percussion_gym.audio.grain_fit import SHAKE_RAMP_S, SHAKE_S, shake_impacts
+    from percussion_gym.audio.plain_fit import fit_calibration
     from percussion_gym.demo.recording import read_recording
 
     events = [e.since(SHAKE_RAMP_S).shifted(-SHAKE_RAMP_S) for e in shake_impacts()]  # the part the new fit hears

@@ -44,9 +44,9 @@ def negatives(rng):
 
 def judge(path: Path) -> tuple[str, str]:
     """(verdict, the property and its value): the checks sound-calibrate runs before fitting."""
-    from percussion_gym.audio.instrument import MIN_RECORDING_S, _require_band_share
-    from percussion_gym.demo.recording import read_recording
+    from percussion_gym.audio.grain_fit import MIN_RECORDING_S, _require_band_share
     from percussion_gym.audio.shaker_check import frame_kurtosis, spectrum_shape_db
+    from percussion_gym.demo.recording import read_recording
     from percussion_gym.errors import AudioError
 
     try:

@@ -23,11 +23,11 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from percussion_gym.audio.alignment import estimate_audio_offset  # noqa: E402
-from percussion_gym.demo.recording import read_recording  # noqa: E402
+from percussion_gym.audio.audio_offset import estimate_audio_offset  # noqa: E402
 from percussion_gym.audio.render import render_target, target_poses  # noqa: E402
 from percussion_gym.audio.standin import StandInSettings, write_standin  # noqa: E402
 from percussion_gym.demo.loading import load_demonstration  # noqa: E402
+from percussion_gym.demo.recording import read_recording  # noqa: E402
 from percussion_gym.envs.performance import demo_context  # noqa: E402
 from percussion_gym.envs.program import play  # noqa: E402
 from percussion_gym.envs.seed_states import evaluation_states  # noqa: E402

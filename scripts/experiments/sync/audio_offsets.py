@@ -16,7 +16,7 @@ import json
 
 import numpy as np
 
-from percussion_gym.audio.alignment import estimate_audio_offset
+from percussion_gym.audio.audio_offset import estimate_audio_offset
 from percussion_gym.audio.render import TARGET_FIT_MATERN, render_target, target_poses
 from percussion_gym.audio.standin import StandInSettings, standin_recording
 from percussion_gym.audio.synthesis import RATE

@@ -11,7 +11,7 @@ import argparse
 import tempfile
 from pathlib import Path
 
-from percussion_gym.demo.readers.imu_sync import estimate_imu_offset
+from percussion_gym.demo.readers.imu_camera_sync import estimate_imu_offset
 from percussion_gym.demo.synthetic_take import TakeSettings, pose_level_take
 from percussion_gym.errors import DemonstrationError
 
@@ -31,7 +31,7 @@ the instrument at the given frequency (`TakeSettings.shake_hz`), the camera's ro
 with 0.3° of PnP-like noise per axis (no video rendered: the filmed take is in
 [camera_take.md](camera_take.md) and tests/demo/test_reader_video.py), an IMU at 200 Hz with
 0.05° noise recording from 3 s before the video to 3 s after it, on a clock the given amount
-ahead. The reader's method: `percussion_gym/demo/readers/imu_sync.py`. Residual: the RMS
+ahead. The reader's method: `percussion_gym/demo/readers/imu_camera_sync.py`. Residual: the RMS
 rotation left after the world and mounting fit at the chosen offset (the camera's noise alone
 is 0.52°); runner-up: the next candidate offset, relative to the truth, and its residual.
 Confidence = 1 − (residual / runner-up's)²; below 0.5 the reader asks for the offset.

@@ -125,7 +125,7 @@ def locality_section() -> list[str]:
 
 
 def multi_demo_section(name: str) -> list[str]:
-    from percussion_gym.trajectory.align import align_to_reference
+    from percussion_gym.trajectory.motion_alignment import align_to_reference
 
     truth = load_demonstration(f"builtin:{name}", truth=True)
     takes = [retake(truth, seed) for seed in range(1, 5)]

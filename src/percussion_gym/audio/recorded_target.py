@@ -5,10 +5,10 @@ against the caxixi simulated along the very motion.
 :func:`recorded_target_sound` builds the :class:`~percussion_gym.audio.target.TargetSound`
 (the container and scorer, :mod:`percussion_gym.audio.target`). The steps, in order:
 the simulated renders (for the alignment, the ceiling and chance), the audio offset
-(:mod:`percussion_gym.audio.alignment`), the shaker check (:mod:`percussion_gym.audio.shaker_check`),
+(:mod:`percussion_gym.audio.audio_offset`), the shaker check (:mod:`percussion_gym.audio.shaker_check`),
 the other-take refusal on the timing terms (before any fitting), the calibration (the
-plain resonances of :mod:`percussion_gym.audio.calibration` or the grain model of
-:mod:`percussion_gym.audio.instrument`; an instrument's own calibration levelled to the
+plain resonances of :mod:`percussion_gym.audio.plain_fit` or the grain model of
+:mod:`percussion_gym.audio.grain_fit`; an instrument's own calibration levelled to the
 take), and the refusals of a take that leaves a term undefined or too little to score.
 """
 
@@ -19,12 +19,13 @@ from dataclasses import replace
 
 import numpy as np
 
-from percussion_gym.audio.alignment import AudioOffset, estimate_audio_offset, require_confident
-from percussion_gym.audio.calibration import FMAX_HZ, FMIN_HZ, SoundCalibration, fit_calibration
+from percussion_gym.audio.audio_offset import AudioOffset, estimate_audio_offset, require_confident
 from percussion_gym.audio.features import compute_features
+from percussion_gym.audio.plain_fit import fit_calibration
 from percussion_gym.audio.render import TARGET_FIT_SE, Render, TargetFit, render_in_order, target_poses
 from percussion_gym.audio.shaker_check import check_shaker
 from percussion_gym.audio.similarity import DEFAULT_WEIGHTS, RHYTHM_MAX_LAG_S, UNDEFINED_SPAN, Normaliser
+from percussion_gym.audio.sound_calibration import FMAX_HZ, FMIN_HZ, SoundCalibration
 from percussion_gym.audio.synthesis import RATE, ShakerSoundParams
 from percussion_gym.audio.target import TargetSound, audio_slice, normaliser_of
 from percussion_gym.demo.demonstration import Demonstration
@@ -94,9 +95,9 @@ GRAIN_FIT_GRID = {"grains_per_impact": (4, 16), "spread_s": (2e-3, 8e-3), "room"
 
 def _fit_grain(segment: np.ndarray, events: list[ImpactEvents], duration_s: float, path: str,
                source_rate: int) -> SoundCalibration:
-    """The grain, microphone and room model (:func:`~percussion_gym.audio.instrument.fit_sound`)
+    """The grain, microphone and room model (:func:`~percussion_gym.audio.grain_fit.fit_sound`)
     fitted to the loudest ``FIT_EXCERPT_S`` of the motion ``segment`` and the renders' impacts there."""
-    from percussion_gym.audio.instrument import fit_sound
+    from percussion_gym.audio.grain_fit import fit_sound
 
     length = min(FIT_EXCERPT_S, duration_s)
     starts = np.arange(0.0, max(duration_s - length, 0.0) + 1e-9, FIT_STEP_S)
@@ -168,9 +169,9 @@ def recorded_target_sound(
 
     ``n_renders`` (>= 2) simulated renders of the caxixi along the motion (seed states
     from ``rng``) give the alignment (``audio_offset_s`` estimated from them when None,
-    :mod:`~percussion_gym.audio.alignment`) and the calibration (``"fit"``: fitted to the
-    recording, by ``calibration_model`` "plain" (:mod:`~percussion_gym.audio.calibration`)
-    or "grain" (:func:`~percussion_gym.audio.instrument.fit_sound` on the loudest
+    :mod:`~percussion_gym.audio.audio_offset`) and the calibration (``"fit"``: fitted to the
+    recording, by ``calibration_model`` "plain" (:mod:`~percussion_gym.audio.plain_fit`)
+    or "grain" (:func:`~percussion_gym.audio.grain_fit.fit_sound` on the loudest
     ``FIT_EXCERPT_S``); a :class:`SoundCalibration` (one of the instrument alone, from
     ``sound-calibrate``, is brought to this recording's level first); None: the
     default synthesis). Heard through the calibrated synthesis, all renders but

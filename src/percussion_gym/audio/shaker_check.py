@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from percussion_gym.audio.calibration import FLOOR_DB, FMAX_HZ, FMIN_HZ, spectrum_db
+from percussion_gym.audio.sound_calibration import FLOOR_DB, FMAX_HZ, FMIN_HZ, spectrum_db
 from percussion_gym.audio.synthesis import RATE
 from percussion_gym.errors import AudioError
 

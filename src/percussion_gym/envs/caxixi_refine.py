@@ -126,7 +126,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     of the same event; None: estimated from the onsets against the caxixi simulated along
     the motion) and ``calibration`` ("fit": the synthesis fitted to the recording's
     spectrum and level at construction; a JSON file saved by
-    :class:`~percussion_gym.audio.calibration.SoundCalibration`; "none": the default
+    :class:`~percussion_gym.audio.sound_calibration.SoundCalibration`; "none": the default
     synthesis). The robot is then heard through the calibrated synthesis and scored
     against the recording's features (bands above 500 Hz, the recording high-passed
     there: no hum or rumble); the normaliser's ceiling is the simulated caxixi carried

@@ -114,7 +114,7 @@ def recorded_target(target_audio=None, audio_offset_s: float | None = None, cali
     "fit", "none" / None (the default synthesis) or a calibration JSON, loaded."""
     if target_audio is None:
         return {}
-    from percussion_gym.audio.calibration import SoundCalibration
+    from percussion_gym.audio.sound_calibration import SoundCalibration
     from percussion_gym.demo.recording import read_recording
 
     if audio_offset_s is not None and not np.isfinite(audio_offset_s):

@@ -112,7 +112,7 @@ class EnvConfig:
     # 11-32 Hz loop rounded off the strokes' reversals (docs/results/reach.md)
     tracking: str = "feedforward"
     # how a recorded target's calibration="fit" is fitted (audio.recorded_target):
-    # "grain" (v9) the many-particle grain, the microphone and room (audio.instrument.fit_sound),
+    # "grain" (v9) the many-particle grain, the microphone and room (audio.grain_fit.fit_sound),
     # which reaches real shakers within 2 dB; "plain" (v0-v8) the resonances' scales alone,
     # 13-26 dB off the real recordings (docs/results/real_sound.md). Simulated targets do not use it.
     calibration_model: str = "grain"
@@ -265,9 +265,9 @@ def _check_number(name: str, value, low: float | None, high: float | None, *, lo
 VERSIONS: dict[int, EnvConfig] = {}
 
 # v9: a recorded target's fitted calibration (calibration="fit") fits the grain, microphone
-# and room model of audio.instrument to the recording (calibration_model="grain"; v8
+# and room model of audio.grain_fit to the recording (calibration_model="grain"; v8
 # "plain": the resonances' frequency and ring scales, surface gains and noise share of
-# audio.calibration). On real shaker recordings the plain model stays 13-26 dB off the
+# audio.plain_fit). On real shaker recordings the plain model stays 13-26 dB off the
 # long-term spectrum, the grain model comes within 2 dB, with the real texture
 # (docs/results/real_sound.md). A simulated target is heard exactly as in v8.
 VERSIONS[9] = EnvConfig()

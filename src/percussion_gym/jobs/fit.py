@@ -23,7 +23,7 @@ def fit_demos(demos: list, *, inducing_dt_s: float = 0.1, lengthscale_s: float |
     from percussion_gym.trajectory.gp import GPTrajectory
 
     if len(demos) > 1:
-        from percussion_gym.trajectory.align import align_to_reference
+        from percussion_gym.trajectory.motion_alignment import align_to_reference
 
         demos = [demos[0], *align_to_reference(demos[1:], demos[0])]
     gp = GPTrajectory(inducing_dt_s, lengthscale_s, kernel=kernel)

@@ -93,7 +93,7 @@ def listen_to(demo, out: Path, *, seed: int = 0, n_seeds: int | None = None, say
         })
         report["events_per_s"]["target"] = None  # a recording has no simulated impacts
         if calibration is not None:
-            from percussion_gym.audio.calibration import SoundCalibration
+            from percussion_gym.audio.sound_calibration import SoundCalibration
 
             SoundCalibration.load_dict(calibration).save(out / "calibration.json")
             report["files"]["calibration.json"] = str(out / "calibration.json")

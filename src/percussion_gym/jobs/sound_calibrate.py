@@ -1,5 +1,5 @@
 """The ``sound-calibrate`` job: the synthesis fitted to a recording of the instrument
-alone (:func:`percussion_gym.audio.instrument.calibrate_instrument`), written to one file,
+alone (:func:`percussion_gym.audio.grain_fit.calibrate_instrument`), written to one file,
 and its text."""
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ def _file_out(out: Path, example: str) -> Path:
 
 def calibrate_sound(recording_path, out: Path, *, overwrite: bool = False, seed: int = 0, evaluations: int = 160) -> dict:
     """The synthesis fitted to a recording of the instrument alone
-    (:func:`percussion_gym.audio.instrument.calibrate_instrument`), saved to ``out`` (an
+    (:func:`percussion_gym.audio.grain_fit.calibrate_instrument`), saved to ``out`` (an
     existing file only with ``overwrite``); the report."""
-    from percussion_gym.audio.instrument import calibrate_instrument
+    from percussion_gym.audio.grain_fit import calibrate_instrument
     from percussion_gym.demo.recording import read_recording
 
     if _file_out(out, "calibration.json").exists() and not overwrite:

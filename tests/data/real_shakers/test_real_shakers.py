@@ -76,7 +76,7 @@ def test_the_calibration_fitted_on_one_take_predicts_the_held_out_take_of_its_in
     Its texture lies within the real recordings' spread (widened by the fitted model's
     render-to-render sd: the left and right takes of a sample are near copies, so the spread
     alone is narrow)."""
-    from percussion_gym.audio.instrument import calibrate_instrument, predicted_spectrum_error_db
+    from percussion_gym.audio.grain_fit import calibrate_instrument, predicted_spectrum_error_db
     from percussion_gym.audio.texture import FIGURES, texture
 
     def take(instrument: str, split: str):

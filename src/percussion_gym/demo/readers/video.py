@@ -43,7 +43,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.demo.readers.camera_calibration import CameraCalibration, import_cv2
-from percussion_gym.demo.readers.imu_sync import IMU_DROPOUT_SAMPLES, estimate_imu_offset, fit_at_offset
+from percussion_gym.demo.readers.imu_camera_sync import IMU_DROPOUT_SAMPLES, estimate_imu_offset, fit_at_offset
 from percussion_gym.demo.readers.marker_board import MarkerBoard
 from percussion_gym.errors import DemonstrationError
 

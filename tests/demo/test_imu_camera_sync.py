@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from percussion_gym.demo.readers.imu_sync import estimate_imu_offset, fit_at_offset
+from percussion_gym.demo.readers.imu_camera_sync import estimate_imu_offset, fit_at_offset
 from percussion_gym.demo.synthetic_take import TakeSettings, pose_level_take
 from percussion_gym.errors import DemonstrationError
 

@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from percussion_gym.audio.calibration import SoundCalibration
-from percussion_gym.audio.instrument import SHAKE_AMPLITUDE_M, SHAKE_HZ, calibrate_instrument, generic_shake_poses, shake_impacts
-from percussion_gym.demo.recording import read_recording
+from percussion_gym.audio.grain_fit import SHAKE_AMPLITUDE_M, SHAKE_HZ, calibrate_instrument, generic_shake_poses, shake_impacts
+from percussion_gym.audio.sound_calibration import SoundCalibration
 from percussion_gym.audio.synthesis import AudioError, synthesize
 from percussion_gym.cli import main
+from percussion_gym.demo.recording import read_recording
 
 MARACAS = Path(__file__).parents[1] / "data" / "real_shakers" / "fluidr3_maracas_l.wav"  # a train recording
 SMALL_GRID = {"grains_per_impact": (4, 16), "spread_s": (4e-3,), "room": ((0.0, 0.0), (0.15, 0.2))}
@@ -68,9 +68,9 @@ def test_a_recording_at_another_rate_or_without_shaker_bands_is_refused():
 
 @pytest.mark.long
 def test_the_command_writes_a_calibration_and_never_overwrites_unasked(tmp_path, capsys, monkeypatch):
-    from percussion_gym.audio import instrument
+    from percussion_gym.audio import grain_fit
 
-    monkeypatch.setattr(instrument, "TEXTURE_GRID", SMALL_GRID)  # the command's plumbing, not the grid's search
+    monkeypatch.setattr(grain_fit, "TEXTURE_GRID", SMALL_GRID)  # the command's plumbing, not the grid's search
     out = tmp_path / "calibration.json"
     assert main(["sound-calibrate", str(MARACAS), "--out", str(out), "--evaluations", "4", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
@@ -85,7 +85,7 @@ def test_the_command_writes_a_calibration_and_never_overwrites_unasked(tmp_path,
 
 
 def test_a_take_of_strokes_is_split_at_a_gap_and_a_single_hit_is_not():
-    from percussion_gym.audio.instrument import held_out_split
+    from percussion_gym.audio.grain_fit import held_out_split
 
     rng, rate = np.random.default_rng(0), 44100
     t = np.arange(int(0.8 * rate)) / rate
@@ -99,9 +99,9 @@ def test_a_take_of_strokes_is_split_at_a_gap_and_a_single_hit_is_not():
 
 def test_the_small_shakers_two_strokes_give_a_held_out_error(tmp_path, capsys, monkeypatch):
     """Done when of issue #47: fitted on the first stroke, judged on the second and the tail."""
-    from percussion_gym.audio import instrument
+    from percussion_gym.audio import grain_fit
 
-    monkeypatch.setattr(instrument, "TEXTURE_GRID", SMALL_GRID)
+    monkeypatch.setattr(grain_fit, "TEXTURE_GRID", SMALL_GRID)
     shaker = MARACAS.with_name("fluidr3_small_shaker_r.wav")
     assert main(["sound-calibrate", str(shaker), "--out", str(tmp_path / "s.json"), "--evaluations", "12",
                  "--json"]) == 0

@@ -1,4 +1,4 @@
-"""Calibrate the synthesis to the recorded instrument (and the microphone that heard it).
+"""The plain model's calibration of the synthesis to a recording along the motion (env v0-v8).
 
 The simulated impacts along the recorded motion are synthesised again and again with
 other parameters until their long-term mel spectrum matches the recording's (the motion
@@ -13,7 +13,7 @@ segment, above ``FMIN_HZ`` so that hum and rumble do not count) in shape and lev
   recording's, which sets the balance between surfaces and the overall level.
 
 Nelder-Mead searches the scales and the mix (in logs, within bounds); the gains are
-solved at every step. The result is a :class:`SoundCalibration`: the fitted
+solved at every step. The result is a :class:`~percussion_gym.audio.sound_calibration.SoundCalibration`: the fitted
 :class:`~percussion_gym.audio.synthesis.ShakerSoundParams` with the gaps it closed,
 saved and loaded as JSON. The microphone's colouring is absorbed into the fit, which
 is what a comparison against that recording wants.
@@ -21,81 +21,21 @@ is what a comparison against that recording wants.
 
 from __future__ import annotations
 
-import json
-from dataclasses import asdict, dataclass, field, replace
-from pathlib import Path
+from dataclasses import replace
 
 import numpy as np
 
-from percussion_gym.audio.features import compute_features
-from percussion_gym.audio.synthesis import RATE, GrainSound, MicRoom, ShakerSoundParams, SurfaceSound, synthesize
+from percussion_gym.audio.sound_calibration import FLOOR_DB, SoundCalibration, band_error_db, spectrum_db
+from percussion_gym.audio.synthesis import RATE, ShakerSoundParams, synthesize
 from percussion_gym.errors import AudioError
 from percussion_gym.sim.events import BOTTOM, SEED, SURFACES, TOP, WALL, ImpactEvents
 
-FMIN_HZ = 500.0  # the calibration's and the recording target's lowest band (hum, rumble below)
-FMAX_HZ = 16000.0  # and highest: lossy codecs (MP3, Vorbis at usual rates) cut above about 16 kHz
-FLOOR_DB = 60.0  # bands this far below the recording's loudest band are left out of the fit (nothing heard)
 GROUPS = {"woven": (WALL, TOP), "bottom": (BOTTOM,), "seed": (SEED,)}
 SCALE_BOUNDS = (0.5, 2.0)  # frequency and decay scales searched within these
 MIX_BOUNDS = (0.05, 0.98)
-FORMAT = "percussion_gym.sound_calibration/1"
 
 
-def spectrum_db(audio: np.ndarray, rate: int = RATE) -> np.ndarray:
-    """The long-term mel spectrum (dB) the calibration matches (bands ``FMIN_HZ`` to ``FMAX_HZ``)."""
-    return compute_features(audio, rate, fmin=FMIN_HZ, fmax=FMAX_HZ, max_lag_s=0.0).mel_db
-
-
-@dataclass(frozen=True)
-class SoundCalibration:
-    """Synthesis parameters fitted to a recording, and what the fit changed."""
-
-    sound: ShakerSoundParams
-    scales: dict = field(default_factory=dict)  # group -> {"frequency": x, "decay": x}
-    noise_mix: float | None = None
-    report: dict = field(default_factory=dict)  # gaps before / after, recording, evaluations
-
-    def as_dict(self) -> dict:
-        return {"format": FORMAT, "sound": asdict(self.sound), "scales": self.scales, "noise_mix": self.noise_mix,
-                "report": self.report}
-
-    def save(self, path: str | Path) -> Path:
-        from percussion_gym.fileio import write_text_atomic
-
-        path = Path(path)
-        write_text_atomic(path, json.dumps(self.as_dict(), indent=2))
-        return path
-
-    @classmethod
-    def load(cls, path: str | Path) -> SoundCalibration:
-        """A calibration saved by :meth:`save`; an :class:`AudioError` naming the file otherwise."""
-        from percussion_gym.fileio import read_json
-
-        path = Path(path)
-        data = read_json(path, "a sound calibration", AudioError)
-        return cls.load_dict(data, str(path))
-
-    @classmethod
-    def load_dict(cls, data, where: str = "calibration") -> SoundCalibration:
-        """A calibration from :meth:`as_dict`'s form."""
-        path = where
-        if not isinstance(data, dict) or data.get("format") != FORMAT:
-            raise AudioError(f"{path}: not a sound calibration (expected \"format\": \"{FORMAT}\")")
-        try:
-            raw = data["sound"]
-            surfaces = tuple(SurfaceSound(**{k: tuple(v) if isinstance(v, list) else v for k, v in s.items()})
-                             for s in raw["surfaces"])
-            grain = None if raw.get("grain") is None else GrainSound(**raw["grain"])
-            mic = None if raw.get("mic") is None else MicRoom(**{k: tuple(v) if isinstance(v, list) else v
-                                                                  for k, v in raw["mic"].items()})
-            sound = ShakerSoundParams(surfaces, float(raw["seeds_per_simulated_seed"]), float(raw["level"]),
-                                      int(raw["rate"]), grain, mic)
-        except (KeyError, TypeError, AudioError) as error:
-            raise AudioError(f"{path}: the calibration's sound parameters are malformed ({error})") from None
-        return cls(sound, dict(data.get("scales", {})), data.get("noise_mix"), dict(data.get("report", {})))
-
-
-def _scaled(base: ShakerSoundParams, theta: np.ndarray, groups: list[str]) -> ShakerSoundParams:
+def scaled_source(base: ShakerSoundParams, theta: np.ndarray, groups: list[str]) -> ShakerSoundParams:
     """``base`` with each group's frequency and decay scale and the shared noise mix of ``theta``."""
     surfaces = list(base.surfaces)
     for g, name in enumerate(groups):
@@ -110,7 +50,7 @@ def _scaled(base: ShakerSoundParams, theta: np.ndarray, groups: list[str]) -> Sh
     return replace(base, surfaces=tuple(surfaces))
 
 
-def _of_surface(events: ImpactEvents, code: int) -> ImpactEvents:
+def surface_events(events: ImpactEvents, code: int) -> ImpactEvents:
     keep = np.asarray(events.surface) == code
     return ImpactEvents(*(np.asarray(getattr(events, f))[keep]
                           for f in ("time_s", "impulse_ns", "normal_speed_m_s", "surface", "seed")))
@@ -131,11 +71,11 @@ def fit_calibration(recording: np.ndarray, events: list[ImpactEvents], duration_
     heard = target_db > target_db.max() - FLOOR_DB
     target_db = target_db[heard]
     target_power = 10.0 ** (target_db / 10.0)
-    codes = [c for c in range(len(SURFACES)) if any(len(_of_surface(e, c)) for e in events)]
+    codes = [c for c in range(len(SURFACES)) if any(len(surface_events(e, c)) for e in events)]
     if not codes:
         raise AudioError("the simulated renders have no impacts: nothing to calibrate against")
     groups = [name for name, members in GROUPS.items() if any(c in codes for c in members)]
-    parts = {c: [_of_surface(e, c) for e in events] for c in codes}
+    parts = {c: [surface_events(e, c) for e in events] for c in codes}
 
     def band_powers(params: ShakerSoundParams) -> np.ndarray:
         """(bands, surfaces) long-term band power of each surface's impacts alone, relative to the recording."""
@@ -147,9 +87,9 @@ def fit_calibration(recording: np.ndarray, events: list[ImpactEvents], duration_
         return np.column_stack(columns)
 
     def solve(theta: np.ndarray) -> tuple[float, np.ndarray]:
-        relative = band_powers(_scaled(base, theta, groups))
+        relative = band_powers(scaled_source(base, theta, groups))
         weights, _ = nnls(relative, np.ones(relative.shape[0]))
-        return _error_db(relative @ weights), weights
+        return band_error_db(relative @ weights), weights
 
     lo, hi = np.log(SCALE_BOUNDS[0]), np.log(SCALE_BOUNDS[1])
 
@@ -167,7 +107,7 @@ def fit_calibration(recording: np.ndarray, events: list[ImpactEvents], duration_
                                                                        for i in range(start.size)])})
     theta = np.concatenate([np.clip(result.x[:-1], lo, hi), result.x[-1:]])
     after_db, weights = solve(theta)
-    fitted = _scaled(base, theta, groups)
+    fitted = scaled_source(base, theta, groups)
     surfaces = list(fitted.surfaces)
     for c, w in zip(codes, weights):
         gain = float(np.sqrt(max(w, 1e-12)))
@@ -177,14 +117,9 @@ def fit_calibration(recording: np.ndarray, events: list[ImpactEvents], duration_
               for g, name in enumerate(groups)}
     default = np.mean([10.0 ** (spectrum_db(synthesize(e, duration_s, base, np.random.default_rng(0)), rate)[heard] / 10.0)
                        for e in events], axis=0)  # every surface at once, as the default synthesis sounds
-    report = {"spectrum_error_db": {"before_gains": _error_db(default / target_power), "start": before_db,
+    report = {"spectrum_error_db": {"before_gains": band_error_db(default / target_power), "start": before_db,
                                     "fitted": after_db},
               "evaluations": int(result.nfev), "surfaces_heard": [SURFACES[c] for c in codes],
               "bands_fitted": int(heard.sum()), "bands": int(heard.size),
               "surface_power_weights": {SURFACES[c]: float(w) for c, w in zip(codes, weights)}}
     return SoundCalibration(fitted, scales, float(fitted.surfaces[0].noise_mix), report)
-
-
-def _error_db(relative_power: np.ndarray) -> float:
-    """RMS over the bands of a spectrum's level relative to the recording's, dB."""
-    return float(np.sqrt(np.mean((10.0 * np.log10(np.maximum(relative_power, 1e-12))) ** 2)))

@@ -1,4 +1,7 @@
-"""Calibrate the synthesis from a recording of the instrument alone, with no motion.
+"""The grain model's calibration of the synthesis (the grains, the microphone and the room;
+env v9; the plain model, v0-v8: :mod:`percussion_gym.audio.plain_fit`): from a recording
+of the instrument alone, with no motion (:func:`calibrate_instrument`), or from a take
+along the motion (:func:`fit_sound`).
 
 A recording of the shaker shaken in any way (one hit, a few strokes, a take whose motion
 was never captured) cannot be lined up with simulated impacts, but its long-term
@@ -38,18 +41,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from percussion_gym.audio.calibration import (
-    FLOOR_DB,
-    FMAX_HZ,
-    FMIN_HZ,
-    GROUPS,
-    MIX_BOUNDS,
-    SoundCalibration,
-    _error_db,
-    _of_surface,
-    _scaled,
-    spectrum_db,
-)
+from percussion_gym.audio.plain_fit import GROUPS, MIX_BOUNDS, scaled_source, surface_events
+from percussion_gym.audio.sound_calibration import FLOOR_DB, FMAX_HZ, FMIN_HZ, SoundCalibration, band_error_db, spectrum_db
 from percussion_gym.audio.synthesis import RATE, GrainSound, MicRoom, ShakerSoundParams, synthesize
 from percussion_gym.audio.texture import FIGURES, texture
 from percussion_gym.errors import AudioError
@@ -129,7 +122,7 @@ def _solve_eq(residual_db: np.ndarray, basis: np.ndarray) -> np.ndarray:
 def _source(base: ShakerSoundParams, theta: np.ndarray, groups: list[str], grain: GrainSound) -> ShakerSoundParams:
     """``base`` with theta's scales and mix (:func:`calibration._scaled`), then its contact
     time scale (log), ring-time slope alpha and its grain's resonance spread."""
-    scaled = _scaled(base, theta[:-3], groups)
+    scaled = scaled_source(base, theta[:-3], groups)
     contact = float(np.exp(np.clip(theta[-3], *np.log(CONTACT_BOUNDS))))
     alpha = float(np.clip(theta[-2], *ALPHA_BOUNDS))
     surfaces = []
@@ -289,7 +282,7 @@ def fit_sound(recording: np.ndarray, events: list[ImpactEvents], duration_s: flo
         "source": "motion", "recording": path,
         "spectrum_error_db": {"before": _level_matched_error(fit.mean_db(default_audio), fit.target_db),
                               "source_only": _level_matched_error(fit.mean_db(source_only), fit.target_db),
-                              "fitted": _error_db(10.0 ** ((fit.mean_db(audios) - fit.target_db) / 10.0))},
+                              "fitted": band_error_db(10.0 ** ((fit.mean_db(audios) - fit.target_db) / 10.0))},
         "texture": {"recording": fit.target_texture, "before": _texture_stats(default_audio)[0],
                     "fitted": fitted_texture, "fitted_sd": fitted_sd},
         "eq": {"hz": list(EQ_NODES_HZ), "db": list(fitted.mic.eq_db)},
@@ -323,9 +316,9 @@ class _Fit:
                  events: list[ImpactEvents], duration_s: float, first: int, base: ShakerSoundParams):
         self.target_db, self.heard, self.target_texture = target_db, heard, target_texture
         self.events, self.duration_s, self.first, self.base = events, duration_s, first, base
-        self.codes = [c for c in range(len(SURFACES)) if any(len(_of_surface(e, c)) for e in events)]
+        self.codes = [c for c in range(len(SURFACES)) if any(len(surface_events(e, c)) for e in events)]
         self.groups = [name for name, members in GROUPS.items() if any(c in self.codes for c in members)]
-        self.parts = {c: [_of_surface(e, c) for e in events] for c in self.codes}
+        self.parts = {c: [surface_events(e, c) for e in events] for c in self.codes}
         self.columns = [(c, j) for c in self.codes for j in range(len(base.surfaces[c].frequencies_hz))]
         self.basis = _eq_basis(centres_hz[heard])
 
@@ -358,7 +351,7 @@ class _Fit:
         mixes = [mic.apply(sum(np.sqrt(w) * per[k] for w, per in zip(weights, audio)), RATE)
                  for k in range(len(self.events))]
         ridge = float(np.mean([texture(m, RATE).ridge_height_db for m in mixes]))
-        return _error_db(10.0 ** ((model_db + self.basis @ eq - self.target_db) / 10.0)), weights, eq, ridge
+        return band_error_db(10.0 ** ((model_db + self.basis @ eq - self.target_db) / 10.0)), weights, eq, ridge
 
     def source(self, max_evaluations: int) -> tuple[ShakerSoundParams, tuple[float, ...], np.ndarray, int]:
         """(the fitted source with its resonances' gains, its EQ dB, theta, evaluations): Nelder-Mead

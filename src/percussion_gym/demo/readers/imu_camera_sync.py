@@ -1,4 +1,4 @@
-"""The IMU's clock against the video's, from the data, at any epoch and on periodic shakes.
+"""IMU to camera: the IMU's clock against the video's, from the data, at any epoch and on periodic shakes.
 
 ``imu_offset_s`` = IMU clock time − video time of the same instant. A shaker's motion is
 periodic, so the speed the object turns at repeats every half period (a sinusoidal turn's
@@ -30,6 +30,12 @@ spike in the angular speed that both streams see: hold the instrument still for 
 tap it, then play. The first spike of each (above ``TAP_MIN_RAD_S`` and ``TAP_THRESHOLD`` ×
 the median speed of the ``TAP_QUIET_S`` before it) gives the offset to within a frame; only
 candidates within 1.5 frame intervals of it are judged.
+
+(IMU to camera. The project's four alignments, one module each: motion to motion
+(:mod:`percussion_gym.trajectory.motion_alignment`), audio to motion
+(:mod:`percussion_gym.audio.audio_offset`), stream to stream
+(:mod:`percussion_gym.demo.stream_sync`) and IMU to camera
+(:mod:`percussion_gym.demo.readers.imu_camera_sync`).)
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The recording's clock against the motion's: the offset from the sound itself.
+"""Audio to motion: the recording's clock against the motion's: the offset from the sound itself.
 
 The caxixi simulated along the motion (the target's renders) and the recording hear the
 same strokes at the same motion times, whatever the seeds' chaos and the room do to each
@@ -20,6 +20,12 @@ styles' 20 s takes the twins correlate 0.10–0.18 against the peak's 0.54–0.7
 A recording may miss up to ``TRIM_TOLERANCE_S`` of the motion at either end (trimmed to
 the take): those lags are searched too, and :meth:`.Recording.motion_segment` fills the
 missing part with the recording's room tone.
+
+(Audio to motion. The project's four alignments, one module each: motion to motion
+(:mod:`percussion_gym.trajectory.motion_alignment`), audio to motion
+(:mod:`percussion_gym.audio.audio_offset`), stream to stream
+(:mod:`percussion_gym.demo.stream_sync`) and IMU to camera
+(:mod:`percussion_gym.demo.readers.imu_camera_sync`).)
 """
 
 from __future__ import annotations

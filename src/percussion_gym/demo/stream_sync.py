@@ -1,4 +1,4 @@
-"""Putting sensor streams with their own clocks and rates onto one timeline.
+"""Stream to stream: putting sensor streams with their own clocks and rates onto one timeline.
 
 The exoskeleton paper records a displacement sensor at 800 Hz, an IMU at 200 Hz and
 a camera at 30 Hz and joins them by time stamps and interpolation. Here each
@@ -6,6 +6,12 @@ a camera at 30 Hz and joins them by time stamps and interpolation. Here each
 them onto the common clock (``common = own + clock_offset_s``). Streams are
 interpolated onto a regular grid at the chosen rate over their common overlap —
 never extrapolated.
+
+(Stream to stream. The project's four alignments, one module each: motion to motion
+(:mod:`percussion_gym.trajectory.motion_alignment`), audio to motion
+(:mod:`percussion_gym.audio.audio_offset`), stream to stream
+(:mod:`percussion_gym.demo.stream_sync`) and IMU to camera
+(:mod:`percussion_gym.demo.readers.imu_camera_sync`).)
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from percussion_gym.demo.sync import TimedStream, demonstration_from_streams, synchronize
+from percussion_gym.demo.stream_sync import TimedStream, demonstration_from_streams, synchronize
 from percussion_gym.errors import DemonstrationError, SyncError
 
 

@@ -1,4 +1,4 @@
-"""Time alignment of performances (trajectory/align.py).
+"""Time alignment of performances (trajectory/motion_alignment.py).
 
 Warped copies of a synthetic ground truth, with a known smooth monotone warp
 t_ref = w(t_demo) = (1 + a) t + A sin(2π t / P + φ) − A sin φ and mocap-like noise
@@ -18,7 +18,7 @@ from percussion_gym.demo.demonstration import AudioClip, Demonstration
 from percussion_gym.demo.interpolation import interpolate_rotations, interpolate_vectors
 from percussion_gym.demo.synthetic import perform
 from percussion_gym.errors import TrajectoryError
-from percussion_gym.trajectory.align import (
+from percussion_gym.trajectory.motion_alignment import (
     TimeMap,
     align_to_reference,
     dtw_time_map,

@@ -1,4 +1,4 @@
-"""Time alignment of several performances of one piece to a reference performance.
+"""Motion to motion: time alignment of several performances of one piece to a reference performance.
 
 The exoskeleton paper learns one trajectory from several demonstrations of the same
 task. Before pooling performances into one fit (:func:`percussion_gym.trajectory.
@@ -47,6 +47,12 @@ Errors (:class:`TrajectoryError`): ``band_s`` not positive, a band narrower than
 feature frame or that leaves no connected path, a recording shorter than twice the
 band (the alignment could then cover only a sliver of it) or than a few feature
 frames, non-finite features (e.g. absurdly large coordinates).
+
+(Motion to motion. The project's four alignments, one module each: motion to motion
+(:mod:`percussion_gym.trajectory.motion_alignment`), audio to motion
+(:mod:`percussion_gym.audio.audio_offset`), stream to stream
+(:mod:`percussion_gym.demo.stream_sync`) and IMU to camera
+(:mod:`percussion_gym.demo.readers.imu_camera_sync`).)
 """
 
 from __future__ import annotations
