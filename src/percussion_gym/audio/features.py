@@ -23,6 +23,7 @@ from functools import lru_cache
 import numpy as np
 import scipy.fft
 
+from percussion_gym.demo.units import AUDIO_RATE_HZ
 from percussion_gym.errors import AudioError
 
 DB_FLOOR = -120.0
@@ -170,3 +171,17 @@ def mean_features(features: list[AudioFeatures]) -> AudioFeatures:
         first.mel_centres_hz,
         float(np.mean([f.rms_db for f in features])),
     )
+
+
+def audio_slice(audio: np.ndarray, start_s: float, stop_s: float, rate: int = AUDIO_RATE_HZ) -> np.ndarray:
+    """Samples of ``audio`` in [start_s, stop_s) (zero-padded if the audio is shorter)."""
+    a, b = int(round(start_s * rate)), int(round(stop_s * rate))
+    out = np.zeros(b - a, dtype=np.float32)
+    part = np.asarray(audio[a:b], dtype=np.float32)
+    out[: part.size] = part
+    return out
+
+
+def span_features(audio: np.ndarray, start_s: float, stop_s: float, rate: int = AUDIO_RATE_HZ, **options) -> AudioFeatures:
+    """:func:`compute_features` of ``audio``'s [start_s, stop_s) (:func:`audio_slice`)."""
+    return compute_features(audio_slice(audio, start_s, stop_s, rate), rate, **options)

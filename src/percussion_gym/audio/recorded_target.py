@@ -20,14 +20,14 @@ from dataclasses import replace
 import numpy as np
 
 from percussion_gym.audio.audio_offset import AudioOffset, estimate_audio_offset, require_confident
-from percussion_gym.audio.features import compute_features
+from percussion_gym.audio.features import audio_slice, compute_features
 from percussion_gym.audio.plain_fit import fit_calibration
 from percussion_gym.audio.render import TARGET_FIT_SE, Render, TargetFit, render_in_order, target_poses
 from percussion_gym.audio.shaker_check import check_shaker
-from percussion_gym.audio.similarity import DEFAULT_WEIGHTS, RHYTHM_MAX_LAG_S, UNDEFINED_SPAN, Normaliser
+from percussion_gym.audio.similarity import DEFAULT_WEIGHTS, RHYTHM_MAX_LAG_S, UNDEFINED_SPAN, Normaliser, quiet_normaliser
 from percussion_gym.audio.sound_calibration import FMAX_HZ, FMIN_HZ, SoundCalibration
 from percussion_gym.audio.synthesis import RATE, ShakerSoundParams
-from percussion_gym.audio.target import TargetSound, audio_slice, normaliser_of
+from percussion_gym.audio.target import TargetSound
 from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.demo.recording import Recording
 from percussion_gym.errors import AudioError
@@ -140,7 +140,7 @@ def _refuse_other_take(segment: np.ndarray, simulated: list[Render], random: Ren
     take = compute_features(segment, RATE, **options)
     ceiling = [compute_features(r.audio, RATE, **options) for r in simulated[:-1]]
     chance = [compute_features(np.zeros_like(segment), RATE, **options), compute_features(random.audio, RATE, **options)]
-    normaliser = normaliser_of(take, ceiling, chance, RHYTHM_MAX_LAG_S, UNDEFINED_SPAN)
+    normaliser = quiet_normaliser(take, ceiling, chance, RHYTHM_MAX_LAG_S, UNDEFINED_SPAN)
     timing = [t for t in normaliser.undefined_terms() if t in ("rhythm", "tempo") and weights.get(t, 0.0) > 0]
     if timing:
         raise _not_the_motion(path, normaliser, timing, weights)

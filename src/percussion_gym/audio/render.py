@@ -26,8 +26,7 @@ from percussion_gym.errors import AudioError
 from percussion_gym.parallel import default_workers, fork_map
 from percussion_gym.progress import progress
 from percussion_gym.sim.events import BOTTOM, TOP, WALL, ImpactEvents
-from percussion_gym.sim.impacts import impacts_of_window
-from percussion_gym.sim.runner import ShakerSim
+from percussion_gym.sim.impacts import simulate_impacts
 from percussion_gym.sim.scene import DEFAULT_N_SEEDS, DEFAULT_TIMESTEP_S, robot_scene, target_scene
 from percussion_gym.trajectory.gp import DEFAULT_PRIOR_WEIGHT, GAP_PRIOR_WEIGHT
 
@@ -115,8 +114,8 @@ def random_motion_poses(t_s: np.ndarray, poses: np.ndarray, rng: np.random.Gener
     return np.column_stack([reference[:, :3].mean(axis=0) + noise[:, :3], xyzw[:, 3], xyzw[:, :3]])
 
 
-def _finish(model, record, duration_s: float, sound: ShakerSoundParams | None, rng: np.random.Generator) -> Render:
-    events = impacts_of_window(model, record)
+def _finish(record, events: ImpactEvents, duration_s: float, sound: ShakerSoundParams | None,
+            rng: np.random.Generator) -> Render:
     audio = synthesize(events, duration_s, sound, rng)
     return Render(events, audio, duration_s, record.realtime_factor, bool(record.unstable), int(record.n_escaped_seeds))
 
@@ -154,10 +153,8 @@ def render_poses(
     """The sound of a free caxixi carried along ``poses`` (N, 7) [x y z qw qx qy qz]
     at times ``t_s`` (from 0, at the physics rate: see :func:`target_poses`)."""
     model = model or target_scene(n_seeds=n_seeds)
-    sim = ShakerSim(model)
-    sim.reset(rng, start_pose=poses[0])
-    record = sim.run_window(t_s, poses=poses)
-    return _finish(model, record, float(t_s[-1]), sound, rng)
+    record, events = simulate_impacts(model, rng, t_s, poses=poses)
+    return _finish(record, events, float(t_s[-1]), sound, rng)
 
 
 def skip_render_draws(rng: np.random.Generator, t_s: np.ndarray, *, model, sounding: Collection[int],
@@ -201,10 +198,8 @@ def render_robot(
     """The robot's sound: the UR3 with the caxixi playing ``q_ref(t_s)``."""
     t = np.asarray(t_s, dtype=np.float64) - float(t_s[0])
     model = model or robot_scene(n_seeds=n_seeds)
-    sim = ShakerSim(model)
-    sim.reset(rng, start_q=q_ref[0])
-    record = sim.run_window(t, q_ref=q_ref)
-    return _finish(model, record, float(t[-1]), sound, rng)
+    record, events = simulate_impacts(model, rng, t, q_ref=q_ref)
+    return _finish(record, events, float(t[-1]), sound, rng)
 
 
 # the surface classes (sim.events codes) a render is first guessed to hit: seeds rolling on

@@ -239,3 +239,14 @@ def similarity(
         return float("nan"), terms
     total = sum(counted[t] * terms[t] for t in TERMS if t in counted) / sum(counted.values())
     return float(total), terms
+
+
+def quiet_normaliser(target: AudioFeatures, second, chance: list[AudioFeatures],
+                     rhythm_max_lag_s: float, undefined_below: float | None) -> Normaliser:
+    """:func:`fit_normaliser` without its warning about terms whose ceiling is not above chance."""
+    # quiet windows (the lead-in) have terms whose ceiling is not above chance:
+    # expected there, and handled by Normaliser; no warning per window
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        return fit_normaliser(target, second, chance, rhythm_max_lag_s=rhythm_max_lag_s,
+                              undefined_below=undefined_below)

@@ -32,16 +32,15 @@ demonstration with ``window_s=1`` gives twenty 1 s windows); window ``i`` covers
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
-from percussion_gym.audio.features import AudioFeatures, compute_features, mean_features
+from percussion_gym.audio.features import AudioFeatures, mean_features, span_features
 from percussion_gym.audio.render import TARGET_FIT_SE, Render, TargetFit, render_in_order, target_poses
-from percussion_gym.audio.similarity import RHYTHM_MAX_LAG_S, Normaliser, fit_normaliser, similarity
-from percussion_gym.audio.synthesis import RATE, ShakerSoundParams
+from percussion_gym.audio.similarity import RHYTHM_MAX_LAG_S, Normaliser, quiet_normaliser, similarity
+from percussion_gym.audio.synthesis import ShakerSoundParams
 from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.errors import AudioError
 from percussion_gym.sim.scene import DEFAULT_N_SEEDS, target_scene
@@ -58,15 +57,6 @@ def window_edges(duration_s: float, window_s: float) -> np.ndarray:
     return np.linspace(0.0, float(duration_s), n + 1)
 
 
-def audio_slice(audio: np.ndarray, start_s: float, stop_s: float, rate: int = RATE) -> np.ndarray:
-    """Samples of ``audio`` in [start_s, stop_s) (zero-padded if the audio is shorter)."""
-    a, b = int(round(start_s * rate)), int(round(stop_s * rate))
-    out = np.zeros(b - a, dtype=np.float32)
-    part = np.asarray(audio[a:b], dtype=np.float32)
-    out[: part.size] = part
-    return out
-
-
 @dataclass(frozen=True)
 class WindowTarget:
     """The target's features and normaliser over one window."""
@@ -76,16 +66,6 @@ class WindowTarget:
     features: AudioFeatures
     normaliser: Normaliser
     ceiling_similarity: float  # the third render's similarity in this window
-
-
-def normaliser_of(target: AudioFeatures, second: AudioFeatures, chance: list[AudioFeatures],
-                rhythm_max_lag_s: float, undefined_below: float | None) -> Normaliser:
-    # quiet windows (the lead-in) have terms whose ceiling is not above chance:
-    # expected there, and handled by Normaliser; no warning per window
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)
-        return fit_normaliser(target, second, chance, rhythm_max_lag_s=rhythm_max_lag_s,
-                              undefined_below=undefined_below)
 
 
 @dataclass(frozen=True)
@@ -163,16 +143,16 @@ class TargetSound:
         duration = renders[0].duration_s
         silence = np.zeros_like(renders[0].audio)
 
+        edges = window_edges(duration, window_s)
+
         def analyse(start: float, stop: float, lag_s: float):
-            a = mean_features([compute_features(audio_slice(x.audio, start, stop), RATE, **options) for x in renders])
-            b = [compute_features(audio_slice(x.audio, start, stop), RATE, **options) for x in ceiling]
-            c, r, s = (compute_features(audio_slice(x, start, stop), RATE, **options)
-                       for x in (third.audio, random.audio, silence))
-            normaliser = normaliser_of(a, b, [s, r], lag_s, undefined_below)
+            a = mean_features([span_features(x.audio, start, stop, **options) for x in renders])
+            b = [span_features(x.audio, start, stop, **options) for x in ceiling]
+            c, r, s = (span_features(x, start, stop, **options) for x in (third.audio, random.audio, silence))
+            normaliser = quiet_normaliser(a, b, [s, r], lag_s, undefined_below)
             return a, normaliser, similarity(a, c, normaliser, weights, lag_s)[0]
 
         features, normaliser, ceiling_similarity = analyse(0.0, duration, RHYTHM_MAX_LAG_S)
-        edges = window_edges(duration, window_s)
         windows = tuple(WindowTarget(float(lo), float(hi), *analyse(lo, hi, float(window_rhythm_lag_s)))
                         for lo, hi in zip(edges[:-1], edges[1:]))
         return cls(name, duration, float(window_s), edges, renders[0], ceiling[0], third, random, features,
@@ -181,7 +161,7 @@ class TargetSound:
 
     def features_of(self, audio: np.ndarray) -> AudioFeatures:
         """A candidate's features of the whole clip (``audio`` from t = 0), as the target's."""
-        return compute_features(audio_slice(audio, 0.0, self.duration_s), RATE, **self._feature_options)
+        return span_features(audio, 0.0, self.duration_s, **self._feature_options)
 
     @property
     def _feature_options(self) -> dict:
@@ -202,7 +182,7 @@ class TargetSound:
             raise AudioError(f"window index {index} outside 0..{self.n_windows - 1}")
         w = self.windows[index]
         start = w.start_s if offset_s is None else float(offset_s)
-        return compute_features(audio_slice(audio, w.start_s - start, w.stop_s - start), RATE, **self._feature_options)
+        return span_features(audio, w.start_s - start, w.stop_s - start, **self._feature_options)
 
     def score_window_features(self, index: int, candidate) -> tuple[float, dict[str, float]]:
         """Similarity of window ``index`` from the candidate's features of that window."""

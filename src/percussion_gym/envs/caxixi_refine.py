@@ -12,7 +12,7 @@ from gymnasium.utils import EzPickle
 from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.envs import seed_states as states
 from percussion_gym.envs.performance import Performance, baselines, demo_context, recorded_target
-from percussion_gym.envs.task import N_SOUND_FEATURES, TERMS, RefineTask, encode_sound, observation_slices, smooth_basis
+from percussion_gym.envs.task import N_SOUND_FEATURES, TERMS, RefineTask, action_basis, encode_sound, observation_slices
 from percussion_gym.envs.versions import NEWEST, EnvConfig, target_seeds
 
 
@@ -198,7 +198,10 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         target_seed = self.target_seed if target_seed is None else target_seed
         context = demo_context(demo, **{**self.config.context_kwargs(), "target_seed": target_seed}, **self._recording)
         per_step = context.gp.inducing_times_.size if self.mode == "full" else context.per_window
-        basis = None if self.config.action_basis is None else self._window_basis(context)
+        basis = None
+        if self.config.action_basis is not None:
+            basis = action_basis(self.config.action_basis, context.per_window, context.window_inducing,
+                                 context.gp.inducing_times_.size, full=self.mode == "full")
         shape = self.task.action_shape(per_step if basis is None else basis.shape[1])
         if getattr(self, "action_space", None) is not None and self.action_space.shape != shape:
             raise ValueError(f"demo {demo.name!r} needs actions of shape {shape}, this env has {self.action_space.shape}")
@@ -211,19 +214,6 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
                 "target_seed": int(target_seed), "basis": basis,
                 "target_obs": [encode_sound(w.features, onset_max) for w in context.target.windows],
                 "whole_obs": encode_sound(context.target.features, onset_max)}
-
-    def _window_basis(self, context) -> np.ndarray:
-        """(points, coefficients): ``action_basis`` smooth bumps over each window's inducing
-        points (:func:`smooth_basis`); in full mode one block per window, so that a
-        coefficient moves one window's motion as it does in window mode."""
-        window = smooth_basis(context.per_window, self.config.action_basis)
-        if self.mode == "window":
-            return window
-        k = self.config.action_basis
-        basis = np.zeros((context.gp.inducing_times_.size, k * context.n_windows))
-        for i, rows in enumerate(context.window_inducing):
-            basis[rows, i * k : (i + 1) * k] = window[: rows.size]
-        return basis
 
     def _apply(self, prepared: dict[str, Any]) -> None:
         """Switch the env to ``prepared`` (assignments only: nothing here can fail halfway)."""

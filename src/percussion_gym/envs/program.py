@@ -17,7 +17,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from percussion_gym.audio.target import audio_slice
+from percussion_gym.audio.features import audio_slice
 from percussion_gym.envs.performance import Performance
 from percussion_gym.errors import PercussionGymError
 from percussion_gym.trajectory.gp import GPTrajectory

@@ -144,3 +144,18 @@ def smooth_basis(n_points: int, n_basis: int) -> np.ndarray:
     knots = np.concatenate([np.zeros(degree), inner, np.ones(degree)])
     x = np.linspace(0.0, 1.0, n_points)
     return BSpline.design_matrix(x, knots, degree).toarray()
+
+
+def action_basis(n_basis: int, per_window: int, window_inducing: list[np.ndarray], n_points: int,
+                 full: bool = False) -> np.ndarray:
+    """(points, coefficients): ``n_basis`` smooth bumps over each window's ``per_window``
+    inducing points (:func:`smooth_basis`); in full mode one block per window over all
+    ``n_points`` (``window_inducing``: each window's point indices), so that a coefficient
+    moves one window's motion as it does in window mode."""
+    window = smooth_basis(per_window, n_basis)
+    if not full:
+        return window
+    basis = np.zeros((n_points, n_basis * len(window_inducing)))
+    for i, rows in enumerate(window_inducing):
+        basis[rows, i * n_basis : (i + 1) * n_basis] = window[: rows.size]
+    return basis

@@ -323,3 +323,19 @@ def impacts_of_window(model, record, **options) -> ImpactEvents:
         gravity_m_s2=tuple(model.opt.gravity),
         **options,
     )
+
+
+def simulate_impacts(model, rng: np.random.Generator, t_s: np.ndarray, *, poses=None, q_ref=None):
+    """One simulated take of ``model`` from a fresh seed state drawn from ``rng``: the free
+    caxixi carried along ``poses`` (N, 7) or the UR3 playing ``q_ref`` (N, 6) at times
+    ``t_s`` (from 0), and its impacts: (``runner.WindowRecord``, :class:`ImpactEvents`)."""
+    from percussion_gym.sim.runner import ShakerSim
+
+    sim = ShakerSim(model)
+    if poses is not None:
+        sim.reset(rng, start_pose=poses[0])
+        record = sim.run_window(t_s, poses=poses)
+    else:
+        sim.reset(rng, start_q=q_ref[0])
+        record = sim.run_window(t_s, q_ref=q_ref)
+    return record, impacts_of_window(model, record)
