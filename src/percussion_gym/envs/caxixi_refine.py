@@ -11,8 +11,8 @@ from gymnasium.utils import EzPickle
 
 from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.envs import seed_states as states
-from percussion_gym.envs.performance import Performance, baselines, demo_context, recorded_target
-from percussion_gym.envs.task import N_SOUND_FEATURES, TERMS, RefineTask, action_basis, encode_sound, observation_slices
+from percussion_gym.envs.performance import Performance, demo_context, recorded_target, zero_action_sound
+from percussion_gym.envs.task import N_SOUND_FEATURES, TERMS, RefineTask, action_basis, encode_sound, sound_error
 from percussion_gym.envs.versions import NEWEST, EnvConfig, target_seeds
 
 
@@ -58,8 +58,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
 
     A sound is 31 numbers: the onset envelope in 20 bins (/ the clip's onset maximum),
     the long-term mel spectrum in 10 bands (dB minus its mean, / 20) and the RMS level
-    ((dB + 60) / 60). The zero action's error is its mean over the reference states
-    (``baseline="reference"``) or this episode's state (``"state"``).
+    ((dB + 60) / 60). The zero action's error is by ``baseline``.
     ``env.unwrapped.observation_slices`` maps each name to its slice
     (:func:`percussion_gym.envs.task.observation_slices`).
 
@@ -77,25 +76,20 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     mean(a²). Every term is in ``info`` (``reward_similarity``, ``reward_limit``,
     ``reward_unreachable``, ``reward_action``; they sum to the reward), with
     ``similarity``, ``terms``, ``baseline_similarity`` (the zero action's score for the
-    same window: its mean over the reference states, or with ``baseline="state"`` on this
-    episode's seed state; a paired gap closure plays the zero action on the same states,
-    as agents/evaluate.py does) and ``ceiling_similarity`` (a third
-    target render's score: the best to expect). The last step's ``info`` also scores
+    same window, by ``baseline``; a paired gap closure plays the zero action on the same
+    states, as agents/evaluate.py does) and ``ceiling_similarity`` (a third target render's
+    score: the best to expect). The last step's ``info`` also scores
     the episode's audio as one clip: ``clip_similarity``, ``clip_baseline_similarity``
     and ``clip_ceiling_similarity`` (the scale of full mode, for comparing the two).
-    ``max_torque_ratio`` (max |torque| / the UR3's torque limit over the step's
-    joints and physics steps) and ``torque_saturated_fraction`` (the share of physics
-    steps with some joint at its limit, where MuJoCo's actuators clamp and the joint
-    stops following its reference) show how hard the motors work; they are reported,
-    not penalised.
+    ``max_torque_ratio`` (max |torque| / the torque limit over the step) and
+    ``torque_saturated_fraction`` (the share of physics steps with a joint at its limit)
+    show how hard the motors work: reported, not penalised.
 
     ## Starting State
     The baseline reproduction's first joints, at rest; the seeds settled from a fresh
     state id drawn with ``np_random`` from the ``seed_states`` split
-    (:mod:`percussion_gym.envs.seed_states`): ``"train"`` ids in [0, 2^62) for training
-    and searches, ``"test"`` ids in [2^62, 2^63) for evaluation, so that no test state
-    ever occurs in training; ``"pool"`` (v0–v4) draws one of the first ``n_seed_states``
-    train ids. ``reset(options={"seed_state": id})`` pins the state (an id of the split);
+    (:mod:`percussion_gym.envs.seed_states`: train and test ids never meet).
+    ``reset(options={"seed_state": id})`` pins the state (an id of the split);
     ``info["seed_state"]`` names it. The seeds are chaotic: the same motion sounds
     different from every state, and a refinement is worth having only in expectation
     over states it never heard.
@@ -120,26 +114,15 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     in :mod:`percussion_gym.envs.versions`; ``env.unwrapped.config`` is the one in use.
     ``env.unwrapped.context.placement_report`` says how the placement was chosen.
 
-    A recording of the performance as the target (not a version setting: any id takes
-    it): ``target_audio`` (a WAV / FLAC / OGG / MP3 file, read by
-    :mod:`percussion_gym.demo.recording`), ``audio_offset_s`` (audio time − motion time
-    of the same event; None: estimated from the onsets against the caxixi simulated along
-    the motion) and ``calibration`` ("fit": the synthesis fitted to the recording's
-    spectrum and level at construction; a JSON file saved by
-    :class:`~percussion_gym.audio.sound_calibration.SoundCalibration`; "none": the default
-    synthesis). The robot is then heard through the calibrated synthesis and scored
-    against the recording's features (bands above 500 Hz, the recording high-passed
-    there: no hum or rumble); the normaliser's ceiling is the simulated caxixi carried
-    along the recorded motion (one take has no second take), the last of
-    ``n_target_renders`` renders gives ``ceiling_similarity``, chance is silence and a
-    random shake (:func:`~percussion_gym.audio.recorded_target.recorded_target_sound`).
-    A recording whose whole-clip terms the simulated caxixi does not hear better than
-    chance is refused as another take's (unless ``audio_offset_s`` is given). A term whose
-    ceiling is not above chance is undefined and left out of the similarity; a window (or,
-    with the offset given, the clip) with no defined term has no similarity: it counts 0
-    in the reward, ``info``'s similarities (its own, the baseline's, the ceiling's) and the
-    observation, and ``info["similarity_undefined"]`` is True (False otherwise; the key is
-    there with a recorded target only, so that a simulated target's info is as before).
+    A recording of the performance as the target (any id takes it): ``target_audio`` (a
+    WAV / FLAC / OGG / MP3 file), ``audio_offset_s`` (audio time − motion time of the same
+    event; None: estimated from the onsets) and ``calibration`` ("fit", the synthesis fitted
+    to the recording; a :class:`~percussion_gym.audio.sound_calibration.SoundCalibration`
+    JSON; "none"): how it is aligned, checked, calibrated and scored, and which takes are
+    refused, is :mod:`percussion_gym.audio.recorded_target`'s. A window (or, with the
+    offset given, the clip) with no defined term counts 0 in the reward, ``info``'s
+    similarities and the observation, with ``info["similarity_undefined"]`` True (the key
+    is there with a recorded target only).
 
     ## Version History
     One entry per version in :mod:`percussion_gym.envs.versions`, each with what that
@@ -229,21 +212,10 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         step_s = self.context.target.duration_s if self.mode == "full" else self.config.window_s
         self.metadata = {**type(self).metadata, "render_fps": 1.0 / step_s}
 
-    def _error_of(self, features, target: np.ndarray, onset_max: float | None = None) -> np.ndarray:
-        """A sound's observation numbers minus the target's (zeros if it was not heard:
-        unstable), encoded with ``onset_max`` (default the current demonstration's)."""
-        if features is None:
-            return np.zeros(N_SOUND_FEATURES)
-        return encode_sound(features, self._onset_max if onset_max is None else onset_max) - target
-
-    def _sound_features(self, features) -> np.ndarray:
-        """One window's (or the clip's) sound as the observation encodes it."""
-        return encode_sound(features, self._onset_max)
-
     @property
     def observation_slices(self) -> dict[str, slice]:
         """Name -> slice of the observation (the table in the class docstring)."""
-        return observation_slices(self.context.per_window, self.config.observe_errors)
+        return self.task.slices(self.context.per_window)
 
     def played_program(self):
         """The robot program the finished episode played (:func:`percussion_gym.envs.program.program_of`):
@@ -314,24 +286,13 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         return self._prepared[key]
 
     def _zero_action_baseline(self, prepared: dict[str, Any], state_index: int) -> dict[str, Any]:
-        """What the zero action plays, per window (full mode: for the clip): its similarity
-        and its sound features minus the target's (the observation's first error slice).
-        ``baseline="state"``: on this episode's seed state (one more simulated episode per
-        new state); ``"reference"``: the mean over the fixed reference states, the same
-        for every episode, so that the observation does not tell the state."""
+        """The zero action's scores and sound errors (:func:`~percussion_gym.envs.performance.zero_action_sound`):
+        ``baseline="state"`` on this episode's seed state, ``"reference"`` the mean over the
+        fixed reference states, the same for every episode, so that the observation does not tell the state."""
         ids = [state_index] if self.config.baseline == "state" else states.reference_states(self.config.n_reference_states)
-        runs = baselines(prepared["context"], self.model, ids, **self.config.play_kwargs())
-        onset_max, target_obs = prepared["onset_max"], prepared["target_obs"]
-        if self.mode == "full":
-            errors = [[self._error_of(r.clip_features, prepared["whole_obs"], onset_max)] for r in runs]
-        else:
-            errors = [[self._error_of(w.features, target_obs[k], onset_max) for k, w in enumerate(r.windows)]
-                      for r in runs]
-        return {
-            "windows": np.nan_to_num(np.mean([[w.similarity for w in r.windows] for r in runs], axis=0)),
-            "clip": float(np.nan_to_num(np.mean([r.clip_similarity for r in runs]))),
-            "errors": list(np.mean(errors, axis=0)),
-        }
+        return zero_action_sound(prepared["context"], self.model, ids, self.config.play_kwargs(), full=self.mode == "full",
+                                 onset_max=prepared["onset_max"], window_obs=prepared["target_obs"],
+                                 clip_obs=prepared["whole_obs"])
 
     def step(self, action):
         if self._performance is None:
@@ -373,7 +334,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         self._last_terms = np.nan_to_num([terms[t] for t in TERMS] + [similarity])  # undefined terms: 0
         if self.mode == "window":
             played = results[0].features
-            self._last_error = self._error_of(played, self._target_obs[window])
+            self._last_error = sound_error(played, self._target_obs[window], self._onset_max)
         finished = (not unstable) and perf.window >= self.context.n_windows
         terminated = finished or unstable  # an unstable simulation cannot go on: the episode failed
         info = {

@@ -32,6 +32,7 @@ from percussion_gym.audio.synthesis import RATE, synthesize
 from percussion_gym.audio.target import TargetSound
 from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.envs import context_store
+from percussion_gym.envs.task import sound_error
 from percussion_gym.envs.versions import JOINS
 from percussion_gym.errors import AudioError, PercussionGymError
 from percussion_gym.parallel import fork_map
@@ -403,3 +404,22 @@ def baselines(context: DemoContext, model, state_indices, *, lead_in_s: float, a
     while len(context.baselines) > MAX_BASELINES:
         context.baselines.popitem(last=False)
     return found
+
+
+def zero_action_sound(context: DemoContext, model, state_indices, play: dict, *, full: bool, onset_max: float,
+                      window_obs: list[np.ndarray], clip_obs: np.ndarray) -> dict:
+    """What the zero action plays from ``state_indices`` (their mean), per window (``full``:
+    for the clip): its similarities (``windows``, ``clip``) and its sound minus the target's
+    as the observation encodes them (``errors``: the first error slice; ``window_obs`` and
+    ``clip_obs``: the target's encoded windows and clip). ``play``: the version's
+    :meth:`~percussion_gym.envs.versions.EnvConfig.play_kwargs`."""
+    runs = baselines(context, model, state_indices, **play)
+    if full:
+        errors = [[sound_error(r.clip_features, clip_obs, onset_max)] for r in runs]
+    else:
+        errors = [[sound_error(w.features, window_obs[k], onset_max) for k, w in enumerate(r.windows)] for r in runs]
+    return {
+        "windows": np.nan_to_num(np.mean([[w.similarity for w in r.windows] for r in runs], axis=0)),
+        "clip": float(np.nan_to_num(np.mean([r.clip_similarity for r in runs]))),
+        "errors": list(np.mean(errors, axis=0)),
+    }

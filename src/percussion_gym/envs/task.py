@@ -74,6 +74,10 @@ class RefineTask:
         self.weights = {"limit": float(limit_weight), "unreachable": float(unreachable_weight), "action": float(action_weight)}
         self.observe_errors = bool(observe_errors)
 
+    def slices(self, per_window: int) -> dict[str, slice]:
+        """Name -> slice of the observation (:func:`observation_slices`)."""
+        return observation_slices(per_window, self.observe_errors)
+
     # ------------------------------------------------------------ actions
     def action_shape(self, n_points: int) -> tuple[int]:
         """The action shape that perturbs ``n_points`` inducing values."""
@@ -159,3 +163,11 @@ def action_basis(n_basis: int, per_window: int, window_inducing: list[np.ndarray
     for i, rows in enumerate(window_inducing):
         basis[rows, i * n_basis : (i + 1) * n_basis] = window[: rows.size]
     return basis
+
+
+def sound_error(features, target: np.ndarray, onset_max: float) -> np.ndarray:
+    """A sound's observation numbers (:func:`encode_sound` with ``onset_max``) minus the
+    target's ``target``; zeros if it was not heard (``features`` None: unstable)."""
+    if features is None:
+        return np.zeros(N_SOUND_FEATURES)
+    return encode_sound(features, onset_max) - target
