@@ -30,8 +30,7 @@ from percussion_gym.audio.features import compute_features
 from percussion_gym.audio.similarity import TERMS, raw_terms
 from percussion_gym.audio.synthesis import RATE, ShakerSoundParams, synthesize
 from percussion_gym.errors import AudioError
-from percussion_gym.sim.impacts import impacts_of_window
-from percussion_gym.sim.runner import ShakerSim
+from percussion_gym.sim.impacts import simulate_impacts
 from percussion_gym.sim.scene import scene_info
 
 EQUIVALENCE_TERMS = (*TERMS, "impact_rate")
@@ -99,15 +98,8 @@ def render_states(model, t_s: np.ndarray, seeds: list[int], *, poses=None, q_ref
     mass = float(model.body_mass[info.seed_body[0]]) if info.n_seeds else 0.0
     for seed in seeds:
         rng = np.random.default_rng([int(seed), 0xE0])
-        sim = ShakerSim(model)
-        if q_ref is not None:
-            sim.reset(rng, start_q=q_ref[0])
-            record = sim.run_window(t, q_ref=q_ref)
-        else:
-            sim.reset(rng, start_pose=poses[0])
-            record = sim.run_window(t, poses=poses)
+        record, events = simulate_impacts(model, rng, t, poses=None if q_ref is not None else poses, q_ref=q_ref)
         wall += record.wall_time_s
-        events = impacts_of_window(model, record)
         audio = synthesize(events, float(t[-1]), sound, rng)
         features.append(compute_features(audio, RATE))
         rates.append(len(events) / float(t[-1]))
