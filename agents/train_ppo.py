@@ -476,7 +476,7 @@ def trained_on(env_id: str, env_kwargs: dict[str, Any]) -> list[dict] | None:
     """The suite env's train performances (style, performer, variations), from its kwargs."""
     if not is_suite_id(env_id) or "demo" in env_kwargs:
         return None
-    from percussion_gym.envs.suite import suite_pool
+    from percussion_gym.envs.suite_env import suite_pool
 
     names = ("n_performances", "split", "suite_seed", "styles")
     return [p.as_dict() for p in suite_pool(**{k: env_kwargs[k] for k in names if k in env_kwargs})]

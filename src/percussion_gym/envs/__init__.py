@@ -6,7 +6,7 @@ id of each family per entry of :data:`percussion_gym.envs.versions.VERSIONS`:
 * ``PercussionGym/CaxixiRefine-vN``: window mode, one step per window of the piece;
 * ``PercussionGym/CaxixiRefineFull-vN``: full mode, one step perturbs everything;
 * ``PercussionGym/CaxixiSuite-vK``: the window env of version K + 5 over a pool of
-  performances of the suite (:mod:`percussion_gym.envs.suite`), one drawn at every reset
+  performances of the suite (:mod:`percussion_gym.envs.suite_env`), one drawn at every reset
   (``versions.SUITE_VERSIONS``).
 
 An id's kwargs are its version's changes from the newest (``gymnasium.spec(id).kwargs``).
@@ -21,7 +21,7 @@ from percussion_gym.envs.versions import LATEST, SUITE_VERSIONS, VERSIONS
 
 WINDOW, FULL, SUITE = "CaxixiRefine", "CaxixiRefineFull", "CaxixiSuite"  # the families
 ENTRY_POINT = "percussion_gym.envs.caxixi_refine:CaxixiRefineEnv"
-SUITE_ENTRY_POINT = "percussion_gym.envs.suite:make_suite_env"
+SUITE_ENTRY_POINT = "percussion_gym.envs.suite_env:make_suite_env"
 MAX_WINDOWS = 600  # max_episode_steps of the window ids: a 10-minute piece at 1 s windows
 
 

@@ -331,7 +331,7 @@ VERSIONS[0] = replace(VERSIONS[1], lead_in_s=0.0, observe_errors=False, action_s
 
 LATEST = max(VERSIONS)
 NEWEST = VERSIONS[LATEST]
-# the suite ids (the window env over a pool of performances, envs.suite): CaxixiSuite-v(k)
+# the suite ids (the window env over a pool of performances, envs.suite_env): CaxixiSuite-v(k)
 # draws for window env version k + 5, from v5 (the first with fresh seed states) on
 SUITE_FIRST_VERSION = 5
 SUITE_VERSIONS = {v - SUITE_FIRST_VERSION: v for v in VERSIONS if v >= SUITE_FIRST_VERSION}

@@ -4,7 +4,8 @@ the newest; ``envs.versions.SUITE_VERSIONS``) over a suite of performances.
 At every reset one performance of a pool is drawn with the env's ``np_random`` (the
 window env's ``demo`` list): ``n_performances`` performances of the ``split`` ("train":
 performers 0–999; "test": 1000 and up, for evaluation only), drawn from ``suite_seed``,
-the styles in turn (:mod:`percussion_gym.demo.suite`). ``demo=`` pins one performance
+the styles in turn (:mod:`percussion_gym.demo.suite`: the suite of performers itself; this
+module is the env over it). ``demo=`` pins one performance
 (or a list) instead. The spaces are the window env's, so a policy trained here runs on
 the window id of the same version with any demo.
 
