@@ -9,7 +9,7 @@ import pytest
 pytest.importorskip("mujoco")
 
 from percussion_gym.demo.synthetic import perform  # noqa: E402
-from percussion_gym.envs import caxixi_refine  # noqa: E402
+from percussion_gym.envs import performance  # noqa: E402
 from percussion_gym.envs.caxixi_refine import CaxixiRefineEnv  # noqa: E402
 
 SHORT = perform("samba", 0, duration_s=3.0).measured
@@ -21,14 +21,14 @@ def test_an_interrupted_switch_leaves_the_env_on_its_demonstration(monkeypatch):
     env = CaxixiRefineEnv(demo=SHORT, **SETTINGS)
     env.reset(seed=0)
     before = (env.demo, env.context, env._performance, env._baseline, env.state_index, env._target_obs)
-    real = caxixi_refine.baselines
+    real = performance.baselines
 
     def interrupted(context, *args, **kwargs):
         if context is not before[1]:
             raise KeyboardInterrupt  # Ctrl-C while the new performance's baselines play
         return real(context, *args, **kwargs)
 
-    monkeypatch.setattr(caxixi_refine, "baselines", interrupted)
+    monkeypatch.setattr(performance, "baselines", interrupted)
     with pytest.raises(KeyboardInterrupt):
         env.reset(seed=1, options={"demo": OTHER})
     after = (env.demo, env.context, env._performance, env._baseline, env.state_index, env._target_obs)

@@ -1,5 +1,5 @@
 """The grain model's calibration of the synthesis (the grains, the microphone and the room;
-env v9; the plain model, v0-v8: :mod:`percussion_gym.audio.plain_fit`): from a recording
+the env's calibration_model "grain"; the plain model: :mod:`percussion_gym.audio.plain_fit`): from a recording
 of the instrument alone, with no motion (:func:`calibrate_instrument`), or from a take
 along the motion (:func:`fit_sound`).
 

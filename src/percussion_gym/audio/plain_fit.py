@@ -1,4 +1,4 @@
-"""The plain model's calibration of the synthesis to a recording along the motion (env v0-v8).
+"""The plain model's calibration of the synthesis to a recording along the motion (the env's calibration_model "plain").
 
 The simulated impacts along the recorded motion are synthesised again and again with
 other parameters until their long-term mel spectrum matches the recording's (the motion

@@ -5,9 +5,9 @@ and loaded as JSON), the band range both fits match and their spectrum error.
 
 Two models fit one: the plain model (:mod:`percussion_gym.audio.plain_fit`: the
 resonances' frequency and ring scales, the noise share, the surfaces' gains, fitted to a
-recording along the simulated motion; env v0-v8) and the grain model
+recording along the simulated motion; the env's calibration_model "plain") and the grain model
 (:mod:`percussion_gym.audio.grain_fit`: the grain, microphone and room, from a take or
-from the instrument alone; env v9).
+from the instrument alone; "grain").
 """
 
 from __future__ import annotations
