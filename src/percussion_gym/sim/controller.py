@@ -1,0 +1,273 @@
+"""The UR controller the exported program meets: URScript ``servoj`` as a model, a part
+chosen by name (``"ideal"``, ``"servoj:RATE:LOOKAHEAD:GAIN"``, a dict or a JSON file).
+
+The exported program streams ``servoj(q, 0, 0, t, lookahead_time, gain)`` once per control
+cycle (``t`` = 1 / rate: 125 Hz on a CB3, 500 Hz on an e-Series). What the joints then do
+is not published. UR's own description (URScript manual, ``servoj``): lookahead "projects
+the current position forward using the current velocity", gain is proportional, and a
+high gain or a short lookahead can make the arm vibrate. Measured from outside: a UR10e at
+500 Hz with lookahead 0.03 s and gain 1200 lags its commands by about 34 ms, 4-6 ms of it
+communication (Universal_Robots_Client_Library issue #86); a UR5 CB3 at 125 Hz with 0.03 /
+2000 by about 35 ms (Universal_Robots_ROS2_Driver issue #1311).
+
+The family modelled here, per joint, one step per control cycle of ``h`` = 1 / rate s:
+
+    a_k = K · (c_(k−m) − (q_(k−n) + T · q̇_(k−n))),     q, q̇ integrated over h at a_k
+
+* ``c``: the command of each cycle, held for the cycle (the controller's sample and hold);
+* ``T`` = ``lookahead_s``, the lookahead acting on the *measured* joint;
+* ``K`` = ``gain`` × ``gain_scale`` (1/s²). The gain's units are undocumented: ``gain_scale``
+  1 is a hypothesis, which ``robot-calibrate`` replaces by a fit to a log of the robot;
+* ``n`` = ``loop_delay_s`` / h cycles: the measured joint is that old (default one cycle:
+  the encoder reading of the previous cycle). With the delay inside the loop a high gain or
+  a short lookahead can ring, as UR warns; the same formula with the delay outside cannot;
+* ``m`` = ``command_delay_s`` / h cycles of transport before the command reaches the loop
+  (default 0: the exported program runs on the controller itself; a host streaming over
+  RTDE adds its 4-6 ms).
+
+Its low-frequency delay (:func:`low_frequency_delay_s`) is about ``T − loop_delay_s +
+command_delay_s``: with 5 ms of transport the two measured settings give 0.032 s (500 Hz,
+0.03 / 1200; measured about 0.034 s) and 0.030 s (125 Hz, 0.03 / 2000; measured about
+0.035 s). This is one plausible model consistent with the public figures, a hypothesis, not
+a measured UR3: no public frequency response exists.
+
+"Vibrates" (:func:`vibrates`): the model is unstable, or its frequency response has a peak
+of more than ``VIBRATION_PEAK_DB`` (3 dB), or a step overshoots by more than
+``VIBRATION_OVERSHOOT`` (10 %).
+
+The model's output is the joint *motion*; the simulated arm's servos then follow that
+motion (the dynamics are counted once). A :class:`ServojController` keeps its state across
+calls, so a piece played window by window moves as if played at once.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from percussion_gym.errors import PercussionGymError
+
+RATES_HZ = (125.0, 500.0)  # CB3, e-Series: the servoj periods URScript accepts (t = 0.008, 0.002 s)
+LOOKAHEAD_RANGE_S = (0.03, 0.2)  # what URScript and the drivers accept
+GAIN_RANGE = (100.0, 2000.0)
+URSCRIPT_DEFAULT = {"rate_hz": 125.0, "lookahead_s": 0.1, "gain": 300.0}  # URScript's and ur_rtde's example
+DRIVER_FAST = {"rate_hz": 125.0, "lookahead_s": 0.03, "gain": 2000.0}  # the ROS drivers' fast tracking
+VIBRATION_PEAK_DB = 3.0
+VIBRATION_OVERSHOOT = 0.10
+N_JOINTS = 6
+FORMAT = "percussion_gym.controller/1"
+
+
+def _per_joint(name: str, value, low: float | None = None, high: float | None = None) -> tuple[float, ...]:
+    """``value`` (a number or six) as six floats, each finite and within [low, high]."""
+    array = np.broadcast_to(np.asarray(value, dtype=np.float64), (N_JOINTS,)) if np.size(value) in (1, N_JOINTS) \
+        else None
+    if array is None or not np.all(np.isfinite(array)):
+        raise PercussionGymError(f"controller {name} must be a finite number or six of them, got {value!r}")
+    if (low is not None and np.any(array < low)) or (high is not None and np.any(array > high)):
+        raise PercussionGymError(f"controller {name} must lie in [{low}, {high}], got {value!r}")
+    return tuple(float(v) for v in array)
+
+
+@dataclass(frozen=True)
+class ServojParams:
+    """One servoj model (module docstring); every per-joint field holds six values."""
+
+    rate_hz: float
+    lookahead_s: tuple[float, ...]
+    gain: tuple[float, ...]
+    gain_scale: tuple[float, ...] = (1.0,) * N_JOINTS
+    loop_delay_s: tuple[float, ...] | None = None  # None: one control period
+    command_delay_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.rate_hz not in RATES_HZ:
+            raise PercussionGymError(f"controller rate_hz must be one of {RATES_HZ} (CB3, e-Series), got {self.rate_hz!r}")
+        object.__setattr__(self, "lookahead_s", _per_joint("lookahead_s", self.lookahead_s, *LOOKAHEAD_RANGE_S))
+        object.__setattr__(self, "gain", _per_joint("gain", self.gain, *GAIN_RANGE))
+        object.__setattr__(self, "gain_scale", _per_joint("gain_scale", self.gain_scale, 1e-6, None))
+        loop = self.period_s if self.loop_delay_s is None else self.loop_delay_s
+        object.__setattr__(self, "loop_delay_s", _per_joint("loop_delay_s", loop, 0.0, 0.1))
+        if not (math.isfinite(self.command_delay_s) and 0.0 <= self.command_delay_s <= 0.1):
+            raise PercussionGymError(f"controller command_delay_s must be in [0, 0.1] s, got {self.command_delay_s!r}")
+
+    @property
+    def period_s(self) -> float:
+        return 1.0 / self.rate_hz
+
+    @property
+    def stiffness(self) -> np.ndarray:
+        """K per joint, 1/s²."""
+        return np.asarray(self.gain) * np.asarray(self.gain_scale)
+
+    @property
+    def loop_cycles(self) -> np.ndarray:
+        return np.rint(np.asarray(self.loop_delay_s) * self.rate_hz).astype(int)
+
+    @property
+    def command_cycles(self) -> int:
+        return int(round(self.command_delay_s * self.rate_hz))
+
+    def as_dict(self) -> dict:
+        return {"kind": "servoj", **asdict(self)}
+
+    def name(self) -> str:
+        """``servoj:RATE:LOOKAHEAD:GAIN`` when every joint is alike and the rest is default, else ``servoj(...)``."""
+        same = len(set(self.lookahead_s)) == 1 and len(set(self.gain)) == 1 and set(self.gain_scale) == {1.0}
+        default = set(self.loop_delay_s) == {self.period_s} and self.command_delay_s == 0.0
+        if same and default:
+            return f"servoj:{self.rate_hz:g}:{self.lookahead_s[0]:g}:{self.gain[0]:g}"
+        return "servoj(" + json.dumps(self.as_dict(), sort_keys=True) + ")"
+
+
+def parse_controller(spec) -> ServojParams | None:
+    """A controller from its spec: ``"ideal"`` (None: the joints follow the command
+    exactly, v0-v9's simulation); ``"servoj:RATE:LOOKAHEAD:GAIN"``; a dict of
+    :class:`ServojParams` fields (``"kind": "servoj"`` optional); or a path to a JSON file
+    holding such a dict (``"format": FORMAT``). A bad spec raises naming it."""
+    if spec is None or spec == "ideal":
+        return None
+    if isinstance(spec, ServojParams):
+        return spec
+    if isinstance(spec, dict):
+        fields = {k: v for k, v in spec.items() if k not in ("kind", "format", "report")}
+        if spec.get("kind", "servoj") != "servoj":
+            raise PercussionGymError(f"controller kind must be 'servoj', got {spec.get('kind')!r}")
+        unknown = sorted(set(fields) - set(ServojParams.__dataclass_fields__))
+        if unknown:
+            raise PercussionGymError(f"controller: unknown fields {unknown}; known: {sorted(ServojParams.__dataclass_fields__)}")
+        try:
+            return ServojParams(**fields)
+        except TypeError as exc:
+            raise PercussionGymError(f"controller {spec!r}: {exc}") from None
+    if isinstance(spec, str) and spec.startswith("servoj:"):
+        parts = spec.split(":")[1:]
+        try:
+            rate, lookahead, gain = (float(p) for p in parts)
+        except ValueError:
+            raise PercussionGymError(f"controller {spec!r}: expected servoj:RATE:LOOKAHEAD:GAIN, "
+                                     "e.g. servoj:125:0.1:300") from None
+        return ServojParams(rate, lookahead, gain)
+    if isinstance(spec, (str, Path)) and Path(spec).suffix == ".json":
+        path = Path(spec)
+        if not path.is_file():
+            raise PercussionGymError(f"controller {path}: no such file")
+        try:
+            data = json.loads(path.read_text())
+        except ValueError as exc:
+            raise PercussionGymError(f"controller {path}: not JSON ({exc})") from None
+        if not isinstance(data, dict) or data.get("format") != FORMAT:
+            raise PercussionGymError(f"{path}: not a controller file (expected \"format\": \"{FORMAT}\")")
+        return parse_controller(data)
+    raise PercussionGymError(f"controller {spec!r}: expected 'ideal', 'servoj:RATE:LOOKAHEAD:GAIN', a dict or a .json file")
+
+
+class ServojController:
+    """The joints' motion under servoj (module docstring), one control cycle at a time,
+    with its state (joints, speeds, the delay lines) kept across calls."""
+
+    def __init__(self, params: ServojParams, q0, qd0=None):
+        self.params = params
+        q0 = np.asarray(q0, dtype=np.float64).reshape(N_JOINTS)
+        qd0 = np.zeros(N_JOINTS) if qd0 is None else np.asarray(qd0, dtype=np.float64).reshape(N_JOINTS)
+        self.q, self.qd = q0.copy(), qd0.copy()
+        depth = int(params.loop_cycles.max()) + 1
+        self._measured = [(q0.copy(), qd0.copy())] * depth  # the last readings, newest last
+        self._commands = [q0.copy()] * params.command_cycles  # commands in transport, newest last
+
+    def step(self, command_q) -> np.ndarray:
+        """One control cycle with ``command_q`` (6,) sent at its start: the joints at that
+        start (what RTDE's ``actual_q`` reads beside the command), then the cycle is played."""
+        now = self.q.copy()
+        p = self.params
+        h = p.period_s
+        self._commands.append(np.asarray(command_q, dtype=np.float64).reshape(N_JOINTS))
+        command = self._commands.pop(0)
+        readings = self._measured
+        n = p.loop_cycles
+        q_seen = np.array([readings[-1 - n[j]][0][j] for j in range(N_JOINTS)])
+        qd_seen = np.array([readings[-1 - n[j]][1][j] for j in range(N_JOINTS)])
+        a = p.stiffness * (command - (q_seen + np.asarray(p.lookahead_s) * qd_seen))
+        self.q = self.q + h * self.qd + 0.5 * h * h * a
+        self.qd = self.qd + h * a
+        readings.append((self.q.copy(), self.qd.copy()))
+        readings.pop(0)
+        return now
+
+    def play(self, command_q: np.ndarray) -> np.ndarray:
+        """The joints (N, 6) at the start of each of N cycles with the commands ``command_q`` (N, 6)."""
+        command_q = np.asarray(command_q, dtype=np.float64)
+        return np.array([self.step(c) for c in command_q]).reshape(-1, N_JOINTS)
+
+
+def joint_motion(t_s: np.ndarray, command_q: np.ndarray, rate_hz: float, params: ServojParams | None) -> np.ndarray:
+    """The actual joints (N, 6) at the control cycles ``t_s`` (N,), uniformly ``1 / rate_hz``
+    apart, for the commands ``command_q`` (N, 6) sent at them, starting at rest on the first
+    command; ``params`` None is the ideal controller (actual = command)."""
+    t = np.asarray(t_s, dtype=np.float64)
+    command_q = np.asarray(command_q, dtype=np.float64)
+    if command_q.ndim != 2 or command_q.shape != (t.size, N_JOINTS):
+        raise PercussionGymError(f"expected t (N,) and command_q (N, 6), got {t.shape} and {command_q.shape}")
+    if t.size > 1 and not np.allclose(np.diff(t), 1.0 / rate_hz, rtol=1e-6, atol=1e-9):
+        raise PercussionGymError(f"the commands must be {1.0 / rate_hz:g} s apart (rate {rate_hz:g} Hz)")
+    if params is None:
+        return command_q.copy()
+    if not math.isclose(rate_hz, params.rate_hz):
+        raise PercussionGymError(f"the commands' rate {rate_hz:g} Hz is not the controller's {params.rate_hz:g} Hz")
+    return ServojController(params, command_q[0]).play(command_q)
+
+
+def frequency_response(params: ServojParams, frequencies_hz: np.ndarray, joint: int = 0) -> np.ndarray:
+    """The model's complex response Q/C of ``joint`` at ``frequencies_hz`` (below the
+    Nyquist rate), from its z-transform: with P(z) = h²(z + 1) / (2 (z − 1)²) and
+    G(z) = P(z) + T h / (z − 1), Q/C = K z⁻ᵐ P / (1 + K z⁻ⁿ G)."""
+    h, T = params.period_s, params.lookahead_s[joint]
+    K, n, m = params.stiffness[joint], params.loop_cycles[joint], params.command_cycles
+    z = np.exp(1j * 2.0 * np.pi * np.asarray(frequencies_hz, dtype=np.float64) * h)
+    plant = h * h * (z + 1.0) / (2.0 * (z - 1.0) ** 2)
+    loop = plant + T * h / (z - 1.0)
+    return K * z ** (-m) * plant / (1.0 + K * z ** (-n) * loop)
+
+
+def is_stable(params: ServojParams, joint: int = 0) -> bool:
+    """Whether the closed loop's poles lie inside the unit circle: the roots of
+    2 zⁿ (z − 1)² + K (h² (z + 1) + 2 T h (z − 1))."""
+    h, T = params.period_s, params.lookahead_s[joint]
+    K, n = params.stiffness[joint], int(params.loop_cycles[joint])
+    poly = np.polymul(np.array([2.0] + [0.0] * n), np.array([1.0, -2.0, 1.0]))
+    feedback = K * np.array([h * h + 2.0 * T * h, h * h - 2.0 * T * h])
+    poly[-2:] += feedback
+    return bool(np.all(np.abs(np.roots(poly)) < 1.0 - 1e-9))
+
+
+def response_peak_db(params: ServojParams, joint: int = 0) -> float:
+    """The largest gain of the frequency response, dB (0 for a response that never exceeds 1)."""
+    f = np.geomspace(0.01, 0.49 * params.rate_hz, 4000)
+    return float(20.0 * np.log10(np.max(np.abs(frequency_response(params, f, joint)))))
+
+
+def step_overshoot(params: ServojParams, joint: int = 0, duration_s: float = 2.0) -> float:
+    """A unit step's overshoot (fraction of the step) of ``joint``."""
+    n = int(round(duration_s * params.rate_hz))
+    command = np.zeros((n, N_JOINTS))
+    command[1:, joint] = 1.0
+    q = ServojController(params, np.zeros(N_JOINTS)).play(command)[:, joint]
+    return float(max(0.0, np.max(q) - 1.0)) if np.all(np.isfinite(q)) else math.inf
+
+
+def vibrates(params: ServojParams) -> bool:
+    """Unstable, or a response peak over ``VIBRATION_PEAK_DB``, or a step overshoot over
+    ``VIBRATION_OVERSHOOT``, on any joint."""
+    return any(not is_stable(params, j) or response_peak_db(params, j) > VIBRATION_PEAK_DB
+               or step_overshoot(params, j) > VIBRATION_OVERSHOOT for j in range(N_JOINTS))
+
+
+def low_frequency_delay_s(params: ServojParams, joint: int = 0) -> float:
+    """The response's delay at low frequency (its phase slope near 0.1 Hz), s."""
+    f = np.array([0.05, 0.1])
+    phase = np.unwrap(np.angle(frequency_response(params, f, joint)))
+    return float(-(phase[1] - phase[0]) / (2.0 * np.pi * (f[1] - f[0])))
