@@ -58,13 +58,11 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
 
     A sound is 31 numbers: the onset envelope in 20 bins (/ the clip's onset maximum),
     the long-term mel spectrum in 10 bands (dB minus its mean, / 20) and the RMS level
-    ((dB + 60) / 60). The zero action's error is by ``baseline``.
-    ``env.unwrapped.observation_slices`` maps each name to its slice
-    (:func:`percussion_gym.envs.task.observation_slices`).
+    ((dB + 60) / 60). The zero action's error is by ``baseline``. ``env.unwrapped.observation_slices``
+    maps each name to its slice.
 
-    The two error slices tell the agent what is wrong with the sound where, in the
-    units of the target slice, so that a policy can learn corrections that carry over
-    to another performance (not only memorise this one).
+    The error slices tell what is wrong with the sound where, so that a policy can learn
+    corrections that carry over to another performance.
 
     ## Rewards
     ``reward = similarity − limit_penalty − unreachable_penalty − action_penalty``:
@@ -96,10 +94,10 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
 
     ## Episode End
     Terminated after the last window (full mode: after the one step; the full-mode ids
-    have no TimeLimit, so ``truncated`` stays False). An unstable simulation or escaped
-    seeds end the episode as a failure: terminated, ``info["sim_unstable"] = True``,
-    similarity 0 in full mode and ``clip_similarity`` 0. Truncated only by the window
-    ids' TimeLimit (600 windows).
+    have no TimeLimit, so ``truncated`` stays False). An unstable simulation, escaped seeds
+    (``info["sim_unstable"]``) or, with a servoj ``controller``, a command over a joint's
+    speed limit (a real UR's protective stop: ``info["controller_fault"]``) end the episode
+    as a failure: terminated, similarity and ``clip_similarity`` 0. Truncated only by the TimeLimit.
 
     ## Arguments
     ``demo`` ("builtin:NAME", a path, or a Demonstration; a list of them: one is drawn
@@ -309,14 +307,14 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         results = []
         for i in windows:
             results.append(perf.play_window(i, gp))
-            if results[-1].unstable or results[-1].n_escaped_seeds:
+            if results[-1].failed:
                 break
         self.last_audio = np.concatenate([r.audio for r in results])
         self._episode_audio.append(self.last_audio)
         # each played window's own similarity (0 for those a failure cut off): per-window credit for a search
-        self.last_window_similarities = np.nan_to_num([0.0 if r.unstable or r.n_escaped_seeds else r.similarity
+        self.last_window_similarities = np.nan_to_num([0.0 if r.failed else r.similarity
                                                       for r in results] + [0.0] * (len(windows) - len(results)))
-        unstable = any(r.unstable or r.n_escaped_seeds for r in results)
+        unstable = any(r.failed for r in results)  # unstable, escaped seeds or a controller fault: the episode failed
         if self.mode == "full":
             similarity, terms = (0.0, {t: 0.0 for t in TERMS}) if unstable else self.context.target.score(self.last_audio)
             baseline = self._baseline["clip"]
@@ -350,7 +348,9 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
             "n_impacts": int(sum(r.n_events for r in results)),
             "max_torque_ratio": float(max(r.max_torque_ratio for r in results)),
             "torque_saturated_fraction": float(np.mean([r.torque_saturated_fraction for r in results])),
-            "sim_unstable": bool(unstable),
+            "sim_unstable": bool(any(r.unstable or r.n_escaped_seeds for r in results)),
+            **({} if self.config.controller == "ideal" else
+               {"controller_fault": bool(any(r.controller_fault for r in results))}),
         }
         if terminated:  # score the episode as one clip (0 if the simulation failed)
             if unstable:

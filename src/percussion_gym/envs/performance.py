@@ -33,7 +33,7 @@ from percussion_gym.audio.target import TargetSound
 from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.envs import context_store
 from percussion_gym.envs.task import sound_error
-from percussion_gym.envs.versions import JOINS
+from percussion_gym.envs.versions import JOINS, controller_name
 from percussion_gym.errors import AudioError, PercussionGymError
 from percussion_gym.parallel import fork_map
 from percussion_gym.reproduction.chain import (
@@ -48,6 +48,7 @@ from percussion_gym.reproduction.config import SOUND_BASELINE
 from percussion_gym.reproduction.placement import place
 from percussion_gym.robot.retarget import Placement, invert
 from percussion_gym.sim.camera import model_fingerprint
+from percussion_gym.sim.controller import ServojController, parse_controller
 from percussion_gym.sim.events import ImpactEvents
 from percussion_gym.sim.impacts import impacts_of_window
 from percussion_gym.sim.runner import ShakerSim
@@ -220,13 +221,19 @@ class WindowResult:
     features: object = None  # the window's AudioFeatures (None if unstable)
     max_torque_ratio: float = float("nan")  # max |tau| / torque limit over the window's steps and joints
     torque_saturated_fraction: float = float("nan")  # fraction of the window's steps with a joint at its limit
+    controller_fault: bool = False  # a command over a joint's speed limit: a real controller's protective stop
+
+    @property
+    def failed(self) -> bool:
+        """The window could not be played to the end: unstable, seeds escaped, or a controller fault."""
+        return bool(self.unstable or self.n_escaped_seeds or self.controller_fault)
 
 
 class Performance:
     """One performance on the robot scene, played window by window."""
 
     def __init__(self, context: DemoContext, model, state_index: int, *, lead_in_s: float, accel_limit_scale: float,
-                 blend_s: float = BLEND_S, join: str = "hermite"):
+                 blend_s: float = BLEND_S, join: str = "hermite", controller="ideal"):
         if join not in JOINS:
             raise PercussionGymError(f"join must be one of {JOINS}, got {join!r}")
         self.join = join
@@ -249,6 +256,8 @@ class Performance:
         self.sim.reset(np.random.default_rng([self.state_index, 0x5EED]), start_q=q0)
         self.q_start = q0
         self.window = 0
+        params = parse_controller(controller)  # None: the ideal controller, the arm follows the program itself
+        self.servo = None if params is None else ServojController(params, q0, t0_s=float(self.t[0]))
 
     def _tick(self, stage: str, since: float) -> float:
         now = time.perf_counter()
@@ -317,6 +326,11 @@ class Performance:
         # overwrites (to the ulp in q, by its own difference in qd): kept for an exact replay
         self.window_ends.append((w0 + t.size - 1, q[-1].copy(), qd[-1].copy()))
         clock = time.perf_counter()
+        fault = False
+        if self.servo is not None:  # the program streamed through servoj: the arm follows its motion
+            q, qd, speed_ratio = self.servo.follow(t, q, qd)
+            fault = speed_ratio > 1.0 + 1e-9  # a command over a joint's speed limit: a protective stop
+            clock = self._tick("controller", clock)
         record = self.sim.run_window(t, q_ref=q, qd_ref=qd)
         clock = self._tick("simulation", clock)
         events = impacts_of_window(self.sim.model, record)
@@ -327,7 +341,7 @@ class Performance:
         clock = self._tick("synthesis", clock)
         target = self.context.target
         features = None
-        if record.unstable or not np.all(np.isfinite(audio)):
+        if record.unstable or fault or not np.all(np.isfinite(audio)):
             total, terms = 0.0, {name: 0.0 for name in ("rhythm", "tempo", "timbre", "loudness")}
         else:
             features = target.window_features(i, audio, offset_s=start)
@@ -336,7 +350,7 @@ class Performance:
         self.window += 1
         return WindowResult(total, terms, audio, deviation, unreachable, bool(record.unstable),
                             int(record.n_escaped_seeds), len(events), features,
-                            record.max_torque_ratio, record.torque_saturated_fraction)
+                            record.max_torque_ratio, record.torque_saturated_fraction, fault)
 
     def _synthesize(self, i: int, events, start: float, duration: float) -> np.ndarray:
         """The window's audio from ``start``, with ``lead_in_s`` of the previous
@@ -361,14 +375,14 @@ class Baseline:
 
 
 def baseline(context: DemoContext, model, state_index: int, *, lead_in_s: float, accel_limit_scale: float,
-             join: str = "hermite") -> Baseline:
+             join: str = "hermite", controller="ideal") -> Baseline:
     """The zero-action performance for a seed state (computed once per model, cached in the context)."""
     return baselines(context, model, [state_index], lead_in_s=lead_in_s, accel_limit_scale=accel_limit_scale,
-                     workers=1, join=join)[0]
+                     workers=1, join=join, controller=controller)[0]
 
 
 def baselines(context: DemoContext, model, state_indices, *, lead_in_s: float, accel_limit_scale: float,
-              workers: int | None = None, join: str = "hermite") -> list[Baseline]:
+              workers: int | None = None, join: str = "hermite", controller="ideal") -> list[Baseline]:
     """:func:`baseline` of each seed state; those not cached yet are played by ``workers``
     processes at once (default one per core, :func:`percussion_gym.parallel.fork_map`:
     each state's episode is its own, so the numbers are the serial loop's)."""
@@ -377,6 +391,8 @@ def baselines(context: DemoContext, model, state_indices, *, lead_in_s: float, a
     keys = [(int(i), float(lead_in_s), float(accel_limit_scale), fingerprint) for i in state_indices]
     if join != "hermite":  # (v0-v6's keys stay as they were)
         keys = [key + (join,) for key in keys]
+    if controller != "ideal":  # (v0-v9's keys stay as they were)
+        keys = [key + (controller_name(controller),) for key in keys]
     for key in dict.fromkeys(key for key in keys if key not in context.baselines):
         stored = context_store.load_baseline(context.stored_at, key)  # played by an earlier process
         if stored is not None:
@@ -385,7 +401,7 @@ def baselines(context: DemoContext, model, state_indices, *, lead_in_s: float, a
 
     def play(k: int) -> Baseline:
         performance = Performance(context, model, missing[k][0], lead_in_s=lead_in_s,
-                                  accel_limit_scale=accel_limit_scale, join=join)
+                                  accel_limit_scale=accel_limit_scale, join=join, controller=controller)
         results = [performance.play_window(i, context.gp) for i in range(context.n_windows)]
         audio = np.concatenate([r.audio for r in results])
         clip = context.target.score(audio)[0]

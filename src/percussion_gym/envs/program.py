@@ -89,9 +89,9 @@ def _hear(performance, gp: GPTrajectory) -> ProgramSound:
     results = []
     for i in range(context.n_windows):
         results.append(performance.play_window(i, gp))
-        if results[-1].unstable or results[-1].n_escaped_seeds:
+        if results[-1].failed:
             break
-    unstable = any(r.unstable or r.n_escaped_seeds for r in results)
+    unstable = any(r.failed for r in results)
     audio = np.concatenate([r.audio for r in results]).astype(np.float32)
     target = context.target
     if unstable:
@@ -104,23 +104,23 @@ def _hear(performance, gp: GPTrajectory) -> ProgramSound:
 
 
 def play(context, model, gp: GPTrajectory, state_index: int, *, lead_in_s: float,
-         accel_limit_scale: float, join: str = "hermite") -> tuple[PlayedProgram | None, ProgramSound]:
+         accel_limit_scale: float, join: str = "hermite", controller="ideal") -> tuple[PlayedProgram | None, ProgramSound]:
     """The whole piece played from ``gp``'s inducing values as the env plays it, from seed
     state ``state_index``: the program (None if the simulation failed) and its sound."""
     performance = Performance(context, model, state_index, lead_in_s=lead_in_s, accel_limit_scale=accel_limit_scale,
-                              join=join)
+                              join=join, controller=controller)
     sound = _hear(performance, gp)
     program = None if sound.unstable else program_of(performance, gp.inducing_values_)
     return program, sound
 
 
 def replay(context, model, program: PlayedProgram, state_index: int, *, lead_in_s: float,
-           accel_limit_scale: float, join: str = "hermite") -> ProgramSound:
+           accel_limit_scale: float, join: str = "hermite", controller="ideal") -> ProgramSound:
     """``program`` played from seed state ``state_index`` (:class:`FixedProgramPerformance`;
     ``join`` names the env's, the joints being the program's own), scored as one clip
     against the context's target (0 when the simulation went unstable)."""
     performance = FixedProgramPerformance(context, model, state_index, program, lead_in_s=lead_in_s,
-                                          accel_limit_scale=accel_limit_scale, join=join)
+                                          accel_limit_scale=accel_limit_scale, join=join, controller=controller)
     return _hear(performance, context.gp)
 
 

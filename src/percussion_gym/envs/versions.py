@@ -116,6 +116,10 @@ class EnvConfig:
     # which reaches real shakers within 2 dB; "plain" (v0-v8) the resonances' scales alone,
     # 13-26 dB off the real recordings (docs/results/real_sound.md). Simulated targets do not use it.
     calibration_model: str = "grain"
+    # the UR controller the program meets (sim.controller): "ideal" (v0-v9) the joints follow
+    # the program exactly; "servoj:RATE:LOOKAHEAD:GAIN", a dict or a JSON file: the servoj model
+    # plays the program as the exported URScript streams it, and the arm follows that motion
+    controller: str | dict = "ideal"
 
     def __post_init__(self) -> None:
         for name, low, high in (("window_s", 0.0, None), ("limit_weight", None, None),
@@ -143,6 +147,13 @@ class EnvConfig:
         if self.action_basis is not None and (not _is_integer(self.action_basis) or self.action_basis < 2):
             raise ValueError(f"action_basis must be None or an integer >= 2, got {self.action_basis!r}")
         target_seeds(self.target_seed)
+        from percussion_gym.errors import PercussionGymError
+        from percussion_gym.sim.controller import parse_controller
+
+        try:
+            parse_controller(self.controller)
+        except PercussionGymError as exc:
+            raise ValueError(f"controller: {exc}") from None
         if not isinstance(self.observe_errors, (bool, np.bool_)):
             raise ValueError(f"observe_errors must be True or False, got {self.observe_errors!r}")
 
@@ -166,7 +177,8 @@ class EnvConfig:
     def play_kwargs(self) -> dict:
         """How a performance plays (:class:`~percussion_gym.envs.performance.Performance`,
         :func:`~percussion_gym.envs.performance.baselines`): the lead-in, the limits, the joins."""
-        return {"lead_in_s": self.lead_in_s, "accel_limit_scale": self.accel_limit_scale, "join": self.join}
+        return {"lead_in_s": self.lead_in_s, "accel_limit_scale": self.accel_limit_scale, "join": self.join,
+                "controller": self.controller}
 
     def target_fit(self):
         """The :class:`~percussion_gym.audio.render.TargetFit` of the target's motion."""
@@ -205,7 +217,8 @@ class EnvConfig:
                 "accel_limits_rad_s2": [float(a) for a in self.accel_limits_rad_s2],
                 "accel_limit_scale": self.accel_limit_scale, "window_s": self.window_s, "n_seeds": self.n_seeds,
                 "placement": self.placement, "join": self.join, "tracking": self.tracking,
-                "calibration_model": self.calibration_model}
+                "calibration_model": self.calibration_model,
+                **({} if self.controller == "ideal" else {"controller": controller_name(self.controller)})}
 
     def robot_model(self):
         """The MuJoCo UR3 scene of this version: its seeds, the caxixi on the flange by
@@ -225,6 +238,14 @@ class EnvConfig:
         from percussion_gym.robot import ur3
 
         return self.accel_limit_scale * np.asarray(ur3.PLAYING_ACCEL_LIMIT_RAD_S2)
+
+
+def controller_name(spec) -> str:
+    """The controller's name as reports give it ("ideal", "servoj:125:0.1:300", ...)."""
+    from percussion_gym.sim.controller import parse_controller
+
+    params = parse_controller(spec)
+    return "ideal" if params is None else params.name()
 
 
 def target_seeds(target_seed) -> list[int]:

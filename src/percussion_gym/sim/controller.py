@@ -168,40 +168,90 @@ def parse_controller(spec) -> ServojParams | None:
 
 class ServojController:
     """The joints' motion under servoj (module docstring), one control cycle at a time,
-    with its state (joints, speeds, the delay lines) kept across calls."""
+    with its state (joints, speeds, the delay lines, its clock) kept across calls."""
 
-    def __init__(self, params: ServojParams, q0, qd0=None):
+    def __init__(self, params: ServojParams, q0, qd0=None, t0_s: float = 0.0):
         self.params = params
+        self.time_s = float(t0_s)  # the next cycle's start
         q0 = np.asarray(q0, dtype=np.float64).reshape(N_JOINTS)
         qd0 = np.zeros(N_JOINTS) if qd0 is None else np.asarray(qd0, dtype=np.float64).reshape(N_JOINTS)
         self.q, self.qd = q0.copy(), qd0.copy()
-        depth = int(params.loop_cycles.max()) + 1
-        self._measured = [(q0.copy(), qd0.copy())] * depth  # the last readings, newest last
-        self._commands = [q0.copy()] * params.command_cycles  # commands in transport, newest last
+        self._depth = int(params.loop_cycles.max()) + 1
+        self._seen_q = np.tile(q0, (self._depth, 1))  # the last readings, a ring: row _now is the current one
+        self._seen_qd = np.tile(qd0, (self._depth, 1))
+        self._now = 0
+        self._in_transport = [q0.copy() for _ in range(params.command_cycles)]  # oldest first
+        self._joints = np.arange(N_JOINTS)
+        self._last = None  # the last cycle played: (start s, q, qd, acceleration)
+        self._last_command = None
+
+    def _run(self, commands: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Play one cycle per row of ``commands`` (N, 6): the joints, speeds and accelerations
+        at each cycle's start (N, 6) each."""
+        p = self.params
+        h, stiffness, lookahead = p.period_s, p.stiffness, np.asarray(p.lookahead_s)
+        lag = p.loop_cycles
+        n = commands.shape[0]
+        qs, qds, accels = np.empty((n, N_JOINTS)), np.empty((n, N_JOINTS)), np.empty((n, N_JOINTS))
+        q, qd = self.q, self.qd
+        for k in range(n):
+            if self._in_transport:
+                self._in_transport.append(commands[k])
+                command = self._in_transport.pop(0)
+            else:
+                command = commands[k]
+            rows = (self._now - lag) % self._depth
+            a = stiffness * (command - (self._seen_q[rows, self._joints] + lookahead * self._seen_qd[rows, self._joints]))
+            qs[k], qds[k], accels[k] = q, qd, a
+            q = q + h * qd + (0.5 * h * h) * a
+            qd = qd + h * a
+            self._now = (self._now + 1) % self._depth
+            self._seen_q[self._now], self._seen_qd[self._now] = q, qd
+        self.q, self.qd = q, qd
+        if n:
+            self._last = (self.time_s + (n - 1) * h, qs[-1], qds[-1], accels[-1])
+            self.time_s += n * h
+        return qs, qds, accels
 
     def step(self, command_q) -> np.ndarray:
         """One control cycle with ``command_q`` (6,) sent at its start: the joints at that
         start (what RTDE's ``actual_q`` reads beside the command), then the cycle is played."""
-        now = self.q.copy()
-        p = self.params
-        h = p.period_s
-        self._commands.append(np.asarray(command_q, dtype=np.float64).reshape(N_JOINTS))
-        command = self._commands.pop(0)
-        readings = self._measured
-        n = p.loop_cycles
-        q_seen = np.array([readings[-1 - n[j]][0][j] for j in range(N_JOINTS)])
-        qd_seen = np.array([readings[-1 - n[j]][1][j] for j in range(N_JOINTS)])
-        a = p.stiffness * (command - (q_seen + np.asarray(p.lookahead_s) * qd_seen))
-        self.q = self.q + h * self.qd + 0.5 * h * h * a
-        self.qd = self.qd + h * a
-        readings.append((self.q.copy(), self.qd.copy()))
-        readings.pop(0)
-        return now
+        return self._run(np.asarray(command_q, dtype=np.float64).reshape(1, N_JOINTS))[0][0]
 
     def play(self, command_q: np.ndarray) -> np.ndarray:
         """The joints (N, 6) at the start of each of N cycles with the commands ``command_q`` (N, 6)."""
-        command_q = np.asarray(command_q, dtype=np.float64)
-        return np.array([self.step(c) for c in command_q]).reshape(-1, N_JOINTS)
+        return self._run(np.asarray(command_q, dtype=np.float64).reshape(-1, N_JOINTS))[0]
+
+    def follow(self, t_s: np.ndarray, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        """Stream the program (``q``, ``qd`` (N, 6) at times ``t_s``, a cubic Hermite between
+        samples) as servoj commands, one per control cycle from :attr:`time_s` to ``t_s[-1]``,
+        and return the joints' motion at ``t_s`` (q, q̇: exact within each cycle, whose
+        acceleration is held) and the commands' largest joint speed over the UR3's limit
+        (a ratio; above 1 a real controller stops the program). ``t_s[0]`` must not precede
+        the last cycle played."""
+        from scipy.interpolate import CubicHermiteSpline
+
+        from percussion_gym.robot.ur3 import MAX_JOINT_SPEED_RAD_S
+
+        t = np.asarray(t_s, dtype=np.float64)
+        h = self.params.period_s
+        n = int(np.floor((t[-1] - self.time_s) / h + 1e-9)) + 1
+        cycles = self.time_s + h * np.arange(max(n, 0))
+        commands = CubicHermiteSpline(t, q, qd, axis=0)(cycles) if cycles.size else np.zeros((0, N_JOINTS))
+        sent = commands if self._last_command is None else np.vstack([self._last_command, commands])
+        ratio = float(np.max(np.abs(np.diff(sent, axis=0)) / h / np.asarray(MAX_JOINT_SPEED_RAD_S), initial=0.0))
+        before = self._last
+        qs, qds, accels = self._run(commands)
+        if commands.size:
+            self._last_command = commands[-1]
+        if before is not None:  # the cycle running when this stretch starts
+            cycles, qs = np.concatenate([[before[0]], cycles]), np.vstack([before[1], qs])
+            qds, accels = np.vstack([before[2], qds]), np.vstack([before[3], accels])
+        if cycles.size == 0 or t[0] < cycles[0] - 1e-9:
+            raise PercussionGymError(f"the program at {t[0]:.6f} s starts before the controller's last cycle")
+        j = np.clip(np.searchsorted(cycles, t + 1e-12, side="right") - 1, 0, cycles.size - 1)
+        dt = (t - cycles[j])[:, None]
+        return qs[j] + qds[j] * dt + 0.5 * accels[j] * dt**2, qds[j] + accels[j] * dt, ratio
 
 
 def joint_motion(t_s: np.ndarray, command_q: np.ndarray, rate_hz: float, params: ServojParams | None) -> np.ndarray:
