@@ -1,20 +1,9 @@
-"""The ``percussion-gym`` command.
-
-    percussion-gym demo [--out DIR]           the main job on the built-in demo
-    percussion-gym inspect DEMO [--plot PNG] [--json]
-    percussion-gym inspect --list             the built-in performances
-    percussion-gym fit DEMO [DEMO ...] [--plot PNG] [--json]   GP vs GMM (Table 1)
-    percussion-gym reproduce DEMO --out DIR [--limits qp|paper|timescale] [--json]
-    percussion-gym listen DEMO --out DIR [--json]   target vs robot sound, similarity
-    percussion-gym refine DEMO --out DIR [--method policy|cmaes|ppo] [--json]   a refined robot program
-    percussion-gym calibrate IMAGE... --pattern COLSxROWS --square M --out camera.yaml   camera intrinsics
-    percussion-gym sound-calibrate RECORDING --out calibration.json [--json]   the synthesis, from the instrument alone
-    percussion-gym cube --out DIR [--edge M] [--marker M]   a marker cube's board file and faces to print
-
-``listen``, ``refine`` and ``demo`` take ``--audio FILE [--audio-offset S] [--calibration JSON|none]``:
-a recording of the sound as the target. DEMO is a recording (NPZ, CSV, Vicon CSV, C3D, ROS
-bag, a video of a marker cube with ``-o camera=... -o board=... [-o imu=...]``),
-``builtin:NAME[/SEED]`` or ``suite:STYLE/PERFORMER``.
+"""The ``percussion-gym`` command: it parses the arguments and calls the job
+(:mod:`percussion_gym.jobs`); ``percussion-gym --help`` lists the commands, ``percussion-gym
+demo`` runs the main job on the built-in demo. DEMO is a recording (NPZ, CSV, Vicon CSV,
+C3D, ROS bag, a video of a marker cube with ``-o camera=... -o board=... [-o imu=...]``),
+``builtin:NAME[/SEED]`` or ``suite:STYLE/PERFORMER``; ``listen``, ``refine`` and ``demo`` take
+``--audio FILE [--audio-offset S] [--calibration JSON|none]``, a recording as the target.
 """
 
 from __future__ import annotations
@@ -209,6 +198,17 @@ def cmd_cube(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_robot_calibrate(args: argparse.Namespace) -> int:
+    """The servoj model fitted to a log of the user's own robot."""
+    from percussion_gym.jobs.robot_calibrate import calibrate_robot, format_robot_calibration
+
+    report = calibrate_robot(args.log, Path(args.out), rate_hz=args.rate_hz, lookahead_s=args.lookahead_s,
+                             gain=args.gain, check=args.check, overwrite=args.overwrite,
+                             check_out=None if args.check_out is None else Path(args.check_out))
+    print(json.dumps(report, indent=2) if args.json else format_robot_calibration(report))
+    return 0
+
+
 def _add_recording_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--audio", metavar="FILE", help="a recording of the performance (WAV/FLAC/OGG/MP3) as the "
                                                          "target instead of the simulated caxixi")
@@ -228,8 +228,7 @@ def build_parser() -> argparse.ArgumentParser:
     inspect.add_argument("--list", action="store_true", help="list the built-in performances")
     inspect.add_argument("--plot", metavar="PNG", help="write a PNG (3-D path + six pose components)")
     inspect.add_argument("--json", action="store_true", help="print a JSON object instead of text")
-    inspect.add_argument("--long-gaps", choices=("keep", "split", "error"), default="keep",
-                         help="gaps longer than --max-gap-s: keep as missing, split into segments, or fail")
+    inspect.add_argument("--long-gaps", choices=("keep", "split", "error"), default="keep", help="gaps over --max-gap-s")
     _add_demo_arguments(inspect)
     inspect.set_defaults(func=cmd_inspect)
 
@@ -238,8 +237,7 @@ def build_parser() -> argparse.ArgumentParser:
     fit.add_argument("--inducing-dt-s", type=float, default=0.1, help="GP inducing spacing (s, default 0.1)")
     fit.add_argument("--lengthscale-s", type=float, default=None, help="GP lengthscale (s; default: chosen by held-out error)")
     fit.add_argument("--kernel", choices=("se", "matern52"), default="se", help="GP kernel (default se)")
-    fit.add_argument("--gmm-init", choices=("kmeans", "time_bins"), default="kmeans",
-                     help="GMM initialisation of the paper-style row (default kmeans); the other is reported too")
+    fit.add_argument("--gmm-init", choices=("kmeans", "time_bins"), default="kmeans", help="the paper-style GMM row's start")
     fit.add_argument("--plot", metavar="PNG", help="write a Figure-5-style PNG (measured vs GP vs GMM)")
     fit.add_argument("--save-gp", metavar="NPZ", help="save the fitted GP")
     fit.add_argument("--json", action="store_true", help="print a JSON object instead of the table")
@@ -250,11 +248,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_job_arguments(rep)
     rep.add_argument("--limits", choices=("qp", "paper", "timescale"), default="qp", help="limit handling (default qp)")
     rep.add_argument("--auto-place", action="store_true", help="choose the shoulder placement with the most reach margin")
-    rep.add_argument("--shoulder", type=float, nargs=3, metavar=("X", "Y", "Z"),
-                     help="shoulder position in the robot base frame (m)")
+    rep.add_argument("--shoulder", type=float, nargs=3, metavar=("X", "Y", "Z"), help="the shoulder in the base frame (m)")
     rep.add_argument("--scale", type=float, default=1.0, help="uniform scaling of the motion (default 1)")
-    rep.add_argument("--accel-limit", type=float, default=None, metavar="RAD_S2",
-                     help="joint acceleration limit (default: the measured playing limits; drivers use 5)")
+    rep.add_argument("--accel-limit", type=float, metavar="RAD_S2", help="joint acceleration limit (default: the playing limits)")
     rep.add_argument("--partial", action="store_true", help="drop unreachable samples instead of failing")
     rep.add_argument("--controller", choices=("cb3", "e-series"), default="cb3", help="URScript servo rate: 125 or 500 Hz")
     rep.add_argument("--no-track", action="store_true", help="skip the MuJoCo tracking check")
@@ -275,21 +271,18 @@ def build_parser() -> argparse.ArgumentParser:
     ref.add_argument("--method", choices=("policy", "cmaes", "ppo"), default=None,
                      help="policy: one episode of a trained policy (default when it fits); cmaes: a black-box search "
                           "within --budget windows; ppo: train --budget steps, then act")
-    ref.add_argument("--policy", metavar="NAME_or_PATH", help="a pretrained name or a run folder / model zip "
-                                                               "(default: agents/pretrained/ppo_samba_v7)")
+    ref.add_argument("--policy", metavar="NAME_or_PATH", help="a pretrained name or a run folder / model zip")
     ref.add_argument("--budget", type=int, help="cmaes: simulated windows (default 6000); ppo: training steps (default 20000)")
     ref.add_argument("--workers", type=int, default=1, help="cmaes: processes evaluating a population (default 1)")
     ref.add_argument("--seed", type=int, default=0, help="draws the train seed state played and the test states heard")
     ref.add_argument("--states", type=int, default=16, help="held-out test seed states to hear both programs on (default 16)")
     ref.add_argument("--strict", action="store_true", help="exit 1 if the refined program exceeds a limit the baseline meets")
-    ref.add_argument("--meet-limits", action="store_true",
-                     help="limit the played program once more (the window joins may exceed the acceleration limit)")
+    ref.add_argument("--meet-limits", action="store_true", help="limit the played program once more (joins included)")
     ref.add_argument("--no-track", action="store_true", help="skip the MuJoCo tracking check of the programs")
     ref.add_argument("--resume", action="store_true",
                      help="write into --out again: --method ppo goes on with its training run there (--overwrite "
                           "starts it again); the exports are replaced")
-    ref.add_argument("--env-version", type=int, metavar="N",
-                     help="play env vN's settings (default: the policy's version, else the newest)")
+    ref.add_argument("--env-version", type=int, metavar="N", help="play env vN (default: the policy's, else the newest)")
     _add_demo_arguments(ref)
     ref.set_defaults(func=cmd_refine)
 
@@ -301,8 +294,7 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("--json", action="store_true", help="print the report as JSON")
     cal.set_defaults(func=cmd_calibrate)
 
-    snd = sub.add_parser("sound-calibrate", help="fit the shaker synthesis to a recording of the instrument alone "
-                                                 "(no motion needed); use the result as --calibration")
+    snd = sub.add_parser("sound-calibrate", help="fit the synthesis to a recording of the instrument alone (--calibration)")
     snd.add_argument("recording", help="a recording of the instrument shaken in any way (WAV/FLAC/OGG/MP3)")
     snd.add_argument("--out", required=True, help="the calibration file to write (JSON)")
     snd.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
@@ -320,6 +312,18 @@ def build_parser() -> argparse.ArgumentParser:
     cube.add_argument("--out", required=True, help="output folder (new or empty, unless --overwrite)")
     cube.add_argument("--overwrite", action="store_true", help="write into a folder that holds earlier files")
     cube.set_defaults(func=cmd_cube)
+
+    rob = sub.add_parser("robot-calibrate", help="fit the servoj model to a log of your robot")
+    rob.add_argument("log", help="the log CSV (RTDE's timestamp and actual_q, the command from output registers 0-5)")
+    rob.add_argument("--out", required=True, help="the controller file to write (JSON; the env's controller= takes it)")
+    rob.add_argument("--rate-hz", type=float, help="the control rate (default: the timestamps', 125 or 500)")
+    rob.add_argument("--lookahead-s", type=float, default=0.1, help="the logged program's servoj lookahead_time (0.1)")
+    rob.add_argument("--gain", type=float, default=300.0, help="the logged program's servoj gain (default 300)")
+    rob.add_argument("--check", metavar="LOG2", help="a second log, whose actual joints the fit predicts")
+    rob.add_argument("--check-out", metavar="PRED.csv", help="the prediction: timestamp, predicted_q_0..5")
+    rob.add_argument("--json", action="store_true", help="print the report as JSON")
+    rob.add_argument("--overwrite", action="store_true", help="replace --out and --check-out if they exist")
+    rob.set_defaults(func=cmd_robot_calibrate)
 
     demo = sub.add_parser("demo", help="run the main job on a built-in demonstration")
     demo.add_argument("--demo", default=DEFAULT_DEMO, help=f"demonstration to use (default {DEFAULT_DEMO})")

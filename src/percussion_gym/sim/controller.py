@@ -15,9 +15,10 @@ The family modelled here, per joint, one step per control cycle of ``h`` = 1 / r
     a_k = K · (c_(k−m) − (q_(k−n) + T · q̇_(k−n))),     q, q̇ integrated over h at a_k
 
 * ``c``: the command of each cycle, held for the cycle (the controller's sample and hold);
-* ``T`` = ``lookahead_s``, the lookahead acting on the *measured* joint;
+* ``T`` = ``lookahead_s`` × ``lookahead_scale``, the lookahead acting on the *measured* joint;
 * ``K`` = ``gain`` × ``gain_scale`` (1/s²). The gain's units are undocumented: ``gain_scale``
-  1 is a hypothesis, which ``robot-calibrate`` replaces by a fit to a log of the robot;
+  1 is a hypothesis, which ``robot-calibrate`` replaces by a fit to a log of the robot (and
+  ``lookahead_scale`` too: both scales carry a fitted model to other settings);
 * ``n`` = ``loop_delay_s`` / h cycles: the measured joint is that old (default one cycle:
   the encoder reading of the previous cycle). With the delay inside the loop a high gain or
   a short lookahead can ring, as UR warns; the same formula with the delay outside cannot;
@@ -80,7 +81,8 @@ class ServojParams:
     rate_hz: float
     lookahead_s: tuple[float, ...]
     gain: tuple[float, ...]
-    gain_scale: tuple[float, ...] = (1.0,) * N_JOINTS
+    gain_scale: tuple[float, ...] = (1.0,) * N_JOINTS  # K = gain x gain_scale, 1/s²
+    lookahead_scale: tuple[float, ...] = (1.0,) * N_JOINTS  # the model's T = lookahead_s x lookahead_scale
     loop_delay_s: tuple[float, ...] | None = None  # None: one control period
     command_delay_s: float = 0.0
 
@@ -90,10 +92,11 @@ class ServojParams:
         object.__setattr__(self, "lookahead_s", _per_joint("lookahead_s", self.lookahead_s, *LOOKAHEAD_RANGE_S))
         object.__setattr__(self, "gain", _per_joint("gain", self.gain, *GAIN_RANGE))
         object.__setattr__(self, "gain_scale", _per_joint("gain_scale", self.gain_scale, 1e-6, None))
+        object.__setattr__(self, "lookahead_scale", _per_joint("lookahead_scale", self.lookahead_scale, 0.0, None))
         loop = self.period_s if self.loop_delay_s is None else self.loop_delay_s
         object.__setattr__(self, "loop_delay_s", _per_joint("loop_delay_s", loop, 0.0, 0.1))
-        if not (math.isfinite(self.command_delay_s) and 0.0 <= self.command_delay_s <= 0.1):
-            raise PercussionGymError(f"controller command_delay_s must be in [0, 0.1] s, got {self.command_delay_s!r}")
+        if not (math.isfinite(self.command_delay_s) and 0.0 <= self.command_delay_s <= 0.25):
+            raise PercussionGymError(f"controller command_delay_s must be in [0, 0.25] s, got {self.command_delay_s!r}")
 
     @property
     def period_s(self) -> float:
@@ -103,6 +106,11 @@ class ServojParams:
     def stiffness(self) -> np.ndarray:
         """K per joint, 1/s²."""
         return np.asarray(self.gain) * np.asarray(self.gain_scale)
+
+    @property
+    def model_lookahead_s(self) -> np.ndarray:
+        """T per joint, s."""
+        return np.asarray(self.lookahead_s) * np.asarray(self.lookahead_scale)
 
     @property
     def loop_cycles(self) -> np.ndarray:
@@ -117,7 +125,8 @@ class ServojParams:
 
     def name(self) -> str:
         """``servoj:RATE:LOOKAHEAD:GAIN`` when every joint is alike and the rest is default, else ``servoj(...)``."""
-        same = len(set(self.lookahead_s)) == 1 and len(set(self.gain)) == 1 and set(self.gain_scale) == {1.0}
+        same = len(set(self.lookahead_s)) == 1 and len(set(self.gain)) == 1 and set(self.gain_scale) == {1.0} \
+            and set(self.lookahead_scale) == {1.0}
         default = set(self.loop_delay_s) == {self.period_s} and self.command_delay_s == 0.0
         if same and default:
             return f"servoj:{self.rate_hz:g}:{self.lookahead_s[0]:g}:{self.gain[0]:g}"
@@ -189,7 +198,7 @@ class ServojController:
         """Play one cycle per row of ``commands`` (N, 6): the joints, speeds and accelerations
         at each cycle's start (N, 6) each."""
         p = self.params
-        h, stiffness, lookahead = p.period_s, p.stiffness, np.asarray(p.lookahead_s)
+        h, stiffness, lookahead = p.period_s, p.stiffness, p.model_lookahead_s
         lag = p.loop_cycles
         n = commands.shape[0]
         qs, qds, accels = np.empty((n, N_JOINTS)), np.empty((n, N_JOINTS)), np.empty((n, N_JOINTS))
@@ -275,7 +284,7 @@ def frequency_response(params: ServojParams, frequencies_hz: np.ndarray, joint: 
     """The model's complex response Q/C of ``joint`` at ``frequencies_hz`` (below the
     Nyquist rate), from its z-transform: with P(z) = h²(z + 1) / (2 (z − 1)²) and
     G(z) = P(z) + T h / (z − 1), Q/C = K z⁻ᵐ P / (1 + K z⁻ⁿ G)."""
-    h, T = params.period_s, params.lookahead_s[joint]
+    h, T = params.period_s, params.model_lookahead_s[joint]
     K, n, m = params.stiffness[joint], params.loop_cycles[joint], params.command_cycles
     z = np.exp(1j * 2.0 * np.pi * np.asarray(frequencies_hz, dtype=np.float64) * h)
     plant = h * h * (z + 1.0) / (2.0 * (z - 1.0) ** 2)
@@ -286,7 +295,7 @@ def frequency_response(params: ServojParams, frequencies_hz: np.ndarray, joint: 
 def is_stable(params: ServojParams, joint: int = 0) -> bool:
     """Whether the closed loop's poles lie inside the unit circle: the roots of
     2 zⁿ (z − 1)² + K (h² (z + 1) + 2 T h (z − 1))."""
-    h, T = params.period_s, params.lookahead_s[joint]
+    h, T = params.period_s, params.model_lookahead_s[joint]
     K, n = params.stiffness[joint], int(params.loop_cycles[joint])
     poly = np.polymul(np.array([2.0] + [0.0] * n), np.array([1.0, -2.0, 1.0]))
     feedback = K * np.array([h * h + 2.0 * T * h, h * h - 2.0 * T * h])
