@@ -4,9 +4,12 @@ The PD servo of ``ur3.xml`` (kp, kv with the reference velocity fed forward) is 
 11-32 Hz loop. Without the torque the reference's acceleration needs, it lags and rounds
 off the sharp reversals of a shake: on samba the caxixi left the commanded path by 0.44 mm
 RMS (1.6 mm peak, 0-20 Hz), its p99 acceleration fell from 70 to 31 m/s², and the sound
-from 0.96 to 0.87 (docs/results/reach.md, "Where the gap comes from"). A real UR
-controller feeds its dynamic model forward; this module does the same for the simulated
-one.
+from 0.96 to 0.87 (docs/results/reach.md, "Where the gap comes from"). This module makes the
+simulated servos follow a joint motion closely: it models a well-tuned joint servo, not the UR
+controller's servoj, which smooths and delays the streamed commands before the joints move
+(that is :mod:`percussion_gym.sim.controller`; the env's ``controller`` setting plays the
+program through it, and these servos then follow its motion). Whether a real UR's joint
+servo tracks this closely is a hypothesis: UR publishes no figure.
 
 A scene built with ``feedforward=True`` (:func:`percussion_gym.sim.scene.robot_scene`)
 has six more actuators, plain motors named ``<joint>_feedforward`` (ctrl = N m). The
