@@ -4,6 +4,8 @@ both alike; each gets one warm-up step first (its context and baselines), then `
 episodes of small random actions.
 
 Run:  .venv/bin/python scripts/benchmarks/bench_versions.py --versions 7 8 --episodes 4 --out docs/benchmarks.md
+      .venv/bin/python scripts/benchmarks/bench_versions.py --versions 9 9 --controller servoj:500:0.03:2000 \
+          --out docs/benchmarks.md   (the second one plays that controller: what the controller model costs)
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import numpy as np  # noqa: E402
 from scripts.common import write_section  # noqa: E402
 
 HEADING = "## Env versions side by side (`scripts/benchmarks/bench_versions.py`)"
+CONTROLLER_HEADING = "## What the controller model costs (`scripts/benchmarks/bench_versions.py --controller`)"
 
 
 def main() -> None:
@@ -33,11 +36,19 @@ def main() -> None:
     parser.add_argument("--versions", type=int, nargs=2, default=[7, 8])
     parser.add_argument("--demo", default="builtin:samba")
     parser.add_argument("--episodes", type=int, default=4)
+    parser.add_argument("--controller", help="the second version plays this controller (sim.controller's spec)")
     parser.add_argument("--out", help="replace this section of this markdown file")
     args = parser.parse_args()
+    if args.controller and args.versions[0] != args.versions[1]:
+        parser.error("--controller compares one version with and without the controller: give --versions N N")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)  # an older id on purpose
-        envs = {v: gym.make(versioned_id("CaxixiRefine", v), demo=args.demo, disable_env_checker=True) for v in args.versions}
+        names = [f"v{v}" for v in args.versions]
+        kwargs = [{}, {"controller": args.controller} if args.controller else {}]
+        if args.controller:
+            names[1] = f"v{args.versions[1]} + {args.controller}"
+        envs = {name: gym.make(versioned_id("CaxixiRefine", v), demo=args.demo, disable_env_checker=True, **kw)
+                for name, v, kw in zip(names, args.versions, kwargs)}
     for env in envs.values():
         env.reset(seed=0)
         env.step(np.zeros(env.action_space.shape, np.float32))
@@ -57,20 +68,22 @@ def main() -> None:
             perf = env.unwrapped._performance
             for stage, seconds in perf.timings_s.items():
                 stages[v].setdefault(stage, []).append(seconds / steps)
-    old, new = args.versions
-    lines = [HEADING, "",
+    old, new = names
+    command = f"--versions {args.versions[0]} {args.versions[1]}"
+    command += f" --controller {args.controller}" if args.controller else ""
+    lines = [CONTROLLER_HEADING if args.controller else HEADING, "",
              f"`{args.demo}`, window mode, {args.episodes} episodes each, alternating, small random actions; "
              "one BLAS thread, one process. Command: `.venv/bin/python scripts/benchmarks/bench_versions.py "
-             f"--versions {old} {new} --episodes {args.episodes} --out docs/benchmarks.md`.", "",
+             f"{command} --episodes {args.episodes} --out docs/benchmarks.md`.", "",
              "| version | ms per window step (median) | steps/s | " + " | ".join(sorted(stages[new])) + " (ms) |",
              "|---|---:|---:|" + "---:|" * len(stages[new])]
-    for v in args.versions:
+    for v in names:
         median = float(np.median(per_step[v]))
         cells = " | ".join(f"{1e3 * float(np.median(stages[v].get(s, [0.0]))):.1f}" for s in sorted(stages[new]))
-        lines.append(f"| v{v} | {1e3 * median:.1f} | {1 / median:.1f} | {cells} |")
+        lines.append(f"| {v} | {1e3 * median:.1f} | {1 / median:.1f} | {cells} |")
     ratio = float(np.median(per_step[new]) / np.median(per_step[old]))
-    lines += ["", f"v{new} / v{old} time per step: **{ratio:.3f}** (same run)."]
-    write_section(args.out, HEADING, "\n".join(lines) + "\n")
+    lines += ["", f"{new} / {old} time per step: **{ratio:.3f}** (same run)."]
+    write_section(args.out, lines[0], "\n".join(lines) + "\n")
 
 
 if __name__ == "__main__":
