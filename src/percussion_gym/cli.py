@@ -314,7 +314,7 @@ def build_parser() -> argparse.ArgumentParser:
     cube.set_defaults(func=cmd_cube)
 
     rob = sub.add_parser("robot-calibrate", help="fit the servoj model to a log of your robot")
-    rob.add_argument("log", help="the log CSV (RTDE's timestamp and actual_q, the command from output registers 0-5)")
+    rob.add_argument("log", help="the log CSV: RTDE's timestamp and actual_q_0..5, the command_q_0..5 sent")
     rob.add_argument("--out", required=True, help="the controller file to write (JSON; the env's controller= takes it)")
     rob.add_argument("--rate-hz", type=float, help="the control rate (default: the timestamps', 125 or 500)")
     rob.add_argument("--lookahead-s", type=float, default=0.1, help="the logged program's servoj lookahead_time (0.1)")

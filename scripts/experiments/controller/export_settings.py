@@ -11,6 +11,7 @@ written as they finish: a rerun with ``--resume`` plays only the missing rows.
 
     .venv/bin/python scripts/experiments/controller/export_settings.py --states 16 \\
         --out runs/controller_settings.jsonl --markdown docs/results/controller_settings_table.md
+    .venv/bin/python scripts/experiments/controller/export_settings.py --model-table   (the model's figures alone)
 """
 
 from __future__ import annotations
@@ -87,6 +88,23 @@ def style_rows(style: str, specs: list[str], n_states: int, seed: int) -> list[d
     return rows
 
 
+def model_table() -> str:
+    """Every grid setting's model figures (no simulation: the model's z-transform and a step)."""
+    from percussion_gym.sim import controller as c
+
+    lines = ["| rate (Hz) | lookahead (s) | gain | vibrates | response peak (dB) | step overshoot | low-frequency delay (ms) |",
+             "|---|---|---|---|---|---|---|"]
+    for rate, lookahead, gain in itertools.product(RATES_HZ, LOOKAHEADS_S, GAINS):
+        params = c.ServojParams(rate, lookahead, gain)
+        if not c.is_stable(params):
+            lines.append(f"| {rate} | {lookahead} | {gain} | unstable | - | - | - |")
+            continue
+        lines.append(f"| {rate} | {lookahead} | {gain} | {'yes' if c.vibrates(params) else 'no'} | "
+                     f"{c.response_peak_db(params):.1f} | {100 * c.step_overshoot(params):.0f} % | "
+                     f"{1e3 * c.low_frequency_delay_s(params):.0f} |")
+    return "\n".join(lines) + "\n"
+
+
 def markdown(rows: list[dict]) -> str:
     lines = ["| style | controller | window | clip | vibrates | delay (ms) | peak (dB) | overshoot | failed states |",
              "|---|---|---|---|---|---|---|---|---|"]
@@ -103,10 +121,16 @@ def main(argv=None) -> int:
     parser.add_argument("--states", type=int, default=16)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--styles", nargs="+", default=list(STYLES))
-    parser.add_argument("--out", type=Path, required=True, help="JSON lines, one row per style and setting")
+    parser.add_argument("--out", type=Path, help="JSON lines, one row per style and setting")
+    parser.add_argument("--model-table", action="store_true", help="print the grid's model figures only (no simulation)")
     parser.add_argument("--resume", action="store_true", help="keep the rows in --out and play the missing ones")
     parser.add_argument("--markdown", type=Path, help="write the table here")
     args = parser.parse_args(argv)
+    if args.model_table:
+        print(model_table(), end="")
+        return 0
+    if args.out is None:
+        parser.error("--out is required (or --model-table)")
     if args.out.exists() and not args.resume:
         raise SystemExit(f"--out {args.out} exists: give --resume to go on with it")
     done = [json.loads(line) for line in args.out.read_text().splitlines() if line.strip()] if args.out.exists() else []

@@ -2,7 +2,8 @@
 
 A log holds one row per control cycle, on the controller's clock: ``timestamp`` (RTDE's
 controller time, s), ``command_q_0`` … ``command_q_5`` (what the program sent to servoj
-that cycle, rad: the exported URScript writes it to RTDE's output registers 0-5) and
+that cycle, rad: recorded beside RTDE on the controller's clock, e.g. from RTDE output registers
+the program writes, which the exported URScript does not do yet) and
 ``actual_q_0`` … ``actual_q_5`` (RTDE's ``actual_q``, rad); other columns are ignored.
 
 The fit, per joint, in two steps:
