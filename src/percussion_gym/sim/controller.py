@@ -135,7 +135,7 @@ class ServojParams:
 
 def parse_controller(spec) -> ServojParams | None:
     """A controller from its spec: ``"ideal"`` (None: the joints follow the command
-    exactly, v0-v9's simulation); ``"servoj:RATE:LOOKAHEAD:GAIN"``; a dict of
+    exactly, as the env's early versions simulated); ``"servoj:RATE:LOOKAHEAD:GAIN"``; a dict of
     :class:`ServojParams` fields (``"kind": "servoj"`` optional); or a path to a JSON file
     holding such a dict (``"format": FORMAT``). A bad spec raises naming it."""
     if spec is None or spec == "ideal":
