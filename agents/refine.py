@@ -309,8 +309,8 @@ def hear(env, programs: dict, states: list[int], say, show_progress: bool = True
     heard: dict[str, list] = {name: [] for name in programs}
     jobs = [(name, state) for state in states for name in programs]
     for name, state in progress(jobs, len(jobs), "hearing the programs on held-out seed states", enabled=show_progress):
-        heard[name].append(replay(raw.context, raw.model, programs[name], state, lead_in_s=raw.config.lead_in_s,
-                                  accel_limit_scale=raw.config.accel_limit_scale))
+        # heard as the env plays: its lead-in, limits and controller (the report names them)
+        heard[name].append(replay(raw.context, raw.model, programs[name], state, **raw.config.play_kwargs()))
     return heard
 
 

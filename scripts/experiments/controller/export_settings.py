@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from percussion_gym.fileio import write_text_atomic
+
 STYLES = ("samba", "tilt", "eighths")
 RATES_HZ = (125, 500)
 LOOKAHEADS_S = (0.03, 0.05, 0.1, 0.2)
@@ -142,15 +144,11 @@ def main(argv=None) -> int:
             continue
         print(f"{style}: {len(missing)} settings x {args.states} states", file=sys.stderr, flush=True)
         rows = style_rows(style, missing, args.states, args.seed)
-        with args.out.open("a") as fh:  # a style at a time: a stopped run loses at most one style
-            for row in rows:
-                fh.write(json.dumps(row) + "\n")
-        done += rows
+        done += rows  # the whole file again, atomically, after each style: a stopped run loses at most one style
+        write_text_atomic(args.out, "".join(json.dumps(row) + "\n" for row in done))
     if args.markdown:
         order = {s: k for k, s in enumerate(settings())}
         done.sort(key=lambda r: (STYLES.index(r["style"]), order[r["controller"]]))
-        from percussion_gym.fileio import write_text_atomic
-
         write_text_atomic(args.markdown, markdown(done))
     return 0
 

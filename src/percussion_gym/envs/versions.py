@@ -19,8 +19,11 @@ import numpy as np
 
 from percussion_gym.envs.seed_states import SPLITS
 from percussion_gym.envs.task import DOFS
+from percussion_gym.errors import PercussionGymError
+from percussion_gym.sim.controller import parse_controller
 
-# (this module is imported on ``import percussion_gym`` to register the ids: numpy only.
+# (this module is imported on ``import percussion_gym`` to register the ids: numpy only, as
+# are the modules it imports.
 # The two choices owned by heavier modules are copied here, and tests/envs/test_versions.py
 # keeps them equal to their owners': reproduction.placement.PLACEMENTS, trajectory.kernels.KERNELS)
 PLACEMENTS = ("default", "optimised")
@@ -147,9 +150,6 @@ class EnvConfig:
         if self.action_basis is not None and (not _is_integer(self.action_basis) or self.action_basis < 2):
             raise ValueError(f"action_basis must be None or an integer >= 2, got {self.action_basis!r}")
         target_seeds(self.target_seed)
-        from percussion_gym.errors import PercussionGymError
-        from percussion_gym.sim.controller import parse_controller
-
         try:
             parse_controller(self.controller)
         except PercussionGymError as exc:
@@ -242,8 +242,6 @@ class EnvConfig:
 
 def controller_name(spec) -> str:
     """The controller's name as reports give it ("ideal", "servoj:125:0.1:300", ...)."""
-    from percussion_gym.sim.controller import parse_controller
-
     params = parse_controller(spec)
     return "ideal" if params is None else params.name()
 

@@ -174,9 +174,10 @@ def _refine(log: ControllerLog, lookahead_s: float, gain: float, n: int, m: int,
     damping = np.full(N_JOINTS, 1e-3)
     for _ in range(iterations):
         eps = 1e-4
-        jac = [(predict(x + eps * np.eye(2)[i][:, None]) - log.actual_q - residual) / eps for i in range(2)]
-        JtJ = np.einsum("nij,nkj->jik", np.array(jac).transpose(1, 0, 2), np.array(jac).transpose(1, 0, 2))
-        Jtr = np.einsum("inj,nj->ji", np.array(jac), residual)
+        # (parameter, cycle, joint): every joint's derivative by K, then by T, one simulation each
+        jac = np.stack([(predict(x + eps * np.eye(2)[i][:, None]) - log.actual_q - residual) / eps for i in range(2)])
+        JtJ = np.einsum("inj,knj->jik", jac, jac)  # (joint, 2, 2)
+        Jtr = np.einsum("inj,nj->ji", jac, residual)  # (joint, 2)
         step = np.zeros_like(x)
         for j in np.flatnonzero(moving):
             step[:, j] = -np.linalg.solve(JtJ[j] + damping[j] * np.diag(np.diag(JtJ[j]) + 1e-12), Jtr[j])
