@@ -43,7 +43,8 @@ from percussion_gym.errors import PercussionGymError
 from percussion_gym.fileio import prepare_out_dir, write_text_atomic
 from percussion_gym.progress import progress
 
-METHODS = ("policy", "cmaes", "ppo")
+METHODS = ("policy", "inversion", "cmaes", "ppo")
+FIRST_CONTROLLER_VERSION = 10  # the first env version that plays a UR controller (--controller)
 HERE = Path(__file__).resolve().parent
 DEFAULT_POLICY = HERE / "pretrained" / "ppo_samba_v7"  # v7; ppo_samba is the v5 policy
 DEFAULT_STATES = 16  # held-out seed states the before/after is heard on
@@ -78,15 +79,21 @@ def _policy_run(policy: str | Path | None) -> tuple[Path, Path | None, dict]:
 def default_method(policy: str | Path | None, demo_source: str | None, demo) -> str:
     """``policy`` when the policy (default the shipped one) was trained on this
     demonstration (its run.json's demo is ``demo_source``, or loads as the same recording:
-    the same content hash), else ``cmaes``: a policy from another piece is no default
-    refiner (on eighths the samba policy made the program worse)."""
+    the same content hash) on the newest version, else ``inversion`` (``cmaes`` on a version
+    without it): a policy from another piece is no default refiner (on eighths the samba
+    policy made the program worse), nor one trained on an older version (the shipped v7
+    samba policy made v9's program worse)."""
+    from percussion_gym.envs import id_version
+    from percussion_gym.envs.versions import LATEST, NEWEST
+
+    fallback = "cmaes" if NEWEST.inversion_scale is None else "inversion"
     try:
         run = _policy_run(policy)[2]
     except PercussionGymError:
-        return "cmaes"
+        return fallback
     trained_on = run.get("env_kwargs", {}).get("demo")
-    if not isinstance(trained_on, str):
-        return "cmaes"
+    if not isinstance(trained_on, str) or id_version(run.get("env_id", ""), "CaxixiRefine") != LATEST:
+        return fallback
     if trained_on == demo_source:
         return "policy"
     from percussion_gym.demo.loading import load_demonstration
@@ -96,7 +103,7 @@ def default_method(policy: str | Path | None, demo_source: str | None, demo) -> 
         same = demo_key(load_demonstration(trained_on)) == demo_key(demo)
     except Exception:  # noqa: BLE001 - a source that no longer loads is not this demonstration
         same = False
-    return "policy" if same else "cmaes"
+    return "policy" if same else fallback
 
 
 def played_version(policy: str | Path | None, method: str | None, version: int | None = None) -> int:
@@ -143,9 +150,23 @@ def _finish_episode(env, act, seed: int, state: int):
     while not done:
         obs, _, terminated, truncated, info = env.step(act(obs))
         done = terminated or truncated
-    if info.get("sim_unstable"):
-        raise PercussionGymError(f"the simulation went unstable on seed state {state}; try another --seed")
+    if info.get("sim_unstable") or info.get("controller_fault"):
+        what = "a command went over a joint's speed limit (a UR's protective stop)" if info.get("controller_fault") \
+            else "the simulation went unstable"
+        raise PercussionGymError(f"{what} on seed state {state}; try another --seed")
     return env.unwrapped.played_program()
+
+
+def inversion_action(env) -> np.ndarray:
+    """The window action that plays the controller model's inversion (:mod:`percussion_gym.sim.inversion`)
+    on every joint, the inducing values unchanged."""
+    config = env.unwrapped.config
+    if config.inversion_scale is None:
+        raise PercussionGymError(f"--method inversion needs an env version whose action holds the inversion "
+                                 f"(v{FIRST_CONTROLLER_VERSION}+); this one's controller is {config.controller!r}")
+    action = np.zeros(env.action_space.shape, np.float32)
+    action[-6:] = 1.0 / config.inversion_scale
+    return action
 
 
 def _cmaes_program(env_kwargs: dict, budget_windows: int, workers: int, seed: int, state: int, n_windows: int, say,
@@ -224,14 +245,28 @@ def _ppo_program(env, env_kwargs: dict, demo_source: str, budget: int, seed: int
                                                     "resumed_at": done}
 
 
-def _limit_check(program, accel_limits: np.ndarray, track: bool, tracking: str = "pd") -> dict[str, Any]:
+def _limit_check(program, accel_limits: np.ndarray, track: bool, tracking: str = "pd",
+                 controller="ideal") -> dict[str, Any]:
     """The program's joint speed and acceleration against the limits, and (``track``) its
     MuJoCo tracking from rest: error, torque use, stability, by the version's servo
-    (``tracking``: "feedforward" adds the torque feedforward, as v8 plays it)."""
+    (``tracking``: "feedforward" adds the torque feedforward, as v8 plays it). With a servoj
+    ``controller`` the speed is the commands' per cycle (what a UR checks), the acceleration
+    and the tracking the joints' motion under the controller (what the arm carries)."""
     from percussion_gym.robot import limits, ur3
+    from percussion_gym.sim.controller import ServojController, parse_controller
 
-    v_ratio, a_ratio = limits.limit_ratios(program.t_s, program.q_rad, ur3.MAX_JOINT_SPEED_RAD_S, accel_limits)
+    params = parse_controller(controller)
+    q, qd = program.q_rad, program.qd_rad_s
+    v_ratio, a_ratio = limits.limit_ratios(program.t_s, q, ur3.MAX_JOINT_SPEED_RAD_S, accel_limits)
     out = {"max_velocity_ratio": float(v_ratio), "max_acceleration_ratio": float(a_ratio)}
+    if params is not None:
+        servo = ServojController(params, program.q_start_rad, t0_s=float(program.t_s[0]))
+        q, qd, command_ratio = servo.follow(program.t_s, q, qd)
+        motion_a = limits.limit_ratios(program.t_s, q, ur3.MAX_JOINT_SPEED_RAD_S, accel_limits)[1]
+        out = {"max_velocity_ratio": command_ratio, "max_acceleration_ratio": float(motion_a),
+               "program_acceleration_ratio": float(a_ratio),
+               "sides": {"velocity": "the commands per control cycle", "acceleration": "the motion under "
+                         + params.name(), "tracking": "the motion"}}
     if track:
         from percussion_gym.sim.tracking import track as simulate
 
@@ -240,7 +275,7 @@ def _limit_check(program, accel_limits: np.ndarray, track: bool, tracking: str =
             from percussion_gym.sim.feedforward import ur3_with_feedforward
 
             model = ur3_with_feedforward()
-        result = simulate(program.t_s, program.q_rad, program.qd_rad_s, model=model)
+        result = simulate(program.t_s, q, qd, model=model)
         out.update(tracking_rms_rad=result.rms_error_rad, tracking_max_rad=result.max_error_rad,
                    pose_rms_m=result.rms_flange_position_error_m, max_torque_ratio=result.max_force_ratio,
                    torque_saturated_fraction=result.saturated_fraction, sim_unstable=bool(result.unstable))
@@ -280,9 +315,13 @@ def verdict(gap_closure: float | None, ci95: list[float] | None) -> str:
     return "better" if ci95[0] > 0 else "worse" if ci95[1] < 0 else "not shown better"
 
 
-def _export(program, name: str, out: Path, demo_name: str, settings: dict, method: str, placement) -> dict[str, str]:
+def _export(program, name: str, out: Path, demo_name: str, settings: dict, method: str, placement,
+            controller="ideal") -> dict[str, str]:
     """``program`` as ``NAME_trajectory.csv`` (+ sidecar: the limits, the placement of the
-    performer's frame in the base frame and the caxixi's mounting) and URScript (with the TCP)."""
+    performer's frame in the base frame and the caxixi's mounting, the controller) and
+    URScript (with the TCP) at the servoj settings it was heard with (an ideal
+    controller's program: the CB3 export default, which the sidecar says it was not heard under)."""
+    from percussion_gym.envs.versions import controller_name
     from percussion_gym.reproduction.placement import mounting_named
     from percussion_gym.robot import ur3
     from percussion_gym.robot.export import write_joint_csv, write_urscript
@@ -294,10 +333,13 @@ def _export(program, name: str, out: Path, demo_name: str, settings: dict, metho
                           "max_accel_rad_s2": settings["accel_limits_rad_s2"]},
                "base_transform": {k: v for k, v in placement.as_dict().items() if k != "tool_flange_to_instrument"},
                "mounting": mounting, "sound_settings": settings,
-               "start_at_rest_rad": program.q_start_rad.tolist()}
+               "start_at_rest_rad": program.q_start_rad.tolist(),
+               "urscript_controller": controller_name("cb3" if controller == "ideal" else controller),
+               "heard_with_controller": controller_name(controller)}
     csv_path, sidecar_path = write_joint_csv(out / f"{name}_trajectory.csv", program.t_s, program.q_rad,
                                              qd=program.qd_rad_s, sidecar=sidecar)
-    script = write_urscript(out / f"{name}_trajectory.script", program.t_s, program.q_rad, tcp=mounting["urscript_tcp"])
+    script = write_urscript(out / f"{name}_trajectory.script", program.t_s, program.q_rad, qd=program.qd_rad_s,
+                            controller="cb3" if controller == "ideal" else controller, tcp=mounting["urscript_tcp"])
     return {f"{name}_csv": str(csv_path), f"{name}_sidecar": str(sidecar_path), f"{name}_urscript": str(script)}
 
 
@@ -339,6 +381,8 @@ def compare(before: list, after: list, ceiling_clip: float, ceiling_window: floa
         "after_better_on": int(sum(a > b for a, b in zip(clip_a, clip_b))),
         "unstable_replays": int(sum(s.unstable for s in before + after)),
         "similarity_per_state": {"before": clip_b, "after": clip_a},
+        "window_similarity_per_state": {"before": [s.window_similarity for s in before],
+                                        "after": [s.window_similarity for s in after]},
     }
 
 
@@ -428,7 +472,7 @@ def _refine(demo, out, *, demo_source: str | None = None, method: str | None = N
     from percussion_gym.audio.synthesis import RATE, write_wav
     from percussion_gym.envs import versioned_id
     from percussion_gym.envs.seed_states import evaluation_states
-    from percussion_gym.envs.versions import LATEST, VERSIONS
+    from percussion_gym.envs.versions import LATEST, VERSIONS, controller_name
 
     if method is not None and method not in METHODS:
         raise PercussionGymError(f"--method must be one of {METHODS}, got {method!r}")
@@ -452,9 +496,25 @@ def _refine(demo, out, *, demo_source: str | None = None, method: str | None = N
     if version != LATEST:
         why = "--env-version" if env_version is not None else "the version the policy was trained on"
         say(f"  playing {window_id}: {why} (the newest is v{LATEST})")
-    config = VERSIONS[version]
+    if "controller" in overrides and version < FIRST_CONTROLLER_VERSION:
+        raise PercussionGymError(f"--controller needs env v{FIRST_CONTROLLER_VERSION} or newer (the versions that play "
+                                 f"a UR controller); this refinement plays {window_id}")
+    try:
+        config = VERSIONS[version].with_settings(**{k: overrides[k] for k in ("controller",) if k in overrides})
+    except ValueError as exc:
+        raise PercussionGymError(f"--controller: {exc}") from None
+    if method == "inversion" and config.inversion_scale is None:
+        if explicit:
+            raise PercussionGymError(f"--method inversion needs an env version whose action holds the controller "
+                                     f"model's inversion (v{FIRST_CONTROLLER_VERSION}+); this refinement plays {window_id}")
+        method = "cmaes"  # the default on a version without it: the search
+    if config.controller == "randomized":
+        raise PercussionGymError("--controller randomized: refine hears and exports for one controller; give its spec "
+                                 "(searches over the pool: scripts/experiments/controller/robustness.py)")
     settings = {**config.describe(), **{k: v for k, v in overrides.items() if not isinstance(v, (list, dict))},
                 "env_id": window_id}
+    if config.controller != "ideal":
+        settings["controller"] = controller_name(config.controller)
     if overrides.get("target_audio") is not None:
         say(f"  the target: the recording {overrides['target_audio']} (aligned and calibrated against the caxixi "
             f"simulated along {demo.name})")
@@ -476,10 +536,15 @@ def _refine(demo, out, *, demo_source: str | None = None, method: str | None = N
             except PercussionGymError as exc:
                 if explicit:
                     raise
-                chosen, policy_error = "cmaes", str(exc)
-                say(f"  the policy does not fit ({exc}); refining with CMA-ES instead")
+                chosen, policy_error = ("cmaes" if config.inversion_scale is None else "inversion"), str(exc)
+                say(f"  the policy does not fit ({exc}); refining with {chosen} instead")
         say(f"[refine] method {chosen} on train seed state {state}")
-        if chosen == "policy":
+        if chosen == "inversion":
+            refined = _finish_episode(env, lambda obs: inversion_action(env), seed, state)
+            details = {"inversion": "each window's commands by the controller model's inversion QP (sim.inversion): "
+                                    "closest motion to the program within the command speed and motion acceleration "
+                                    "limits", "controller": controller_name(config.controller)}
+        elif chosen == "policy":
             if details.get("trained_on") not in (None, demo_source, demo.name):
                 say(f"  note: the policy was trained on {details['trained_on']}; on another performance it may not help")
             refined = _finish_episode(env, act, seed, state)
@@ -509,7 +574,7 @@ def _refine(demo, out, *, demo_source: str | None = None, method: str | None = N
             say(f"  --meet-limits: both played programs limited afterwards (RMS change {change:.2e} rad refined, "
                 f"{baseline_change:.2e} rad baseline); what is exported and heard")
         say("[check] limits and MuJoCo tracking of both programs from rest")
-        checks = {name: _limit_check(p, accel, track, raw.config.tracking)
+        checks = {name: _limit_check(p, accel, track, raw.config.tracking, raw.config.controller)
                   for name, p in (("baseline", baseline), ("refined", refined))}
         warnings = limit_warnings(checks["baseline"], checks["refined"])
         withheld = strict and bool(warnings)  # --strict: a program over a limit the baseline meets is never written
@@ -519,9 +584,11 @@ def _refine(demo, out, *, demo_source: str | None = None, method: str | None = N
                 + "; ".join(warnings) + ")")
         else:
             say("[export] the refined and the baseline programs")
-            files.update(_export(refined, "refined", out, demo.name, settings, chosen, raw.context.placement))
+            files.update(_export(refined, "refined", out, demo.name, settings, chosen, raw.context.placement,
+                                 raw.config.controller))
             files["refined_inducing"] = str(refined.gp(raw.context.gp).save(out / "refined_inducing.npz"))
-        files.update(_export(baseline, "baseline", out, demo.name, settings, chosen, raw.context.placement))
+        files.update(_export(baseline, "baseline", out, demo.name, settings, chosen, raw.context.placement,
+                             raw.config.controller))
 
         states = evaluation_states(n_states, seed, "test")
         say(f"[listen] both programs on {n_states} held-out (test) seed states")

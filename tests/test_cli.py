@@ -94,32 +94,34 @@ def test_demo_writes_plot_and_report(tmp_path):
     sound = report["sound"]
     assert sound["random_motion_similarity"] < sound["similarity"] < sound["ceiling_similarity"]
     assert (out / "target.wav").stat().st_size > 44100 * 4 * 19 and (out / "robot.wav").stat().st_size > 44100 * 4 * 19
-    assert "PercussionGym/CaxixiRefine-v9" in result.stdout and sound["settings"]["target_fit"]["kernel"] == "matern52"
-    assert sound["settings"]["env_id"] == "PercussionGym/CaxixiRefine-v9" and sound["settings"]["target_fit"]["prior_weight"] == 1e-4
+    assert "PercussionGym/CaxixiRefine-v10" in result.stdout and sound["settings"]["target_fit"]["kernel"] == "matern52"
+    assert sound["settings"]["env_id"] == "PercussionGym/CaxixiRefine-v10"
+    assert sound["settings"]["target_fit"]["prior_weight"] == 1e-4
     assert sound["settings"]["placement"] == "optimised" and sound["settings"]["join"] == "qp"
+    assert sound["settings"]["controller"] == "servoj:125:0.05:1000"
     assert report["reproduction"]["placement_search"]["placement"] == "optimised"
-    assert "set_tcp(p[" in (out / "trajectory.script").read_text()
-    refine = report["refine"]  # the shipped policy, heard on held-out seed states, on the version it was trained on
-    assert refine["settings"]["env_id"] == "PercussionGym/CaxixiRefine-v7" and refine["settings"]["robot_gp"]["prior_weight"] == 1e-4
-    assert refine["method"] == "policy" and refine["similarity_after"] > refine["similarity_before"]
-    assert refine["gap_closure_ci95"][0] > 0 and refine["warnings"] == []
-    # the v7 refinement is heard on the sound stage's own version too, on the same held-out states and
-    # against the same target (its ceiling), and recommended only if it is better there as well
-    newest = refine["newest"]
-    assert newest["env_id"] == sound["settings"]["env_id"] and len(newest["similarity_per_state"]["before"]) == 8
-    assert newest["ceiling_similarity"] == pytest.approx(sound["ceiling_similarity"])
-    better_on_both = refine["verdict"] == newest["verdict"] == "better"
-    assert refine["recommended"] == ("refined" if better_on_both else "baseline")
-    assert refine["files"]["trajectory_csv"] == refine["files"][f"{refine['recommended']}_csv"]
-    assert f"on {newest['env_id']} (the newest physics)" in result.stdout
+    script = (out / "trajectory.script").read_text()
+    assert "set_tcp(p[" in script and "servoj(q, 0, 0, 0.0080, 0.05, 1000)" in script  # the settings v10 simulates
+    # the main job refines on the sound stage's version and controller, by the controller model's inversion
+    refine = report["refine"]
+    assert refine["settings"]["env_id"] == sound["settings"]["env_id"] and refine["method"] == "inversion"
+    assert refine["settings"]["controller"] == sound["settings"]["controller"] and "newest" not in refine
+    # its baseline is the sound stage's: the same program heard from the same first held-out state
+    assert (out / "robot.wav").read_bytes() == (out / "refine" / "baseline.wav").read_bytes()
+    assert refine["similarity_per_state"]["before"][0] == pytest.approx(sound["similarity"])
+    assert refine["similarity_after"] > refine["similarity_before"] and refine["gap_closure_ci95"][0] > 0
+    assert refine["warnings"] == [] and refine["recommended"] == "refined"
+    assert refine["files"]["trajectory_csv"] == refine["files"]["refined_csv"]
     for key in ("trajectory_csv", "baseline_csv", "urscript", "refined_wav", "baseline_wav"):
         path = Path(refine["files"][key])
         assert path.parent == out / "refine" and path.stat().st_mode & 0o044 == 0o044  # readable by others
     refined = np.loadtxt(refine["files"]["refined_csv"], delimiter=",", skiprows=1)
     baseline = np.loadtxt(refine["files"]["baseline_csv"], delimiter=",", skiprows=1)
     assert refined.shape == baseline.shape and not np.allclose(refined[:, 1:7], baseline[:, 1:7])
-    assert (np.abs(refined[:, 7:]) <= ur3.MAX_JOINT_SPEED_RAD_S * 1.001).all()  # the UR3's joint speed limits
-    assert refine["checks"]["refined"]["max_velocity_ratio"] <= 1.001
-    # both stages play env v7 or newer (the sound v8, the policy v7), so the programs are within the limits without --meet-limits
-    assert refine["settings"]["placement"] == "optimised" and 0 < refine["similarity_before"] < 1
-    assert refine["meet_limits"] is False and refine["checks"]["refined"]["max_acceleration_ratio"] <= 1.001
+    # every command the refined URScript sends is within the UR3's joint speed limits (a UR's protective stop)
+    sent = np.array([json.loads(line.strip()[5:-1]) for line in Path(refine["files"]["urscript"]).read_text().splitlines()
+                     if line.strip().startswith("send([")])
+    assert (np.abs(np.diff(sent, axis=0)) / 0.008 <= ur3.MAX_JOINT_SPEED_RAD_S * 1.001).all()
+    checks = refine["checks"]["refined"]
+    assert checks["max_velocity_ratio"] <= 1.001 and checks["max_acceleration_ratio"] <= 1.001  # command / motion side
+    assert checks["max_torque_ratio"] < 1 and refine["meet_limits"] is False and 0 < refine["similarity_before"] < 1

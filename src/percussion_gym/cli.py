@@ -102,7 +102,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     config = ReproductionConfig(limits=args.limits, placement=placement, auto_place=args.auto_place,
                                 allow_partial=args.partial, accel_limit_rad_s2=args.accel_limit)
     say = (lambda text: None) if args.json else _say
-    report = run_reproduce(demo, out, config, track=not args.no_track, controller=args.controller, say=say)
+    report = run_reproduce(demo, out, config, track=not args.no_track, controller=args.controller or "cb3", say=say)
     print(json.dumps(report, indent=2) if args.json else format_reproduction(report))
     return 0
 
@@ -127,7 +127,8 @@ def cmd_listen(args: argparse.Namespace) -> int:
     recording = recorded_target(**recording_env_kwargs(args))  # bad audio: nothing written
     (demo,) = _load(args, args.demo)
     say = (lambda text: None) if args.json else _say
-    report = listen_to(demo, out, seed=args.seed, n_seeds=args.n_seeds, say=say, recording=recording)
+    report = listen_to(demo, out, seed=args.seed, n_seeds=args.n_seeds, say=say, recording=recording,
+                       controller=args.controller)
     print(json.dumps(report, indent=2) if args.json else format_listen(report))
     return 0
 
@@ -146,7 +147,9 @@ def cmd_refine(args: argparse.Namespace) -> int:
     report = run_refine(demo, out, say=say, demo_source=args.demo if not args.option else None, method=args.method,
                         policy=args.policy, budget=args.budget, workers=args.workers, seed=args.seed,
                         n_states=args.states, strict=args.strict, track=not args.no_track, meet_limits=args.meet_limits,
-                        env_overrides=recording_env_kwargs(args), env_version=args.env_version,
+                        env_overrides={**recording_env_kwargs(args),
+                                       **({} if args.controller is None else {"controller": args.controller})},
+                        env_version=args.env_version,
                         resume=not args.overwrite)
     print(json.dumps(report, indent=2) if args.json else format_report(report))
     problems = refine_problems(report)
@@ -209,6 +212,11 @@ def cmd_robot_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_controller_argument(parser: argparse.ArgumentParser, what: str) -> None:
+    parser.add_argument("--controller", metavar="SPEC", help=f"{what}: cb3 (125 Hz, lookahead 0.05 s, gain 1000), "
+                        "e-series (500 Hz, 0.03 s, 2000), servoj:RATE:LOOKAHEAD:GAIN or a robot-calibrate file")
+
+
 def _add_recording_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--audio", metavar="FILE", help="a recording of the performance (WAV/FLAC/OGG/MP3) as the "
                                                          "target instead of the simulated caxixi")
@@ -252,7 +260,7 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--scale", type=float, default=1.0, help="uniform scaling of the motion (default 1)")
     rep.add_argument("--accel-limit", type=float, metavar="RAD_S2", help="joint acceleration limit (default: the playing limits)")
     rep.add_argument("--partial", action="store_true", help="drop unreachable samples instead of failing")
-    rep.add_argument("--controller", choices=("cb3", "e-series"), default="cb3", help="URScript servo rate: 125 or 500 Hz")
+    _add_controller_argument(rep, "the servoj settings the URScript uses (default cb3)")
     rep.add_argument("--no-track", action="store_true", help="skip the MuJoCo tracking check")
     _add_demo_arguments(rep)
     rep.set_defaults(func=cmd_reproduce)
@@ -261,6 +269,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_job_arguments(listen)
     listen.add_argument("--n-seeds", type=int, default=None, help="simulated seeds (default: sim.scene.DEFAULT_N_SEEDS, 6)")
     listen.add_argument("--seed", type=int, default=0, help="random seed of the seeds' initial state")
+    _add_controller_argument(listen, "the UR controller the program meets (default: the newest version's, cb3)")
     _add_recording_arguments(listen)
     _add_demo_arguments(listen)
     listen.set_defaults(func=cmd_listen)
@@ -268,7 +277,7 @@ def build_parser() -> argparse.ArgumentParser:
     ref = sub.add_parser("refine", help="refine the robot's sound, export the refined program, hear it on held-out states")
     _add_job_arguments(ref)
     _add_recording_arguments(ref)
-    ref.add_argument("--method", choices=("policy", "cmaes", "ppo"), default=None,
+    ref.add_argument("--method", choices=("policy", "inversion", "cmaes", "ppo"), default=None,
                      help="policy: one episode of a trained policy (default when it fits); cmaes: a black-box search "
                           "within --budget windows; ppo: train --budget steps, then act")
     ref.add_argument("--policy", metavar="NAME_or_PATH", help="a pretrained name or a run folder / model zip")
@@ -283,6 +292,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="write into --out again: --method ppo goes on with its training run there (--overwrite "
                           "starts it again); the exports are replaced")
     ref.add_argument("--env-version", type=int, metavar="N", help="play env vN (default: the policy's, else the newest)")
+    _add_controller_argument(ref, "the UR controller the programs are refined, heard and exported for (v10+; "
+                             "default: the version's, cb3)")
     _add_demo_arguments(ref)
     ref.set_defaults(func=cmd_refine)
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import stat
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -143,15 +144,17 @@ def test_meet_limits_exports_a_program_within_the_acceleration_limit(tmp_path):
     assert report["warnings"] == [] and report["method_details"]["meet_limits_rms_change_rad"]["refined"] < 1e-3
 
 
-def test_a_policy_that_does_not_fit_is_an_error_or_gives_way_to_cmaes(tmp_path):
+def test_a_policy_that_does_not_fit_is_an_error_or_gives_way_to_the_default(tmp_path):
     half = {**QUICK, "window_s": 0.5}  # 20 inducing points per window: not the shipped policy's spaces
     with pytest.raises(PercussionGymError, match="shape"):
         refine_module.refine(SHORT, tmp_path / "a", method="policy", n_states=2, env_overrides=half, say=quiet,
                              show_progress=False, track=False)
-    report = refine_module.refine(SHORT, tmp_path / "b", budget=12, n_states=2, env_overrides=half, say=quiet,
+    report = refine_module.refine(SHORT, tmp_path / "b", n_states=2, env_overrides=half, say=quiet,
                                   show_progress=False, track=False)
-    assert report["method"] == "cmaes"  # no policy was trained on this demo: the search
-    assert report["method_details"]["episodes"] == 2
+    assert report["method"] == "inversion"  # no policy was trained on this demo (and v10): the model inversion
+    report = refine_module.refine(SHORT, tmp_path / "c", budget=12, n_states=2, env_overrides=half, say=quiet,
+                                  show_progress=False, track=False, env_version=9)
+    assert report["method"] == "cmaes" and report["method_details"]["episodes"] == 2  # v9 has no inversion: the search
 
 
 def test_pooled_evaluations_equal_serial_ones():
@@ -323,20 +326,50 @@ def test_an_asked_env_version_wins_and_an_unknown_one_is_named(tmp_path):
         main(["refine", "builtin:samba", "--out", str(tmp_path / "r"), "--env-version", "v6"])
 
 
-def test_the_default_method_is_the_policy_only_on_the_demo_it_was_trained_on():
+def test_the_default_method_is_a_policy_only_on_its_own_demo_and_the_newest_version(tmp_path):
     from percussion_gym.demo.loading import load_demonstration
+    from percussion_gym.envs import versioned_id
+    from percussion_gym.envs.versions import LATEST
 
     samba = load_demonstration("builtin:samba")
-    assert refine_module.default_method(None, "builtin:samba", samba) == "policy"  # the shipped policy's demo
-    assert refine_module.default_method(None, None, samba) == "policy"  # the same recording, passed without its source
-    assert refine_module.default_method(None, None, SHORT) == "cmaes"  # the same name, another (3 s) take
-    assert refine_module.default_method(None, "builtin:eighths", load_demonstration("builtin:eighths")) == "cmaes"
-    assert refine_module.default_method("nosuch", "builtin:samba", samba) == "cmaes"
+    assert refine_module.default_method(None, "builtin:samba", samba) == "inversion"  # the shipped policy learnt v7
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "model.zip").write_bytes(b"")
+    (run / "run.json").write_text(json.dumps({"env_id": versioned_id("CaxixiRefine", LATEST),
+                                              "env_kwargs": {"demo": "builtin:samba"}}))
+    assert refine_module.default_method(run, "builtin:samba", samba) == "policy"  # its own demo, the newest version
+    assert refine_module.default_method(run, None, samba) == "policy"  # the same recording, passed without its source
+    assert refine_module.default_method(run, None, SHORT) == "inversion"  # the same name, another (3 s) take
+    assert refine_module.default_method(run, "builtin:eighths", load_demonstration("builtin:eighths")) == "inversion"
+    assert refine_module.default_method("nosuch", "builtin:samba", samba) == "inversion"
+
+
+def test_the_inversion_refines_on_the_asked_controller_and_older_versions_refuse_one(tmp_path):
+    report = refine_module.refine(SHORT, tmp_path / "inv", method="inversion", n_states=2, say=quiet,
+                                  env_overrides={**QUICK, "controller": "servoj:125:0.1:300"}, show_progress=False,
+                                  track=False)
+    assert report["settings"]["controller"] == "servoj:125:0.1:300" and report["method"] == "inversion"
+    assert report["window_similarity_after"] > report["window_similarity_before"] + 0.2
+    assert "servoj(q, 0, 0, 0.0080, 0.1, 300)" in Path(report["files"]["refined_urscript"]).read_text()
+    sidecar = json.loads(Path(report["files"]["refined_sidecar"]).read_text())
+    assert sidecar["heard_with_controller"] == sidecar["urscript_controller"] == "servoj:125:0.1:300"
+    checks = report["checks"]["refined"]
+    assert checks["sides"]["velocity"] == "the commands per control cycle" and checks["max_velocity_ratio"] <= 1.0
+    for kwargs, match in (({"env_version": 9, "method": "cmaes"}, "--controller needs env v10"),
+                          ({"method": "cmaes", "env_overrides": {**QUICK, "controller": "randomized"}}, "one controller"),
+                          ({"method": "cmaes", "env_overrides": {**QUICK, "controller": "servoj:200:0.1:300"}}, "rate_hz")):
+        options = {"env_overrides": {**QUICK, "controller": "cb3"}, **kwargs}
+        with pytest.raises(PercussionGymError, match=match):
+            refine_module.refine(SHORT, tmp_path / "bad", n_states=2, say=quiet, show_progress=False, **options)
+    with pytest.raises(PercussionGymError, match="--method inversion needs an env version"):
+        refine_module.refine(SHORT, tmp_path / "v9", method="inversion", env_version=9, n_states=2, say=quiet,
+                             env_overrides=QUICK, show_progress=False)
 
 
 @pytest.fixture(scope="module")
 def searched_newest(tmp_path_factory):
-    """A tiny CMA-ES search on the newest env (v9): the program it exports, as played."""
+    """A tiny CMA-ES search on the newest env (v10): the program it exports, as played."""
     out = tmp_path_factory.mktemp("newest")
     return out, refine_module.refine(SHORT, out, method="cmaes", budget=12, n_states=2, env_overrides=QUICK, say=quiet,
                                      show_progress=False, track=False)
@@ -344,7 +377,7 @@ def searched_newest(tmp_path_factory):
 
 def test_the_newest_env_exports_programs_within_the_limits_without_meet_limits(searched_newest):
     _, report = searched_newest
-    assert report["settings"]["env_id"].endswith("-v9") and report["meet_limits"] is False
+    assert report["settings"]["env_id"].endswith("-v10") and report["meet_limits"] is False
     assert report["settings"]["tracking"] == "feedforward"
     assert report["method_details"]["search"].startswith("one CMA-ES per window")  # v7's and v8's action has a window basis
     for name in ("baseline", "refined"):
@@ -361,7 +394,7 @@ def test_the_exported_program_names_the_placement_and_the_mounting(searched_newe
     assert report["placement"]["placement"] == "optimised"
     script = (out / "refined_trajectory.script").read_text()
     tcp = ", ".join(f"{v:.6f}" for v in sidecar["mounting"]["urscript_tcp"])
-    assert f"set_tcp(p[{tcp}])" in script and script.index("set_tcp") < script.index("servoj")
+    assert f"set_tcp(p[{tcp}])" in script and script.index("set_tcp") < script.index("send([")
 
 
 def test_a_program_not_shown_better_is_not_recommended(searched_newest):

@@ -13,7 +13,8 @@ from percussion_gym.demo.demonstration import Demonstration
 from percussion_gym.envs import seed_states as states
 from percussion_gym.envs.performance import Performance, demo_context, recorded_target, zero_action_sound
 from percussion_gym.envs.task import N_SOUND_FEATURES, TERMS, RefineTask, action_basis, encode_sound, sound_error
-from percussion_gym.envs.versions import NEWEST, EnvConfig, target_seeds
+from percussion_gym.envs.versions import NEWEST, EnvConfig, controller_name, target_seeds
+from percussion_gym.sim.controller import RANDOMIZED, RANDOMIZED_POOL
 
 
 class CaxixiRefineEnv(gym.Env, EzPickle):
@@ -184,6 +185,8 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
             basis = action_basis(self.config.action_basis, context.per_window, context.window_inducing,
                                  context.gp.inducing_times_.size, full=self.mode == "full")
         shape = self.task.action_shape(per_step if basis is None else basis.shape[1])
+        if self.config.inversion_scale is not None:  # + per window, the joints' shares of the inversion
+            shape = (shape[0] + 6 * (context.n_windows if self.mode == "full" else 1),)
         if getattr(self, "action_space", None) is not None and self.action_space.shape != shape:
             raise ValueError(f"demo {demo.name!r} needs actions of shape {shape}, this env has {self.action_space.shape}")
         n_obs = self.task.n_obs(context.per_window)
@@ -253,22 +256,27 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         prepared = prepared or self._default
         drawn = states.draw_state(self.np_random, self.config.seed_states, self.config.n_seed_states)
         state_index = drawn if pinned is None else pinned
+        play = self.config.play_kwargs()
+        if self.config.controller == RANDOMIZED:  # this episode's controller, from the pool
+            play["controller"] = RANDOMIZED_POOL[int(self.np_random.integers(len(RANDOMIZED_POOL)))]
         # built first, assigned after: an error or Ctrl-C while the baselines play leaves the env as it was
         try:
-            performance = Performance(prepared["context"], self.model, state_index, **self.config.play_kwargs())
-            baseline = self._zero_action_baseline(prepared, state_index)
+            performance = Performance(prepared["context"], self.model, state_index, **play)
+            baseline = self._zero_action_baseline(prepared, state_index, play)
         except BaseException:
             self.context.seat(self.model)  # the robot back where the env's own performance plays it
             raise
         if prepared["context"] is not self.context or prepared["demo"] is not self.demo:
             self._apply(prepared)
         self.state_index, self._performance, self._baseline = state_index, performance, baseline
+        self.episode_controller = controller_name(play["controller"])  # the one this episode plays
         self._gamma = np.array(self.context.gp.inducing_values_, dtype=np.float64)
         self._last_terms = np.zeros(5)
         self._last_error = np.zeros(N_SOUND_FEATURES)
         self.last_audio = np.zeros(0, dtype=np.float32)
         self._episode_audio: list[np.ndarray] = []
         info = {"seed_state": self.state_index, "split": self.config.seed_states,
+                **({} if self.config.controller == "ideal" else {"controller": self.episode_controller}),
                 "n_windows": self.n_steps, "demo": self.demo.name, "target_seed": self.episode_target_seed}
         return self._observation(), info
 
@@ -283,12 +291,12 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
             self._prepared[key] = self._prepare(self._demo_choices[demo_index], target)
         return self._prepared[key]
 
-    def _zero_action_baseline(self, prepared: dict[str, Any], state_index: int) -> dict[str, Any]:
+    def _zero_action_baseline(self, prepared: dict[str, Any], state_index: int, play: dict) -> dict[str, Any]:
         """The zero action's scores and sound errors (:func:`~percussion_gym.envs.performance.zero_action_sound`):
         ``baseline="state"`` on this episode's seed state, ``"reference"`` the mean over the
         fixed reference states, the same for every episode, so that the observation does not tell the state."""
         ids = [state_index] if self.config.baseline == "state" else states.reference_states(self.config.n_reference_states)
-        return zero_action_sound(prepared["context"], self.model, ids, self.config.play_kwargs(), full=self.mode == "full",
+        return zero_action_sound(prepared["context"], self.model, ids, play, full=self.mode == "full",
                                  onset_max=prepared["onset_max"], window_obs=prepared["target_obs"],
                                  clip_obs=prepared["whole_obs"])
 
@@ -296,6 +304,12 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         if self._performance is None:
             raise RuntimeError("call reset() before step()")
         a = self.task.checked_action(action, self.action_space.shape)
+        inversions, share_actions = [None] * self.context.n_windows, np.zeros(0)
+        if self.config.inversion_scale is not None:  # the last 6 of each window's block: the inversion's shares
+            blocks = a.reshape(self.context.n_windows if self.mode == "full" else 1, -1)
+            a, share_actions = blocks[:, :-6].reshape(-1), blocks[:, -6:].reshape(-1)
+            shares = blocks[:, -6:] * self.config.inversion_scale
+            inversions = list(shares) if self.mode == "full" else [None] * self._performance.window + [shares[0]]
         if self._basis is not None:  # basis coefficients -> one perturbation per inducing point
             a = (self._basis @ a.reshape(self._basis.shape[1], -1)).reshape(-1)
         perf = self._performance
@@ -306,7 +320,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         windows = range(self.context.n_windows) if self.mode == "full" else [window]
         results = []
         for i in windows:
-            results.append(perf.play_window(i, gp))
+            results.append(perf.play_window(i, gp, inversions[i]))
             if results[-1].failed:
                 break
         self.last_audio = np.concatenate([r.audio for r in results])
@@ -327,7 +341,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         similarity = 0.0 if similarity_undefined else similarity
         deviation = float(np.mean([r.limit_deviation_rad for r in results]))
         unreachable = float(np.mean([r.unreachable_fraction for r in results]))
-        reward_terms = self.task.reward_terms(similarity, deviation, unreachable, a)
+        reward_terms = self.task.reward_terms(similarity, deviation, unreachable, np.concatenate([a, share_actions]))
         reward = float(sum(reward_terms.values()))
         self._last_terms = np.nan_to_num([terms[t] for t in TERMS] + [similarity])  # undefined terms: 0
         if self.mode == "window":

@@ -250,6 +250,9 @@ class Performance:
         self.t = demo.t
         self.q_played = np.full((self.t.size, 6), np.nan)
         self.qd_played = np.full((self.t.size, 6), np.nan)
+        # what is sent to the controller (exported): the program, or with a model inversion its commands
+        self.command_q, self.command_qd = self.q_played.copy(), self.qd_played.copy()
+        self._ahead = None
         self.window_ends: list[tuple[int, np.ndarray, np.ndarray]] = []  # (index, q, qd) of each played window's last sample
         # the start: the baseline's first joints, at rest; seeds from the state index
         q0 = self._solve(context.gp, 0, min(self.t.size, 2))[1][0]
@@ -289,6 +292,7 @@ class Performance:
         inside = slice(w0 - a, w1 - a)
         if self.join == "qp":  # the QP from the state already played (at rest at the start)
             q_lim, qd = self._limited_from(i, w0, t[w0 - a :], q_ik[w0 - a :])
+            self._ahead = (t[w0 - a :], q_lim, qd)  # the window and its look-ahead (a model inversion's preview)
             q_lim, qd = q_lim[: w1 - w0], qd[: w1 - w0]
             deviation = float(np.sqrt(np.mean((q_lim - q_ik[inside]) ** 2)))
             self._tick("limits", clock)
@@ -314,21 +318,29 @@ class Performance:
         qd = np.gradient(np.vstack([q_before, q_lim]), dt, axis=0)[1:]
         return q_lim, qd
 
-    def play_window(self, i: int, gp: GPTrajectory) -> WindowResult:
-        """Simulate window ``i`` (the next one) following ``gp``; see the module docstring."""
+    def play_window(self, i: int, gp: GPTrajectory, inversion=None) -> WindowResult:
+        """Simulate window ``i`` (the next one) following ``gp``; see the module docstring.
+        ``inversion`` (6,): per joint, the share of the controller model's inversion in the
+        command (0: the program itself; 1: :func:`~percussion_gym.sim.inversion.invert`'s)."""
         if i != self.window:
             raise PercussionGymError(f"window {i} played out of order (next is {self.window})")
+        self._ahead = None
         t, q, qd, deviation, unreachable = self.joint_reference(i, gp)
         w0 = int(np.searchsorted(self.t, t[0] - 1e-9))
         self.q_played[w0 : w0 + t.size] = q
         self.qd_played[w0 : w0 + t.size] = qd
+        clock = time.perf_counter()
+        commands = None
+        if inversion is not None and self.servo is not None and np.any(np.asarray(inversion) != 0.0):
+            commands, q, qd = self._inverted(t, q, qd, np.asarray(inversion, dtype=np.float64))
+            clock = self._tick("inversion", clock)
+        self.command_q[w0 : w0 + t.size], self.command_qd[w0 : w0 + t.size] = q, qd
         # a window's last sample is the next one's first, which the next window's join
         # overwrites (to the ulp in q, by its own difference in qd): kept for an exact replay
         self.window_ends.append((w0 + t.size - 1, q[-1].copy(), qd[-1].copy()))
-        clock = time.perf_counter()
         fault = False
         if self.servo is not None:  # the program streamed through servoj: the arm follows its motion
-            q, qd, speed_ratio = self.servo.follow(t, q, qd)
+            q, qd, speed_ratio = self.servo.follow(t, q, qd, commands)
             fault = speed_ratio > 1.0 + 1e-9  # a command over a joint's speed limit: a protective stop
             clock = self._tick("controller", clock)
         record = self.sim.run_window(t, q_ref=q, qd_ref=qd)
@@ -351,6 +363,34 @@ class Performance:
         return WindowResult(total, terms, audio, deviation, unreachable, bool(record.unstable),
                             int(record.n_escaped_seeds), len(events), features,
                             record.max_torque_ratio, record.torque_saturated_fraction, fault)
+
+    def _inverted(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray, share: np.ndarray):
+        """The window's commands at the controller's cycles, ``share`` of the way from the
+        program's samples to the model inversion's (which previews the window's look-ahead;
+        a share outside [0, 1] extrapolates, and the steps are then held to the speed limit:
+        the program, not the controller, keeps the commands from a protective stop),
+        and the command on the window's samples (q, q̇: the cubic spline through the last
+        command sent and these)."""
+        from scipy.interpolate import CubicHermiteSpline, CubicSpline
+
+        from percussion_gym.robot.ur3 import MAX_JOINT_SPEED_RAD_S
+        from percussion_gym.sim.inversion import LIMIT_MARGIN, invert, rate_limited
+
+        t_ahead, q_ahead, qd_ahead = self._ahead if self._ahead is not None else (t, q, qd)
+        h = self.servo.params.period_s
+        cycles = self.servo.cycles_until(t[-1])
+        ahead = self.servo.cycles_until(t_ahead[-1])
+        program = CubicHermiteSpline(t_ahead, q_ahead, qd_ahead, axis=0)
+        # the motion after each cycle is the reference at the next cycle's start
+        inverse = invert(self.servo, program(ahead + h), self.accel_limits_rad_s2, MAX_JOINT_SPEED_RAD_S)
+        blend = program(cycles) + share * (inverse[: cycles.size] - program(cycles))
+        commands = rate_limited(blend, self.servo.last_command(), LIMIT_MARGIN * np.asarray(MAX_JOINT_SPEED_RAD_S) * h)
+        knots = np.concatenate([[cycles[0] - h], cycles])
+        spline = CubicSpline(knots, np.vstack([self.servo.last_command(), commands]), axis=0)
+        q_command, qd_command = spline(t), spline(t, 1)
+        # sent as a replay (and the URScript) streams the program: the Hermite through its samples
+        # (within ~3e-5 rad of the QP's commands), so that what is heard again is what was played
+        return CubicHermiteSpline(t, q_command, qd_command, axis=0)(cycles), q_command, qd_command
 
     def _synthesize(self, i: int, events, start: float, duration: float) -> np.ndarray:
         """The window's audio from ``start``, with ``lead_in_s`` of the previous

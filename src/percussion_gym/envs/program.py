@@ -59,13 +59,13 @@ def program_of(performance, inducing_values: np.ndarray) -> PlayedProgram:
     if performance.window < n:
         raise PercussionGymError(f"the performance stopped after {performance.window} of {n} windows "
                                  "(an unstable simulation?); it played no whole program")
-    played = np.isfinite(performance.q_played).all(axis=1)
+    played = np.isfinite(performance.command_q).all(axis=1)
     last = int(np.flatnonzero(played)[-1]) + 1
     if not played[:last].all():
         raise PercussionGymError("the performance left samples unplayed inside the piece")
     index, ends_q, ends_qd = (np.array([end[k] for end in performance.window_ends]) for k in (0, 1, 2))
-    return PlayedProgram(performance.t[:last].copy(), performance.q_played[:last].copy(),
-                         performance.qd_played[:last].copy(), np.array(inducing_values, dtype=np.float64),
+    return PlayedProgram(performance.t[:last].copy(), performance.command_q[:last].copy(),
+                         performance.command_qd[:last].copy(), np.array(inducing_values, dtype=np.float64),
                          np.array(performance.q_start, dtype=np.float64), ends_q, ends_qd, index)
 
 

@@ -20,7 +20,7 @@ import numpy as np
 from percussion_gym.envs.seed_states import SPLITS
 from percussion_gym.envs.task import DOFS
 from percussion_gym.errors import PercussionGymError
-from percussion_gym.sim.controller import parse_controller
+from percussion_gym.sim.controller import RANDOMIZED, RANDOMIZED_POOL, parse_controller
 
 # (this module is imported on ``import percussion_gym`` to register the ids: numpy only, as
 # are the modules it imports.
@@ -121,8 +121,13 @@ class EnvConfig:
     calibration_model: str = "grain"
     # the UR controller the program meets (sim.controller): "ideal" (v0-v9) the joints follow
     # the program exactly; "servoj:RATE:LOOKAHEAD:GAIN", a dict or a JSON file: the servoj model
-    # plays the program as the exported URScript streams it, and the arm follows that motion
+    # plays the program as the exported URScript streams it, and the arm follows that motion;
+    # "randomized": each episode draws one of sim.controller.RANDOMIZED_POOL (its region held out)
     controller: str | dict = "ideal"
+    # with a servoj controller, six more action numbers per window: per joint, a · this is the
+    # share of the controller model's inversion (sim.inversion) in the command sent (0 the
+    # program itself, 1 the inversion's command); None (v0-v9): the action moves the inducing values alone
+    inversion_scale: float | None = None
 
     def __post_init__(self) -> None:
         for name, low, high in (("window_s", 0.0, None), ("limit_weight", None, None),
@@ -151,9 +156,15 @@ class EnvConfig:
             raise ValueError(f"action_basis must be None or an integer >= 2, got {self.action_basis!r}")
         target_seeds(self.target_seed)
         try:
-            parse_controller(self.controller)
+            parse_controller(RANDOMIZED_POOL[0] if self.controller == RANDOMIZED else self.controller)
         except PercussionGymError as exc:
             raise ValueError(f"controller: {exc}") from None
+        if self.inversion_scale is not None:
+            _check_number("inversion_scale", self.inversion_scale, 0.0, None)
+            if self.action_basis is None:
+                raise ValueError("inversion_scale needs an action_basis (the action's blocks are per window)")
+            if self.controller == "ideal":
+                raise ValueError("inversion_scale needs a servoj controller (the ideal controller has nothing to invert)")
         if not isinstance(self.observe_errors, (bool, np.bool_)):
             raise ValueError(f"observe_errors must be True or False, got {self.observe_errors!r}")
 
@@ -241,7 +252,9 @@ class EnvConfig:
 
 
 def controller_name(spec) -> str:
-    """The controller's name as reports give it ("ideal", "servoj:125:0.1:300", ...)."""
+    """The controller's name as reports give it ("ideal", "servoj:125:0.1:300", "randomized", ...)."""
+    if spec == RANDOMIZED:
+        return RANDOMIZED
     params = parse_controller(spec)
     return "ideal" if params is None else params.name()
 
@@ -283,13 +296,21 @@ def _check_number(name: str, value, low: float | None, high: float | None, *, lo
 # The Version History: each version as the changes from the next, newest first, with why.
 VERSIONS: dict[int, EnvConfig] = {}
 
+# v10: the program meets the UR controller it runs on: the exported URScript streams servoj at
+# 125 Hz with lookahead 0.05 s and gain 1000, and the servoj model (sim.controller) plays it so
+# (controller; v9 "ideal", the joints followed the program exactly). Under that controller the
+# demo's programs keep about a third of their sound (docs/results/controller.md). The action
+# gets six numbers per window: each joint's share of the model's inversion in the command
+# (inversion_scale; sim.inversion), so that a refinement can lead and amplify the strokes as
+# the controller needs; the observation is v9's.
+VERSIONS[10] = EnvConfig(controller="servoj:125:0.05:1000", inversion_scale=1.5)
 # v9: a recorded target's fitted calibration (calibration="fit") fits the grain, microphone
 # and room model of audio.grain_fit to the recording (calibration_model="grain"; v8
 # "plain": the resonances' frequency and ring scales, surface gains and noise share of
 # audio.plain_fit). On real shaker recordings the plain model stays 13-26 dB off the
 # long-term spectrum, the grain model comes within 2 dB, with the real texture
 # (docs/results/real_sound.md). A simulated target is heard exactly as in v8.
-VERSIONS[9] = EnvConfig()
+VERSIONS[9] = replace(VERSIONS[10], controller="ideal", inversion_scale=None)
 # v8: the simulated UR3 feeds the program's inverse dynamics forward (tracking="feedforward";
 # v7 "pd"): six torque motors beside the PD servos carry M(q) qdd + c(q, qd) + b qd of the
 # joint reference (sim.feedforward). With the PD alone (an 11-32 Hz loop) the caxixi left

@@ -1,6 +1,7 @@
 """The main job on one demonstration (``percussion-gym demo``): inspect, fit (GP vs
 GMM), reproduce on the UR3 with the MuJoCo tracking check and export, listen (the
-human's and the robot's sound), refine with the shipped policy, and one report."""
+human's and the robot's sound), refine (the controller model's inversion, on the version
+and controller the sound stage heard), and one report."""
 
 from __future__ import annotations
 
@@ -49,10 +50,11 @@ def run_demo(demo, out: Path, *, demo_source: str | None, recording: dict, env_o
     say("[4/6] sound: the caxixi along the human's motion and on the robot")
     sound = listen_to(demo, out, say=say, recording=recording)
     say(format_listen(sound))
-    say("[5/6] refining with the shipped policy (v7: every program within the UR3's limits, joins included), "
-        "exporting the refined program, hearing it on held-out seed states on v7 and on the newest version's "
-        "physics (recommended only if better on both)")
-    refined = run_refine(demo, out / "refine", say=say, demo_source=demo_source, method="policy",
+    say(f"[5/6] refining on {sound['settings']['env_id']} through the same controller "
+        f"({sound['settings'].get('controller', 'ideal')}): the controller model's inversion (the commands whose "
+        "motion comes closest to the program, within the command speed and motion acceleration limits), exported "
+        "and heard on held-out seed states beside the baseline")
+    refined = run_refine(demo, out / "refine", say=say, demo_source=demo_source, method="inversion",
                          n_states=DEMO_REFINE_STATES, env_overrides=env_overrides)
     say(format_report(refined))
     say("[6/6] report")

@@ -10,19 +10,23 @@ from pathlib import Path
 from percussion_gym.fileio import prepare_out_dir, write_text_atomic
 
 
-def sound_settings(n_seeds: int | None = None):
-    """The env's newest version's settings (target fit and renders, robot GP, limits): the
-    one set ``listen``, ``demo`` and ``refine`` use (:mod:`percussion_gym.envs.versions`)."""
-    from dataclasses import replace
+def sound_settings(n_seeds: int | None = None, controller=None):
+    """The env's newest version's settings (target fit and renders, robot GP, limits, the
+    controller): the one set ``listen``, ``demo`` and ``refine`` use
+    (:mod:`percussion_gym.envs.versions`); ``n_seeds``, ``controller`` override its own."""
+    from percussion_gym.envs.versions import NEWEST
+    from percussion_gym.errors import PercussionGymError
 
-    from percussion_gym.envs.versions import LATEST, VERSIONS
-
-    config = VERSIONS[LATEST]
-    return config if n_seeds is None else replace(config, n_seeds=int(n_seeds))
+    settings = {**({} if n_seeds is None else {"n_seeds": int(n_seeds)}),
+                **({} if controller is None else {"controller": controller})}
+    try:
+        return NEWEST.with_settings(**settings)
+    except ValueError as exc:
+        raise PercussionGymError(f"--controller: {exc}") from None
 
 
 def listen_to(demo, out: Path, *, seed: int = 0, n_seeds: int | None = None, say=print,
-              recording: dict | None = None) -> dict:
+              recording: dict | None = None, controller=None) -> dict:
     """Render the target and the robot's baseline program as the refinement env plays it
     (its newest version's settings, :func:`sound_settings`) from a test-split seed state
     drawn from ``seed``; write target.wav, robot.wav, comparison.png and listen.json into
@@ -37,8 +41,9 @@ def listen_to(demo, out: Path, *, seed: int = 0, n_seeds: int | None = None, say
     from percussion_gym.envs.performance import demo_context
     from percussion_gym.envs.program import play
     from percussion_gym.envs.seed_states import evaluation_states
+    from percussion_gym.envs.versions import controller_name
 
-    config = sound_settings(n_seeds)
+    config = sound_settings(n_seeds, controller)
     settings = {"env_id": WINDOW_ID, **config.describe()}
     prepare_out_dir(out, create=False)
     start = time.perf_counter()
@@ -54,7 +59,8 @@ def listen_to(demo, out: Path, *, seed: int = 0, n_seeds: int | None = None, say
     target = context.target
     state = evaluation_states(1, seed, "test")[0]
     say(f"  robot: the baseline program as {WINDOW_ID} plays it (Matérn 5/2 GP every {config.inducing_dt_s} s, "
-        f"{config.accel_limit_scale}x the playing acceleration limits), test seed state {state}")
+        f"{config.accel_limit_scale}x the playing acceleration limits, the controller {controller_name(config.controller)}), "
+        f"test seed state {state}")
     _, robot = play(context, config.robot_model(), context.gp, state, **config.play_kwargs())
     total, terms = target.score(robot.audio)
     robot_features = target.features_of(robot.audio)

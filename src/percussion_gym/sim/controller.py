@@ -57,6 +57,18 @@ LOOKAHEAD_RANGE_S = (0.03, 0.2)  # what URScript and the drivers accept
 GAIN_RANGE = (100.0, 2000.0)
 URSCRIPT_DEFAULT = {"rate_hz": 125.0, "lookahead_s": 0.1, "gain": 300.0}  # URScript's and ur_rtde's example
 DRIVER_FAST = {"rate_hz": 125.0, "lookahead_s": 0.03, "gain": 2000.0}  # the ROS drivers' fast tracking
+# the export defaults (docs/results/controller.md): the settings that keep the most sound without
+# vibrating, at each stream rate; their names stand for them wherever a controller is given
+EXPORT_DEFAULTS = {"cb3": "servoj:125:0.05:1000", "e-series": "servoj:500:0.03:2000"}
+# controller="randomized": each episode draws one of RANDOMIZED_POOL, the settings of a grid over
+# the ranges (125 Hz: the CB3 arm) that do not vibrate, outside the held-out region (lookahead
+# 0.06-0.09 s x gain 400-900), from which RANDOMIZED_HELD_OUT tests what a search learnt
+RANDOMIZED = "randomized"
+RANDOMIZED_POOL = ("servoj:125:0.04:1500", "servoj:125:0.05:1000", "servoj:125:0.05:1500", "servoj:125:0.1:300",
+                   "servoj:125:0.1:600", "servoj:125:0.1:1000", "servoj:125:0.15:300", "servoj:125:0.15:600",
+                   "servoj:125:0.2:300")
+HELD_OUT_REGION = {"lookahead_s": (0.06, 0.09), "gain": (400.0, 900.0)}
+RANDOMIZED_HELD_OUT = ("servoj:125:0.065:500", "servoj:125:0.075:700", "servoj:125:0.085:850")
 VIBRATION_PEAK_DB = 3.0
 VIBRATION_OVERSHOOT = 0.10
 N_JOINTS = 6
@@ -135,11 +147,17 @@ class ServojParams:
 
 def parse_controller(spec) -> ServojParams | None:
     """A controller from its spec: ``"ideal"`` (None: the joints follow the command
-    exactly, as the env's early versions simulated); ``"servoj:RATE:LOOKAHEAD:GAIN"``; a dict of
+    exactly, as the env's early versions simulated); ``"servoj:RATE:LOOKAHEAD:GAIN"`` or the
+    name of an export default (``"cb3"``, ``"e-series"``: :data:`EXPORT_DEFAULTS`); a dict of
     :class:`ServojParams` fields (``"kind": "servoj"`` optional); or a path to a JSON file
     holding such a dict (``"format": FORMAT``). A bad spec raises naming it."""
     if spec is None or spec == "ideal":
         return None
+    if isinstance(spec, str) and spec in EXPORT_DEFAULTS:
+        return parse_controller(EXPORT_DEFAULTS[spec])
+    if spec == RANDOMIZED:
+        raise PercussionGymError("'randomized' is a pool of controllers the env draws from per episode "
+                                 "(RANDOMIZED_POOL); one program plays through one controller: give its spec")
     if isinstance(spec, ServojParams):
         return spec
     if isinstance(spec, dict):
@@ -172,7 +190,8 @@ def parse_controller(spec) -> ServojParams | None:
         if not isinstance(data, dict) or data.get("format") != FORMAT:
             raise PercussionGymError(f"{path}: not a controller file (expected \"format\": \"{FORMAT}\")")
         return parse_controller(data)
-    raise PercussionGymError(f"controller {spec!r}: expected 'ideal', 'servoj:RATE:LOOKAHEAD:GAIN', a dict or a .json file")
+    raise PercussionGymError(f"controller {spec!r}: expected 'ideal', 'cb3', 'e-series', 'servoj:RATE:LOOKAHEAD:GAIN', "
+                             "a dict or a .json file")
 
 
 class ServojController:
@@ -193,6 +212,17 @@ class ServojController:
         self._joints = np.arange(N_JOINTS)
         self._last = None  # the last cycle played: (start s, q, qd, acceleration)
         self._last_command = None
+        self._q0 = q0.copy()
+
+    def last_command(self) -> np.ndarray:
+        """The command the last cycle was sent (before any: the start joints)."""
+        return (self._q0 if self._last_command is None else self._last_command).copy()
+
+    def cycles_until(self, t_end_s: float) -> np.ndarray:
+        """The start times of the cycles :meth:`follow` plays to reach ``t_end_s``, s."""
+        h = self.params.period_s
+        n = int(np.floor((t_end_s - self.time_s) / h + 1e-9)) + 1
+        return self.time_s + h * np.arange(max(n, 0))
 
     def _run(self, commands: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Play one cycle per row of ``commands`` (N, 6): the joints, speeds and accelerations
@@ -231,22 +261,26 @@ class ServojController:
         """The joints (N, 6) at the start of each of N cycles with the commands ``command_q`` (N, 6)."""
         return self._run(np.asarray(command_q, dtype=np.float64).reshape(-1, N_JOINTS))[0]
 
-    def follow(self, t_s: np.ndarray, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    def follow(self, t_s: np.ndarray, q: np.ndarray, qd: np.ndarray,
+               commands: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, float]:
         """Stream the program (``q``, ``qd`` (N, 6) at times ``t_s``, a cubic Hermite between
         samples) as servoj commands, one per control cycle from :attr:`time_s` to ``t_s[-1]``,
         and return the joints' motion at ``t_s`` (q, q̇: exact within each cycle, whose
         acceleration is held) and the commands' largest joint speed over the UR3's limit
         (a ratio; above 1 a real controller stops the program). ``t_s[0]`` must not precede
-        the last cycle played."""
+        the last cycle played. ``commands``: the cycles' commands (:meth:`cycles_until`)
+        when they are not the program's own samples (a model inversion's)."""
         from scipy.interpolate import CubicHermiteSpline
 
         from percussion_gym.robot.ur3 import MAX_JOINT_SPEED_RAD_S
 
         t = np.asarray(t_s, dtype=np.float64)
         h = self.params.period_s
-        n = int(np.floor((t[-1] - self.time_s) / h + 1e-9)) + 1
-        cycles = self.time_s + h * np.arange(max(n, 0))
-        commands = CubicHermiteSpline(t, q, qd, axis=0)(cycles) if cycles.size else np.zeros((0, N_JOINTS))
+        cycles = self.cycles_until(t[-1])
+        if commands is None:
+            commands = CubicHermiteSpline(t, q, qd, axis=0)(cycles) if cycles.size else np.zeros((0, N_JOINTS))
+        elif np.shape(commands) != (cycles.size, N_JOINTS):
+            raise PercussionGymError(f"expected {cycles.size} commands (one per cycle), got {np.shape(commands)}")
         sent = commands if self._last_command is None else np.vstack([self._last_command, commands])
         ratio = float(np.max(np.abs(np.diff(sent, axis=0)) / h / np.asarray(MAX_JOINT_SPEED_RAD_S), initial=0.0))
         before = self._last

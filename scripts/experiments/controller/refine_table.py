@@ -1,0 +1,152 @@
+"""Refinement against the controller (issue #49, step 6): per style x held-out performer
+(1000, 1001) x controller (the export default cb3, URScript's default 0.1 / 300), the
+zero action, the controller model's inversion and per-piece CMA-ES (6000 windows), each
+heard by ``percussion-gym refine`` on 16 held-out test seed states, paired with the zero
+action on the same states (95 % intervals); each program's limit ratios and torque peak.
+
+Every run is one ``refine`` into ``--runs/NAME`` (its report.json); a row is appended to
+``--out`` (JSON lines, rewritten atomically) when its run finishes, so that a rerun plays
+only the missing runs (a run cut off leaves no report and is played again from its start).
+
+    .venv/bin/python scripts/experiments/controller/refine_table.py --out docs/results/controller_refine/samba_eighths.jsonl \\
+        --only samba eighths &
+    .venv/bin/python scripts/experiments/controller/refine_table.py --out docs/results/controller_refine/tilt.jsonl --only tilt
+    .venv/bin/python scripts/experiments/controller/refine_table.py --table-only \\
+        --out docs/results/controller_refine/tilt.jsonl \\
+        --rows docs/results/controller_refine/samba_eighths.jsonl --markdown docs/results/controller_refine_table.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from percussion_gym.fileio import write_text_atomic
+
+STYLES = ("samba", "tilt", "eighths")
+PERFORMERS = (1000, 1001)
+CONTROLLERS = ("servoj:125:0.05:1000", "servoj:125:0.1:300")
+METHODS = ("inversion", "cmaes")
+
+
+def run_name(style: str, performer: int, controller: str, method: str) -> str:
+    return f"{style}_{performer}_{controller.replace(':', '-')}_{method}"
+
+
+def summary(report: dict, style: str, performer: int, controller: str, method: str, wall_s: float) -> dict:
+    """What the table needs from a refine report (per-state similarities kept, for pairing)."""
+    keep = ("similarity_before", "similarity_after", "ceiling_similarity", "gap_closure", "gap_closure_ci95",
+            "window_similarity_before", "window_similarity_after", "window_ceiling_similarity", "window_gap_closure",
+            "window_gap_closure_ci95", "similarity_per_state", "window_similarity_per_state", "seed_states",
+            "verdict", "recommended", "warnings")
+    checks = {name: {k: v for k, v in c.items() if k != "sides"} for name, c in report["checks"].items()}
+    return {"style": style, "performer": performer, "controller": controller, "method": method,
+            **{k: report[k] for k in keep}, "checks": checks, "budget": report.get("budget"),
+            "method_details": report.get("method_details"), "wall_s": wall_s}
+
+
+def read_rows(path: Path) -> list[dict]:
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.is_file() else []
+
+
+def play(runs: Path, out: Path, methods, styles, n_states: int, budget: int, workers: int) -> None:
+    from agents.refine import refine
+    from percussion_gym.demo.loading import load_demonstration
+
+    rows = read_rows(out)
+    done = {(r["style"], r["performer"], r["controller"], r["method"]) for r in rows}
+    for style in styles:
+        for performer in PERFORMERS:
+            demo = load_demonstration(f"builtin:{style}/{performer}")
+            for controller in CONTROLLERS:
+                for method in methods:
+                    if (style, performer, controller, method) in done:
+                        continue
+                    name = run_name(style, performer, controller, method)
+                    folder = runs / name
+                    shutil.rmtree(folder, ignore_errors=True)  # a run cut off: played again from its start
+                    print(f"[{time.strftime('%H:%M:%S')}] {name}", flush=True)
+                    start = time.perf_counter()
+                    report = refine(demo, folder, demo_source=f"builtin:{style}/{performer}", method=method,
+                                    budget=budget if method == "cmaes" else None, workers=workers, seed=0,
+                                    n_states=n_states, env_overrides={"controller": controller},
+                                    say=lambda text: None, show_progress=False)
+                    rows.append(summary(report, style, performer, controller, method, time.perf_counter() - start))
+                    write_text_atomic(out, "".join(json.dumps(r) + "\n" for r in rows))
+                    print(f"  G window {report['window_gap_closure']:.3f} {report['window_gap_closure_ci95']}, "
+                          f"clip {report['gap_closure']:.3f}, {time.perf_counter() - start:.0f} s", flush=True)
+
+
+def paired(a: list[float], b: list[float], seed: int = 0) -> tuple[float, list[float]]:
+    """The mean of a - b over the same states and its 95 % bootstrap interval."""
+    d = np.asarray(a) - np.asarray(b)
+    boots = np.random.default_rng(seed).choice(d, size=(2000, d.size)).mean(axis=1)
+    return float(d.mean()), [float(np.percentile(boots, 2.5)), float(np.percentile(boots, 97.5))]
+
+
+def markdown(rows: list[dict]) -> str:
+    def ci(x):
+        return f"[{x[0]:.2f}, {x[1]:.2f}]" if x else "-"
+
+    lines = ["| style / performer | controller | zero window / clip | inversion window / clip | inversion G window | "
+             "CMA-ES window / clip | CMA-ES G window | CMA-ES - inversion, window | limits (speed cmd / accel motion / torque) |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    index = {(r["style"], r["performer"], r["controller"], r["method"]): r for r in rows}
+    for style in STYLES:
+        for performer in PERFORMERS:
+            for controller in CONTROLLERS:
+                inv, cma = (index.get((style, performer, controller, m)) for m in METHODS)
+                first = inv or cma
+                if first is None:
+                    continue
+                cells = [f"{style} / {performer}", controller,
+                         f"{first['window_similarity_before']:.3f} / {first['similarity_before']:.3f}"]
+                for r in (inv, cma):
+                    cells += ["-", "-"] if r is None else [
+                        f"{r['window_similarity_after']:.3f} / {r['similarity_after']:.3f}",
+                        f"{r['window_gap_closure']:.2f} {ci(r['window_gap_closure_ci95'])}"]
+                if inv and cma and inv["seed_states"] == cma["seed_states"]:
+                    d, d_ci = paired(cma["window_similarity_per_state"]["after"], inv["window_similarity_per_state"]["after"])
+                    cells.append(f"{d:+.3f} {ci(d_ci)}")
+                else:
+                    cells.append("-")
+                limits = []
+                for r in (inv, cma):
+                    if r is not None:
+                        c = r["checks"]["refined"]
+                        limits.append(f"{r['method']}: {c['max_velocity_ratio']:.2f} / {c['max_acceleration_ratio']:.2f}"
+                                      f" / {c.get('max_torque_ratio', float('nan')):.2f}")
+                cells.append("; ".join(limits))
+                lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", type=Path, required=True, help="the rows (JSON lines; a rerun plays the missing ones)")
+    parser.add_argument("--runs", type=Path, default=Path("runs/controller_refine"), help="the refine folders")
+    parser.add_argument("--markdown", type=Path, help="write the table here")
+    parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
+    parser.add_argument("--only", nargs="+", default=list(STYLES), choices=STYLES, help="these styles")
+    parser.add_argument("--states", type=int, default=16)
+    parser.add_argument("--budget", type=int, default=6000, help="CMA-ES: simulated windows")
+    parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--table-only", action="store_true", help="only write the table from --out and --rows")
+    parser.add_argument("--rows", type=Path, nargs="*", default=[], help="more rows files for the table")
+    args = parser.parse_args(argv)
+    if not args.table_only:
+        play(args.runs, args.out, args.methods, args.only, args.states, args.budget, args.workers)
+    if args.markdown:
+        rows = [row for path in [args.out, *args.rows] for row in read_rows(path)]
+        write_text_atomic(args.markdown, markdown(rows))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
