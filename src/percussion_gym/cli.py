@@ -94,8 +94,10 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     """fit → retarget → IK → filter → limits → tracking check → export."""
     from percussion_gym.jobs.reproduce import format_reproduction, run_reproduce
     from percussion_gym.reproduction import ReproductionConfig
+    from percussion_gym.robot.export import servoj_settings
     from percussion_gym.robot.retarget import Placement
 
+    servoj_settings(args.controller or "cb3")  # a controller the script cannot take: before any work
     out = prepare_out_dir(args.out, overwrite=args.overwrite)
     (demo,) = _load(args, args.demo)
     placement = Placement(scale=args.scale) if args.shoulder is None else Placement(tuple(args.shoulder), scale=args.scale)

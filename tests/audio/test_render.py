@@ -118,3 +118,14 @@ def test_a_target_built_in_parallel_is_the_serial_build(demo, monkeypatch, first
     assert maps[0] == 6 and (first_guess == "usual" or maps[1] == 5)
     assert [w.ceiling_similarity for w in forked.windows] == [w.ceiling_similarity for w in serial.windows]
     assert np.array_equal(forked.features.onset, serial.features.onset)
+
+
+def test_listen_hears_through_the_asked_controller(tmp_path, capsys):
+    from percussion_gym.cli import main
+
+    assert main(["listen", "builtin:eighths", "--out", str(tmp_path / "slow"), "--controller", "servoj:125:0.1:300",
+                 "--json"]) == 0
+    slow = json.loads(capsys.readouterr().out)
+    assert slow["settings"]["controller"] == "servoj:125:0.1:300" and slow["settings"]["env_id"].endswith("-v10")
+    assert main(["listen", "builtin:eighths", "--out", str(tmp_path / "bad"), "--controller", "randomized"]) == 2
+    assert "one program plays through one controller" in capsys.readouterr().err

@@ -124,6 +124,20 @@ def test_reproduce_command_json(tmp_path, capsys):
     assert report["tracking_rms_rad"] <= 0.010
     for path in report["files"].values():
         assert (tmp_path / path.split("/")[-1]).exists()
+    assert "servoj(q, 0, 0, 0.0080, 0.05, 1000)" in (tmp_path / "trajectory.script").read_text()  # cb3, v10's
+
+
+def test_reproduce_exports_for_the_asked_controller_and_names_a_bad_one(tmp_path, capsys):
+    pytest.importorskip("mujoco")
+    assert main(["reproduce", "builtin:eighths", "--out", str(tmp_path / "e"), "--controller", "e-series",
+                 "--no-track", "--json"]) == 0
+    script = (tmp_path / "e" / "trajectory.script").read_text()
+    assert "servoj(q, 0, 0, 0.0020, 0.03, 2000)" in script and script.count("send([") > 20 * 500
+    capsys.readouterr()
+    assert main(["reproduce", "builtin:eighths", "--out", str(tmp_path / "b"), "--controller", "servoj:200:0.1:300",
+                 "--no-track"]) == 2
+    err = capsys.readouterr().err
+    assert "rate_hz" in err and "Traceback" not in err
 
 
 def test_limit_stage_on_violating_joints_equals_the_full_qp():

@@ -37,8 +37,8 @@ def test_the_familys_own_controller_is_recovered():
     np.testing.assert_allclose(params.model_lookahead_s, truth.model_lookahead_s, rtol=0.02)
 
 
-def _write(path, log: ControllerLog, extra: bool = True) -> None:
-    header = ["timestamp", *[f"command_q_{j}" for j in range(6)], *[f"actual_q_{j}" for j in range(6)]]
+def _write(path, log: ControllerLog, extra: bool = True, commands: str = "command_q_{}") -> None:
+    header = ["timestamp", *[commands.format(j) for j in range(6)], *[f"actual_q_{j}" for j in range(6)]]
     rows = np.column_stack([log.t_s + 1000.0, log.command_q, log.actual_q])
     if extra:  # further RTDE columns are ignored
         header.append("actual_TCP_pose_0")
@@ -63,6 +63,17 @@ def test_the_command_writes_the_controller_and_the_prediction_and_the_env_takes_
     assert params.rate_hz == 125.0 and params.lookahead_s[0] == 0.1 and params.gain[0] == 300.0
     assert main(args) == 2 and "exists" in capsys.readouterr().err  # never overwritten unasked
     assert main([*args, "--overwrite"]) == 0
+
+
+def test_an_rtde_recording_of_the_exported_program_is_a_log(tmp_path):
+    """The exported URScript writes each command to the float output registers 0-5: a raw RTDE
+    recording (output_double_register_0..5 beside actual_q_0..5) reads as the same log."""
+    log = _log("in_loop", 125.0, 1, 2.0)
+    _write(tmp_path / "named.csv", log)
+    _write(tmp_path / "rtde.csv", log, commands="output_double_register_{}")
+    named, rtde = read_log(tmp_path / "named.csv"), read_log(tmp_path / "rtde.csv")
+    np.testing.assert_array_equal(named.command_q, rtde.command_q)
+    np.testing.assert_array_equal(named.actual_q, rtde.actual_q)
 
 
 def test_bad_logs_are_named(tmp_path):

@@ -84,3 +84,15 @@ def test_rate_limiting_holds_each_step_and_leaves_slow_commands_alone():
     jump = np.ones((5, 6))
     limited = rate_limited(jump, np.zeros(6), np.full(6, 0.3))
     np.testing.assert_allclose(limited[:, 0], [0.3, 0.6, 0.9, 1.0, 1.0])
+
+
+def test_a_state_too_fast_for_the_limits_gets_the_least_excess_not_an_error():
+    """A joint already moving at 3 rad/s with 1 rad/s² allowed cannot stop within the limit:
+    the QP still answers, over the limit only while it must be, then within it."""
+    params = SPECS[0]
+    servo = c.ServojController(params, np.zeros(6), qd0=np.full(6, 3.0))
+    commands = invert(servo, np.zeros((60, 6)), np.full(6, 1.0), SPEED)
+    _, accels = _motion(servo, commands)
+    assert np.all(np.isfinite(commands))
+    over = np.abs(accels[:, 0]) > LIMIT_MARGIN * 1.0 + 1e-6
+    assert over[0] and not over[-10:].any()

@@ -221,7 +221,7 @@ class WindowResult:
     features: object = None  # the window's AudioFeatures (None if unstable)
     max_torque_ratio: float = float("nan")  # max |tau| / torque limit over the window's steps and joints
     torque_saturated_fraction: float = float("nan")  # fraction of the window's steps with a joint at its limit
-    controller_fault: bool = False  # a command over a joint's speed limit: a real controller's protective stop
+    controller_fault: bool = False  # a command over a joint's speed limit (a UR's protective stop), or no inversion found
 
     @property
     def failed(self) -> bool:
@@ -330,18 +330,20 @@ class Performance:
         self.q_played[w0 : w0 + t.size] = q
         self.qd_played[w0 : w0 + t.size] = qd
         clock = time.perf_counter()
-        commands = None
+        commands, fault = None, False
         if inversion is not None and self.servo is not None and np.any(np.asarray(inversion) != 0.0):
-            commands, q, qd = self._inverted(t, q, qd, np.asarray(inversion, dtype=np.float64))
+            try:
+                commands, q, qd = self._inverted(t, q, qd, np.asarray(inversion, dtype=np.float64))
+            except PercussionGymError:  # the solver found no commands: the window cannot be played (a fault)
+                fault = True
             clock = self._tick("inversion", clock)
         self.command_q[w0 : w0 + t.size], self.command_qd[w0 : w0 + t.size] = q, qd
         # a window's last sample is the next one's first, which the next window's join
         # overwrites (to the ulp in q, by its own difference in qd): kept for an exact replay
         self.window_ends.append((w0 + t.size - 1, q[-1].copy(), qd[-1].copy()))
-        fault = False
         if self.servo is not None:  # the program streamed through servoj: the arm follows its motion
             q, qd, speed_ratio = self.servo.follow(t, q, qd, commands)
-            fault = speed_ratio > 1.0 + 1e-9  # a command over a joint's speed limit: a protective stop
+            fault = fault or speed_ratio > 1.0 + 1e-9  # a command over a joint's speed limit: a protective stop
             clock = self._tick("controller", clock)
         record = self.sim.run_window(t, q_ref=q, qd_ref=qd)
         clock = self._tick("simulation", clock)

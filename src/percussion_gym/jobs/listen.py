@@ -17,6 +17,10 @@ def sound_settings(n_seeds: int | None = None, controller=None):
     from percussion_gym.envs.versions import NEWEST
     from percussion_gym.errors import PercussionGymError
 
+    from percussion_gym.sim.controller import parse_controller
+
+    if controller is not None:
+        parse_controller(controller)  # one program plays through one controller ("randomized" is a pool)
     settings = {**({} if n_seeds is None else {"n_seeds": int(n_seeds)}),
                 **({} if controller is None else {"controller": controller})}
     try:

@@ -2,8 +2,8 @@
 
 A log holds one row per control cycle, on the controller's clock: ``timestamp`` (RTDE's
 controller time, s), ``command_q_0`` … ``command_q_5`` (what the program sent to servoj
-that cycle, rad: recorded beside RTDE on the controller's clock, e.g. from RTDE output registers
-the program writes, which the exported URScript does not do yet) and
+that cycle, rad: the exported URScript writes it to the float output registers 0-5, so an
+RTDE recording's ``output_double_register_0`` … ``_5`` columns serve as well) and
 ``actual_q_0`` … ``actual_q_5`` (RTDE's ``actual_q``, rad); other columns are ignored.
 
 The fit, per joint, in two steps:
@@ -34,6 +34,7 @@ from percussion_gym.errors import PercussionGymError
 from percussion_gym.sim.controller import N_JOINTS, RATES_HZ, ServojController, ServojParams
 
 COMMAND_COLUMNS = tuple(f"command_q_{j}" for j in range(N_JOINTS))
+REGISTER_COLUMNS = tuple(f"output_double_register_{j}" for j in range(N_JOINTS))  # where the URScript writes them
 ACTUAL_COLUMNS = tuple(f"actual_q_{j}" for j in range(N_JOINTS))
 MAX_LOOP_CYCLES = 3
 MAX_COMMAND_CYCLES = 12  # 96 ms at 125 Hz, 24 ms at 500 Hz: the transport delays the search starts from
@@ -63,15 +64,17 @@ def read_log(path: str | Path, rate_hz: float | None = None) -> ControllerLog:
     with path.open(newline="") as fh:
         reader = csv.reader(fh)
         header = [h.strip() for h in next(reader, [])]
-        missing = [c for c in ("timestamp", *COMMAND_COLUMNS, *ACTUAL_COLUMNS) if c not in header]
+        commands = REGISTER_COLUMNS if set(REGISTER_COLUMNS) <= set(header) and not set(COMMAND_COLUMNS) & set(header) \
+            else COMMAND_COLUMNS
+        missing = [c for c in ("timestamp", *commands, *ACTUAL_COLUMNS) if c not in header]
         if missing:
             raise PercussionGymError(f"{path}: missing column(s) {missing}; a log needs timestamp, "
-                                     "command_q_0..5 and actual_q_0..5")
-        columns = [header.index(c) for c in ("timestamp", *COMMAND_COLUMNS, *ACTUAL_COLUMNS)]
+                                     "command_q_0..5 (or output_double_register_0..5) and actual_q_0..5")
+        columns = [header.index(c) for c in ("timestamp", *commands, *ACTUAL_COLUMNS)]
         rows = []
         for line, row in enumerate(reader, start=2):
             values = []
-            for name, k in zip(("timestamp", *COMMAND_COLUMNS, *ACTUAL_COLUMNS), columns):
+            for name, k in zip(("timestamp", *commands, *ACTUAL_COLUMNS), columns):
                 try:
                     value = float(row[k])
                 except (IndexError, ValueError):

@@ -6,9 +6,13 @@ its present state, the joints after each of the next N cycles are ``m = f + G c`
 the motion with every command 0, ``G`` the impulse response as a lower-triangular
 Toeplitz matrix), and so are its accelerations. Per joint, one small QP:
 
-    min_c  ‖f + G c − r‖² + ρ ‖Δc‖²
+    min_c  ‖f + G c − r‖² + ρ ‖Δc‖² + w Σ e_k
     s.t.   |c_k − c_(k−1)| ≤ v_max · h        (the command's speed: a UR's protective stop)
-           |a_k| ≤ a_max                       (the motion's acceleration: the arm's torque headroom)
+           |a_k| ≤ a_max + e_k,  e_k ≥ 0       (the motion's acceleration: the arm's torque headroom)
+
+(``e``: an excess the exact penalty ``w`` keeps at 0 wherever the limit can hold at all; a
+state that already carries a joint too fast for it, e.g. after an extrapolated blend, gets the
+least excess rather than no answer.)
 
 ``r``: the reference at the cycles (the program the ideal controller would play), ``Δc``
 from the last command sent, ``ρ`` a small smoothing weight. Solved with Clarabel (an
@@ -25,6 +29,11 @@ from percussion_gym.sim.controller import N_JOINTS, ServojController
 
 LIMIT_MARGIN = 0.98  # the QP keeps this fraction of each limit (the solver meets its rows to ~1e-8)
 SMOOTH_WEIGHT = 1e-6  # ρ: x ‖Δc‖² (rad²) beside the tracking error, a tie-break in flat directions
+# an acceleration over the limit costs this per rad/s² (an exact penalty: far above the tracking
+# term's multipliers, so the limit holds wherever it can; where the state already carries the
+# joint too fast for it, the least excess is taken instead of no answer)
+ACCEL_EXCESS_WEIGHT = 1e2
+OBJECTIVE_SCALE = 1e6  # the objective in mrad²: the solver's absolute gap tolerance (1e-8) is then 1e-7 rad
 
 
 def invert(controller: ServojController, reference_q: np.ndarray, accel_limits_rad_s2, speed_limits_rad_s) -> np.ndarray:
@@ -33,7 +42,7 @@ def invert(controller: ServojController, reference_q: np.ndarray, accel_limits_r
     try:
         import clarabel
     except ImportError:
-        raise PercussionGymError("model inversion needs Clarabel: pip install 'percussion-gym[rl]' (or clarabel)") from None
+        raise PercussionGymError("model inversion needs Clarabel: pip install 'percussion-gym[env]' (or clarabel)") from None
     r = np.asarray(reference_q, dtype=np.float64)
     if r.ndim != 2 or r.shape[1] != N_JOINTS or r.shape[0] < 1 or not np.all(np.isfinite(r)):
         raise PercussionGymError(f"the reference must be finite, shaped (N, {N_JOINTS}), got {r.shape}")
@@ -56,14 +65,14 @@ def invert(controller: ServojController, reference_q: np.ndarray, accel_limits_r
 def _joint_qp(controller: ServojController, j: int, r: np.ndarray, v: float, a_max: float):
     """Joint ``j``'s QP in Clarabel's form (½xᵀPx + qᵀx, Ax + s = b, s in the zero cone for
     the first ``n_zero`` rows, nonnegative after), sparse and banded: x = (c_0..c_(N−1),
-    a_0..a_(N−1), q_1..q_N, q̇_1..q̇_N), the model's recursion (controller._run) as equalities,
+    a_0..a_(N−1), q_1..q_N, q̇_1..q̇_N, e_0..e_(N−1)), the model's recursion (controller._run) as equalities,
     its delay lines' present contents (the joints already read, the commands in transport) as constants."""
     import scipy.sparse as sparse
 
     p = controller.params
     n, h = r.size, p.period_s
     K, T, lag, m = p.stiffness[j], p.model_lookahead_s[j], int(p.loop_cycles[j]), p.command_cycles
-    C, A_, Q, D = 0, n, 2 * n, 3 * n  # where each block of x starts (q_k, q̇_k for k >= 1 at Q + k - 1, D + k - 1)
+    C, A_, Q, D, E = 0, n, 2 * n, 3 * n, 4 * n  # where each block of x starts (q_k, q̇_k for k >= 1 at Q + k - 1, D + k - 1)
     rows, cols, vals, rhs = [], [], [], []
 
     def put(row: int, entries) -> None:
@@ -107,20 +116,23 @@ def _joint_qp(controller: ServojController, j: int, r: np.ndarray, v: float, a_m
         rhs.append(v * h + const)
         put(row + 1, [(C + k, -1.0)] + [(c, -v_) for c, v_ in before])
         rhs.append(v * h - const)
-        put(row + 2, [(A_ + k, 1.0)])
+        put(row + 2, [(A_ + k, 1.0), (E + k, -1.0)])
         rhs.append(a_max)
-        put(row + 3, [(A_ + k, -1.0)])
+        put(row + 3, [(A_ + k, -1.0), (E + k, -1.0)])
         rhs.append(a_max)
-        row += 4
-    A = sparse.csc_matrix((vals, (rows, cols)), shape=(row, 4 * n))
+        put(row + 4, [(E + k, -1.0)])
+        rhs.append(0.0)
+        row += 5
+    A = sparse.csc_matrix((vals, (rows, cols)), shape=(row, 5 * n))
     # the objective: sum (q_k - r_k)^2 + rho sum (c_k - c_(k-1))^2 (c_(-1) the last command sent)
     diff = sparse.diags([np.ones(n), -np.ones(n - 1)], [0, -1], shape=(n, n), format="csc")
     first = np.zeros(n)
     first[0] = previous
     P = sparse.block_diag([2.0 * SMOOTH_WEIGHT * (diff.T @ diff), sparse.csc_matrix((n, n)),
-                           2.0 * sparse.identity(n), sparse.csc_matrix((n, n))], format="csc")
-    q = np.concatenate([-2.0 * SMOOTH_WEIGHT * (diff.T @ first), np.zeros(n), -2.0 * r, np.zeros(n)])
-    return sparse.triu(P, format="csc"), q, A, np.asarray(rhs), n_zero
+                           2.0 * sparse.identity(n), sparse.csc_matrix((2 * n, 2 * n))], format="csc")
+    q = np.concatenate([-2.0 * SMOOTH_WEIGHT * (diff.T @ first), np.zeros(n), -2.0 * r, np.zeros(n),
+                        np.full(n, ACCEL_EXCESS_WEIGHT)])
+    return sparse.triu(OBJECTIVE_SCALE * P, format="csc"), OBJECTIVE_SCALE * q, A, np.asarray(rhs), n_zero
 
 
 def rate_limited(commands: np.ndarray, previous, max_step) -> np.ndarray:
