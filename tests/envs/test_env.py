@@ -56,7 +56,7 @@ def test_registered_ids_make_without_import():
     assert spec.max_episode_steps and gymnasium.spec(FULL_ID).max_episode_steps is None  # the env ends it
     env = gymnasium.make(f"percussion_gym:{WINDOW_ID}", demo=SHORT, n_reference_states=1, n_target_renders=2, window_s=1.5)
     assert env.unwrapped.config.window_s == 1.5 and env.unwrapped.n_steps == 2  # kwargs pass through make
-    assert env.action_space.shape == (10 * 6,)  # 10 smooth bumps per (1.5 s) window, x y z and rotation
+    assert env.action_space.shape == (10 * 6 + 6,)  # 10 smooth bumps per (1.5 s) window, x y z and rotation, 6 shares
     env.close()
 
 
@@ -273,7 +273,7 @@ def test_zero_action_reproduces_the_baseline_and_terms_sum():
 
 def test_full_mode_zero_action_reproduces_the_clip_baseline():
     full = make("full", baseline="state")
-    assert full.action_space.shape == (full.unwrapped.context.n_windows * 10 * 6,)  # 10 bumps per window, 6 dofs
+    assert full.action_space.shape == (full.unwrapped.context.n_windows * (10 * 6 + 6),)  # 10 bumps x 6 dofs, 6 shares
     full.reset(seed=3)
     _, reward, terminated, truncated, info = full.step(np.zeros(full.action_space.shape, np.float32))
     assert terminated and not truncated

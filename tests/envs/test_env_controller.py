@@ -139,3 +139,20 @@ def test_randomized_draws_a_pool_controller_per_episode_outside_the_held_out_reg
     assert baselines["servoj:125:0.2:300"] < baselines["servoj:125:0.05:1500"]
     with pytest.raises(PercussionGymError, match="pool of controllers"):
         c.parse_controller("randomized")
+
+
+def test_random_v10_actions_send_commands_within_the_speed_limit():
+    """Shares anywhere in [-1.5, 1.5] (extrapolated blends included) never make a protective
+    stop: the program holds each command step within the speed limit."""
+    from agents.refine import _limit_check
+
+    env = CaxixiRefineEnv(**QUICK)
+    rng = np.random.default_rng(5)
+    for _ in range(2):
+        env.reset(seed=0, options={"seed_state": 4})
+        terminated = False
+        while not terminated:
+            _, _, terminated, _, info = env.step(rng.uniform(-1, 1, env.action_space.shape).astype(np.float32))
+            assert not info["controller_fault"] and not info["sim_unstable"]
+        checks = _limit_check(env.played_program(), env.config.accel_limits_rad_s2, False, "feedforward", env.config.controller)
+        assert checks["max_velocity_ratio"] <= 1.0

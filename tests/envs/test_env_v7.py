@@ -1,5 +1,6 @@
-"""Env v7 (and v8, which keeps it): the optimised placement and mounting, windows joined
-within the limits, the per-window action basis; v8's torque feedforward."""
+"""Env v7 (and v8 and v9, which keep it): the optimised placement and mounting, windows joined
+within the limits, the per-window action basis; v8's torque feedforward. Played on v9, the
+newest with the ideal controller (v10's commands: tests/envs/test_env_controller.py)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ pytest.importorskip("mujoco")
 
 from percussion_gym.demo.synthetic import perform  # noqa: E402
 from percussion_gym.envs import FULL_ID, WINDOW_ID, versioned_id  # noqa: E402
+from percussion_gym.envs.versions import LATEST, VERSIONS  # noqa: E402
 from percussion_gym.envs.caxixi_refine import CaxixiRefineEnv  # noqa: E402
 from percussion_gym.reproduction.placement import OPTIMISED_MOUNTING  # noqa: E402
 from percussion_gym.robot import limits, ur3  # noqa: E402
@@ -37,12 +39,13 @@ def _episode(env, actions):
 
 @pytest.fixture(scope="module")
 def v7():
-    return gym.make(WINDOW_ID, demo=TILT, **QUICK)
+    return gym.make(versioned_id("CaxixiRefine", 9), demo=TILT, **QUICK)
 
 
-def test_the_newest_ids_are_v9_and_the_older_name_their_settings():
-    assert WINDOW_ID.endswith("-v9") and FULL_ID.endswith("-v9")
-    assert gym.spec(versioned_id("CaxixiRefine", 7)).kwargs == {"mode": "window", "tracking": "pd", "calibration_model": "plain"}
+def test_the_newest_ids_are_the_latest_and_the_older_name_their_settings():
+    assert WINDOW_ID.endswith(f"-v{LATEST}") and FULL_ID.endswith(f"-v{LATEST}") and LATEST == 10
+    assert gym.spec(versioned_id("CaxixiRefine", 7)).kwargs == {"mode": "window", "tracking": "pd", "calibration_model": "plain",
+                                                                 "controller": "ideal", "inversion_scale": None}
     spec = gym.spec(versioned_id("CaxixiRefine", 6))
     assert spec.kwargs["placement"] == "default" and spec.kwargs["join"] == "hermite"
     assert spec.kwargs["action_basis"] is None and spec.kwargs["dofs"] == "position"
@@ -82,9 +85,9 @@ def test_the_context_is_placed_and_the_caxixi_mounted_by_the_optimised_adapter(v
 
 
 def test_the_action_weighs_smooth_bumps_per_window_in_both_modes():
-    window = CaxixiRefineEnv(demo=TILT, **QUICK)
+    window = CaxixiRefineEnv(demo=TILT, config=VERSIONS[9], **QUICK)
     assert window.action_space.shape == (10 * 6,)
-    full = CaxixiRefineEnv(demo=TILT, mode="full", **QUICK)
+    full = CaxixiRefineEnv(demo=TILT, mode="full", config=VERSIONS[9], **QUICK)
     n = full.context.n_windows
     assert full.action_space.shape == (n * 10 * 6,)
     basis = full._basis

@@ -17,7 +17,7 @@ from percussion_gym.errors import PercussionGymError  # noqa: E402
 
 SHORT = perform("samba", 0, duration_s=3.0).measured  # 3 windows of 1 s
 KWARGS = {"n_reference_states": 2, "n_target_renders": 2}
-PLAY = {"lead_in_s": VERSIONS[7].lead_in_s, "accel_limit_scale": VERSIONS[7].accel_limit_scale, "join": VERSIONS[7].join}
+PLAY = VERSIONS[10].play_kwargs()  # the newest: the program streamed through the export default's servoj
 
 
 @pytest.fixture(scope="module")

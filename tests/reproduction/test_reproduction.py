@@ -133,6 +133,8 @@ def test_reproduce_exports_for_the_asked_controller_and_names_a_bad_one(tmp_path
                  "--no-track", "--json"]) == 0
     script = (tmp_path / "e" / "trajectory.script").read_text()
     assert "servoj(q, 0, 0, 0.0020, 0.03, 2000)" in script and script.count("send([") > 20 * 500
+    sidecar = json.loads((tmp_path / "e" / "trajectory.json").read_text())
+    assert sidecar["urscript_controller"] == "servoj:500:0.03:2000"
     capsys.readouterr()
     assert main(["reproduce", "builtin:eighths", "--out", str(tmp_path / "b"), "--controller", "servoj:200:0.1:300",
                  "--no-track"]) == 2

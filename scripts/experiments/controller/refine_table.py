@@ -55,16 +55,17 @@ def read_rows(path: Path) -> list[dict]:
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.is_file() else []
 
 
-def play(runs: Path, out: Path, methods, styles, n_states: int, budget: int, workers: int) -> None:
+def play(runs: Path, out: Path, methods, styles, n_states: int, budget: int, workers: int,
+         performers=PERFORMERS, controllers=CONTROLLERS) -> None:
     from agents.refine import refine
     from percussion_gym.demo.loading import load_demonstration
 
     rows = read_rows(out)
     done = {(r["style"], r["performer"], r["controller"], r["method"]) for r in rows}
     for style in styles:
-        for performer in PERFORMERS:
+        for performer in performers:
             demo = load_demonstration(f"builtin:{style}/{performer}")
-            for controller in CONTROLLERS:
+            for controller in controllers:
                 for method in methods:
                     if (style, performer, controller, method) in done:
                         continue
@@ -134,6 +135,8 @@ def main(argv=None) -> int:
     parser.add_argument("--markdown", type=Path, help="write the table here")
     parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
     parser.add_argument("--only", nargs="+", default=list(STYLES), choices=STYLES, help="these styles")
+    parser.add_argument("--performers", nargs="+", type=int, default=list(PERFORMERS))
+    parser.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS)
     parser.add_argument("--states", type=int, default=16)
     parser.add_argument("--budget", type=int, default=6000, help="CMA-ES: simulated windows")
     parser.add_argument("--workers", type=int, default=1)
@@ -141,7 +144,8 @@ def main(argv=None) -> int:
     parser.add_argument("--rows", type=Path, nargs="*", default=[], help="more rows files for the table")
     args = parser.parse_args(argv)
     if not args.table_only:
-        play(args.runs, args.out, args.methods, args.only, args.states, args.budget, args.workers)
+        play(args.runs, args.out, args.methods, args.only, args.states, args.budget, args.workers, args.performers,
+             args.controllers)
     if args.markdown:
         rows = [row for path in [args.out, *args.rows] for row in read_rows(path)]
         write_text_atomic(args.markdown, markdown(rows))

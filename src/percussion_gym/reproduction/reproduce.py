@@ -139,7 +139,7 @@ def export_reproduction(reproduction: Reproduction, out_dir, *, controller: str 
     with its ``.json`` sidecar (limits, placement) and ``trajectory.script``."""
     from pathlib import Path
 
-    from percussion_gym.robot.export import write_joint_csv, write_urscript
+    from percussion_gym.robot.export import servoj_settings, write_joint_csv, write_urscript
 
     out = Path(out_dir)
     report = reproduction.report
@@ -156,6 +156,7 @@ def export_reproduction(reproduction: Reproduction, out_dir, *, controller: str 
             },
             "base_transform": reproduction.placement.as_dict(),
             "mounting": mounting_named(reproduction.placement.tool),
+            "urscript_controller": servoj_settings(controller).name(),  # what trajectory.script's servoj plays
         },
     )
     script = write_urscript(out / "trajectory.script", reproduction.t_ref_s, reproduction.q_ref, controller=controller,
