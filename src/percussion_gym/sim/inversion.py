@@ -73,56 +73,52 @@ def _joint_qp(controller: ServojController, j: int, r: np.ndarray, v: float, a_m
     n, h = r.size, p.period_s
     K, T, lag, m = p.stiffness[j], p.model_lookahead_s[j], int(p.loop_cycles[j]), p.command_cycles
     C, A_, Q, D, E = 0, n, 2 * n, 3 * n, 4 * n  # where each block of x starts (q_k, q̇_k for k >= 1 at Q + k - 1, D + k - 1)
-    rows, cols, vals, rhs = [], [], [], []
+    k = np.arange(n)
+    ring_q = lambda offset: controller._seen_q[(controller._now + offset) % controller._depth, j]  # noqa: E731
+    ring_qd = lambda offset: controller._seen_qd[(controller._now + offset) % controller._depth, j]  # noqa: E731
+    rows, cols, vals = [], [], []
 
-    def put(row: int, entries) -> None:
-        for col, val in entries:
-            rows.append(row), cols.append(col), vals.append(val)
+    def put(row, col, val) -> None:
+        row, col = np.broadcast_arrays(np.asarray(row), np.asarray(col))
+        rows.append(row.ravel()), cols.append(col.ravel())
+        vals.append(np.broadcast_to(np.asarray(val, dtype=np.float64), row.shape).ravel())
 
-    def state(k: int, which: str):
-        """q_k or q̇_k as ([(col, coefficient)], constant): a variable for k >= 1, else the
-        joint read k cycles before the present (its ring of readings)."""
-        if k >= 1:
-            return [((Q if which == "q" else D) + k - 1, 1.0)], 0.0
-        ring = controller._seen_q if which == "q" else controller._seen_qd
-        return [], float(ring[(controller._now + k) % controller._depth, j])
-
-    row = 0
-    for k in range(n):  # q_(k+1) = q_k + h q̇_k + h²/2 a_k;  q̇_(k+1) = q̇_k + h a_k
-        (qk, q_const), (dk, d_const) = state(k, "q"), state(k, "qd")
-        put(row, [(Q + k, 1.0), (A_ + k, -0.5 * h * h)] + [(c, -v_) for c, v_ in qk] + [(c, -h * v_) for c, v_ in dk])
-        rhs.append(q_const + h * d_const)
-        put(row + 1, [(D + k, 1.0), (A_ + k, -h)] + [(c, -v_) for c, v_ in dk])
-        rhs.append(d_const)
-        row += 2
+    # rows 2k, 2k + 1: q_(k+1) = q_k + h q̇_k + h²/2 a_k;  q̇_(k+1) = q̇_k + h a_k (q_0, q̇_0: the present reading)
+    later = k[1:]
+    put(2 * k, Q + k, 1.0), put(2 * k, A_ + k, -0.5 * h * h), put(2 * later, Q + later - 1, -1.0)
+    put(2 * later, D + later - 1, -h)
+    put(2 * k + 1, D + k, 1.0), put(2 * k + 1, A_ + k, -h), put(2 * later + 1, D + later - 1, -1.0)
+    rhs_dynamics = np.zeros(2 * n)
+    rhs_dynamics[0], rhs_dynamics[1] = float(ring_q(0)) + h * float(ring_qd(0)), float(ring_qd(0))
+    # rows 2n + k: a_k = K (c_(k-m) - q_(k-lag) - T q̇_(k-lag)), the joints read before now and the
+    # commands still in transport as constants
+    row = 2 * n + k
+    put(row, A_ + k, 1.0)
+    seen = k - lag >= 1
+    put(row[seen], Q + k[seen] - lag - 1, K), put(row[seen], D + k[seen] - lag - 1, K * T)
+    q_const = np.where(seen, 0.0, [float(ring_q(i)) if i <= 0 else 0.0 for i in k - lag])
+    d_const = np.where(seen, 0.0, [float(ring_qd(i)) if i <= 0 else 0.0 for i in k - lag])
+    sent = k - m >= 0
+    put(row[sent], C + k[sent] - m, -K)
     queued = controller._in_transport
-    for k in range(n):  # a_k = K (c_(k-m) - q_(k-lag) - T q̇_(k-lag))
-        (qk, q_const), (dk, d_const) = state(k - lag, "q"), state(k - lag, "qd")
-        entries = [(A_ + k, 1.0)] + [(c, K * v_) for c, v_ in qk] + [(c, K * T * v_) for c, v_ in dk]
-        command_const = 0.0
-        if k - m >= 0:
-            entries.append((C + k - m, -K))
-        else:
-            command_const = float(queued[k][j])
-        put(row, entries)
-        rhs.append(K * command_const - K * q_const - K * T * d_const)
-        row += 1
-    n_zero = row
+    command_const = np.array([0.0 if i >= m else float(queued[i][j]) for i in k])
+    rhs_accel = K * command_const - K * q_const - K * T * d_const
+    n_zero = 3 * n
+    # rows 3n + 5k ... + 4: |c_k - c_(k-1)| <= v h (c_(-1): the last command sent);  |a_k| <= a_max + e_k, e_k >= 0
     previous = float(controller.last_command()[j])
-    for k in range(n):  # |c_k - c_(k-1)| <= v h;  |a_k| <= a_max
-        before = [] if k == 0 else [(C + k - 1, -1.0)]
-        const = previous if k == 0 else 0.0
-        put(row, [(C + k, 1.0)] + before)
-        rhs.append(v * h + const)
-        put(row + 1, [(C + k, -1.0)] + [(c, -v_) for c, v_ in before])
-        rhs.append(v * h - const)
-        put(row + 2, [(A_ + k, 1.0), (E + k, -1.0)])
-        rhs.append(a_max)
-        put(row + 3, [(A_ + k, -1.0), (E + k, -1.0)])
-        rhs.append(a_max)
-        put(row + 4, [(E + k, -1.0)])
-        rhs.append(0.0)
-        row += 5
+    base = n_zero + 5 * k
+    put(base, C + k, 1.0), put(base[1:], C + later - 1, -1.0)
+    put(base + 1, C + k, -1.0), put(base[1:] + 1, C + later - 1, 1.0)
+    put(base + 2, A_ + k, 1.0), put(base + 2, E + k, -1.0)
+    put(base + 3, A_ + k, -1.0), put(base + 3, E + k, -1.0)
+    put(base + 4, E + k, -1.0)
+    first_step = np.zeros(n)
+    first_step[0] = previous
+    rhs_limits = np.column_stack([v * h + first_step, v * h - first_step, np.full(n, a_max), np.full(n, a_max),
+                                  np.zeros(n)]).ravel()
+    rhs = np.concatenate([rhs_dynamics, rhs_accel, rhs_limits])
+    row = rhs.size
+    rows, cols, vals = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
     A = sparse.csc_matrix((vals, (rows, cols)), shape=(row, 5 * n))
     # the objective: sum (q_k - r_k)^2 + rho sum (c_k - c_(k-1))^2 (c_(-1) the last command sent)
     diff = sparse.diags([np.ones(n), -np.ones(n - 1)], [0, -1], shape=(n, n), format="csc")
