@@ -180,22 +180,23 @@ def run_cmaes(evaluate: Evaluator, dim: int, budget: int, sigma0: float, popsize
 
 def run_windowed_cmaes(evaluate: Evaluator, n_windows: int, budget: int, sigma0: float, popsize: int | None,
                        seed: int, snapshots: tuple[int, ...] = (), state: SearchState | None = None,
-                       on_generation=None) -> tuple[np.ndarray, float, list[tuple], int, dict[int, np.ndarray]]:
+                       on_generation=None, x0: np.ndarray | None = None,
+                       ) -> tuple[np.ndarray, float, list[tuple], int, dict[int, np.ndarray]]:
     """One CMA-ES per window over that window's block of the action (a full-mode action whose
     coefficients are window by window, as v7's basis is), all sampled together: each episode
     plays one candidate of every window's search, and each window's search is told its own
     window's similarity. Credit goes where the sound was made, and a 60-dim search gets about
     18 generations in 300 episodes where one 1,200-dim search gets 12. Returns as
     :func:`run_cmaes` (the answer is the windows' means side by side; the best similarity is the
-    best clip's)."""
+    best clip's). ``x0``: the whole action the searches start from (default the zero action)."""
     dim = int(np.prod(evaluate.env.action_space.shape))
     if dim % n_windows:
         raise SystemExit(f"the action's {dim} values do not split into {n_windows} windows")
-    return _run_searches(evaluate, dim, n_windows, budget, sigma0, popsize, seed, snapshots, state, on_generation)
+    return _run_searches(evaluate, dim, n_windows, budget, sigma0, popsize, seed, snapshots, state, on_generation, x0)
 
 
 def _run_searches(evaluate: Evaluator, dim: int, n_blocks: int, budget: int, sigma0: float, popsize: int | None,
-                  seed: int, snapshots: tuple[int, ...], state: SearchState | None, on_generation,
+                  seed: int, snapshots: tuple[int, ...], state: SearchState | None, on_generation, x0=None,
                   ) -> tuple[np.ndarray, float, list[tuple], int, dict[int, np.ndarray]]:
     """``n_blocks`` CMA-ES side by side over consecutive blocks of the action: one (told the
     similarity) for :func:`run_cmaes`, one per window (each told its window's) for
@@ -208,8 +209,8 @@ def _run_searches(evaluate: Evaluator, dim: int, n_blocks: int, budget: int, sig
         opts = {"bounds": [-1.0, 1.0], "verbose": -9, "CMA_diagonal": False}
         if popsize:
             opts["popsize"] = popsize
-        searches = [cma.CMAEvolutionStrategy(np.zeros(dim // n_blocks), sigma0, {**opts, "seed": seed + 1 + i})
-                    for i in range(n_blocks)]
+        start = np.zeros((n_blocks, dim // n_blocks)) if x0 is None else np.asarray(x0, dtype=float).reshape(n_blocks, -1)
+        searches = [cma.CMAEvolutionStrategy(start[i], sigma0, {**opts, "seed": seed + 1 + i}) for i in range(n_blocks)]
         best_sim, curve, kept = -np.inf, [], {}
     else:
         searches, best_sim, curve, kept = saved["es"], saved["best_sim"], saved["curve"], saved["kept"]

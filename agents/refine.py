@@ -157,20 +157,21 @@ def _finish_episode(env, act, seed: int, state: int):
     return env.unwrapped.played_program()
 
 
-def inversion_action(env) -> np.ndarray:
-    """The window action that plays the controller model's inversion (:mod:`percussion_gym.sim.inversion`)
-    on every joint, the inducing values unchanged."""
+def inversion_action(env, window_mode: bool = True) -> np.ndarray:
+    """The action that plays the controller model's inversion (:mod:`percussion_gym.sim.inversion`)
+    on every joint of every window it steps (full mode: each window's block), the inducing values unchanged."""
     config = env.unwrapped.config
     if config.inversion_scale is None:
         raise PercussionGymError(f"--method inversion needs an env version whose action holds the inversion "
                                  f"(v{FIRST_CONTROLLER_VERSION}+); this one's controller is {config.controller!r}")
     action = np.zeros(env.action_space.shape, np.float32)
-    action[-6:] = 1.0 / config.inversion_scale
+    blocks = action.reshape(1 if window_mode else env.unwrapped.n_windows, -1)
+    blocks[:, -6:] = 1.0 / config.inversion_scale
     return action
 
 
 def _cmaes_program(env_kwargs: dict, budget_windows: int, workers: int, seed: int, state: int, n_windows: int, say,
-                   full_id: str):
+                   full_id: str, start: str = "zero"):
     """CMA-ES on the full-mode env ``full_id`` within ``budget_windows``; its answer's program from ``state``.
     An action with a window basis (v7) gets one search per window, each told its own window's
     similarity (:func:`agents.cmaes.run_windowed_cmaes`: tilt/1000 clip G 0.27 against 0.11
@@ -195,9 +196,12 @@ def _cmaes_program(env_kwargs: dict, budget_windows: int, workers: int, seed: in
                 f"population mean similarity {mean:.3f}, {time.perf_counter() - started:.0f} s")
 
         per_window = env.unwrapped.config.action_basis is not None
+        x0 = None
+        if start == "inversion":  # from the controller model's inversion in every window
+            x0 = inversion_action(env, window_mode=False)
         if per_window:
             answer, _, _, popsize, _ = run_windowed_cmaes(evaluate, n_windows, episodes, 0.3, None, seed,
-                                                          on_generation=report)
+                                                          on_generation=report, x0=x0)
         else:
             answer, _, _, popsize, _ = run_cmaes(evaluate, dim, episodes, 0.3, None, seed, on_generation=report)
         env.reset(seed=seed, options={"seed_state": int(state)})
@@ -210,7 +214,7 @@ def _cmaes_program(env_kwargs: dict, budget_windows: int, workers: int, seed: in
     search = f"one CMA-ES per window ({n_windows} of {dim // n_windows} values)" if per_window else \
         f"one CMA-ES over the whole action ({dim} values)"
     return program, {"episodes": episodes, "windows": episodes * n_windows, "popsize": popsize, "workers": workers,
-                     "search": search, "answer": "CMA-ES distribution mean (xfavorite)"}
+                     "search": search, "start": start, "answer": "CMA-ES distribution mean (xfavorite)"}
 
 
 def _ppo_program(env, env_kwargs: dict, demo_source: str, budget: int, seed: int, state: int, out: Path, say,
@@ -453,7 +457,8 @@ def refine(demo, out, **options) -> dict[str, Any]:
 def _refine(demo, out, *, demo_source: str | None = None, method: str | None = None, policy=None,
            budget: int | None = None, workers: int = 1, seed: int = 0, n_states: int = DEFAULT_STATES,
            strict: bool = False, track: bool = True, meet_limits: bool = False, env_overrides: dict | None = None, say=print,
-           show_progress: bool = True, env_version: int | None = None, resume: bool = True) -> dict[str, Any]:
+           show_progress: bool = True, env_version: int | None = None, resume: bool = True,
+           cmaes_start: str = "zero") -> dict[str, Any]:
     """Refine ``demo`` (a Demonstration), export and check the programs, hear them; see the module docstring.
 
     ``demo_source``: how a training subprocess can load the demo again (``ppo``; default
@@ -463,7 +468,8 @@ def _refine(demo, out, *, demo_source: str | None = None, method: str | None = N
     exported and heard (the env's joins between windows can exceed the acceleration limit);
     ``env_version``: play an older env version's settings (e.g. 6: v6's fixed placement and
     Hermite joins) instead of the policy's or the newest; ``resume``: ``ppo`` goes on with
-    the training run in ``out/ppo`` (else it starts a new one there).
+    the training run in ``out/ppo`` (else it starts a new one there); ``cmaes_start``: where
+    ``cmaes`` starts, "zero" (the baseline) or "inversion" (v10+: the controller model's inversion).
     """
     from agents.env_making import make_env
     from agents.refine_plot import plot_before_after
@@ -476,6 +482,8 @@ def _refine(demo, out, *, demo_source: str | None = None, method: str | None = N
 
     if method is not None and method not in METHODS:
         raise PercussionGymError(f"--method must be one of {METHODS}, got {method!r}")
+    if cmaes_start not in ("zero", "inversion"):
+        raise PercussionGymError(f"the CMA-ES start must be 'zero' or 'inversion', got {cmaes_start!r}")
     if n_states < 2:
         raise PercussionGymError(f"--states must be >= 2 (a paired interval needs two states), got {n_states}")
     if workers < 1:
@@ -551,7 +559,7 @@ def _refine(demo, out, *, demo_source: str | None = None, method: str | None = N
         elif chosen == "cmaes":
             budget = budget or DEFAULT_BUDGET["cmaes"]
             refined, details = _cmaes_program(env_kwargs, budget, workers, seed, state, raw.context.n_windows, say,
-                                              full_id)
+                                              full_id, cmaes_start)
         else:
             budget = budget or DEFAULT_BUDGET["ppo"]
             if demo_source is None:

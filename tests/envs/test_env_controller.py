@@ -94,9 +94,16 @@ def test_full_mode_blocks_are_per_window_and_a_replay_sends_the_same_commands(mo
     n = full.n_windows
     assert n >= 2 and full.action_space.shape == (n * (60 + 6),)
     zero = _shares_episode(full, 0.0)[1]
+    from scipy.interpolate import CubicHermiteSpline
+
     sent = []
-    original = ServojController._run
-    monkeypatch.setattr(ServojController, "_run", lambda self, c: (sent.append(c.copy()), original(self, c))[1])
+    original = ServojController.follow
+
+    def recording(self, t, q, qd, commands=None):  # what each window streams: given, or the program's samples
+        sent.append(CubicHermiteSpline(t, q, qd, axis=0)(self.cycles_until(t[-1])) if commands is None else commands)
+        return original(self, t, q, qd, commands)
+
+    monkeypatch.setattr(ServojController, "follow", recording)
     _, second_only = _shares_episode(full, 0.5, window_blocks=[1])
     ends = second_only.window_end_index
     np.testing.assert_array_equal(second_only.q_rad[: ends[0]], zero.q_rad[: ends[0]])  # window 0 untouched
@@ -143,7 +150,8 @@ def test_randomized_draws_a_pool_controller_per_episode_outside_the_held_out_reg
 
 def test_random_v10_actions_send_commands_within_the_speed_limit():
     """Shares anywhere in [-1.5, 1.5] (extrapolated blends included) never make a protective
-    stop: the program holds each command step within the speed limit."""
+    stop nor break the motion's limits: the program holds each command step within the speed
+    limit, and a blend whose motion breaks an acceleration limit is projected onto them."""
     from agents.refine import _limit_check
 
     env = CaxixiRefineEnv(**QUICK)
@@ -154,5 +162,6 @@ def test_random_v10_actions_send_commands_within_the_speed_limit():
         while not terminated:
             _, _, terminated, _, info = env.step(rng.uniform(-1, 1, env.action_space.shape).astype(np.float32))
             assert not info["controller_fault"] and not info["sim_unstable"]
-        checks = _limit_check(env.played_program(), env.config.accel_limits_rad_s2, False, "feedforward", env.config.controller)
-        assert checks["max_velocity_ratio"] <= 1.0
+        checks = _limit_check(env.played_program(), env.config.accel_limits_rad_s2, True, "feedforward", env.config.controller)
+        assert checks["max_velocity_ratio"] <= 1.0 and checks["max_acceleration_ratio"] <= 1.0  # command / motion side
+        assert checks["torque_saturated_fraction"] == 0.0

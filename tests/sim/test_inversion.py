@@ -96,3 +96,18 @@ def test_a_state_too_fast_for_the_limits_gets_the_least_excess_not_an_error():
     assert np.all(np.isfinite(commands))
     over = np.abs(accels[:, 0]) > LIMIT_MARGIN * 1.0 + 1e-6
     assert over[0] and not over[-10:].any()
+
+
+def test_a_command_stream_is_projected_onto_the_limits_of_its_motion():
+    from percussion_gym.sim.inversion import motion_within_limits
+
+    params = SPECS[0]
+    servo = c.ServojController(params, np.zeros(6))
+    wild = _stroke(params, amplitude=0.2, frequency_hz=6.0)  # as commands: far over 10 rad/s² of motion
+    tight = np.full(6, 10.0)
+    assert not motion_within_limits(servo, wild, tight)
+    projected = invert(servo, wild, tight, SPEED, follow="commands")
+    assert motion_within_limits(servo, projected, tight)
+    gentle = _stroke(params, amplitude=0.001, frequency_hz=1.0)  # within them already: itself
+    assert motion_within_limits(servo, gentle, tight)
+    np.testing.assert_allclose(invert(servo, gentle, tight, SPEED, follow="commands"), gentle, atol=1e-6)

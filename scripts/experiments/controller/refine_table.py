@@ -32,7 +32,7 @@ from percussion_gym.fileio import write_text_atomic
 STYLES = ("samba", "tilt", "eighths")
 PERFORMERS = (1000, 1001)
 CONTROLLERS = ("servoj:125:0.05:1000", "servoj:125:0.1:300")
-METHODS = ("inversion", "cmaes")
+METHODS = ("inversion", "cmaes", "cmaes_from_inversion")  # the last: CMA-ES started at the inversion's action
 
 
 def run_name(style: str, performer: int, controller: str, method: str) -> str:
@@ -74,8 +74,11 @@ def play(runs: Path, out: Path, methods, styles, n_states: int, budget: int, wor
                     shutil.rmtree(folder, ignore_errors=True)  # a run cut off: played again from its start
                     print(f"[{time.strftime('%H:%M:%S')}] {name}", flush=True)
                     start = time.perf_counter()
-                    report = refine(demo, folder, demo_source=f"builtin:{style}/{performer}", method=method,
-                                    budget=budget if method == "cmaes" else None, workers=workers, seed=0,
+                    search = method.startswith("cmaes")
+                    report = refine(demo, folder, demo_source=f"builtin:{style}/{performer}",
+                                    method="cmaes" if search else method, budget=budget if search else None,
+                                    cmaes_start="inversion" if method == "cmaes_from_inversion" else "zero",
+                                    workers=workers, seed=0,
                                     n_states=n_states, env_overrides={"controller": controller},
                                     say=lambda text: None, show_progress=False)
                     rows.append(summary(report, style, performer, controller, method, time.perf_counter() - start))
@@ -92,39 +95,33 @@ def paired(a: list[float], b: list[float], seed: int = 0) -> tuple[float, list[f
 
 
 def markdown(rows: list[dict]) -> str:
+    """One row per style, performer and controller: the zero action, then each method's window /
+    clip similarity after, its window G, and (beside the inversion) its paired difference to it."""
     def ci(x):
         return f"[{x[0]:.2f}, {x[1]:.2f}]" if x else "-"
 
-    lines = ["| style / performer | controller | zero window / clip | inversion window / clip | inversion G window | "
-             "CMA-ES window / clip | CMA-ES G window | CMA-ES - inversion, window | limits (speed cmd / accel motion / torque) |",
+    lines = ["| style / performer | controller | zero window / clip | method | window / clip after | window G | clip G | "
+             "window - inversion's | limits (speed cmd / accel motion / torque) |",
              "|---|---|---|---|---|---|---|---|---|"]
     index = {(r["style"], r["performer"], r["controller"], r["method"]): r for r in rows}
     for style in STYLES:
         for performer in PERFORMERS:
             for controller in CONTROLLERS:
-                inv, cma = (index.get((style, performer, controller, m)) for m in METHODS)
-                first = inv or cma
-                if first is None:
-                    continue
-                cells = [f"{style} / {performer}", controller,
-                         f"{first['window_similarity_before']:.3f} / {first['similarity_before']:.3f}"]
-                for r in (inv, cma):
-                    cells += ["-", "-"] if r is None else [
-                        f"{r['window_similarity_after']:.3f} / {r['similarity_after']:.3f}",
-                        f"{r['window_gap_closure']:.2f} {ci(r['window_gap_closure_ci95'])}"]
-                if inv and cma and inv["seed_states"] == cma["seed_states"]:
-                    d, d_ci = paired(cma["window_similarity_per_state"]["after"], inv["window_similarity_per_state"]["after"])
-                    cells.append(f"{d:+.3f} {ci(d_ci)}")
-                else:
-                    cells.append("-")
-                limits = []
-                for r in (inv, cma):
-                    if r is not None:
-                        c = r["checks"]["refined"]
-                        limits.append(f"{r['method']}: {c['max_velocity_ratio']:.2f} / {c['max_acceleration_ratio']:.2f}"
-                                      f" / {c.get('max_torque_ratio', float('nan')):.2f}")
-                cells.append("; ".join(limits))
-                lines.append("| " + " | ".join(cells) + " |")
+                present = [index[(style, performer, controller, m)] for m in METHODS
+                           if (style, performer, controller, m) in index]
+                inv = index.get((style, performer, controller, "inversion"))
+                for r in present:
+                    diff = "-"
+                    if inv is not None and r is not inv and inv["seed_states"] == r["seed_states"]:
+                        d, d_ci = paired(r["window_similarity_per_state"]["after"], inv["window_similarity_per_state"]["after"])
+                        diff = f"{d:+.3f} {ci(d_ci)}"
+                    c = r["checks"]["refined"]
+                    lines.append(f"| {style} / {performer} | {controller} | {r['window_similarity_before']:.3f} / "
+                                 f"{r['similarity_before']:.3f} | {r['method']} | {r['window_similarity_after']:.3f} / "
+                                 f"{r['similarity_after']:.3f} | {r['window_gap_closure']:.2f} {ci(r['window_gap_closure_ci95'])} | "
+                                 f"{r['gap_closure']:.2f} {ci(r['gap_closure_ci95'])} | {diff} | "
+                                 f"{c['max_velocity_ratio']:.2f} / {c['max_acceleration_ratio']:.2f} / "
+                                 f"{c.get('max_torque_ratio', float('nan')):.2f} |")
     return "\n".join(lines) + "\n"
 
 
@@ -133,7 +130,7 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, required=True, help="the rows (JSON lines; a rerun plays the missing ones)")
     parser.add_argument("--runs", type=Path, default=Path("runs/controller_refine"), help="the refine folders")
     parser.add_argument("--markdown", type=Path, help="write the table here")
-    parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
+    parser.add_argument("--methods", nargs="+", default=list(METHODS[:2]), choices=METHODS)
     parser.add_argument("--only", nargs="+", default=list(STYLES), choices=STYLES, help="these styles")
     parser.add_argument("--performers", nargs="+", type=int, default=list(PERFORMERS))
     parser.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS)

@@ -370,13 +370,15 @@ class Performance:
         """The window's commands at the controller's cycles, ``share`` of the way from the
         program's samples to the model inversion's (which previews the window's look-ahead;
         a share outside [0, 1] extrapolates, and the steps are then held to the speed limit:
-        the program, not the controller, keeps the commands from a protective stop),
+        the program, not the controller, keeps the commands from a protective stop; a blend
+        whose motion would break an acceleration limit is projected onto the limits, the
+        commands closest to it whose motion keeps them),
         and the command on the window's samples (q, q̇: the cubic spline through the last
         command sent and these)."""
         from scipy.interpolate import CubicHermiteSpline, CubicSpline
 
         from percussion_gym.robot.ur3 import MAX_JOINT_SPEED_RAD_S
-        from percussion_gym.sim.inversion import LIMIT_MARGIN, invert, rate_limited
+        from percussion_gym.sim.inversion import LIMIT_MARGIN, invert, motion_within_limits, rate_limited
 
         t_ahead, q_ahead, qd_ahead = self._ahead if self._ahead is not None else (t, q, qd)
         h = self.servo.params.period_s
@@ -387,6 +389,9 @@ class Performance:
         inverse = invert(self.servo, program(ahead + h), self.accel_limits_rad_s2, MAX_JOINT_SPEED_RAD_S)
         blend = program(cycles) + share * (inverse[: cycles.size] - program(cycles))
         commands = rate_limited(blend, self.servo.last_command(), LIMIT_MARGIN * np.asarray(MAX_JOINT_SPEED_RAD_S) * h)
+        # a blend the arm cannot carry (1 % short of the limit: the replayed form moves by ~3e-5 rad)
+        if not motion_within_limits(self.servo, commands, 0.99 * self.accel_limits_rad_s2):
+            commands = invert(self.servo, commands, self.accel_limits_rad_s2, MAX_JOINT_SPEED_RAD_S, follow="commands")
         knots = np.concatenate([[cycles[0] - h], cycles])
         spline = CubicSpline(knots, np.vstack([self.servo.last_command(), commands]), axis=0)
         q_command, qd_command = spline(t), spline(t, 1)

@@ -22,6 +22,8 @@ and smoothing, the baseline a learnt refinement must beat.
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 
 from percussion_gym.errors import PercussionGymError
@@ -36,9 +38,14 @@ ACCEL_EXCESS_WEIGHT = 1e2
 OBJECTIVE_SCALE = 1e6  # the objective in mrad²: the solver's absolute gap tolerance (1e-8) is then 1e-7 rad
 
 
-def invert(controller: ServojController, reference_q: np.ndarray, accel_limits_rad_s2, speed_limits_rad_s) -> np.ndarray:
+def invert(controller: ServojController, reference_q: np.ndarray, accel_limits_rad_s2, speed_limits_rad_s,
+           follow: str = "motion") -> np.ndarray:
     """The commands (N, 6) for the next N cycles of ``controller`` (left unchanged) whose
-    motion after each cycle comes closest to ``reference_q`` (N, 6), within the limits (module docstring)."""
+    motion after each cycle comes closest to ``reference_q`` (N, 6), within the limits (module
+    docstring). ``follow="commands"``: the commands closest to ``reference_q`` as commands whose
+    motion keeps the limits (a command stream projected onto them)."""
+    if follow not in ("motion", "commands"):
+        raise PercussionGymError(f"follow must be 'motion' or 'commands', got {follow!r}")
     try:
         import clarabel
     except ImportError:
@@ -52,7 +59,7 @@ def invert(controller: ServojController, reference_q: np.ndarray, accel_limits_r
     settings.verbose = False
     out = np.empty(r.shape)
     for j in range(N_JOINTS):
-        P, q, A, b, n_zero = _joint_qp(controller, j, r[:, j], v[j], a_max[j])
+        P, q, A, b, n_zero = _joint_qp(controller, j, r[:, j], v[j], a_max[j], follow)
         cones = [clarabel.ZeroConeT(n_zero), clarabel.NonnegativeConeT(A.shape[0] - n_zero)]
         solution = clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
         if str(solution.status) not in ("Solved", "AlmostSolved"):
@@ -62,7 +69,7 @@ def invert(controller: ServojController, reference_q: np.ndarray, accel_limits_r
     return out
 
 
-def _joint_qp(controller: ServojController, j: int, r: np.ndarray, v: float, a_max: float):
+def _joint_qp(controller: ServojController, j: int, r: np.ndarray, v: float, a_max: float, follow: str = "motion"):
     """Joint ``j``'s QP in Clarabel's form (½xᵀPx + qᵀx, Ax + s = b, s in the zero cone for
     the first ``n_zero`` rows, nonnegative after), sparse and banded: x = (c_0..c_(N−1),
     a_0..a_(N−1), q_1..q_N, q̇_1..q̇_N, e_0..e_(N−1)), the model's recursion (controller._run) as equalities,
@@ -124,10 +131,12 @@ def _joint_qp(controller: ServojController, j: int, r: np.ndarray, v: float, a_m
     diff = sparse.diags([np.ones(n), -np.ones(n - 1)], [0, -1], shape=(n, n), format="csc")
     first = np.zeros(n)
     first[0] = previous
-    P = sparse.block_diag([2.0 * SMOOTH_WEIGHT * (diff.T @ diff), sparse.csc_matrix((n, n)),
-                           2.0 * sparse.identity(n), sparse.csc_matrix((2 * n, 2 * n))], format="csc")
-    q = np.concatenate([-2.0 * SMOOTH_WEIGHT * (diff.T @ first), np.zeros(n), -2.0 * r, np.zeros(n),
-                        np.full(n, ACCEL_EXCESS_WEIGHT)])
+    on_commands = follow == "commands"  # the tracking term on the commands, not the motion
+    P = sparse.block_diag([2.0 * SMOOTH_WEIGHT * (diff.T @ diff) + (2.0 * sparse.identity(n) if on_commands else 0.0),
+                           sparse.csc_matrix((n, n)), sparse.csc_matrix((n, n)) if on_commands else 2.0 * sparse.identity(n),
+                           sparse.csc_matrix((2 * n, 2 * n))], format="csc")
+    q = np.concatenate([-2.0 * SMOOTH_WEIGHT * (diff.T @ first) - (2.0 * r if on_commands else 0.0), np.zeros(n),
+                        np.zeros(n) if on_commands else -2.0 * r, np.zeros(n), np.full(n, ACCEL_EXCESS_WEIGHT)])
     return sparse.triu(OBJECTIVE_SCALE * P, format="csc"), OBJECTIVE_SCALE * q, A, np.asarray(rhs), n_zero
 
 
@@ -141,3 +150,11 @@ def rate_limited(commands: np.ndarray, previous, max_step) -> np.ndarray:
         last = last + np.clip(out[k] - last, -step, step)
         out[k] = last
     return out
+
+
+def motion_within_limits(controller: ServojController, commands: np.ndarray, accel_limits_rad_s2) -> bool:
+    """Whether the motion ``commands`` (N, 6) make from ``controller``'s state (left unchanged)
+    keeps every joint's acceleration within its limit."""
+    played = copy.deepcopy(controller)
+    _, _, accels = played._run(np.asarray(commands, dtype=np.float64))
+    return bool(np.all(np.abs(accels) <= np.asarray(accel_limits_rad_s2, dtype=np.float64)))
