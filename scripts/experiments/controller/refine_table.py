@@ -118,7 +118,8 @@ def markdown(rows: list[dict]) -> str:
                     c = r["checks"]["refined"]
                     lines.append(f"| {style} / {performer} | {controller} | {r['window_similarity_before']:.3f} / "
                                  f"{r['similarity_before']:.3f} | {r['method']} | {r['window_similarity_after']:.3f} / "
-                                 f"{r['similarity_after']:.3f} | {r['window_gap_closure']:.2f} {ci(r['window_gap_closure_ci95'])} | "
+                                 f"{r['similarity_after']:.3f} | {r['window_gap_closure']:.2f} "
+                                 f"{ci(r['window_gap_closure_ci95'])} | "
                                  f"{r['gap_closure']:.2f} {ci(r['gap_closure_ci95'])} | {diff} | "
                                  f"{c['max_velocity_ratio']:.2f} / {c['max_acceleration_ratio']:.2f} / "
                                  f"{c.get('max_torque_ratio', float('nan')):.2f} |")

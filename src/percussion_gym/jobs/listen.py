@@ -16,7 +16,6 @@ def sound_settings(n_seeds: int | None = None, controller=None):
     (:mod:`percussion_gym.envs.versions`); ``n_seeds``, ``controller`` override its own."""
     from percussion_gym.envs.versions import NEWEST
     from percussion_gym.errors import PercussionGymError
-
     from percussion_gym.sim.controller import parse_controller
 
     if controller is not None:
