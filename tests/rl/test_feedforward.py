@@ -24,15 +24,16 @@ from agents.feedforward_policy import (  # noqa: E402
 from percussion_gym.demo.readers.native import write_npz  # noqa: E402
 from percussion_gym.demo.synthetic import perform  # noqa: E402
 from percussion_gym.envs.caxixi_refine import CaxixiRefineEnv  # noqa: E402
+from percussion_gym.envs.versions import VERSIONS  # noqa: E402
 
 SHORT = perform("samba", 0, duration_s=3.0).measured  # 3 windows of 1 s
 QUICK = {"n_seed_states": 2, "n_reference_states": 1, "n_target_renders": 2}  # the v6 ids' settings for the command
-PLAIN = {"action_basis": None, "dofs": "position"}  # the newest env with one action per inducing position
+PLAIN = {"action_basis": None, "dofs": "position"}  # v9 (the newest with the ideal controller), one action per inducing position
 
 
 @pytest.fixture(scope="module")
 def env():
-    return CaxixiRefineEnv(demo=SHORT, **QUICK, **PLAIN)
+    return CaxixiRefineEnv(demo=SHORT, config=VERSIONS[9], **QUICK, **PLAIN)
 
 
 def test_window_correction_is_each_gain_times_its_feature():
@@ -74,13 +75,13 @@ def test_policy_plays_the_windows_correction_on_its_inducing_values(env):
 
 def test_policy_refuses_envs_it_cannot_play():
     with pytest.raises(ValueError, match="window-mode"):
-        feedforward_policy(CaxixiRefineEnv(demo=SHORT, mode="full", **QUICK), FeedforwardGains())
+        feedforward_policy(CaxixiRefineEnv(demo=SHORT, mode="full", config=VERSIONS[9], **QUICK), FeedforwardGains())
 
 
 def test_policy_on_smooth_bumps_plays_their_least_squares_fit_to_the_correction():
     """With ``action_basis`` (v7 on), the bumps' perturbation is the closest the bumps come
     to the per-point correction: the residual is orthogonal to every bump."""
-    env = CaxixiRefineEnv(demo=SHORT, **QUICK, dofs="position", action_basis=4)
+    env = CaxixiRefineEnv(demo=SHORT, config=VERSIONS[9], **QUICK, dofs="position", action_basis=4)
     gains = FeedforwardGains(amp=0.02, lead_s=0.001, sharp=0.1)
     obs, _ = env.reset(seed=0)
     rows = env.context.window_inducing[0]
