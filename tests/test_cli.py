@@ -107,7 +107,9 @@ def test_demo_writes_plot_and_report(tmp_path):
     assert refine["settings"]["env_id"] == sound["settings"]["env_id"] and refine["method"] == "inversion"
     assert refine["settings"]["controller"] == sound["settings"]["controller"] and "newest" not in refine
     # its baseline is the sound stage's: the same program heard from the same first held-out state
-    assert (out / "robot.wav").read_bytes() == (out / "refine" / "baseline.wav").read_bytes()
+    import soundfile  # (the files' bytes differ: libsndfile's PEAK chunk holds the time of writing)
+
+    np.testing.assert_array_equal(soundfile.read(out / "robot.wav")[0], soundfile.read(out / "refine" / "baseline.wav")[0])
     assert refine["similarity_per_state"]["before"][0] == pytest.approx(sound["similarity"])
     assert refine["similarity_after"] > refine["similarity_before"] and refine["gap_closure_ci95"][0] > 0
     assert refine["warnings"] == [] and refine["recommended"] == "refined"

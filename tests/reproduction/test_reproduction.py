@@ -104,9 +104,11 @@ def test_csv_sidecar_and_urscript(tmp_path):
     assert info["joint_order"][0] == "shoulder_pan" and info["rate_hz"] == pytest.approx(300.0) and info["limits"]["method"] == "qp"
     program = urscript(t, q)
     lines = program.splitlines()
-    assert lines[0].startswith("def ") and "movej(" in lines[3]
+    assert lines[0].startswith("def ") and sum("movej(" in line for line in lines) == 1
     grid, _ = resample_for_controller(t, q, "cb3")
-    assert program.count("servoj(") == grid.size and np.allclose(np.diff(grid), 1 / 125)
+    assert program.count("send([") == grid.size and program.count("servoj(") == 1  # one servoj, in send()
+    assert np.allclose(np.diff(grid), 1 / 125)
+    assert program.index("movej(") < program.index("send([")  # the approach first
     assert resample_for_controller(t, q, "e-series")[0].size == pytest.approx(2 * 500 - 0, abs=2)
     with pytest.raises(PercussionGymError, match="NaN"):
         urscript(t, np.where(t[:, None] > 1, np.nan, q))
