@@ -36,7 +36,10 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     3 (``"orientation"``, rotation vector), ordered point-major ([p0x p0y p0z p1x ...]).
     Full mode: K per window of the piece (without a basis: every inducing point). A value a
     adds ``a · action_scale`` (m for positions, rad for rotations) to the inducing values it
-    weighs.
+    weighs. With ``inversion_scale`` (v10) each window's block ends with 6 more values, one
+    per joint: ``a · inversion_scale`` is that joint's share of the controller model's
+    inversion in the commands (0 the program, 1 the inversion: ``sim.inversion``), so a window
+    is K·D + 6 values (v10: 66) and full mode window-major blocks of them.
     Out-of-range actions are clipped to [-1, 1]; NaN/inf raise ``ValueError``.
 
     ## Observation Space
@@ -97,7 +100,8 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     Terminated after the last window (full mode: after the one step; the full-mode ids
     have no TimeLimit, so ``truncated`` stays False). An unstable simulation, escaped seeds
     (``info["sim_unstable"]``) or, with a servoj ``controller``, a command over a joint's
-    speed limit (a real UR's protective stop: ``info["controller_fault"]``) end the episode
+    speed limit (a real UR's protective stop) or an inversion the solver could not make
+    (``info["controller_fault"]``) end the episode
     as a failure: terminated, similarity and ``clip_similarity`` 0. Truncated only by the TimeLimit.
 
     ## Arguments
