@@ -170,12 +170,23 @@ def inversion_action(env, window_mode: bool = True) -> np.ndarray:
     return action
 
 
+CMAES_STARTS = {  # where refine's CMA-ES starts: its step size, and whether a generation shares one seed state
+    "zero": (0.3, False),  # a global search from the baseline
+    # a local search around the inversion (v10+), which is already the model's optimum: a step of
+    # 0.3 and a fresh state per candidate let the seeds' chaos walk the mean off it (samba/1000
+    # window G 1.00 -> 0.77, docs/results/controller.md)
+    "inversion": (0.05, True),
+    "inversion_wide": (0.3, False),  # the global search's settings from the inversion: the rows that showed it
+}
+
+
 def _cmaes_program(env_kwargs: dict, budget_windows: int, workers: int, seed: int, state: int, n_windows: int, say,
                    full_id: str, start: str = "zero"):
     """CMA-ES on the full-mode env ``full_id`` within ``budget_windows``; its answer's program from ``state``.
     An action with a window basis (v7) gets one search per window, each told its own window's
     similarity (:func:`agents.cmaes.run_windowed_cmaes`: tilt/1000 clip G 0.27 against 0.11
-    for one search over the whole action, docs/results/reach.md)."""
+    for one search over the whole action, docs/results/reach.md). ``start``: a key of
+    :data:`CMAES_STARTS`."""
     from agents.cmaes import Evaluator, run_cmaes, run_windowed_cmaes
     from agents.env_making import make_env
     from agents.env_pools import make_pool
@@ -188,7 +199,8 @@ def _cmaes_program(env_kwargs: dict, budget_windows: int, workers: int, seed: in
     pool = make_pool("process" if workers > 1 else "serial", full_id, kwargs, workers)
     try:
         dim = int(np.prod(env.action_space.shape))
-        evaluate = Evaluator(env, seed, pool)
+        sigma0, shared_state = CMAES_STARTS[start]
+        evaluate = Evaluator(env, seed, pool, shared_state=shared_state)
         started = time.perf_counter()
 
         def report(steps: int, mean: float) -> None:
@@ -197,13 +209,13 @@ def _cmaes_program(env_kwargs: dict, budget_windows: int, workers: int, seed: in
 
         per_window = env.unwrapped.config.action_basis is not None
         x0 = None
-        if start == "inversion":  # from the controller model's inversion in every window
+        if start.startswith("inversion"):  # from the controller model's inversion in every window
             x0 = inversion_action(env, window_mode=False)
         if per_window:
-            answer, _, _, popsize, _ = run_windowed_cmaes(evaluate, n_windows, episodes, 0.3, None, seed,
+            answer, _, _, popsize, _ = run_windowed_cmaes(evaluate, n_windows, episodes, sigma0, None, seed,
                                                           on_generation=report, x0=x0)
         else:
-            answer, _, _, popsize, _ = run_cmaes(evaluate, dim, episodes, 0.3, None, seed, on_generation=report)
+            answer, _, _, popsize, _ = run_cmaes(evaluate, dim, episodes, sigma0, None, seed, on_generation=report)
         env.reset(seed=seed, options={"seed_state": int(state)})
         env.step(np.clip(answer, -1.0, 1.0).astype(np.float32).reshape(env.action_space.shape))
         program = env.unwrapped.played_program()
@@ -211,10 +223,12 @@ def _cmaes_program(env_kwargs: dict, budget_windows: int, workers: int, seed: in
         env.close()
         if pool is not None:
             pool.close()
-    search = f"one CMA-ES per window ({n_windows} of {dim // n_windows} values)" if per_window else \
+    search = f"one CMA-ES per window ({n_windows} searches of {dim // n_windows} values)" if per_window else \
         f"one CMA-ES over the whole action ({dim} values)"
     return program, {"episodes": episodes, "windows": episodes * n_windows, "popsize": popsize, "workers": workers,
-                     "search": search, "start": start, "answer": "CMA-ES distribution mean (xfavorite)"}
+                     "search": search, "start": start, "sigma0": sigma0,
+                     "seed_states": "one per generation" if shared_state else "one per candidate",
+                     "answer": "CMA-ES distribution mean (xfavorite)"}
 
 
 def _ppo_program(env, env_kwargs: dict, demo_source: str, budget: int, seed: int, state: int, out: Path, say,
@@ -469,7 +483,8 @@ def _refine(demo, out, *, demo_source: str | None = None, method: str | None = N
     ``env_version``: play an older env version's settings (e.g. 6: v6's fixed placement and
     Hermite joins) instead of the policy's or the newest; ``resume``: ``ppo`` goes on with
     the training run in ``out/ppo`` (else it starts a new one there); ``cmaes_start``: where
-    ``cmaes`` starts, "zero" (the baseline) or "inversion" (v10+: the controller model's inversion).
+    ``cmaes`` starts, "zero" (the baseline, step 0.3) or "inversion" (v10+: a local search, step
+    0.05, around the controller model's inversion; :data:`CMAES_STARTS`).
     """
     from agents.env_making import make_env
     from agents.refine_plot import plot_before_after
@@ -482,8 +497,8 @@ def _refine(demo, out, *, demo_source: str | None = None, method: str | None = N
 
     if method is not None and method not in METHODS:
         raise PercussionGymError(f"--method must be one of {METHODS}, got {method!r}")
-    if cmaes_start not in ("zero", "inversion"):
-        raise PercussionGymError(f"the CMA-ES start must be 'zero' or 'inversion', got {cmaes_start!r}")
+    if cmaes_start not in CMAES_STARTS:
+        raise PercussionGymError(f"--cmaes-start must be one of {tuple(CMAES_STARTS)}, got {cmaes_start!r}")
     if n_states < 2:
         raise PercussionGymError(f"--states must be >= 2 (a paired interval needs two states), got {n_states}")
     if workers < 1:

@@ -367,6 +367,20 @@ def test_the_inversion_refines_on_the_asked_controller_and_older_versions_refuse
                              env_overrides=QUICK, show_progress=False)
 
 
+def test_the_local_search_starts_at_the_inversion(tmp_path):
+    """--cmaes-start inversion: a budget of fewer episodes than a population never moves the
+    search's mean, so the answer is the inversion's program, heard the same on the same states."""
+    common = {"n_states": 2, "env_overrides": QUICK, "say": quiet, "show_progress": False, "track": False}
+    inverted = refine_module.refine(SHORT, tmp_path / "inv", method="inversion", **common)
+    searched = refine_module.refine(SHORT, tmp_path / "cma", method="cmaes", budget=12, cmaes_start="inversion", **common)
+    details = searched["method_details"]
+    assert details["episodes"] < details["popsize"] and details["start"] == "inversion"
+    assert details["sigma0"] < refine_module.CMAES_STARTS["zero"][0] and details["seed_states"] == "one per generation"
+    assert searched["window_similarity_per_state"]["after"] == inverted["window_similarity_per_state"]["after"]
+    with pytest.raises(PercussionGymError, match="--cmaes-start must be one of"):
+        refine_module.refine(SHORT, tmp_path / "bad", method="cmaes", cmaes_start="best", **common)
+
+
 @pytest.fixture(scope="module")
 def searched_newest(tmp_path_factory):
     """A tiny CMA-ES search on the newest env (v10): the program it exports, as played."""

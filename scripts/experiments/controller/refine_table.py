@@ -32,7 +32,12 @@ from percussion_gym.fileio import write_text_atomic
 STYLES = ("samba", "tilt", "eighths")
 PERFORMERS = (1000, 1001)
 CONTROLLERS = ("servoj:125:0.05:1000", "servoj:125:0.1:300")
-METHODS = ("inversion", "cmaes", "cmaes_from_inversion")  # the last: CMA-ES started at the inversion's action
+# cmaes_from_inversion: CMA-ES started at the inversion's action with refine's first step and
+# stream (0.3, a seed state per candidate); cmaes_local: refine's --cmaes-start inversion (0.05, a
+# seed state per generation)
+METHODS = ("inversion", "cmaes", "cmaes_from_inversion", "cmaes_local")
+CMAES_START = {"inversion": "zero", "cmaes": "zero", "cmaes_from_inversion": "inversion_wide",
+               "cmaes_local": "inversion"}  # agents.refine.CMAES_STARTS
 
 
 def run_name(style: str, performer: int, controller: str, method: str) -> str:
@@ -77,7 +82,7 @@ def play(runs: Path, out: Path, methods, styles, n_states: int, budget: int, wor
                     search = method.startswith("cmaes")
                     report = refine(demo, folder, demo_source=f"builtin:{style}/{performer}",
                                     method="cmaes" if search else method, budget=budget if search else None,
-                                    cmaes_start="inversion" if method == "cmaes_from_inversion" else "zero",
+                                    cmaes_start=CMAES_START[method],
                                     workers=workers, seed=0,
                                     n_states=n_states, env_overrides={"controller": controller},
                                     say=lambda text: None, show_progress=False)
