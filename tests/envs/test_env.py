@@ -623,8 +623,10 @@ def test_reward_noise_probe(tmp_path, monkeypatch):
 
 @pytest.mark.slow
 def test_torque_headroom_report(tmp_path, monkeypatch):
-    """scripts/experiments/torque_headroom/torque_headroom.py: looser acceleration limits change the joints less and
-    work the motors harder; the table has one row per (built-in, scale)."""
+    """scripts/experiments/torque_headroom/torque_headroom.py plays the newest version as it plays (its joins and
+    controller): looser acceleration limits never change the joints more, the motors stay within their torque, and
+    the table has one row per (built-in, scale). (On v10 eighths and samba meet the playing limits: the limit
+    stage changes them by < 1e-4 rad at either scale; on v4, docs/results/torque_headroom.md, by 5e-4 and 3e-3 at 1x.)"""
 
     from scripts.experiments.torque_headroom import torque_headroom
 
@@ -634,7 +636,7 @@ def test_torque_headroom_report(tmp_path, monkeypatch):
     rows = [line.split("|")[1:-1] for line in text.splitlines() if line.startswith("| builtin:eighths")]
     assert [r[1].strip() for r in rows] == ["1", "3"]
     deviation, torque = [float(r[4]) for r in rows], [float(r[5]) for r in rows]
-    assert deviation[1] < 0.5 * deviation[0] and 0.3 < torque[0] <= torque[1] <= 1.0
+    assert deviation[1] <= deviation[0] < 1e-4 and 0.05 < min(torque) and max(torque) < 1.0
 
 
 def test_named_observation_slices_hold_what_they_name(env):

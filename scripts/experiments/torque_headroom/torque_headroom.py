@@ -32,8 +32,8 @@ SCALES = (1.0, 1.25, 1.5, 1.75, 2.0)
 def measure(env, scale: float, n_states: int) -> dict:
     """Zero-action figures at one acceleration scale, averaged over seed states (torque: max)."""
     raw = env.unwrapped
-    runs = [baseline(raw.context, raw.model, s, lead_in_s=raw.config.lead_in_s, accel_limit_scale=scale)
-            for s in range(n_states)]
+    play = {**raw.config.play_kwargs(), "accel_limit_scale": scale}  # the version's joins and controller
+    runs = [baseline(raw.context, raw.model, s, **play) for s in range(n_states)]
     windows = [w for run in runs for w in run.windows]
     return {
         "window": float(np.mean([w.similarity for w in windows])),
