@@ -7,13 +7,16 @@ action on the same states (95 % intervals); each program's limit ratios and torq
 Every run is one ``refine`` into ``--runs/NAME`` (its report.json); a row is appended to
 ``--out`` (JSON lines, rewritten atomically) when its run finishes, so that a rerun plays
 only the missing runs (a run cut off leaves no report and is played again from its start).
+Two processes side by side on the 2 cores (OPENBLAS_NUM_THREADS=1), e.g. the local search:
 
-    .venv/bin/python scripts/experiments/controller/refine_table.py --out docs/results/controller_refine/samba_eighths.jsonl \\
-        --only samba eighths &
-    .venv/bin/python scripts/experiments/controller/refine_table.py --out docs/results/controller_refine/tilt.jsonl --only tilt
-    .venv/bin/python scripts/experiments/controller/refine_table.py --table-only \\
-        --out docs/results/controller_refine/tilt.jsonl \\
-        --rows docs/results/controller_refine/samba_eighths.jsonl --markdown docs/results/controller_refine_table.md
+    D=docs/results/controller_refine
+    .venv/bin/python scripts/experiments/controller/refine_table.py --out $D/local.jsonl --performers 1000 \\
+        --controllers servoj:125:0.05:1000 --methods cmaes_local &
+    .venv/bin/python scripts/experiments/controller/refine_table.py --out $D/local_300.jsonl --performers 1000 \\
+        --controllers servoj:125:0.1:300 --methods cmaes_local
+    .venv/bin/python scripts/experiments/controller/refine_table.py --table-only --out $D/inversion.jsonl \\
+        --rows $D/inversion_300.jsonl $D/cmaes.jsonl $D/from_inversion_*.jsonl $D/local*.jsonl \\
+        --markdown docs/results/controller_refine_table.md
 """
 
 from __future__ import annotations
@@ -53,7 +56,7 @@ def summary(report: dict, style: str, performer: int, controller: str, method: s
     checks = {name: {k: v for k, v in c.items() if k != "sides"} for name, c in report["checks"].items()}
     return {"style": style, "performer": performer, "controller": controller, "method": method,
             **{k: report[k] for k in keep}, "checks": checks, "budget": report.get("budget"),
-            "method_details": report.get("method_details"), "wall_s": wall_s}
+            "method_details": report.get("method_details"), "provenance": report.get("provenance"), "wall_s": wall_s}
 
 
 def read_rows(path: Path) -> list[dict]:
@@ -105,10 +108,16 @@ def markdown(rows: list[dict]) -> str:
     def ci(x):
         return f"[{x[0]:.2f}, {x[1]:.2f}]" if x else "-"
 
+    def threads(r):
+        blas = (r.get("provenance") or {}).get("blas_threads", {}).get("OPENBLAS_NUM_THREADS")
+        return blas or "default"
+
     lines = ["| style / performer | controller | zero window / clip | method | window / clip after | window G | clip G | "
-             "window - inversion's | limits (speed cmd / accel motion / torque) |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    index = {(r["style"], r["performer"], r["controller"], r["method"]): r for r in rows}
+             "window - inversion's | limits (speed cmd / accel motion / torque) | BLAS threads |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    index = {}
+    for r in rows:  # the first row naming a style, performer, controller and method
+        index.setdefault((r["style"], r["performer"], r["controller"], r["method"]), r)
     for style in STYLES:
         for performer in PERFORMERS:
             for controller in CONTROLLERS:
@@ -127,7 +136,7 @@ def markdown(rows: list[dict]) -> str:
                                  f"{ci(r['window_gap_closure_ci95'])} | "
                                  f"{r['gap_closure']:.2f} {ci(r['gap_closure_ci95'])} | {diff} | "
                                  f"{c['max_velocity_ratio']:.2f} / {c['max_acceleration_ratio']:.2f} / "
-                                 f"{c.get('max_torque_ratio', float('nan')):.2f} |")
+                                 f"{c.get('max_torque_ratio', float('nan')):.2f} | {threads(r)} |")
     return "\n".join(lines) + "\n"
 
 

@@ -10,8 +10,11 @@ The searched answer is played once on the export default (the program a user wou
 handed), on the train seed state refine plays. Rows go to ``--out`` (JSON lines, rewritten
 atomically) per style as it finishes; a rerun plays only the missing styles.
 
-    .venv/bin/python scripts/experiments/controller/robustness.py --out docs/results/controller_refine/robustness.jsonl \\
-        --markdown docs/results/controller_robustness_table.md
+    D=docs/results/controller_refine
+    .venv/bin/python scripts/experiments/controller/robustness.py --out $D/robustness_samba.jsonl --only samba &
+    .venv/bin/python scripts/experiments/controller/robustness.py --out $D/robustness_tilt.jsonl --only tilt
+    .venv/bin/python scripts/experiments/controller/robustness.py --table-only --out $D/robustness_samba.jsonl \\
+        --rows $D/robustness_tilt.jsonl --markdown docs/results/controller_robustness_table.md
 """
 
 from __future__ import annotations
@@ -129,6 +132,7 @@ def main(argv=None) -> int:
     parser.add_argument("--states", type=int, default=16)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--table-only", action="store_true")
+    parser.add_argument("--rows", type=Path, nargs="*", default=[], help="more rows files for the table")
     args = parser.parse_args(argv)
     rows = [json.loads(line) for line in args.out.read_text().splitlines() if line.strip()] if args.out.is_file() else []
     if not args.table_only:
@@ -139,7 +143,8 @@ def main(argv=None) -> int:
             rows += style_rows(style, args.budget, args.states, args.seed, lambda text: print(text, flush=True))
             write_text_atomic(args.out, "".join(json.dumps(r) + "\n" for r in rows))
     if args.markdown:
-        write_text_atomic(args.markdown, markdown(rows))
+        more = [json.loads(line) for path in args.rows for line in path.read_text().splitlines() if line.strip()]
+        write_text_atomic(args.markdown, markdown(rows + more))
     return 0
 
 
