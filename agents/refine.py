@@ -472,7 +472,7 @@ def _refine(demo, out, *, demo_source: str | None = None, method: str | None = N
            budget: int | None = None, workers: int = 1, seed: int = 0, n_states: int = DEFAULT_STATES,
            strict: bool = False, track: bool = True, meet_limits: bool = False, env_overrides: dict | None = None, say=print,
            show_progress: bool = True, env_version: int | None = None, resume: bool = True,
-           cmaes_start: str = "zero") -> dict[str, Any]:
+           cmaes_start: str | None = None) -> dict[str, Any]:
     """Refine ``demo`` (a Demonstration), export and check the programs, hear them; see the module docstring.
 
     ``demo_source``: how a training subprocess can load the demo again (``ppo``; default
@@ -484,7 +484,8 @@ def _refine(demo, out, *, demo_source: str | None = None, method: str | None = N
     Hermite joins) instead of the policy's or the newest; ``resume``: ``ppo`` goes on with
     the training run in ``out/ppo`` (else it starts a new one there); ``cmaes_start``: where
     ``cmaes`` starts, "zero" (the baseline, step 0.3) or "inversion" (v10+: a local search, step
-    0.05, around the controller model's inversion; :data:`CMAES_STARTS`).
+    0.05, around the controller model's inversion; :data:`CMAES_STARTS`); default "inversion"
+    on a version that has it, else "zero".
     """
     from agents.env_making import make_env
     from agents.refine_plot import plot_before_after
@@ -497,7 +498,7 @@ def _refine(demo, out, *, demo_source: str | None = None, method: str | None = N
 
     if method is not None and method not in METHODS:
         raise PercussionGymError(f"--method must be one of {METHODS}, got {method!r}")
-    if cmaes_start not in CMAES_STARTS:
+    if cmaes_start is not None and cmaes_start not in CMAES_STARTS:
         raise PercussionGymError(f"--cmaes-start must be one of {tuple(CMAES_STARTS)}, got {cmaes_start!r}")
     if n_states < 2:
         raise PercussionGymError(f"--states must be >= 2 (a paired interval needs two states), got {n_states}")
@@ -531,6 +532,11 @@ def _refine(demo, out, *, demo_source: str | None = None, method: str | None = N
             raise PercussionGymError(f"--method inversion needs an env version whose action holds the controller "
                                      f"model's inversion (v{FIRST_CONTROLLER_VERSION}+); this refinement plays {window_id}")
         method = "cmaes"  # the default on a version without it: the search
+    if cmaes_start is None:
+        cmaes_start = "zero" if config.inversion_scale is None else "inversion"
+    elif cmaes_start.startswith("inversion") and config.inversion_scale is None:
+        raise PercussionGymError(f"--cmaes-start {cmaes_start} needs an env version whose action holds the controller "
+                                 f"model's inversion (v{FIRST_CONTROLLER_VERSION}+); this refinement plays {window_id}")
     if config.controller == "randomized":
         raise PercussionGymError("--controller randomized: refine hears and exports for one controller; give its spec "
                                  "(searches over the pool: scripts/experiments/controller/robustness.py)")

@@ -284,9 +284,10 @@ def build_parser() -> argparse.ArgumentParser:
                           "within --budget windows; ppo: train --budget steps, then act")
     ref.add_argument("--policy", metavar="NAME_or_PATH", help="a pretrained name or a run folder / model zip")
     ref.add_argument("--budget", type=int, help="cmaes: simulated windows (default 6000); ppo: training steps (default 20000)")
-    ref.add_argument("--cmaes-start", choices=("zero", "inversion"), default="zero",
-                     help="cmaes: search from the zero action (step 0.3) or, v10+, around the controller model's "
-                          "inversion (step 0.05, each generation ranked on one seed state)")
+    ref.add_argument("--cmaes-start", choices=("zero", "inversion"), default=None,
+                     help="cmaes: a global search from the zero action (step 0.3), or a local one around the "
+                          "controller model's inversion (step 0.05, each generation ranked on one seed state; v10+). "
+                          "Default: inversion where the version has it, else zero")
     ref.add_argument("--workers", type=int, default=1, help="cmaes: processes evaluating a population (default 1)")
     ref.add_argument("--seed", type=int, default=0, help="draws the train seed state played and the test states heard")
     ref.add_argument("--states", type=int, default=16, help="held-out test seed states to hear both programs on (default 16)")

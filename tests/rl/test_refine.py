@@ -155,6 +155,7 @@ def test_a_policy_that_does_not_fit_is_an_error_or_gives_way_to_the_default(tmp_
     report = refine_module.refine(SHORT, tmp_path / "c", budget=12, n_states=2, env_overrides=half, say=quiet,
                                   show_progress=False, track=False, env_version=9)
     assert report["method"] == "cmaes" and report["method_details"]["episodes"] == 2  # v9 has no inversion: the search
+    assert report["method_details"]["start"] == "zero"  # from the zero action (v9's action has no inversion)
 
 
 def test_pooled_evaluations_equal_serial_ones():
@@ -379,6 +380,8 @@ def test_the_local_search_starts_at_the_inversion(tmp_path):
     assert searched["window_similarity_per_state"]["after"] == inverted["window_similarity_per_state"]["after"]
     with pytest.raises(PercussionGymError, match="--cmaes-start must be one of"):
         refine_module.refine(SHORT, tmp_path / "bad", method="cmaes", cmaes_start="best", **common)
+    with pytest.raises(PercussionGymError, match="--cmaes-start inversion needs an env version"):
+        refine_module.refine(SHORT, tmp_path / "v9", method="cmaes", cmaes_start="inversion", env_version=9, **common)
 
 
 @pytest.fixture(scope="module")
@@ -394,6 +397,7 @@ def test_the_newest_env_exports_programs_within_the_limits_without_meet_limits(s
     assert report["settings"]["env_id"].endswith("-v10") and report["meet_limits"] is False
     assert report["settings"]["tracking"] == "feedforward"
     assert report["method_details"]["search"].startswith("one CMA-ES per window")  # v7's and v8's action has a window basis
+    assert report["method_details"]["start"] == "inversion"  # v10's default: the local search around the inversion
     for name in ("baseline", "refined"):
         assert report["checks"][name]["max_velocity_ratio"] <= 1 + 1e-6
         assert report["checks"][name]["max_acceleration_ratio"] <= 1 + 1e-6
