@@ -14,9 +14,11 @@ Two processes side by side on the 2 cores (OPENBLAS_NUM_THREADS=1), e.g. the loc
         --controllers servoj:125:0.05:1000 --methods cmaes_local &
     .venv/bin/python scripts/experiments/controller/refine_table.py --out $D/local_300.jsonl --performers 1000 \\
         --controllers servoj:125:0.1:300 --methods cmaes_local
-    .venv/bin/python scripts/experiments/controller/refine_table.py --table-only --out $D/inversion.jsonl \\
-        --rows $D/inversion_300.jsonl $D/cmaes.jsonl $D/from_inversion_*.jsonl $D/local*.jsonl \\
-        --markdown docs/results/controller_refine_table.md
+    .venv/bin/python scripts/experiments/controller/refine_table.py --table-only --out $D/inversion_1thread.jsonl \\
+        --rows $D/inversion_300_1thread.jsonl $D/inversion.jsonl $D/inversion_300.jsonl $D/cmaes.jsonl \\
+        $D/from_inversion_*.jsonl $D/local*.jsonl --markdown docs/results/controller_refine_table.md
+
+(a cell's first row wins: the inversion heard at 1 BLAS thread, like the searches, where it was.)
 """
 
 from __future__ import annotations
