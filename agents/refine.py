@@ -35,7 +35,7 @@ import json
 import math
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -170,13 +170,20 @@ def inversion_action(env, window_mode: bool = True) -> np.ndarray:
     return action
 
 
-CMAES_STARTS = {  # where refine's CMA-ES starts: its step size, and whether a generation shares one seed state
-    "zero": (0.3, False),  # a global search from the baseline
+class CmaesStart(NamedTuple):
+    """Where refine's CMA-ES starts, its step size, and whether a generation shares one seed state."""
+    from_inversion: bool
+    sigma0: float
+    shared_state: bool
+
+
+CMAES_STARTS = {
+    "zero": CmaesStart(False, 0.3, False),  # a global search from the baseline
     # a local search around the inversion (v10+), which is already the model's optimum: a step of
     # 0.3 and a fresh state per candidate let the seeds' chaos walk the mean off it (samba/1000
     # window G 1.00 -> 0.77, docs/results/controller.md)
-    "inversion": (0.05, True),
-    "inversion_wide": (0.3, False),  # the global search's settings from the inversion: the rows that showed it
+    "inversion": CmaesStart(True, 0.05, True),
+    "inversion_wide": CmaesStart(True, 0.3, False),  # the global settings from the inversion: the rows that showed it
 }
 
 
@@ -199,7 +206,7 @@ def _cmaes_program(env_kwargs: dict, budget_windows: int, workers: int, seed: in
     pool = make_pool("process" if workers > 1 else "serial", full_id, kwargs, workers)
     try:
         dim = int(np.prod(env.action_space.shape))
-        sigma0, shared_state = CMAES_STARTS[start]
+        _, sigma0, shared_state = CMAES_STARTS[start]
         evaluate = Evaluator(env, seed, pool, shared_state=shared_state)
         started = time.perf_counter()
 
@@ -209,7 +216,7 @@ def _cmaes_program(env_kwargs: dict, budget_windows: int, workers: int, seed: in
 
         per_window = env.unwrapped.config.action_basis is not None
         x0 = None
-        if start.startswith("inversion"):  # from the controller model's inversion in every window
+        if CMAES_STARTS[start].from_inversion:  # from the controller model's inversion in every window
             x0 = inversion_action(env, window_mode=False)
         if per_window:
             answer, _, _, popsize, _ = run_windowed_cmaes(evaluate, n_windows, episodes, sigma0, None, seed,
@@ -534,7 +541,7 @@ def _refine(demo, out, *, demo_source: str | None = None, method: str | None = N
         method = "cmaes"  # the default on a version without it: the search
     if cmaes_start is None:
         cmaes_start = "zero" if config.inversion_scale is None else "inversion"
-    elif cmaes_start.startswith("inversion") and config.inversion_scale is None:
+    elif CMAES_STARTS[cmaes_start].from_inversion and config.inversion_scale is None:
         raise PercussionGymError(f"--cmaes-start {cmaes_start} needs an env version whose action holds the controller "
                                  f"model's inversion (v{FIRST_CONTROLLER_VERSION}+); this refinement plays {window_id}")
     if config.controller == "randomized":

@@ -376,7 +376,7 @@ def test_the_local_search_starts_at_the_inversion(tmp_path):
     searched = refine_module.refine(SHORT, tmp_path / "cma", method="cmaes", budget=12, cmaes_start="inversion", **common)
     details = searched["method_details"]
     assert details["episodes"] < details["popsize"] and details["start"] == "inversion"
-    assert details["sigma0"] < refine_module.CMAES_STARTS["zero"][0] and details["seed_states"] == "one per generation"
+    assert details["sigma0"] < refine_module.CMAES_STARTS["zero"].sigma0 and details["seed_states"] == "one per generation"
     assert searched["window_similarity_per_state"]["after"] == inverted["window_similarity_per_state"]["after"]
     with pytest.raises(PercussionGymError, match="--cmaes-start must be one of"):
         refine_module.refine(SHORT, tmp_path / "bad", method="cmaes", cmaes_start="best", **common)
