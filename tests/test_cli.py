@@ -94,8 +94,8 @@ def test_demo_writes_plot_and_report(tmp_path):
     sound = report["sound"]
     assert sound["random_motion_similarity"] < sound["similarity"] < sound["ceiling_similarity"]
     assert (out / "target.wav").stat().st_size > 44100 * 4 * 19 and (out / "robot.wav").stat().st_size > 44100 * 4 * 19
-    assert "PercussionGym/CaxixiRefine-v10" in result.stdout and sound["settings"]["target_fit"]["kernel"] == "matern52"
-    assert sound["settings"]["env_id"] == "PercussionGym/CaxixiRefine-v10"
+    assert "PercussionGym/CaxixiRefine-v11" in result.stdout and sound["settings"]["target_fit"]["kernel"] == "matern52"
+    assert sound["settings"]["env_id"] == "PercussionGym/CaxixiRefine-v11"
     assert sound["settings"]["target_fit"]["prior_weight"] == 1e-4
     assert sound["settings"]["placement"] == "optimised" and sound["settings"]["join"] == "qp"
     assert sound["settings"]["controller"] == "servoj:125:0.05:1000"

@@ -126,6 +126,6 @@ def test_listen_hears_through_the_asked_controller(tmp_path, capsys):
     assert main(["listen", "builtin:eighths", "--out", str(tmp_path / "slow"), "--controller", "servoj:125:0.1:300",
                  "--json"]) == 0
     slow = json.loads(capsys.readouterr().out)
-    assert slow["settings"]["controller"] == "servoj:125:0.1:300" and slow["settings"]["env_id"].endswith("-v10")
+    assert slow["settings"]["controller"] == "servoj:125:0.1:300" and slow["settings"]["env_id"].endswith("-v11")
     assert main(["listen", "builtin:eighths", "--out", str(tmp_path / "bad"), "--controller", "randomized"]) == 2
     assert "one program plays through one controller" in capsys.readouterr().err

@@ -70,7 +70,7 @@ def _shares_episode(env, shares: float, state=3, window_blocks=None):
 
 
 def test_v10_plays_the_export_default_and_its_action_can_invert_the_controller():
-    env = CaxixiRefineEnv(**QUICK)  # the newest: v10
+    env = CaxixiRefineEnv(config=VERSIONS[10], **QUICK)
     v9 = CaxixiRefineEnv(config=VERSIONS[9], controller="servoj:125:0.05:1000", **QUICK)
     assert env.config == VERSIONS[10].with_settings(n_reference_states=1, n_target_renders=2)
     assert env.action_space.shape == (v9.action_space.shape[0] + 6,)
@@ -84,6 +84,26 @@ def test_v10_plays_the_export_default_and_its_action_can_invert_the_controller()
     # the program handed over is the commands: they lead the baseline's joints, which the motion then follows
     assert not np.allclose(program.q_rad, zero_program.q_rad, atol=1e-3)
     assert inverted[-1]["reward_action"] < zero[-1]["reward_action"] == 0.0  # the shares are penalised as actions
+
+
+def test_v11_observes_the_episodes_controller_as_its_response():
+    from percussion_gym.sim.controller import RANDOMIZED_POOL, controller_features, parse_controller
+
+    v10 = CaxixiRefineEnv(config=VERSIONS[10], **QUICK)
+    env = CaxixiRefineEnv(controller="randomized", **QUICK)  # the newest: v11
+    assert env.config == VERSIONS[11].with_settings(controller="randomized", n_reference_states=1, n_target_renders=2)
+    assert env.action_space == v10.action_space and env.observation_space.shape == (v10.observation_space.shape[0] + 30,)
+    assert list(env.observation_slices)[:-1] == list(v10.observation_slices)  # v10's layout, then the controller
+    seen = set()
+    for seed in range(6):  # each episode tells the controller it drew
+        obs, info = env.reset(seed=seed)
+        expected = controller_features(parse_controller(info["controller"])).reshape(-1)
+        np.testing.assert_allclose(obs[env.observation_slices["controller"]], expected, rtol=1e-6)
+        seen.add(info["controller"])
+    assert len(seen) > 1 and seen <= set(RANDOMIZED_POOL)
+    v10_obs, _ = v10.reset(seed=0, options={"seed_state": 3})
+    obs, _ = CaxixiRefineEnv(**QUICK).reset(seed=0, options={"seed_state": 3})
+    np.testing.assert_array_equal(obs[: v10_obs.size], v10_obs)  # the rest is v10's observation
 
 
 def test_full_mode_blocks_are_per_window_and_a_replay_sends_the_same_commands(monkeypatch):

@@ -77,18 +77,21 @@ def test_every_id_registers_its_version_as_the_changes_from_the_newest():
 def test_each_suite_id_is_its_window_version_over_a_pool():
     import percussion_gym  # noqa: F401
 
-    assert gym.spec("PercussionGym/CaxixiSuite-v5").kwargs == {}
-    ideal = {"controller": "ideal", "inversion_scale": None}
-    assert gym.spec("PercussionGym/CaxixiSuite-v4").kwargs == VERSIONS[9].changes_from(VERSIONS[10]) == ideal
-    assert gym.spec("PercussionGym/CaxixiSuite-v3").kwargs == VERSIONS[8].changes_from(VERSIONS[10]) == {
+    assert gym.spec("PercussionGym/CaxixiSuite-v6").kwargs == {}
+    blind = {"observe_controller": False}
+    assert gym.spec("PercussionGym/CaxixiSuite-v5").kwargs == VERSIONS[10].changes_from(VERSIONS[11]) == blind
+    ideal = {**blind, "controller": "ideal", "inversion_scale": None}
+    assert gym.spec("PercussionGym/CaxixiSuite-v4").kwargs == VERSIONS[9].changes_from(VERSIONS[11]) == ideal
+    assert gym.spec("PercussionGym/CaxixiSuite-v3").kwargs == VERSIONS[8].changes_from(VERSIONS[11]) == {
         **ideal, "calibration_model": "plain"}
-    assert gym.spec("PercussionGym/CaxixiSuite-v2").kwargs == VERSIONS[7].changes_from(VERSIONS[10]) == {
+    assert gym.spec("PercussionGym/CaxixiSuite-v2").kwargs == VERSIONS[7].changes_from(VERSIONS[11]) == {
         **ideal, "tracking": "pd", "calibration_model": "plain"}
-    assert gym.spec("PercussionGym/CaxixiSuite-v1").kwargs == VERSIONS[6].changes_from(VERSIONS[10])
-    assert gym.spec("PercussionGym/CaxixiSuite-v0").kwargs == VERSIONS[5].changes_from(VERSIONS[10])
+    assert gym.spec("PercussionGym/CaxixiSuite-v1").kwargs == VERSIONS[6].changes_from(VERSIONS[11])
+    assert gym.spec("PercussionGym/CaxixiSuite-v0").kwargs == VERSIONS[5].changes_from(VERSIONS[11])
 
 
 def test_each_version_is_the_next_one_changed():
+    assert VERSIONS[10].changes_from(VERSIONS[11]) == {"observe_controller": False}
     assert VERSIONS[9].changes_from(VERSIONS[10]) == {"controller": "ideal", "inversion_scale": None}
     assert VERSIONS[8].changes_from(VERSIONS[9]) == {"calibration_model": "plain"}
     assert VERSIONS[7].changes_from(VERSIONS[8]) == {"tracking": "pd"}

@@ -386,7 +386,7 @@ def test_the_local_search_starts_at_the_inversion(tmp_path):
 
 @pytest.fixture(scope="module")
 def searched_newest(tmp_path_factory):
-    """A tiny CMA-ES search on the newest env (v10): the program it exports, as played."""
+    """A tiny CMA-ES search on the newest env (v11): the program it exports, as played."""
     out = tmp_path_factory.mktemp("newest")
     return out, refine_module.refine(SHORT, out, method="cmaes", budget=12, n_states=2, env_overrides=QUICK, say=quiet,
                                      show_progress=False, track=False)
@@ -394,7 +394,7 @@ def searched_newest(tmp_path_factory):
 
 def test_the_newest_env_exports_programs_within_the_limits_without_meet_limits(searched_newest):
     _, report = searched_newest
-    assert report["settings"]["env_id"].endswith("-v10") and report["meet_limits"] is False
+    assert report["settings"]["env_id"].endswith("-v11") and report["meet_limits"] is False
     assert report["settings"]["tracking"] == "feedforward"
     assert report["method_details"]["search"].startswith("one CMA-ES per window")  # v7's and v8's action has a window basis
     assert report["method_details"]["start"] == "inversion"  # v10's default: the local search around the inversion

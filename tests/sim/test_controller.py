@@ -105,3 +105,22 @@ def test_commands_off_the_controllers_clock_are_refused():
         c.joint_motion(t, command, 500.0, params)
     with pytest.raises(PercussionGymError, match="0.008 s apart"):
         c.joint_motion(t, command, 125.0, params)
+
+
+def test_the_observed_features_are_each_joints_delay_and_its_response_where_the_strokes_are():
+    ideal = c.controller_features(None)
+    np.testing.assert_array_equal(ideal, np.tile([0.0, 1.0, 0.0, 1.0, 0.0], (6, 1)))
+    for spec in ("servoj:125:0.05:1000", "servoj:125:0.2:300"):
+        params = c.parse_controller(spec)
+        features = c.controller_features(params)
+        assert features.shape == (6, c.N_CONTROLLER_FEATURES) and np.all(features == features[0])  # one setting
+        response = c.frequency_response(params, np.array(c.OBSERVED_FREQUENCIES_HZ))
+        np.testing.assert_allclose(features[0, 1::2], np.abs(response))
+        np.testing.assert_allclose(np.exp(-2j * np.pi * features[0, 2::2]), response / np.abs(response), atol=1e-12)
+        assert features[0, 0] == pytest.approx(c.low_frequency_delay_s(params) / c.CONTROLLER_DELAY_UNIT_S)
+    # a longer lookahead lags more and passes less of a stroke: the phase lag is unwrapped, not folded
+    fast, slow = (c.controller_features(c.parse_controller(s))[0] for s in ("servoj:125:0.05:1000", "servoj:125:0.2:300"))
+    assert slow[0] > fast[0] and slow[3] < fast[3] and slow[2] > fast[2] > 0
+    # a fitted file tells its own joints: a scaled gain on one joint changes that joint's response only
+    fitted = c.controller_features(c.ServojParams(125.0, 0.1, 300.0, gain_scale=(1.0, 2.0, 1.0, 1.0, 1.0, 1.0)))
+    assert not np.allclose(fitted[1], fitted[0]) and np.allclose(fitted[2:], fitted[0])

@@ -14,7 +14,7 @@ from percussion_gym.envs import seed_states as states
 from percussion_gym.envs.performance import Performance, demo_context, recorded_target, zero_action_sound
 from percussion_gym.envs.task import N_SOUND_FEATURES, TERMS, RefineTask, action_basis, encode_sound, sound_error
 from percussion_gym.envs.versions import NEWEST, EnvConfig, controller_name, target_seeds
-from percussion_gym.sim.controller import RANDOMIZED, RANDOMIZED_POOL
+from percussion_gym.sim.controller import RANDOMIZED, RANDOMIZED_POOL, controller_features, parse_controller
 
 
 class CaxixiRefineEnv(gym.Env, EzPickle):
@@ -59,10 +59,15 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     | B+17 | ``last_similarity`` | last window's similarity |
     | B+18:B+49 | ``zero_action_error`` | the zero action's sound on the upcoming window minus the target's |
     | B+49:B+80 | ``last_error`` | the robot's error on the last window, encoded the same way (0 at reset) |
+    | B+80:B+110 | ``controller`` | v11: the episode's controller, 5 per joint (below) |
 
     A sound is 31 numbers: the onset envelope in 20 bins (/ the clip's onset maximum),
     the long-term mel spectrum in 10 bands (dB minus its mean, / 20) and the RMS level
-    ((dB + 60) / 60). The zero action's error is by ``baseline``. ``env.unwrapped.observation_slices``
+    ((dB + 60) / 60). The zero action's error is by ``baseline``. With ``observe_controller``
+    (v11; 381 numbers) the controller this episode plays (under ``"randomized"``, the one
+    drawn) is told as its response, per joint: the low-frequency delay / 0.1 s, and the gain
+    and phase lag (cycles) at 2 and 4 Hz (:func:`~percussion_gym.sim.controller.controller_features`;
+    the ideal controller: 0, 1, 0, 1, 0), because the best share of the inversion depends on it. ``env.unwrapped.observation_slices``
     maps each name to its slice.
 
     The error slices tell what is wrong with the sound where, so that a policy can learn
@@ -129,7 +134,8 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
 
     ## Version History
     One entry per version in :mod:`percussion_gym.envs.versions`, each with what that
-    version changed and why (v9: a recorded target's calibration fits the grain model;
+    version changed and why (v11: the observation tells the controller; v10: the servoj
+    controller and the inversion's shares; v9: a recorded target's calibration fits the grain model;
     v8: the torque feedforward; v7: the optimised placement, QP joins and smooth-bump
     actions; v0-v6 before); measured results: docs/results/refinement.md and
     refinement_history.md.
@@ -152,7 +158,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         self.config, self.mode, self.render_mode = config, mode, render_mode
         self.task = RefineTask(dofs=config.dofs, action_scale=config.action_scale, limit_weight=config.limit_weight,
                                unreachable_weight=config.unreachable_weight, action_weight=config.action_weight,
-                               observe_errors=config.observe_errors)
+                               observe_errors=config.observe_errors, observe_controller=config.observe_controller)
         self._target_choices = target_seeds(config.target_seed)
         self.target_seed = self._target_choices[0]
         self._recording = recorded_target(target_audio, audio_offset_s, calibration)  # AudioError: a ValueError
@@ -274,6 +280,7 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
             self._apply(prepared)
         self.state_index, self._performance, self._baseline = state_index, performance, baseline
         self.episode_controller = controller_name(play["controller"])  # the one this episode plays
+        self._controller_obs = controller_features(parse_controller(play["controller"])).reshape(-1)
         self._gamma = np.array(self.context.gp.inducing_values_, dtype=np.float64)
         self._last_terms = np.zeros(5)
         self._last_error = np.zeros(N_SOUND_FEATURES)
@@ -401,6 +408,8 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
         if self.config.observe_errors:
             parts["zero_action_error"] = self._baseline["errors"][0 if self.mode == "full" else i]
             parts["last_error"] = self._last_error
+        if self.config.observe_controller:
+            parts["controller"] = self._controller_obs
         return self.task.observation(per_window, parts)
 
     def render(self):

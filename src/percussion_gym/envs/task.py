@@ -10,6 +10,8 @@ from functools import cache
 
 import numpy as np
 
+from percussion_gym.sim.controller import N_CONTROLLER_FEATURES, N_JOINTS
+
 TERMS = ("rhythm", "tempo", "timbre", "loudness")
 N_ONSET_BINS = 20
 N_MEL_BINS = 10
@@ -19,13 +21,13 @@ ROTATION_SCALE_RAD = 0.5  # ... and of rotation-vector deviations
 DOFS = {"position": slice(0, 3), "orientation": slice(3, 6), "all": slice(0, 6)}
 
 
-def observation_slices(per_window: int, observe_errors: bool = True) -> dict[str, slice]:
+def observation_slices(per_window: int, observe_errors: bool = True, observe_controller: bool = False) -> dict[str, slice]:
     """Name -> slice of the observation vector (the table in the env's docstring)."""
-    return dict(_layout(int(per_window), bool(observe_errors)))
+    return dict(_layout(int(per_window), bool(observe_errors), bool(observe_controller)))
 
 
 @cache
-def _layout(per_window: int, observe_errors: bool) -> dict[str, slice]:
+def _layout(per_window: int, observe_errors: bool, observe_controller: bool = False) -> dict[str, slice]:
     """The layout, built once per shape: the env reads it at every step (callers must not mutate it)."""
     sizes = [
         ("target_sound", N_SOUND_FEATURES),  # the upcoming window's target (full mode: the clip's)
@@ -38,6 +40,8 @@ def _layout(per_window: int, observe_errors: bool) -> dict[str, slice]:
     ]
     if observe_errors:
         sizes += [("zero_action_error", N_SOUND_FEATURES), ("last_error", N_SOUND_FEATURES)]
+    if observe_controller:  # v11: the episode's controller, per joint (sim.controller.controller_features)
+        sizes += [("controller", N_JOINTS * N_CONTROLLER_FEATURES)]
     out, start = {}, 0
     for name, size in sizes:
         out[name] = slice(start, start + size)
@@ -62,7 +66,7 @@ class RefineTask:
     the limit, unreachable and action penalties."""
 
     def __init__(self, *, dofs: str, action_scale, limit_weight: float, unreachable_weight: float, action_weight: float,
-                 observe_errors: bool):
+                 observe_errors: bool, observe_controller: bool = False):
         if dofs not in DOFS:
             raise ValueError(f"dofs must be one of {sorted(DOFS)}, got {dofs!r}")
         scale = np.broadcast_to(np.asarray(action_scale, dtype=np.float64), (2,))
@@ -73,10 +77,11 @@ class RefineTask:
         self.action_scale = np.concatenate([np.full(3, scale[0]), np.full(3, scale[1])])[self.dof_slice]
         self.weights = {"limit": float(limit_weight), "unreachable": float(unreachable_weight), "action": float(action_weight)}
         self.observe_errors = bool(observe_errors)
+        self.observe_controller = bool(observe_controller)
 
     def slices(self, per_window: int) -> dict[str, slice]:
         """Name -> slice of the observation (:func:`observation_slices`)."""
-        return observation_slices(per_window, self.observe_errors)
+        return observation_slices(per_window, self.observe_errors, self.observe_controller)
 
     # ------------------------------------------------------------ actions
     def action_shape(self, n_points: int) -> tuple[int]:
@@ -99,7 +104,7 @@ class RefineTask:
 
     # ------------------------------------------------------------ observation
     def n_obs(self, per_window: int) -> int:
-        return list(_layout(per_window, self.observe_errors).values())[-1].stop
+        return list(_layout(per_window, self.observe_errors, self.observe_controller).values())[-1].stop
 
     @staticmethod
     def encode_inducing(values: np.ndarray, per_window: int) -> np.ndarray:
@@ -113,7 +118,7 @@ class RefineTask:
 
     def observation(self, per_window: int, parts: dict[str, np.ndarray]) -> np.ndarray:
         """The float32 observation from its named parts (see :func:`observation_slices`)."""
-        layout = _layout(per_window, self.observe_errors)
+        layout = _layout(per_window, self.observe_errors, self.observe_controller)
         if parts.keys() != layout.keys():
             raise ValueError(f"observation parts {sorted(parts)} do not match the layout {sorted(layout)}")
         pieces = [np.atleast_1d(np.asarray(parts[name], dtype=np.float64)) for name in layout]

@@ -76,6 +76,9 @@ class EnvConfig:
     # one-piece target render; at 0 (v0) a window without an impact starts with silence
     lead_in_s: float = 0.05
     observe_errors: bool = True  # the observation's two error slices (v0: none)
+    # the observation's "controller" slice (v11): per joint, the episode's controller as its
+    # response (sim.controller.controller_features); v0-v10 observe none
+    observe_controller: bool = False
     # the limit stage's acceleration limits, x ur3.PLAYING_ACCEL_LIMIT_RAD_S2 (a 2x margin
     # below the torque-limited acceleration of each joint alone in our MuJoCo UR3; at 1.5x no
     # joint reaches its torque limit on samba or eighths, docs/results/torque_headroom.md)
@@ -165,8 +168,9 @@ class EnvConfig:
                 raise ValueError("inversion_scale needs an action_basis (the action's blocks are per window)")
             if self.controller == "ideal":
                 raise ValueError("inversion_scale needs a servoj controller (the ideal controller has nothing to invert)")
-        if not isinstance(self.observe_errors, (bool, np.bool_)):
-            raise ValueError(f"observe_errors must be True or False, got {self.observe_errors!r}")
+        for name in ("observe_errors", "observe_controller"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
 
     @classmethod
     def setting_names(cls) -> tuple[str, ...]:
@@ -303,7 +307,15 @@ VERSIONS: dict[int, EnvConfig] = {}
 # gets six numbers per window: each joint's share of the model's inversion in the command
 # (inversion_scale; sim.inversion), so that a refinement can lead and amplify the strokes as
 # the controller needs; the observation is v9's.
-VERSIONS[10] = EnvConfig(controller="servoj:125:0.05:1000", inversion_scale=1.5)
+# v11: the observation tells the episode's controller (observe_controller; v10 none): per joint
+# its low-frequency delay and its response's gain and phase lag at 2 and 4 Hz, 30 more numbers.
+# The share of the inversion that sounds best depends on the controller: on samba/1000 the
+# inversion itself (share 1) is best under the export default, where 1.1 loses 0.13 of window
+# similarity, and 1.3 gains 0.19 under 0.1 s / 300 (docs/results/generalist.md); under
+# controller="randomized" a policy could not tell which it plays. A user has the response
+# from robot-calibrate's file.
+VERSIONS[11] = EnvConfig(controller="servoj:125:0.05:1000", inversion_scale=1.5, observe_controller=True)
+VERSIONS[10] = replace(VERSIONS[11], observe_controller=False)
 # v9: a recorded target's fitted calibration (calibration="fit") fits the grain, microphone
 # and room model of audio.grain_fit to the recording (calibration_model="grain"; v8
 # "plain": the resonances' frequency and ring scales, surface gains and noise share of

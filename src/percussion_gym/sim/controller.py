@@ -364,3 +364,32 @@ def low_frequency_delay_s(params: ServojParams, joint: int = 0) -> float:
     f = np.array([0.05, 0.1])
     phase = np.unwrap(np.angle(frequency_response(params, f, joint)))
     return float(-(phase[1] - phase[0]) / (2.0 * np.pi * (f[1] - f[0])))
+
+
+# what a policy is told of the controller (envs v11+, the observation's "controller" slice): per
+# joint, the model's low-frequency delay / CONTROLLER_DELAY_UNIT_S and its response's gain and
+# phase lag (cycles) at these frequencies, where the built-ins' strokes are (2-4 Hz); the
+# response, not the settings, so that a fitted file (gain and lookahead scales, delays) tells
+# its robot as a servoj spec does
+OBSERVED_FREQUENCIES_HZ = (2.0, 4.0)
+CONTROLLER_DELAY_UNIT_S = 0.1
+N_CONTROLLER_FEATURES = 1 + 2 * len(OBSERVED_FREQUENCIES_HZ)
+
+
+def controller_features(params: ServojParams | None) -> np.ndarray:
+    """(6, N_CONTROLLER_FEATURES): per joint [delay / 0.1 s, |H(2 Hz)|, lag(2 Hz), |H(4 Hz)|,
+    lag(4 Hz)] (lag in cycles, ≥ 0 for a lagging joint); the ideal controller (None) is
+    [0, 1, 0, 1, 0] on every joint."""
+    out = np.zeros((N_JOINTS, N_CONTROLLER_FEATURES))
+    out[:, 1::2] = 1.0
+    if params is None:
+        return out
+    grid = np.geomspace(0.05, max(OBSERVED_FREQUENCIES_HZ), 64)  # the phase unwrapped from near 0 Hz up
+    at = [int(np.argmin(np.abs(grid - f))) for f in OBSERVED_FREQUENCIES_HZ]
+    grid[at] = OBSERVED_FREQUENCIES_HZ
+    for j in range(N_JOINTS):
+        response = frequency_response(params, grid, j)
+        out[j, 0] = low_frequency_delay_s(params, j) / CONTROLLER_DELAY_UNIT_S
+        out[j, 1::2] = np.abs(response[at])
+        out[j, 2::2] = -np.unwrap(np.angle(response))[at] / (2.0 * np.pi)
+    return out
