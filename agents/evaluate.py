@@ -23,9 +23,14 @@ and a policy that saturates the motors more often than the zero action is flagge
 ``.zip`` (its VecNormalize stats are looked up beside it); observations are
 normalised with the saved stats (training=False). ``--pretrained [NAME]`` is
 ``--model agents/pretrained/NAME`` (default ``ppo_samba_v7``). When ``--env-id`` is
-omitted it is read from the model's ``run.json``. ``--action FILE.npy`` (repeatable) also plays
-a fixed action every step, e.g. a CMA-ES answer (``cmaes.py``'s ``best_action.npy``) on a
-full-mode env, under the same protocol as the policies.
+omitted it is read from the model's ``run.json``. A generalist (``--pretrained generalist``,
+or ``--model`` a folder or file holding a ``generalist.json``: agents/generalist_policy.py)
+plays as the policy column ``generalist`` (``--policies ...,ppo`` selects it too), by
+default on the window env of the version it was trained on, with that env's defaults
+unless ``--env-kwargs`` say otherwise (``controller=SPEC`` overrides its training's pool).
+``--action FILE.npy`` (repeatable) also plays a fixed action every step, e.g. a CMA-ES
+answer (``cmaes.py``'s ``best_action.npy``) on a full-mode env, under the same protocol as
+the policies.
 
 Usage::
 
@@ -54,7 +59,7 @@ from percussion_gym.progress import progress
 
 HERE = Path(__file__).resolve().parent
 PRETRAINED_DIR = HERE / "pretrained"
-KNOWN_POLICIES = ("zero", "random", "ppo")
+KNOWN_POLICIES = ("zero", "random", "ppo", "generalist")
 DEFAULT_TARGETS = 4  # fresh target draws per evaluation: enough to see the target's chaos
 
 
@@ -175,17 +180,21 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def choose_policies(text: str | None, have_model: bool) -> list[str]:
-    """Validate ``--policies``; default zero, random, and ppo when a model is given. The
-    zero action is always played (first), since every gap closure is paired with it."""
+def choose_policies(text: str | None, have_model: bool, model_name: str = "ppo") -> list[str]:
+    """Validate ``--policies``; default zero, random, and the model's column (``model_name``:
+    ppo, or generalist for a generalist) when a model is given; ``ppo`` and ``generalist`` both
+    name the model's column. The zero action is always played (first), since every gap
+    closure is paired with it."""
     if text is None:
-        return ["zero", "random", *(["ppo"] if have_model else [])]
+        return ["zero", "random", *([model_name] if have_model else [])]
     names = [n.strip() for n in text.split(",") if n.strip()]
     bad = [n for n in names if n not in KNOWN_POLICIES]
     if bad or not names:
         raise SystemExit(f"--policies: unknown {bad or text!r}; choose from {','.join(KNOWN_POLICIES)}")
-    if "ppo" in names and not have_model:
-        raise SystemExit("--policies ppo needs --model DIR_or_zip or --pretrained")
+    wanted = [n for n in names if n in ("ppo", "generalist")]
+    if wanted and not have_model:
+        raise SystemExit(f"--policies {wanted[0]} needs --model DIR_or_zip or --pretrained")
+    names = [model_name if n in ("ppo", "generalist") else n for n in names]
     return ["zero", *[n for n in dict.fromkeys(names) if n != "zero"]]
 
 
@@ -233,6 +242,22 @@ def feedforward_maker(path: Path, gains):
         except ValueError as exc:
             raise SystemExit(f"--feedforward {path}: {exc}") from None
         policy.report = {"feedforward_file": str(path), "gains": asdict(gains)}
+        return policy
+    return make
+
+
+def generalist_maker(path: Path, gains):
+    """A maker for the generalist with ``gains`` (reported beside its scores)."""
+    from dataclasses import asdict
+
+    from agents.generalist_policy import generalist_policy
+
+    def make(env):
+        try:
+            policy = generalist_policy(env, gains)
+        except ValueError as exc:
+            raise SystemExit(f"--model {path}: {exc}") from None
+        policy.report = {"generalist_file": str(path), "gains": asdict(gains)}
         return policy
     return make
 
@@ -361,7 +386,19 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         if not model_path.exists():
             raise SystemExit(f"--pretrained {args.pretrained}: {model_path} not found "
                              "(train one with agents/train_ppo.py or pass --model)")
-    names = choose_policies(args.policies, model_path is not None)
+    generalist = None  # (file, gains, its run info): a generalist rather than an SB3 run
+    if model_path is not None:
+        from agents.generalist_policy import generalist_file, load_generalist, window_env_id
+
+        found = generalist_file(model_path)
+        if found is not None:
+            try:
+                gains, info = load_generalist(found)
+            except ValueError as exc:
+                raise SystemExit(f"--model {exc}") from None
+            generalist, model_path = (found, gains, {**info, "env_id": window_env_id(info.get("env_id", ""))}), None
+    names = choose_policies(args.policies, model_path is not None or generalist is not None,
+                            "generalist" if generalist is not None else "ppo")
     actions = load_actions(args.action, names)
     names += list(actions)
     feedforwards = load_feedforwards(args.feedforward, names)
@@ -371,6 +408,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if model_path is not None:
         zip_path, stats, run_json = resolve_model(model_path)
         run_info = json.loads(run_json.read_text()) if run_json else None
+    if generalist is not None:  # its window env, with that env's defaults (not its training pool's kwargs)
+        run_info = {"env_id": generalist[2]["env_id"], "env_kwargs": {}}
     env_id = args.env_id or (run_info or {}).get("env_id") or \
         next((info.get("env_id") for _, _, info in feedforwards.values() if info.get("env_id")), None)
     if not env_id:
@@ -393,6 +432,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "ppo": lambda env: ppo_policy(env, zip_path, stats, args.device),
         **{name: action_policy(path, action) for name, (path, action) in actions.items()},
         **{name: feedforward_maker(path, gains) for name, (path, gains, _) in feedforwards.items()},
+        **({"generalist": generalist_maker(generalist[0], generalist[1])} if generalist is not None else {}),
     }
     if args.workers < 1:
         raise SystemExit("--workers must be >= 1")

@@ -38,29 +38,40 @@ GAIN_UNITS = {"amp": 0.03, "lead_s": 0.0015, "sharp": 0.15}
 FILE_KIND = "percussion_gym.feedforward"
 
 
-@dataclass(frozen=True)
-class FeedforwardGains:
-    """The policy's three gains (module docstring)."""
+class UnitGains:
+    """A policy's gains as a frozen dataclass with search units (``UNITS``: name -> unit),
+    shared by the gain policies (this one, agents/generalist_policy.py)."""
 
-    amp: float = 0.0
-    lead_s: float = 0.0
-    sharp: float = 0.0
+    UNITS: dict[str, float] = {}
+    KIND = ""
 
     def __post_init__(self) -> None:
         for name, value in asdict(self).items():
             if not np.isfinite(value):
-                raise ValueError(f"feedforward gain {name} must be a finite number, got {value!r}")
+                raise ValueError(f"{type(self).__name__} gain {name} must be a finite number, got {value!r}")
 
     @classmethod
-    def from_units(cls, z) -> FeedforwardGains:
-        """Gains from their values in :data:`GAIN_UNITS` (the search's coordinates)."""
+    def from_units(cls, z):
+        """Gains from their values in ``UNITS`` (the search's coordinates)."""
         z = np.asarray(z, dtype=np.float64).reshape(-1)
-        if z.shape != (len(GAIN_UNITS),):
-            raise ValueError(f"expected {len(GAIN_UNITS)} gains ({', '.join(GAIN_UNITS)}), got shape {z.shape}")
-        return cls(**{name: float(v * unit) for (name, unit), v in zip(GAIN_UNITS.items(), z)})
+        if z.shape != (len(cls.UNITS),):
+            raise ValueError(f"expected {len(cls.UNITS)} gains ({', '.join(cls.UNITS)}), got shape {z.shape}")
+        return cls(**{name: float(v * unit) for (name, unit), v in zip(cls.UNITS.items(), z)})
 
     def in_units(self) -> np.ndarray:
-        return np.array([getattr(self, name) / unit for name, unit in GAIN_UNITS.items()])
+        return np.array([getattr(self, name) / unit for name, unit in self.UNITS.items()])
+
+
+@dataclass(frozen=True)
+class FeedforwardGains(UnitGains):
+    """The policy's three gains (module docstring)."""
+
+    UNITS = GAIN_UNITS
+    KIND = FILE_KIND
+
+    amp: float = 0.0
+    lead_s: float = 0.0
+    sharp: float = 0.0
 
 
 def window_correction(x: np.ndarray, gains: FeedforwardGains, dt_s: float) -> np.ndarray:
@@ -73,7 +84,8 @@ def window_correction(x: np.ndarray, gains: FeedforwardGains, dt_s: float) -> np
 
 
 def feedforward_policy(env, gains: FeedforwardGains):
-    """``obs -> action`` on a window env (its observation layout, dofs and action scale)."""
+    """``obs -> action`` on a window env (its observation layout, dofs and action scale; on
+    v10+ the inversion's six shares at 0: the correction on the program itself)."""
     core = env.unwrapped
     if getattr(core, "mode", "window") != "window":
         raise ValueError("the feedforward policy plays window-mode envs")
@@ -84,38 +96,42 @@ def feedforward_policy(env, gains: FeedforwardGains):
     units = np.array([POSITION_SCALE_M] * 3 + [ROTATION_SCALE_RAD] * 3)[dofs]  # observation -> m, rad
     scale = core.task.action_scale
     dt_s = float(core.config.inducing_dt_s)
+    # v10+: the window's last six values are the inversion's shares, left at 0 (the program itself)
+    shares = np.zeros(6 if getattr(core.config, "inversion_scale", None) is not None else 0, np.float32)
 
     def policy(obs: np.ndarray) -> np.ndarray:
         x = np.asarray(obs[rows], dtype=np.float64).reshape(-1, 6)[:, dofs] * units
         per_point = window_correction(x, gains, dt_s) / scale
-        return np.clip(per_point if fit is None else fit @ per_point, -1.0, 1.0).reshape(-1).astype(np.float32)
+        bumps = np.clip(per_point if fit is None else fit @ per_point, -1.0, 1.0).reshape(-1).astype(np.float32)
+        return np.concatenate([bumps, shares])
 
     return policy
 
 
-def save_gains(path: Path, gains: FeedforwardGains, **run_info: Any) -> None:
+def save_gains(path: Path, gains: UnitGains, **run_info: Any) -> None:
     """Write the gains and what trained them (env id, kwargs, performers, budget) as JSON."""
     path = Path(path)
-    payload = {"kind": FILE_KIND, "gains": asdict(gains), **run_info}
+    payload = {"kind": gains.KIND, "gains": asdict(gains), **run_info}
     tmp = path.with_suffix(path.suffix + ".tmp")
     tmp.write_text(json.dumps(payload, indent=1) + "\n")
     tmp.replace(path)  # never a half-written file
 
 
-def load_gains(path: Path) -> tuple[FeedforwardGains, dict[str, Any]]:
-    """The gains in ``path`` and the file's other entries; a clear error for any other file."""
+def load_gains(path: Path, cls: type = FeedforwardGains) -> tuple[Any, dict[str, Any]]:
+    """The ``cls`` gains in ``path`` and the file's other entries; a clear error for any other file."""
     path = Path(path)
+    what = "feedforward policy" if cls is FeedforwardGains else "generalist"
     try:
         payload = json.loads(path.read_text())
     except (OSError, ValueError) as exc:
-        raise ValueError(f"{path}: cannot read a feedforward policy ({exc})") from None
-    if not isinstance(payload, dict) or payload.get("kind") != FILE_KIND:
-        raise ValueError(f"{path}: not a feedforward policy file (expected \"kind\": \"{FILE_KIND}\")")
+        raise ValueError(f"{path}: cannot read a {what} ({exc})") from None
+    if not isinstance(payload, dict) or payload.get("kind") != cls.KIND:
+        raise ValueError(f"{path}: not a {what} file (expected \"kind\": \"{cls.KIND}\")")
     raw = payload.get("gains")
-    if not isinstance(raw, dict) or set(raw) != set(GAIN_UNITS):
-        raise ValueError(f"{path}: \"gains\" must name exactly {', '.join(GAIN_UNITS)}, got {raw!r}")
+    if not isinstance(raw, dict) or set(raw) != set(cls.UNITS):
+        raise ValueError(f"{path}: \"gains\" must name exactly {', '.join(cls.UNITS)}, got {raw!r}")
     try:
-        gains = FeedforwardGains(**{k: float(v) for k, v in raw.items()})
+        gains = cls(**{k: float(v) for k, v in raw.items()})
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{path}: {exc}") from None
     return gains, {k: v for k, v in payload.items() if k not in ("kind", "gains")}

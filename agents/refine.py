@@ -66,9 +66,19 @@ def _policy_dir(policy: str | Path | None) -> Path:
 
 
 def _policy_run(policy: str | Path | None) -> tuple[Path, Path | None, dict]:
-    """(model zip, VecNormalize stats or None, its run.json or {}), or a PercussionGymError."""
+    """(model zip, VecNormalize stats or None, its run.json or {}), or a PercussionGymError;
+    for a generalist (agents/generalist_policy.py): (its generalist.json, None, a run.json's
+    fields: the window id it plays, no demo, ``"kind": "generalist"``)."""
     from agents.evaluate import resolve_model
+    from agents.generalist_policy import generalist_file, load_generalist, window_env_id
 
+    found = generalist_file(_policy_dir(policy))
+    if found is not None:
+        try:
+            info = load_generalist(found)[1]
+        except ValueError as exc:
+            raise PercussionGymError(f"--policy {exc}") from None
+        return found, None, {"env_id": window_env_id(info.get("env_id", "")), "env_kwargs": {}, "kind": "generalist"}
     try:
         zip_path, stats, run_json = resolve_model(_policy_dir(policy))
     except SystemExit as exc:
@@ -131,10 +141,17 @@ def _load_policy(env, policy: str | Path | None, env_id: str):
     """A deterministic policy for ``env`` (made from ``env_id``), or a PercussionGymError
     saying why it does not fit."""
     from agents.evaluate import ppo_policy
+    from agents.generalist_policy import generalist_policy, load_generalist
 
     zip_path, stats, run = _policy_run(policy)
     if run.get("env_id", env_id) != env_id:
         raise PercussionGymError(f"--policy {zip_path}: trained on {run['env_id']}; refine plays {env_id}")
+    if run.get("kind") == "generalist":  # one policy for any performance: it was trained on none of them
+        try:
+            act = generalist_policy(env, load_generalist(zip_path)[0])
+        except ValueError as exc:
+            raise PercussionGymError(f"--policy {zip_path}: {exc}") from None
+        return act, {"policy": str(zip_path), "kind": "generalist", "trained_on": "the suite's train performers"}
     try:
         act = ppo_policy(env, zip_path, stats, "cpu")
     except SystemExit as exc:
@@ -581,7 +598,7 @@ def _refine(demo, out, *, demo_source: str | None = None, method: str | None = N
                                     "closest motion to the program within the command speed and motion acceleration "
                                     "limits", "controller": controller_name(config.controller)}
         elif chosen == "policy":
-            if details.get("trained_on") not in (None, demo_source, demo.name):
+            if details.get("kind") != "generalist" and details.get("trained_on") not in (None, demo_source, demo.name):
                 say(f"  note: the policy was trained on {details['trained_on']}; on another performance it may not help")
             refined = _finish_episode(env, act, seed, state)
         elif chosen == "cmaes":
@@ -641,9 +658,9 @@ def _refine(demo, out, *, demo_source: str | None = None, method: str | None = N
         if result["verdict"] != "better":
             say(f"  note: on the held-out states the refined program is {result['verdict']} than the baseline, so the "
                 "baseline is the recommended program (trajectory_csv, urscript); "
-                + ("the policy was trained on another performance: try --method cmaes"
-                   if chosen == "policy" and details.get("trained_on") not in (None, demo_source) else
-                   "try another method or a larger --budget"))
+                + ("the policy was trained on another performance: try --method cmaes" if chosen == "policy"
+                   and details.get("kind") != "generalist" and details.get("trained_on") not in (None, demo_source)
+                   else "try another method or a larger --budget"))
         elif "newest" in result and result["newest"]["verdict"] != "better":
             say(f"  note: on {result['newest']['env_id']}'s physics the refined program is "
                 f"{result['newest']['verdict']} than the baseline (G {_g_text(result['newest'])}), so the baseline is "

@@ -36,25 +36,32 @@ import numpy as np
 
 from agents.env_making import make_env, parse_env_kwargs
 from agents.episodes import run_episode
-from agents.feedforward_policy import GAIN_UNITS, FeedforwardGains, feedforward_policy, load_gains, save_gains
+from agents.feedforward_policy import FeedforwardGains, feedforward_policy, load_gains, save_gains
+from agents.generalist_policy import GeneralistGains, generalist_policy
 from agents.policies import zero_policy
+
+# the gain policies this search learns: name -> (gains class, policy maker, the file it writes)
+FAMILIES = {"feedforward": (FeedforwardGains, feedforward_policy, "feedforward.json"),
+            "generalist": (GeneralistGains, generalist_policy, "generalist.json")}
 
 MIN_GAP = 0.02  # a per-episode gap below this is noise: the gap closure divides by at least this
 STATE_FILE = "search_state.pkl"
 
 _worker_env = None
+_worker_family = "feedforward"
 
 
-def _start_worker(env_id: str, env_kwargs: dict) -> None:
-    global _worker_env
-    _worker_env = make_env(env_id, env_kwargs)
+def _start_worker(env_id: str, env_kwargs: dict, family: str = "feedforward") -> None:
+    global _worker_env, _worker_family
+    _worker_env, _worker_family = make_env(env_id, env_kwargs), family
 
 
 def _play(task: tuple[np.ndarray | None, int]) -> dict[str, Any]:
     """One episode on the worker's env: the zero action (``z`` None) or the gains ``z``."""
     z, reset_seed = task
     env = _worker_env
-    policy = zero_policy(env) if z is None else feedforward_policy(env, FeedforwardGains.from_units(z))
+    gains_class, make_policy, _ = FAMILIES[_worker_family]
+    policy = zero_policy(env) if z is None else make_policy(env, gains_class.from_units(z))
     record = run_episode(env, policy, reset_seed)
     record["demo"] = env.unwrapped.demo.name
     return record
@@ -69,14 +76,17 @@ def episode_gap_closure(record: dict, zero: dict) -> float:
 class Search:
     """The resumable state: CMA-ES, the generator of reset seeds, the curve, the budget."""
 
-    def __init__(self, seed: int, sigma0: float, popsize: int | None, bound: float, x0=None):
+    def __init__(self, seed: int, sigma0: float, popsize: int | None, bound: float, x0=None,
+                 family: str = "feedforward"):
         import cma
 
+        self.family = family
+        n_gains = len(FAMILIES[family][0].UNITS)
         options = {"seed": seed + 1, "bounds": [-bound, bound], "verbose": -9}
         if popsize:
             options["popsize"] = popsize
         self.es = cma.CMAEvolutionStrategy(
-            np.zeros(len(GAIN_UNITS)) if x0 is None else np.clip(x0, -bound, bound), sigma0, options)
+            np.zeros(n_gains) if x0 is None else np.clip(x0, -bound, bound), sigma0, options)
         self.rng = np.random.default_rng(seed)
         self.generation = 0
         self.episodes = 0
@@ -96,7 +106,7 @@ def run_generation(search: Search, pool, batch: int) -> dict[str, Any]:
     search.es.tell(candidates, [-f for f in fitness])
     search.generation += 1
     search.episodes += len(tasks)
-    mean = FeedforwardGains.from_units(search.es.result.xfavorite)
+    mean = FAMILIES[getattr(search, "family", "feedforward")][0].from_units(search.es.result.xfavorite)
     row = {"generation": search.generation, "episodes": search.episodes, "mean_fitness": float(np.mean(fitness)),
            "best_fitness": float(np.max(fitness)), "sigma": float(search.es.sigma),
            **{f"mean_{k}": v for k, v in vars(mean).items()},
@@ -115,11 +125,14 @@ def write_curve(path: Path, rows: list[dict]) -> None:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--env-id", default="PercussionGym/CaxixiSuite-v1")
+    p.add_argument("--family", choices=sorted(FAMILIES), default="feedforward",
+                   help="the gains learnt: feedforward (three stroke gains, v6-v9) or generalist (the "
+                        "inversion's shares by the observed controller, and the strokes' scale; v11+)")
     p.add_argument("--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE")
     p.add_argument("--generations", type=int, default=20, help="CMA-ES generations in all (more with --resume)")
     p.add_argument("--batch", type=int, default=12, help="episodes every candidate plays per generation")
     p.add_argument("--popsize", type=int, default=None, help="default: CMA-ES's (7 for three gains)")
-    p.add_argument("--sigma0", type=float, default=0.5, help="initial step, in gain units (GAIN_UNITS)")
+    p.add_argument("--sigma0", type=float, default=0.5, help="initial step, in gain units (the family's UNITS)")
     p.add_argument("--bound", type=float, default=4.0, help="each gain within ±bound units")
     p.add_argument("--init-gains", type=Path, metavar="FILE.json",
                    help="start the search at these gains (fine-tuning a generalist on one performance)")
@@ -144,13 +157,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if env_kwargs["seed_states"] != "train":
         raise SystemExit("training plays train seed states only (seed_states=train)")
     state_path = args.out / STATE_FILE
+    gains_class, _, out_name = FAMILIES[args.family]
+    config = {"env_id": args.env_id, "env_kwargs": env_kwargs, "batch": args.batch, "seed": args.seed}
+    if args.family != "feedforward":  # a feedforward search's state, saved before families, still resumes
+        config["family"] = args.family
     if args.resume:
         if not state_path.exists():
             raise SystemExit(f"--resume: no {STATE_FILE} in {args.out}")
         with state_path.open("rb") as f:
             saved = pickle.load(f)
-        if saved["config"] != {"env_id": args.env_id, "env_kwargs": env_kwargs, "batch": args.batch,
-                               "seed": args.seed}:
+        if saved["config"] != config:
             raise SystemExit(f"--resume: {args.out} was searched with {saved['config']}; pass the same arguments")
         search = saved["search"]
     else:
@@ -159,36 +175,35 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         x0 = None
         if args.init_gains is not None:
             try:
-                x0 = load_gains(args.init_gains)[0].in_units()
+                x0 = load_gains(args.init_gains, gains_class)[0].in_units()
             except ValueError as exc:
                 raise SystemExit(f"--init-gains {exc}") from None
-        search = Search(args.seed, args.sigma0, args.popsize, args.bound, x0)
+        search = Search(args.seed, args.sigma0, args.popsize, args.bound, x0, args.family)
     args.out.mkdir(parents=True, exist_ok=True)
-    config = {"env_id": args.env_id, "env_kwargs": env_kwargs, "batch": args.batch, "seed": args.seed}
 
-    with mp.get_context("spawn").Pool(args.workers, _start_worker, (args.env_id, env_kwargs)) as pool:
+    with mp.get_context("spawn").Pool(args.workers, _start_worker, (args.env_id, env_kwargs, args.family)) as pool:
         while search.generation < args.generations:
             start = time.time()
             row = run_generation(search, pool, args.batch)
             search.wall_s += time.time() - start
+            gains_text = " ".join(f"{k[5:]} {v:+.4g}" for k, v in row.items() if k.startswith("mean_") and k != "mean_fitness")
             print(f"generation {row['generation']}: fitness mean {row['mean_fitness']:+.3f} best "
-                  f"{row['best_fitness']:+.3f}; gains amp {row['mean_amp']:+.4f} lead {1e3 * row['mean_lead_s']:+.2f} ms "
-                  f"sharp {row['mean_sharp']:+.3f} ({time.time() - start:.0f} s)", flush=True)
+                  f"{row['best_fitness']:+.3f}; gains {gains_text} ({time.time() - start:.0f} s)", flush=True)
             tmp = state_path.with_suffix(".tmp")
             with tmp.open("wb") as f:
                 pickle.dump({"config": config, "search": search}, f)
             tmp.replace(state_path)
             write_curve(args.out / "curve.csv", search.curve)
 
-    gains = FeedforwardGains.from_units(search.es.result.xfavorite)
-    info = {"env_id": args.env_id, "env_kwargs": env_kwargs, "learner": "cmaes", "seed": args.seed,
+    gains = gains_class.from_units(search.es.result.xfavorite)
+    info = {"env_id": args.env_id, "env_kwargs": env_kwargs, "learner": "cmaes", "family": args.family, "seed": args.seed,
             "initialised_from": None if args.init_gains is None else str(args.init_gains),
             "trained_on": trained_on(args.env_id, env_kwargs),
             "budget": {"generations": search.generation, "episodes": search.episodes, "batch": args.batch,
                        "popsize": int(search.es.popsize), "wall_time_s": round(search.wall_s, 1),
                        "workers": args.workers},
             "libraries": library_versions()}
-    save_gains(args.out / "feedforward.json", gains, **info)
+    save_gains(args.out / out_name, gains, **info)
     return {"gains": vars(gains), **info}
 
 
