@@ -89,7 +89,8 @@ def _policy_run(policy: str | Path | None) -> tuple[Path, Path | None, dict]:
 def default_method(policy: str | Path | None, demo_source: str | None, demo) -> str:
     """``policy`` when the policy (default the shipped one) was trained on this
     demonstration (its run.json's demo is ``demo_source``, or loads as the same recording:
-    the same content hash) on the newest version, else ``inversion`` (``cmaes`` on a version
+    the same content hash) on the newest version, or is a generalist the user named (trained
+    for any performance) on the newest version, else ``inversion`` (``cmaes`` on a version
     without it): a policy from another piece is no default refiner (on eighths the samba
     policy made the program worse), nor one trained on an older version (the shipped v7
     samba policy made v9's program worse)."""
@@ -101,8 +102,12 @@ def default_method(policy: str | Path | None, demo_source: str | None, demo) -> 
         run = _policy_run(policy)[2]
     except PercussionGymError:
         return fallback
+    if id_version(run.get("env_id", ""), "CaxixiRefine") != LATEST:
+        return fallback
+    if run.get("kind") == "generalist" and policy is not None:  # named by the user: one policy for any performance
+        return "policy"
     trained_on = run.get("env_kwargs", {}).get("demo")
-    if not isinstance(trained_on, str) or id_version(run.get("env_id", ""), "CaxixiRefine") != LATEST:
+    if not isinstance(trained_on, str):
         return fallback
     if trained_on == demo_source:
         return "policy"
@@ -537,8 +542,10 @@ def _refine(demo, out, *, demo_source: str | None = None, method: str | None = N
     explicit = method is not None  # a default policy that does not fit gives way to the search
     if method is None:
         method = default_method(policy, demo_source, demo)
-        say(f"  method {method}: " + ("the policy was trained on this demonstration" if method == "policy" else
-                                      "no policy was trained on this demonstration (--method policy plays one anyway)"))
+        say(f"  method {method}: " + ("no policy was trained on this demonstration (--method policy plays one anyway)"
+                                      if method != "policy" else "the generalist plays any performance"
+                                      if _policy_run(policy)[2].get("kind") == "generalist" else
+                                      "the policy was trained on this demonstration"))
     version = played_version(policy, method, env_version)
     window_id, full_id = versioned_id("CaxixiRefine", version), versioned_id("CaxixiRefineFull", version)
     if version != LATEST:

@@ -128,8 +128,9 @@ def test_refine_plays_a_generalist_as_its_policy_on_the_version_it_was_trained_f
     folder.mkdir()
     save_gains(folder / "generalist.json", GeneralistGains(share=0.05), env_id="PercussionGym/CaxixiSuite-v6")
     assert refine_module.played_version(folder, "policy") == 11
-    assert refine_module.default_method(folder, "builtin:samba", SHORT) == "inversion"  # trained on no demo of its own
-    report = refine_module.refine(SHORT, tmp_path / "out", method="policy", policy=folder, n_states=2,
+    assert refine_module.default_method(folder, None, SHORT) == "policy"  # named: it plays any performance
+    assert refine_module.default_method(None, None, SHORT) == "inversion"  # the shipped v7 samba policy does not fit
+    report = refine_module.refine(SHORT, tmp_path / "out", policy=folder, n_states=2,
                                   env_overrides=QUICK, say=lambda text: None, show_progress=False)
     assert report["method"] == "policy" and report["settings"]["env_id"] == "PercussionGym/CaxixiRefine-v11"
     assert report["method_details"]["kind"] == "generalist" and report["method_details"]["policy"].endswith("generalist.json")
