@@ -32,8 +32,8 @@ import numpy as np
 from agents.feedforward_policy import FeedforwardGains, UnitGains, feedforward_policy, load_gains
 from percussion_gym.sim.controller import N_CONTROLLER_FEATURES, N_JOINTS
 
-# a gain's search unit: a change of one unit moves the share (or the strokes) by about what
-# separates a good program from a poor one (share 1.1 under the export default loses 0.13)
+# a gain's search unit: a change of one unit moves the share (or the strokes) by half of what
+# separates a good program from a poor one (share 1.1 under the export default loses 0.06-0.15)
 GAIN_UNITS = {"share": 0.05, "per_delay": 0.1, "per_gain_loss": 0.2, "amp": 0.03}
 FILE_KIND = "percussion_gym.generalist"
 DELAY, GAIN_4HZ = 0, 3  # columns of a joint's controller features (sim.controller.controller_features)

@@ -309,11 +309,11 @@ VERSIONS: dict[int, EnvConfig] = {}
 # the controller needs; the observation is v9's.
 # v11: the observation tells the episode's controller (observe_controller; v10 none): per joint
 # its low-frequency delay and its response's gain and phase lag at 2 and 4 Hz, 30 more numbers.
-# The share of the inversion that sounds best depends on the controller: on samba/1000 the
-# inversion itself (share 1) is best under the export default, where 1.1 loses 0.13 of window
-# similarity, and 1.3 gains 0.19 under 0.1 s / 300 (docs/results/generalist.md); under
-# controller="randomized" a policy could not tell which it plays. A user has the response
-# from robot-calibrate's file.
+# The share of the inversion that sounds best depends on the controller: on the built-ins
+# (performer 1000, train seed states) share 1 is best under the export default, where 1.1
+# loses 0.06-0.15 of window similarity, and 1.1-1.3 gains 0.05-0.18 under 0.1 s / 300
+# (docs/results/generalist.md); under controller="randomized" a policy could not tell which
+# it plays. A user has the response from robot-calibrate's file.
 VERSIONS[11] = EnvConfig(controller="servoj:125:0.05:1000", inversion_scale=1.5, observe_controller=True)
 VERSIONS[10] = replace(VERSIONS[11], observe_controller=False)
 # v9: a recorded target's fitted calibration (calibration="fit") fits the grain, microphone
