@@ -11,8 +11,8 @@ the generalist with no gains (share 1 on every joint), so the two differ only in
 Each cell (performance x controller x BLAS thread count) is one JSON row of every episode's
 scores, the file rewritten atomically as each cell finishes; a rerun plays only the policies
 a cell lacks (``--policies``: the zero action and the inversion need no generalist, so they
-can be heard while it trains; the zero action is replayed with each later column, and must
-give the row's numbers). ``--markdown`` writes the table from the rows, with the per-piece
+can be heard while it trains; the zero action's first episode is replayed with each later
+column, and must give the row's numbers). ``--markdown`` writes the table from the rows, with the per-piece
 CMA-ES rows of ``--cmaes-rows`` (refine's, on the same 16 test states against each
 performance's own target) and its wall time.
 
@@ -57,20 +57,24 @@ RECORD_KEYS = ("similarity", "clip_similarity", "ceiling_similarity", "clip_ceil
 def play(generalist: Path | None, demo: str, controller: str, policies: list[str], episodes: int,
          seed: int) -> dict[str, list[dict]]:
     """``policies`` on one performance under one controller, every one on the same test states
-    and target draws: each episode's scores."""
+    and target draws: each episode's scores (a policy listed as ``"zero:first"``: the zero
+    action on the first episode only, as ``"zero"``, a check that a later column hears what the row did)."""
     makers = {"zero": zero_policy, "inversion": generalist_maker(Path("(no gains)"), GeneralistGains())}
     if "generalist" in policies:
         makers["generalist"] = generalist_maker(generalist, load_generalist(generalist)[0])
     states = evaluation_states(episodes, seed, "test")
     targets = evaluation_target_seeds(min(N_TARGETS, episodes), seed)
     kwargs = {"demo": demo, "controller": controller, "seed_states": "test"}
-    records: dict[str, list] = {name: [None] * episodes for name in policies}
+    names = [p for p in policies if p != "zero:first"]
+    records: dict[str, list] = {name: [None] * episodes for name in names}
     for w, target in enumerate(targets):
         jobs = [(i, seed + i, states[i]) for i in range(w, episodes, len(targets))]
-        played, _ = play_job(WINDOW_ID, kwargs, makers, policies, jobs, target)
-        for name in policies:
-            for i, record in played[name].items():
-                records[name][i] = {k: record[k] for k in RECORD_KEYS}
+        played, _ = play_job(WINDOW_ID, kwargs, makers, names, jobs, target)
+        if "zero:first" in policies and w == 0:
+            played["zero:first"] = play_job(WINDOW_ID, kwargs, makers, ["zero"], jobs[:1], target)[0]["zero"]
+        for name, by_index in played.items():
+            for i, record in by_index.items():
+                records.setdefault(name, [None] * episodes)[i] = {k: record[k] for k in RECORD_KEYS}
     return records
 
 
@@ -189,9 +193,10 @@ def main(argv=None) -> int:
                 row = {"demo": demo, "controller": controller_name(controller), "controller_spec": controller,
                        "blas_threads": threads, "episodes": args.episodes, "seed": args.seed, "records": {}}
                 rows.append(row)
-            played = play(args.generalist, demo, controller, sorted({"zero", *wanted}, key=POLICIES.index),
+            played = play(args.generalist, demo, controller, wanted if "zero" in wanted else ["zero:first", *wanted],
                           args.episodes, args.seed)
-            if row["records"].get("zero") not in (None, played["zero"]):
+            check = played.pop("zero:first", [None])[0]
+            if check is not None and check != row["records"]["zero"][0]:
                 raise SystemExit(f"{demo} under {controller}: the zero action plays other numbers than the row's; "
                                  "another machine or thread count? (--overwrite to start again)")
             row["records"].update(played)
