@@ -50,6 +50,9 @@ from percussion_gym.fileio import write_text_atomic
 
 POLICIES = ("zero", "inversion", "generalist")
 N_TARGETS = 4
+# one reference state for the observation's zero-action slices, which none of these policies
+# reads (their actions, so every score, are the same with 8): 8x fewer baseline episodes per draw
+EVAL_KWARGS = {"n_reference_states": 1}
 RECORD_KEYS = ("similarity", "clip_similarity", "ceiling_similarity", "clip_ceiling_similarity", "target_seed",
                "seed_state", "unstable_steps")
 
@@ -64,7 +67,7 @@ def play(generalist: Path | None, demo: str, controller: str, policies: list[str
         makers["generalist"] = generalist_maker(generalist, load_generalist(generalist)[0])
     states = evaluation_states(episodes, seed, "test")
     targets = evaluation_target_seeds(min(N_TARGETS, episodes), seed)
-    kwargs = {"demo": demo, "controller": controller, "seed_states": "test"}
+    kwargs = {"demo": demo, "controller": controller, "seed_states": "test", **EVAL_KWARGS}
     names = [p for p in policies if p != "zero:first"]
     records: dict[str, list] = {name: [None] * episodes for name in names}
     for w, target in enumerate(targets):
@@ -110,7 +113,7 @@ def program_seconds(generalist: Path, demo: str, controller: str) -> float:
     from agents.episodes import run_episode
     from agents.generalist_policy import generalist_policy
 
-    env = make_env(WINDOW_ID, {"demo": demo, "controller": controller, "seed_states": "train"})
+    env = make_env(WINDOW_ID, {"demo": demo, "controller": controller, "seed_states": "train", **EVAL_KWARGS})
     policy = generalist_policy(env, load_generalist(generalist)[0])
     env.reset(seed=0)  # the zero action's baselines, built once per performance and controller
     clock = time.perf_counter()
