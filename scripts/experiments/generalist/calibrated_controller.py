@@ -8,7 +8,7 @@ training nor the family's own settings contain it. Two 12 s logs of six-sine sha
 1 and 2) are written in RTDE's columns; ``percussion-gym robot-calibrate`` fits the first
 and checks on the second, and the fitted file is what the table's env plays.
 
-    .venv/bin/python scripts/experiments/generalist/calibrated_controller.py \\
+    PYTHONPATH=. .venv/bin/python scripts/experiments/generalist/calibrated_controller.py \\
         --out docs/results/generalist/calibrated_in_loop.json
 """
 
@@ -20,11 +20,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "controller"))
-
-from foreign_controllers import log_of  # noqa: E402
-
-from percussion_gym.cli import main as cli  # noqa: E402
+from percussion_gym.cli import main as cli
+from scripts.experiments.controller.foreign_controllers import log_of
 
 SETTING = {"rate_hz": 125.0, "lookahead_s": 0.08, "gain": 600.0}  # inside the held-out region (0.06-0.09 x 400-900)
 CONTROLLER = "in_loop"
