@@ -135,3 +135,20 @@ def test_refine_plays_a_generalist_as_its_policy_on_the_version_it_was_trained_f
     assert report["method"] == "policy" and report["settings"]["env_id"] == "PercussionGym/CaxixiRefine-v11"
     assert report["method_details"]["kind"] == "generalist" and report["method_details"]["policy"].endswith("generalist.json")
     assert report["window_similarity_after"] > report["window_similarity_before"] + 0.1  # the inversion, amplified
+
+
+def test_the_shipped_generalist_names_its_env_pool_and_budget_and_its_search_resumes():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2] / "agents"
+    gains, info = load_generalist(root / "pretrained" / "generalist" / "generalist.json")
+    assert generalist_file(root / "pretrained" / "generalist") is not None
+    assert info["env_id"] == "PercussionGym/CaxixiSuite-v6" and info["env_kwargs"]["controller"] == "randomized"
+    assert info["learner"] == "cmaes" and info["family"] == "generalist"
+    performers = [p["performer"] for p in info["trained_on"]]
+    assert len(performers) == 24 and max(performers) < 1000  # train performers only: none of the test set
+    budget = info["budget"]
+    assert budget["episodes"] == budget["generations"] * budget["batch"] * (budget["popsize"] + 1)
+    assert np.all(np.abs(gains.in_units()) <= 6.0)  # within the search's bound
+    checkpoint = root / "checkpoints" / "generalist_v11"
+    assert load_generalist(checkpoint / "generalist.json")[0] == gains and (checkpoint / "search_state.pkl").is_file()

@@ -122,6 +122,31 @@ def program_seconds(generalist: Path, demo: str, controller: str) -> float:
     return time.perf_counter() - clock
 
 
+def find_row(rows: list[dict], key: tuple) -> dict | None:
+    return next((r for r in rows if (r["demo"], r["controller_spec"], r["blas_threads"], r["episodes"], r["seed"])
+                 == key), None)
+
+
+def update_row(path: Path, key: tuple, fields: dict, records: dict) -> dict:
+    """Merge ``fields`` and ``records`` (policy -> episodes) into the row of ``key`` (made if new),
+    the file read and rewritten atomically under a lock, so that two processes filling other
+    columns of the same file lose nothing."""
+    import fcntl
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path.with_name(path.name + ".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        rows = read_rows([path])
+        row = find_row(rows, key)
+        if row is None:
+            row = {"records": {}}
+            rows.append(row)
+        row.update(fields)
+        row["records"].update(records)
+        write_text_atomic(path, "".join(json.dumps(r) + "\n" for r in rows))
+    return row
+
+
 def read_rows(paths) -> list[dict]:
     rows = []
     for path in paths:
@@ -174,6 +199,8 @@ def main(argv=None) -> int:
     parser.add_argument("--overwrite", action="store_true", help="start --out again")
     parser.add_argument("--cmaes-rows", nargs="*", default=[], help="refine's per-piece CMA-ES rows")
     parser.add_argument("--markdown", type=Path, help="write the table from --out's rows")
+    parser.add_argument("--existing-cells", action="store_true",
+                        help="play only cells that have a row already (another process filling the first columns)")
     args = parser.parse_args(argv)
     policies = [p for p in POLICIES if p in args.policies.split(",")]
     if "generalist" in policies and args.generalist is None:
@@ -183,32 +210,28 @@ def main(argv=None) -> int:
     threads = os.environ.get("OPENBLAS_NUM_THREADS")
     for demo in args.demos:
         for controller in args.controllers:
-            rows = read_rows([args.out])
             key = (demo, controller, threads, args.episodes, args.seed)
-            row = next((r for r in rows if (r["demo"], r["controller_spec"], r["blas_threads"], r["episodes"],
-                                            r["seed"]) == key), None)
+            row = find_row(read_rows([args.out]), key)
             wanted = [p for p in policies if row is None or p not in row["records"]]
+            if row is None and args.existing_cells:
+                print(f"{demo} {controller[:40]}: no row yet (--existing-cells), skipped", flush=True)
+                continue
             if "zero" not in wanted and row is None:
                 wanted = ["zero", *wanted]
             if not wanted:
                 continue
-            if row is None:
-                row = {"demo": demo, "controller": controller_name(controller), "controller_spec": controller,
-                       "blas_threads": threads, "episodes": args.episodes, "seed": args.seed, "records": {}}
-                rows.append(row)
             played = play(args.generalist, demo, controller, wanted if "zero" in wanted else ["zero:first", *wanted],
                           args.episodes, args.seed)
             check = played.pop("zero:first", [None])[0]
             if check is not None and check != row["records"]["zero"][0]:
                 raise SystemExit(f"{demo} under {controller}: the zero action plays other numbers than the row's; "
                                  "another machine or thread count? (--overwrite to start again)")
-            row["records"].update(played)
+            fields = {"demo": demo, "controller": controller_name(controller), "controller_spec": controller,
+                      "blas_threads": threads, "episodes": args.episodes, "seed": args.seed, "provenance": provenance()}
             if "generalist" in wanted:
-                row.update(generalist=str(args.generalist), gains=vars(load_generalist(args.generalist)[0]),
-                           program_s=program_seconds(args.generalist, demo, controller))
-            row["provenance"] = provenance()
-            args.out.parent.mkdir(parents=True, exist_ok=True)  # the whole file rewritten atomically
-            write_text_atomic(args.out, "".join(json.dumps(r) + "\n" for r in rows))
+                fields.update(generalist=str(args.generalist), gains=vars(load_generalist(args.generalist)[0]),
+                              program_s=program_seconds(args.generalist, demo, controller))
+            row = update_row(args.out, key, fields, played)
             s = summary(row)
             print(f"{demo} {row['controller'][:40]}: window G inversion {_g(s.get('inversion_window_g'))}, "
                   f"generalist {_g(s.get('generalist_window_g'))}", flush=True)
