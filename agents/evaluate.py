@@ -230,34 +230,23 @@ def load_feedforwards(paths: list[Path], taken: list[str]) -> dict[str, tuple[Pa
     return loaded
 
 
-def feedforward_maker(path: Path, gains):
-    """A maker for a feedforward policy with ``gains`` (reported beside its scores)."""
+def gains_maker(path: Path, gains, flag: str = "--feedforward"):
+    """A maker for a gain policy (the feedforward policy, or the generalist: by the gains'
+    kind) with ``gains``, reported beside its scores; ``flag`` names the file's option in errors."""
     from dataclasses import asdict
 
-    from agents.feedforward_policy import feedforward_policy
-
-    def make(env):
-        try:
-            policy = feedforward_policy(env, gains)
-        except ValueError as exc:
-            raise SystemExit(f"--feedforward {path}: {exc}") from None
-        policy.report = {"feedforward_file": str(path), "gains": asdict(gains)}
-        return policy
-    return make
-
-
-def generalist_maker(path: Path, gains):
-    """A maker for the generalist with ``gains`` (reported beside its scores)."""
-    from dataclasses import asdict
-
+    from agents.feedforward_policy import FeedforwardGains, feedforward_policy
     from agents.generalist_policy import generalist_policy
 
+    feedforward = isinstance(gains, FeedforwardGains)
+    make_policy = feedforward_policy if feedforward else generalist_policy
+
     def make(env):
         try:
-            policy = generalist_policy(env, gains)
+            policy = make_policy(env, gains)
         except ValueError as exc:
-            raise SystemExit(f"--model {path}: {exc}") from None
-        policy.report = {"generalist_file": str(path), "gains": asdict(gains)}
+            raise SystemExit(f"{flag} {path}: {exc}") from None
+        policy.report = {"feedforward_file" if feedforward else "generalist_file": str(path), "gains": asdict(gains)}
         return policy
     return make
 
@@ -431,8 +420,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "random": lambda env: random_policy(env, args.seed),
         "ppo": lambda env: ppo_policy(env, zip_path, stats, args.device),
         **{name: action_policy(path, action) for name, (path, action) in actions.items()},
-        **{name: feedforward_maker(path, gains) for name, (path, gains, _) in feedforwards.items()},
-        **({"generalist": generalist_maker(generalist[0], generalist[1])} if generalist is not None else {}),
+        **{name: gains_maker(path, gains) for name, (path, gains, _) in feedforwards.items()},
+        **({"generalist": gains_maker(generalist[0], generalist[1], "--model")} if generalist is not None else {}),
     }
     if args.workers < 1:
         raise SystemExit("--workers must be >= 1")

@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.evaluate import generalist_maker, play_job
+from agents.evaluate import gains_maker, play_job
 from agents.generalist_policy import GeneralistGains, load_generalist
 from agents.policies import zero_policy
 from agents.reporting import provenance
@@ -62,9 +62,9 @@ def play(generalist: Path | None, demo: str, controller: str, policies: list[str
     """``policies`` on one performance under one controller, every one on the same test states
     and target draws: each episode's scores (a policy listed as ``"zero:first"``: the zero
     action on the first episode only, as ``"zero"``, a check that a later column hears what the row did)."""
-    makers = {"zero": zero_policy, "inversion": generalist_maker(Path("(no gains)"), GeneralistGains())}
+    makers = {"zero": zero_policy, "inversion": gains_maker(Path("(no gains)"), GeneralistGains())}
     if "generalist" in policies:
-        makers["generalist"] = generalist_maker(generalist, load_generalist(generalist)[0])
+        makers["generalist"] = gains_maker(generalist, load_generalist(generalist)[0])
     states = evaluation_states(episodes, seed, "test")
     targets = evaluation_target_seeds(min(N_TARGETS, episodes), seed)
     kwargs = {"demo": demo, "controller": controller, "seed_states": "test", **EVAL_KWARGS}
@@ -203,7 +203,7 @@ def main(argv=None) -> int:
                         help="play only cells that have a row already (another process filling the first columns)")
     args = parser.parse_args(argv)
     policies = [p for p in POLICIES if p in args.policies.split(",")]
-    if "generalist" in policies and args.generalist is None:
+    if "generalist" in policies and args.generalist is None and args.demos and args.controllers:
         raise SystemExit("--policies generalist needs --generalist FILE")
     if args.overwrite and args.out.exists():
         args.out.unlink()

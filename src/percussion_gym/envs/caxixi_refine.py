@@ -67,8 +67,8 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
     (v11; 381 numbers) the controller this episode plays (under ``"randomized"``, the one
     drawn) is told as its response, per joint: the low-frequency delay / 0.1 s, and the gain
     and phase lag (cycles) at 2 and 4 Hz (:func:`~percussion_gym.sim.controller.controller_features`;
-    the ideal controller: 0, 1, 0, 1, 0), because the best share of the inversion depends on it. ``env.unwrapped.observation_slices``
-    maps each name to its slice.
+    the ideal controller: 0, 1, 0, 1, 0), because the best share of the inversion depends on it.
+    ``env.unwrapped.observation_slices`` maps each name to its slice.
 
     The error slices tell what is wrong with the sound where, so that a policy can learn
     corrections that carry over to another performance.
