@@ -21,7 +21,7 @@ from percussion_gym.errors import PercussionGymError  # noqa: E402
 
 SHORT = perform("samba", 0, duration_s=3.0).measured  # 3 windows of 1 s
 V6_CHANGES = VERSIONS[6].changes_from(VERSIONS[LATEST])  # v6's placement, joins, action and servo (what the older ids' tests compare with)
-N_OBS = 31 + 6 * 40 + 18 + 62  # v2, v3: 40 inducing points per 1 s window
+N_OBS = 31 + 6 * 40 + 18 + 62 + 30  # v2 on: 40 inducing points per 1 s window; v11: + the controller (30)
 ERRORS = 31 + 6 * 40 + 18  # where the two error slices start
 
 
@@ -88,7 +88,7 @@ def test_v1_ids_keep_the_v1_fits():
     assert gymnasium.spec(versioned_id("CaxixiRefineFull", 1)).kwargs["mode"] == "full"
     env.close()
     v2 = make(**V6_CHANGES)
-    assert v2.observation_space.shape == (N_OBS,) and v2.action_space.shape == (120,)
+    assert v2.observation_space.shape == (N_OBS - 30,) and v2.action_space.shape == (120,)  # no controller slice
     assert v2.config.target_fit().kernel == "matern52" and v2.config.target_fit().inducing_dt_s == 0.025 == v2.config.inducing_dt_s
     assert np.allclose(v2.task.action_scale, 0.0005)  # the same acceleration per unit action as v1's 2 mm
 

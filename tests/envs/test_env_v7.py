@@ -43,9 +43,10 @@ def v7():
 
 
 def test_the_newest_ids_are_the_latest_and_the_older_name_their_settings():
-    assert WINDOW_ID.endswith(f"-v{LATEST}") and FULL_ID.endswith(f"-v{LATEST}") and LATEST == 10
+    assert WINDOW_ID.endswith(f"-v{LATEST}") and FULL_ID.endswith(f"-v{LATEST}") and LATEST == 11
     assert gym.spec(versioned_id("CaxixiRefine", 7)).kwargs == {"mode": "window", "tracking": "pd", "calibration_model": "plain",
-                                                                 "controller": "ideal", "inversion_scale": None}
+                                                                 "controller": "ideal", "inversion_scale": None,
+                                                                 "observe_controller": False}
     spec = gym.spec(versioned_id("CaxixiRefine", 6))
     assert spec.kwargs["placement"] == "default" and spec.kwargs["join"] == "hermite"
     assert spec.kwargs["action_basis"] is None and spec.kwargs["dofs"] == "position"

@@ -39,3 +39,17 @@ def test_the_table_shows_finished_cells_with_the_searchs_row_and_times():
     cells = [c.strip() for c in lines[2].split("|")[1:-1]]
     assert cells[4].startswith("0.50") and cells[5].startswith("0.6") and cells[7].startswith("+0.100")
     assert cells[8] == "0.80 [0.78, 0.82]" and cells[9] == "3.0 / 750"  # the first search row of the cell
+
+
+def test_a_controller_files_search_row_is_found_by_its_path():
+    from scripts.experiments.controller import refine_table
+    from scripts.experiments.generalist import transfer_table
+
+    path = "docs/results/generalist/calibrated_in_loop.json"
+    done = {**row(zero=episodes([0.1] * 4), inversion=episodes([0.5] * 4), generalist=episodes([0.6] * 4)),
+            "controller": "servoj(" + "x" * 60 + ")", "controller_spec": path}  # a file: its long name
+    search = {"method": "cmaes_local", "style": "samba", "performer": 1000, "controller": path,
+              "window_gap_closure": 0.7, "window_gap_closure_ci95": [0.68, 0.72], "wall_s": 700.0}
+    cells = [c.strip() for c in transfer_table.markdown([done], [search]).splitlines()[2].split("|")[1:-1]]
+    assert cells[1] == "calibrated_in_loop.json" and cells[8] == "0.70 [0.68, 0.72]"
+    assert refine_table.run_name("samba", 1000, path, "cmaes_local") == "samba_1000_calibrated_in_loop_cmaes_local"

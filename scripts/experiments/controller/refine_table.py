@@ -46,6 +46,9 @@ CMAES_START = {"inversion": "zero", "cmaes": "zero", "cmaes_from_inversion": "in
 
 
 def run_name(style: str, performer: int, controller: str, method: str) -> str:
+    """The run's folder name (a controller file by its stem)."""
+    if controller.endswith(".json"):
+        controller = Path(controller).stem
     return f"{style}_{performer}_{controller.replace(':', '-')}_{method}"
 
 
@@ -150,7 +153,8 @@ def main(argv=None) -> int:
     parser.add_argument("--methods", nargs="+", default=list(METHODS[:2]), choices=METHODS)
     parser.add_argument("--only", nargs="+", default=list(STYLES), choices=STYLES, help="these styles")
     parser.add_argument("--performers", nargs="+", type=int, default=list(PERFORMERS))
-    parser.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS)
+    parser.add_argument("--controllers", nargs="+", default=list(CONTROLLERS),
+                        help="servoj specs or controller files (default: the export default and 0.1 / 300)")
     parser.add_argument("--states", type=int, default=16)
     parser.add_argument("--budget", type=int, default=6000, help="CMA-ES: simulated windows")
     parser.add_argument("--workers", type=int, default=1)

@@ -176,7 +176,7 @@ def markdown(rows: list[dict], cmaes_rows: list[dict]) -> str:
             continue
         s = summary(r)
         d, ci = s["generalist_minus_inversion"]
-        search = cmaes.get((r["demo"], r["controller"]))
+        search = cmaes.get((r["demo"], r["controller"])) or cmaes.get((r["demo"], r["controller_spec"]))
         search_g = "–" if search is None else _g((search["window_gap_closure"], search["window_gap_closure_ci95"]))
         times = f"{r['program_s']:.1f}" + ("" if search is None else f" / {search['wall_s']:.0f}")
         name = r["controller"] if len(r["controller"]) < 40 else Path(r["controller_spec"]).name
