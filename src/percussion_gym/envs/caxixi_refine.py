@@ -280,7 +280,8 @@ class CaxixiRefineEnv(gym.Env, EzPickle):
             self._apply(prepared)
         self.state_index, self._performance, self._baseline = state_index, performance, baseline
         self.episode_controller = controller_name(play["controller"])  # the one this episode plays
-        self._controller_obs = controller_features(parse_controller(play["controller"])).reshape(-1)
+        if self.config.observe_controller:  # v11: what the observation tells of this episode's controller
+            self._controller_obs = controller_features(parse_controller(play["controller"])).reshape(-1)
         self._gamma = np.array(self.context.gp.inducing_values_, dtype=np.float64)
         self._last_terms = np.zeros(5)
         self._last_error = np.zeros(N_SOUND_FEATURES)
