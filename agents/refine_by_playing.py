@@ -12,13 +12,14 @@ play in progress; ``--resume`` goes on):
 2. **Recalibrated.** The inversion under the fitted model: the best the simulator gives for
    this robot, and where the search starts (under a ``robot-calibrate`` file the generalist
    trails the inversion by up to 0.07 window G: docs/results/generalist.md).
-3. **Trials.** CMA-ES over the generalist's four gains (agents/generalist_policy.py, in its
-   units; 0 = the inversion): a small space a few dozen trials can move. Each trial's program
-   is made under the newest fit; each trial's log refits the controller.
-4. **The comparison.** The baseline, the recalibrated program and the refined one (the best
-   trial's gains, its program made again under the newest fit) played ``repeats`` times each,
-   interleaved, every play on fresh seeds (the trial's own score is not reused: a best-of-N
-   pick is judged only on plays that did not pick it); G = (refined − baseline) /
+3. **Trials.** Two numbers per window, the inversion's share and the strokes' scale (the
+   generalist's ``share`` and ``amp``, agents/generalist_policy.py, in its units; 0 = the
+   inversion), searched by a response surface per window, each told its own window's
+   similarity in the take (agents/window_surface.py): a space a few dozen trials can move.
+   Each trial's program is made under the newest fit; each trial's log refits the controller.
+4. **The comparison.** The baseline, the recalibrated program and the refined one (the
+   surfaces' answer after the last trial, its program made under the newest fit) played ``repeats`` times each,
+   interleaved, every play on fresh seeds (no trial's own score is reused); G = (refined − baseline) /
    (ceiling − baseline) with its 95 % interval, paired by repeat, for both, so that the
    report separates what recalibration closed from what the trials closed. The refined
    program is recommended only when its interval is above 0; otherwise the baseline stays.
@@ -42,8 +43,7 @@ from percussion_gym.errors import PercussionGymError
 
 MODEL_FILE = "controller_model.json"
 STATE_FILE = "state.pkl"
-POPSIZE = 4
-SIGMA0_UNITS = 3.0  # on the twin the best trial of step 3 closed 0.46 of its gap, of step 1 0.43 (overlapping intervals)
+RADIUS_UNITS = 3.0  # the design's half-width around the answer: share ±0.15, strokes ±0.09
 BOUND_UNITS = 6.0
 
 
@@ -89,17 +89,20 @@ class Session:
     def target(self):
         return self.env(self.servoj).unwrapped.context.target
 
-    def program(self, gains, controller: str, name: str):
-        """The program the generalist's ``gains`` play under ``controller``, exported into
+    def n_windows(self) -> int:
+        return int(self.env(self.servoj).unwrapped.context.n_windows)
+
+    def program(self, z_units, controller: str, name: str):
+        """The program that window by window plays the generalist's share and stroke scale
+        ``z_units`` (windows, 2; zeros: the inversion) under ``controller``, exported into
         ``out/programs`` (CSV, sidecar, URScript) and read back as the robot will play it."""
-        from agents.generalist_policy import generalist_policy
         from agents.refine import _export, _finish_episode
         from percussion_gym.playing.program_file import read_program
 
         env = self.env(controller)
         raw = env.unwrapped
         state = int(raw.reset(seed=self.seed)[1]["seed_state"])
-        played = _finish_episode(env, generalist_policy(env, gains), self.seed, state)
+        played = _finish_episode(env, window_policy(env, z_units), self.seed, state)
         folder = self.out / "programs"
         folder.mkdir(exist_ok=True)
         settings = {**raw.config.describe(), "env_id": self.env_id,
@@ -131,6 +134,7 @@ class Session:
             raise PercussionGymError(f"{name}: the take could not be aligned: {figures.get('alignment')}")
         return {"name": name, "log": str(folder / "log.csv"), "similarity": figures["score"]["similarity"],
                 "window_similarity": figures["score"]["window_similarity"],
+                "window_similarities": figures["score"]["window_similarities"],
                 "audio_offset_s": figures["alignment"]["audio_offset_s"]}
 
     def refit(self, log_path: str) -> dict:
@@ -146,10 +150,26 @@ class Session:
                 "over_ideal": errors["model"] / max(errors["ideal"], 1e-12)}
 
 
-def _gains(z):
+def window_gains(z_units) -> list:
+    """Each window's generalist gains from its (share, strokes) in units (the other two gains 0)."""
     from agents.generalist_policy import GeneralistGains
 
-    return GeneralistGains.from_units(np.asarray(z, dtype=np.float64))
+    z = np.asarray(z_units, dtype=np.float64).reshape(-1, 2)
+    return [GeneralistGains.from_units([share, 0.0, 0.0, strokes]) for share, strokes in z]
+
+
+def window_policy(env, z_units):
+    """``obs -> action`` for one episode of the window env: window k played by the generalist
+    with window k's gains (:func:`window_gains`)."""
+    from agents.generalist_policy import generalist_policy
+
+    n_windows = int(env.unwrapped.context.n_windows)
+    gains = window_gains(z_units)
+    if len(gains) != n_windows:
+        raise PercussionGymError(f"expected (share, strokes) for each of the {n_windows} windows, got {len(gains)}")
+    policies = [generalist_policy(env, g) for g in gains]
+    played = iter(range(n_windows))
+    return lambda obs: policies[next(played)](obs)
 
 
 def _compare(plays: dict[str, list[dict]], ceiling: float, ceiling_window: float, seed: int) -> dict:
@@ -171,14 +191,13 @@ def _compare(plays: dict[str, list[dict]], ceiling: float, ceiling_window: float
 
 
 def refine_by_playing(demo, out, robot: str, *, trials: int = 30, repeats: int = 8, joint_box=None,
-                      controller: str = "cb3", seed: int = 0, sigma0_units: float = SIGMA0_UNITS,
+                      controller: str = "cb3", seed: int = 0, radius_units: float = RADIUS_UNITS,
                       resume: bool = False, overwrite: bool = False,
                       env_overrides: dict | None = None, say=print, **robot_options) -> dict[str, Any]:
     """The refinement (module docstring) of ``demo`` on ``robot`` (``twin:…`` or ``ur:HOST``)
-    into ``out``; ``controller``: the servoj settings the programs stream with; ``sigma0_units``:
-    the search's first step, in the gains' units."""
-    import cma
-
+    into ``out``; ``controller``: the servoj settings the programs stream with; ``radius_units``:
+    the search's design half-width around its answer, in the gains' units."""
+    from agents.window_surface import next_trial, surface_answer
     from percussion_gym.envs.versions import controller_name
     from percussion_gym.fileio import prepare_out_dir, write_text_atomic
     from percussion_gym.jobs.play import open_robot
@@ -186,6 +205,8 @@ def refine_by_playing(demo, out, robot: str, *, trials: int = 30, repeats: int =
 
     if trials < 1 or repeats < 2:
         raise PercussionGymError(f"--trials must be >= 1 and --repeats >= 2 (a paired interval), got {trials}, {repeats}")
+    if not 0 < radius_units <= BOUND_UNITS:
+        raise PercussionGymError(f"--search-radius must be in (0, {BOUND_UNITS:g}] units, got {radius_units}")
     if joint_box is None:
         raise PercussionGymError("no joint box is configured: give --joint-box FILE (refine --robot never plays "
                                  "without one)")
@@ -202,45 +223,44 @@ def refine_by_playing(demo, out, robot: str, *, trials: int = 30, repeats: int =
     start = time.perf_counter()
     if state is None:
         state = {"settings": {"demo": demo.name, "robot": robot, "controller": servoj, "trials": trials,
-                              "repeats": repeats, "seed": seed, "popsize": POPSIZE, "sigma0_units": sigma0_units},
+                              "repeats": repeats, "seed": seed, "search": "a response surface per window",
+                              "radius_units": radius_units, "bound_units": BOUND_UNITS},
                  "plays": 0, "trials": [], "fits": [], "comparison": {"baseline": [], "recalibrated": [], "refined": []}}
         _save_state(out, state)
     try:
         if "calibration" not in state:
             say(f"[calibrate] the baseline (the inversion under {servoj}) played once; its log fits the controller")
-            baseline = session.program(_gains(np.zeros(4)), servoj, "baseline")
+            inversion = np.zeros((session.n_windows(), 2))  # the inversion in every window
+            baseline = session.program(inversion, servoj, "baseline")
             played = session.play(baseline, "calibration", state)
             state["calibration"] = {**played, "fit": session.refit(played["log"]), "program": baseline.path}
             state["fits"].append(state["calibration"]["fit"])
             _save_state(out, state)
+        n_windows = session.n_windows()
         if "recalibrated" not in state:
-            state["recalibrated"] = session.program(_gains(np.zeros(4)), str(session.model_file), "recalibrated").path
-            state["es"] = cma.CMAEvolutionStrategy(np.zeros(4), state["settings"]["sigma0_units"], {
-                "popsize": POPSIZE, "seed": seed + 1, "bounds": [-BOUND_UNITS, BOUND_UNITS], "verbose": -9})
-            state["pending"], state["scores"] = [], []
+            state["recalibrated"] = session.program(np.zeros((n_windows, 2)), str(session.model_file),
+                                                    "recalibrated").path
             _save_state(out, state)
-        es = state["es"]
+
+        def samples():
+            return (np.array([t["z_units"] for t in state["trials"]]).reshape(-1, n_windows, 2),
+                    np.array([t["window_similarities"] for t in state["trials"]]).reshape(-1, n_windows))
+
         while len(state["trials"]) < trials:
-            if not state["pending"]:
-                state["pending"], state["scores"] = [np.asarray(x) for x in es.ask()], []
             k = len(state["trials"])
-            z = state["pending"][len(state["scores"])]
-            program = session.program(_gains(z), str(session.model_file), f"trial_{k:03d}")
+            z, kind = next_trial(k, *samples(), n_windows, radius_units, BOUND_UNITS, seed)
+            program = session.program(z, str(session.model_file), f"trial_{k:03d}")
             played = session.play(program, f"trial_{k:03d}", state)
             fit = session.refit(played["log"])
             state["fits"].append(fit)
-            state["trials"].append({**played, "z_units": z.tolist(), "gains": asdict(_gains(z)), "fit": fit})
-            state["scores"].append(played["similarity"])
-            if len(state["scores"]) == len(state["pending"]):
-                es.tell(state["pending"], [-s for s in state["scores"]])
-                state["pending"], state["scores"] = [], []
-            say(f"  trial {k + 1}/{trials}: similarity {played['similarity']:.3f} (window "
+            state["trials"].append({**played, "kind": kind, "z_units": z.tolist(), "fit": fit})
+            say(f"  trial {k + 1}/{trials} ({kind}): similarity {played['similarity']:.3f} (window "
                 f"{played['window_similarity']:.3f}); refit {fit['over_ideal']:.3f}x ideal tracking's error")
             _save_state(out, state)
-        if "refined" not in state:  # the best trial's gains, made again under the newest fit; heard afresh below
-            best = max(state["trials"], key=lambda t: t["similarity"])
-            state["refined"] = session.program(_gains(best["z_units"]), str(session.model_file), "refined").path
-            state["refined_gains"], state["refined_from"] = asdict(_gains(best["z_units"])), best["name"]
+        if "refined" not in state:  # the surfaces' answer, made under the newest fit; heard afresh below
+            answer = surface_answer(*samples(), BOUND_UNITS)
+            state["refined"] = session.program(answer, str(session.model_file), "refined").path
+            state["refined_gains"] = [asdict(g) for g in window_gains(answer)]
             _save_state(out, state)
         from percussion_gym.playing.program_file import read_program
 
@@ -263,13 +283,12 @@ def refine_by_playing(demo, out, robot: str, *, trials: int = 30, repeats: int =
     recommended = "refined" if ci is not None and ci[0] > 0 else "baseline"
     baseline_mean = result["baseline"]["mean"]
     gap = float(target.ceiling_similarity) - baseline_mean
-    curve = [{"trial": k + 1, "similarity": t["similarity"],
+    curve = [{"trial": k + 1, "kind": t["kind"], "similarity": t["similarity"],
               "gap_closure": (t["similarity"] - baseline_mean) / gap if gap > 0 else None}
              for k, t in enumerate(state["trials"])]
     report = {**state["settings"], "comparison": result, "recommended": recommended,
               "recommended_program": state["refined"] if recommended == "refined" else state["calibration"]["program"],
               "curve": curve, "fits": state["fits"], "refined_gains": state.get("refined_gains"),
-              "refined_from": state.get("refined_from"),
               "plays": state["plays"], "wall_time_s": time.perf_counter() - start,
               "interval": f"95 % paired bootstrap over the {repeats} repeats"}
     write_text_atomic(out / "report.json", json.dumps(report, indent=2, default=float))

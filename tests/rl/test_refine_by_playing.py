@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 
+import numpy as np
 import pytest
 
 pytest.importorskip("cma")
@@ -104,3 +105,31 @@ def test_the_command(tmp_path, box, capsys):
                 "--controller", "servoj:125:0.1:300", "--out", str(tmp_path / "out")])
     assert code == 0
     assert "recommended:" in capsys.readouterr().out
+
+
+def test_each_window_plays_its_own_share_and_strokes():
+    from agents.env_making import make_env
+
+    env = make_env("PercussionGym/CaxixiRefine-v11", {"demo": SHORT, "controller": "servoj:125:0.1:300",
+                                                       "seed_states": "train", **QUICK})
+
+    def shares(z):
+        act, played = module.window_policy(env, z), []
+        obs, _ = env.reset(seed=0)
+        for _ in range(3):
+            action = act(obs)
+            played.append(action[-6:].copy())
+            obs, *_ = env.step(action)
+        return np.array(played)
+
+    try:
+        z = np.zeros((3, 2))
+        z[1, 0] = 2.0  # window 1 only: 0.1 more of the inversion
+        before, after = shares(np.zeros((3, 2))), shares(z)
+        scale = env.unwrapped.config.inversion_scale
+        assert np.allclose(before, 1.0 / scale) and np.allclose(after[[0, 2]], before[[0, 2]])
+        assert np.allclose(after[1], 1.1 / scale)
+        with pytest.raises(PercussionGymError, match="each of the 3 windows"):
+            module.window_policy(env, np.zeros((2, 2)))
+    finally:
+        env.close()

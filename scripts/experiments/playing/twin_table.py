@@ -57,7 +57,8 @@ def twin_ceiling(demo_spec: str, sound_file: str | None, noise_dbfs: float | Non
 
 
 def plot_curve(rows: dict, path: Path) -> None:
-    """G on the twin's gap of every trial (one play each), beside the recalibrated and refined
+    """G on the twin's gap of every trial (one play each; the answer trials of the window search
+    joined), beside the recalibrated and refined
     programs' paired G over the final plays (95 % intervals)."""
     import matplotlib
 
@@ -67,8 +68,13 @@ def plot_curve(rows: dict, path: Path) -> None:
     from percussion_gym.fileio import save_atomically
 
     fig, ax = plt.subplots(figsize=(7, 3.6))
-    trials = [p["trial"] for p in rows["curve"]]
-    ax.plot(trials, [p["G_twin"] for p in rows["curve"]], "o-", color="0.4", ms=3, label="trial (one play)")
+    answers = [p for p in rows["curve"] if p["kind"] == "answer"]
+    others = [p for p in rows["curve"] if p["kind"] != "answer"]
+    ax.plot([p["trial"] for p in others], [p["G_twin"] for p in others], "o", color="0.6", ms=3,
+            label="trial (one play)" if not answers else "design trial (one play)")
+    if answers:
+        ax.plot([p["trial"] for p in answers], [p["G_twin"] for p in answers], "s-", color="tab:green", ms=5,
+                label="the answer so far (one play)")
     for name, colour in (("recalibrated", "tab:blue"), ("refined", "tab:orange")):
         g, ci = rows[name]["G_twin"], rows[name]["G_twin_ci95"]
         ax.axhline(g, color=colour, label=f"{name}: {g:.2f} [{ci[0]:.2f}, {ci[1]:.2f}]")
@@ -115,7 +121,7 @@ def main(argv=None) -> int:
         rows[name] = {"mean": g["mean"], "G_target": g["gap_closure"], "G_target_ci95": g["gap_closure_ci95"],
                       "G_twin": g_twin, "G_twin_ci95": ci_twin, "per_repeat": after}
     rows["baseline_per_repeat"] = before
-    rows["curve"] = [{"trial": p["trial"], "similarity": p["similarity"],
+    rows["curve"] = [{"trial": p["trial"], "kind": p.get("kind", "cmaes"), "similarity": p["similarity"],
                       "G_twin": None if twin_gap <= 0 else (p["similarity"] - baseline) / twin_gap}
                      for p in report["curve"]]
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -53,9 +53,9 @@ def clip_on_program_clock(take: np.ndarray, rate_hz: int, audio_offset_s: float,
 
 def score_clip(clip: np.ndarray, target) -> dict:
     """The clip's similarity to ``target`` (a :class:`~percussion_gym.audio.target.TargetSound`):
-    whole clip and mean over its windows, as the env scores them."""
+    whole clip, each window and their mean, as the env scores them."""
     total, terms = target.score(clip)
     windows = [target.score_window_features(i, target.window_features(i, clip, offset_s=0.0))[0]
                for i in range(target.n_windows)]
     return {"similarity": float(total), "terms": {k: float(v) for k, v in terms.items()},
-            "window_similarity": float(np.mean(windows))}
+            "window_similarity": float(np.mean(windows)), "window_similarities": [float(w) for w in windows]}
