@@ -45,6 +45,7 @@ MODEL_FILE = "controller_model.json"
 STATE_FILE = "state.pkl"
 RADIUS_UNITS = 3.0  # the design's half-width around the answer: share ±0.15, strokes ±0.09
 BOUND_UNITS = 6.0
+SEARCH = "a response surface per window"  # what a state was searched by: a resume goes on only with the same
 
 
 def _save_state(out: Path, state: dict) -> None:
@@ -216,6 +217,10 @@ def refine_by_playing(demo, out, robot: str, *, trials: int = 30, repeats: int =
         raise PercussionGymError(f"--resume: {out} holds no refinement state ({STATE_FILE}) to go on from")
     prepare_out_dir(out, overwrite=None if resume else overwrite)
     servoj = controller_name(controller)
+    if state is not None and state["settings"].get("search") != SEARCH:
+        searched = state["settings"].get("search", "CMA-ES over four gains")
+        raise PercussionGymError(f"--resume: {out} was searched by an earlier version ({searched}); start a new "
+                                 "refinement in another folder")
     if state is not None and state["settings"]["controller"] != servoj:
         raise PercussionGymError(f"--resume: {out} streams {state['settings']['controller']}, not {servoj}")
     box = JointBox.load(joint_box)
@@ -223,7 +228,7 @@ def refine_by_playing(demo, out, robot: str, *, trials: int = 30, repeats: int =
     start = time.perf_counter()
     if state is None:
         state = {"settings": {"demo": demo.name, "robot": robot, "controller": servoj, "trials": trials,
-                              "repeats": repeats, "seed": seed, "search": "a response surface per window",
+                              "repeats": repeats, "seed": seed, "search": SEARCH,
                               "radius_units": radius_units, "bound_units": BOUND_UNITS},
                  "plays": 0, "trials": [], "fits": [], "comparison": {"baseline": [], "recalibrated": [], "refined": []}}
         _save_state(out, state)
@@ -248,7 +253,7 @@ def refine_by_playing(demo, out, robot: str, *, trials: int = 30, repeats: int =
 
         while len(state["trials"]) < trials:
             k = len(state["trials"])
-            z, kind = next_trial(k, *samples(), n_windows, radius_units, BOUND_UNITS, seed)
+            z, kind = next_trial(k, *samples(), n_windows, state["settings"]["radius_units"], BOUND_UNITS, seed)
             program = session.program(z, str(session.model_file), f"trial_{k:03d}")
             played = session.play(program, f"trial_{k:03d}", state)
             fit = session.refit(played["log"])

@@ -133,3 +133,11 @@ def test_each_window_plays_its_own_share_and_strokes():
             module.window_policy(env, np.zeros((2, 2)))
     finally:
         env.close()
+
+
+def test_a_resume_never_goes_on_from_another_search(tmp_path, box):
+    out = tmp_path / "old"
+    out.mkdir()
+    module._save_state(out, {"settings": {"controller": "servoj:125:0.1:300", "popsize": 4}})  # the CMA-ES version's
+    with pytest.raises(PercussionGymError, match="searched by an earlier version"):
+        _refine(out, box, resume=True)
