@@ -44,7 +44,7 @@ from percussion_gym.errors import PercussionGymError
 MODEL_FILE = "controller_model.json"
 STATE_FILE = "state.pkl"
 RADIUS_UNITS = 3.0  # the design's half-width around the answer: share ±0.15, strokes ±0.09
-BOUND_UNITS = 6.0
+BOUND_UNITS = 6.0  # the trial space's box: share 1 ± 0.3, strokes ± 0.18
 SEARCH = "a response surface per window"  # what a state was searched by: a resume goes on only with the same
 
 
@@ -193,11 +193,12 @@ def _compare(plays: dict[str, list[dict]], ceiling: float, ceiling_window: float
 
 def refine_by_playing(demo, out, robot: str, *, trials: int = 30, repeats: int = 8, joint_box=None,
                       controller: str = "cb3", seed: int = 0, radius_units: float = RADIUS_UNITS,
+                      bound_units: float = BOUND_UNITS,
                       resume: bool = False, overwrite: bool = False,
                       env_overrides: dict | None = None, say=print, **robot_options) -> dict[str, Any]:
     """The refinement (module docstring) of ``demo`` on ``robot`` (``twin:…`` or ``ur:HOST``)
     into ``out``; ``controller``: the servoj settings the programs stream with; ``radius_units``:
-    the search's design half-width around its answer, in the gains' units."""
+    the search's design half-width around its answer, ``bound_units`` its box, both in the gains' units."""
     from agents.window_surface import next_trial, surface_answer
     from percussion_gym.envs.versions import controller_name
     from percussion_gym.fileio import prepare_out_dir, write_text_atomic
@@ -206,8 +207,9 @@ def refine_by_playing(demo, out, robot: str, *, trials: int = 30, repeats: int =
 
     if trials < 1 or repeats < 2:
         raise PercussionGymError(f"--trials must be >= 1 and --repeats >= 2 (a paired interval), got {trials}, {repeats}")
-    if not 0 < radius_units <= BOUND_UNITS:
-        raise PercussionGymError(f"--search-radius must be in (0, {BOUND_UNITS:g}] units, got {radius_units}")
+    if not 0 < radius_units <= bound_units:
+        raise PercussionGymError(f"--search-radius must be in (0, --search-bound {bound_units:g}] units, got "
+                                 f"{radius_units}")
     if joint_box is None:
         raise PercussionGymError("no joint box is configured: give --joint-box FILE (refine --robot never plays "
                                  "without one)")
@@ -229,7 +231,7 @@ def refine_by_playing(demo, out, robot: str, *, trials: int = 30, repeats: int =
     if state is None:
         state = {"settings": {"demo": demo.name, "robot": robot, "controller": servoj, "trials": trials,
                               "repeats": repeats, "seed": seed, "search": SEARCH,
-                              "radius_units": radius_units, "bound_units": BOUND_UNITS},
+                              "radius_units": radius_units, "bound_units": bound_units},
                  "plays": 0, "trials": [], "fits": [], "comparison": {"baseline": [], "recalibrated": [], "refined": []}}
         _save_state(out, state)
     try:
@@ -253,7 +255,8 @@ def refine_by_playing(demo, out, robot: str, *, trials: int = 30, repeats: int =
 
         while len(state["trials"]) < trials:
             k = len(state["trials"])
-            z, kind = next_trial(k, *samples(), n_windows, state["settings"]["radius_units"], BOUND_UNITS, seed)
+            z, kind = next_trial(k, *samples(), n_windows, state["settings"]["radius_units"],
+                                 state["settings"]["bound_units"], seed)
             program = session.program(z, str(session.model_file), f"trial_{k:03d}")
             played = session.play(program, f"trial_{k:03d}", state)
             fit = session.refit(played["log"])
@@ -263,7 +266,7 @@ def refine_by_playing(demo, out, robot: str, *, trials: int = 30, repeats: int =
                 f"{played['window_similarity']:.3f}); refit {fit['over_ideal']:.3f}x ideal tracking's error")
             _save_state(out, state)
         if "refined" not in state:  # the surfaces' answer, made under the newest fit; heard afresh below
-            answer = surface_answer(*samples(), BOUND_UNITS)
+            answer = surface_answer(*samples(), state["settings"]["bound_units"])
             state["refined"] = session.program(answer, str(session.model_file), "refined").path
             state["refined_gains"] = [asdict(g) for g in window_gains(answer)]
             _save_state(out, state)

@@ -170,7 +170,7 @@ def _refine_by_playing(args: argparse.Namespace, demo, out: Path, say) -> int:
     except ImportError as exc:
         raise PercussionGymError(f"refine --robot needs the rl extra (pip install 'percussion-gym[rl]'): {exc}") from None
     report = refine_by_playing(demo, out, args.robot, trials=args.trials, repeats=args.repeats,
-                               radius_units=args.search_radius,
+                               radius_units=args.search_radius, bound_units=args.search_bound,
                                joint_box=args.joint_box, controller=args.controller or "cb3", seed=args.seed,
                                resume=args.resume, overwrite=args.overwrite, env_overrides=recording_env_kwargs(args),
                                say=say, **_robot_options(args))
@@ -369,6 +369,9 @@ def build_parser() -> argparse.ArgumentParser:
     ref.add_argument("--search-radius", type=float, default=3.0, metavar="UNITS",
                      help="--robot: how far around its answer the search plays each window's share and strokes, "
                           "in the generalist's units (default 3: share 0.15, strokes 0.09)")
+    ref.add_argument("--search-bound", type=float, default=6.0, metavar="UNITS",
+                     help="--robot: the box the search keeps each window's share and strokes in, in the same units "
+                          "(default 6: share 1 +- 0.3)")
     ref.add_argument("--repeats", type=int, default=8,
                      help="--robot: plays of each program in the final paired comparison (default 8)")
     _add_robot_arguments(ref)

@@ -96,6 +96,8 @@ def test_it_needs_a_box_and_sensible_counts(tmp_path, box):
         _refine(tmp_path / "a", None)
     with pytest.raises(PercussionGymError, match="--repeats"):
         _refine(tmp_path / "b", box, repeats=1)
+    with pytest.raises(PercussionGymError, match="--search-radius"):
+        _refine(tmp_path / "c", box, radius_units=4.0, bound_units=3.0)
 
 
 @pytest.mark.slow  # the CLI's target at its default renders: the loop itself is the tests above
