@@ -78,7 +78,7 @@ def next_trial(trial: int, z: np.ndarray, y: np.ndarray, n_windows: int, radius:
     :data:`ANSWER_EVERY`-th, once the surface is fitted) or ``"design"`` (uniform within
     ``radius`` of the answer, clipped to ``±bound``), given the trials so far (``z``, ``y`` as
     :func:`surface_answer` takes them; empty arrays for none)."""
-    answer = surface_answer(z, y, bound) if len(z) else np.zeros((n_windows, N_PARAMS))
+    answer = surface_answer(np.reshape(z, (-1, n_windows, N_PARAMS)), np.reshape(y, (-1, n_windows)), bound)
     if trial >= MIN_SAMPLES and (trial + 1) % ANSWER_EVERY == 0:
         return answer, "answer"
     rng = np.random.default_rng([seed, trial, 0x5EA])

@@ -169,8 +169,9 @@ def _refine_by_playing(args: argparse.Namespace, demo, out: Path, say) -> int:
         from agents.refine_by_playing import refine_by_playing
     except ImportError as exc:
         raise PercussionGymError(f"refine --robot needs the rl extra (pip install 'percussion-gym[rl]'): {exc}") from None
-    report = refine_by_playing(demo, out, args.robot, trials=args.trials, repeats=args.repeats,
-                               radius_units=args.search_radius, bound_units=args.search_bound,
+    search = {k: v for k, v in (("radius_units", args.search_radius), ("bound_units", args.search_bound))
+              if v is not None}  # unset: refine_by_playing's defaults
+    report = refine_by_playing(demo, out, args.robot, trials=args.trials, repeats=args.repeats, **search,
                                joint_box=args.joint_box, controller=args.controller or "cb3", seed=args.seed,
                                resume=args.resume, overwrite=args.overwrite, env_overrides=recording_env_kwargs(args),
                                say=say, **_robot_options(args))
@@ -366,10 +367,10 @@ def build_parser() -> argparse.ArgumentParser:
     ref.add_argument("--robot", metavar="ur:HOST|twin:CONTROLLER", help="refine by playing: every trial played on this "
                      "robot (or its twin) and heard through the microphone (play's --robot)")
     ref.add_argument("--trials", type=int, default=30, help="--robot: programs played in the search (default 30)")
-    ref.add_argument("--search-radius", type=float, default=3.0, metavar="UNITS",
+    ref.add_argument("--search-radius", type=float, metavar="UNITS",
                      help="--robot: how far around its answer the search plays each window's share and strokes, "
                           "in the generalist's units (default 3: share 0.15, strokes 0.09)")
-    ref.add_argument("--search-bound", type=float, default=6.0, metavar="UNITS",
+    ref.add_argument("--search-bound", type=float, metavar="UNITS",
                      help="--robot: the box the search keeps each window's share and strokes in, in the same units "
                           "(default 6: share 1 +- 0.3)")
     ref.add_argument("--repeats", type=int, default=8,

@@ -64,7 +64,10 @@ def main(argv=None) -> int:
     parser.add_argument("--twin-sound", required=True)
     parser.add_argument("--plays", type=int, default=3)
     parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--overwrite", action="store_true", help="replace an --out that exists")
     args = parser.parse_args(argv)
+    if args.out.exists() and not args.overwrite:
+        raise SystemExit(f"{args.out} exists: pass --overwrite to replace it")
     from percussion_gym.fileio import write_text_atomic
 
     rows = hear_programs(args.demo, args.programs, args.twin_sound, args.plays)

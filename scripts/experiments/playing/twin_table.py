@@ -97,7 +97,10 @@ def main(argv=None) -> int:
     parser.add_argument("--twin-sound")
     parser.add_argument("--twin-noise-dbfs", type=float, default=-80.0)
     parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--overwrite", action="store_true", help="replace an --out that exists")
     args = parser.parse_args(argv)
+    if args.out.exists() and not args.overwrite:
+        raise SystemExit(f"{args.out} exists: pass --overwrite to replace it")
     from percussion_gym.fileio import write_text_atomic
 
     report = json.loads((args.run / "report.json").read_text())
